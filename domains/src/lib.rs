@@ -1,0 +1,26 @@
+//! # robrl-domains
+//!
+//! The problems robrl solves, and the vocabulary to state new ones:
+//!
+//! - [`Pomdp`]: a generative POMDP (initial-state sampling and `step(s, a, rng)`), the trait
+//!   every planner plans on. Implement it for your own problem outside robrl and plan on it
+//!   with `robrl_actors::planner` (see the example there).
+//! - [`FactoredPomdp`]: the paper's factored view, the known robot dynamics `T_r` and
+//!   observation `O_r`, which features are learned, and the prior over hypotheses.
+//! - [`Otd`] (Ordered-Tools-Delivery) and [`Speedy`] (Speedy-Tools-Delivery), exactly as
+//!   `SPEC.md` sections 1-3 pin them down, on the shared [`workspace`] simulation.
+//!
+//! Nothing here does I/O, reads a clock or owns a random generator.
+
+pub mod factored;
+pub mod features;
+pub mod otd;
+pub mod pomdp;
+pub mod speedy;
+pub mod workspace;
+
+pub use factored::FactoredPomdp;
+pub use features::{FeatureSpec, FeatureVec, MAX_FEATURES};
+pub use otd::{DomainError, Otd, permutations};
+pub use pomdp::{Action, Pomdp, Transition, discounted_return};
+pub use speedy::Speedy;

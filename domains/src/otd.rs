@@ -1,0 +1,363 @@
+//! Ordered-Tools-Delivery (SPEC section 2): one human needs `T` tools in an unknown order.
+//!
+//! State features `[spot, t, room, basket_0 .. basket_{T-1}, stage]`; observation features
+//! `[room, basket_0 .. basket_{T-1}, stage seen]`, the stage seen only in the work room. With
+//! `p_correct < 1` the basket bits of an observation all read 0 with probability
+//! `1 - p_correct`, and the basket observation leaves the known `O_r`.
+
+use rand::Rng;
+
+use crate::factored::FactoredPomdp;
+use crate::features::{FeatureSpec, FeatureVec};
+use crate::pomdp::{Action, Pomdp, Transition};
+use crate::workspace::{
+    HumanSpec, Layout, MAX_TOOLS, MacroAction, OTD_STAGE_DURATION, Spot, WorkspaceConfig,
+    WorldState, macro_duration,
+};
+
+/// Reward for a delivery that advanced the human's stage.
+pub const DELIVERY_REWARD: f64 = 100.0;
+/// Discount factor of both domains.
+pub const GAMMA: f64 = 0.95;
+/// Macro steps per episode at most.
+pub const HORIZON: usize = 20;
+/// Cardinality given to the time feature (it is never predicted by a network).
+pub const TIME_CARDINALITY: u16 = 1024;
+
+/// Errors building a domain from user input.
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum DomainError {
+    /// The order is not a permutation of `0..n_tools`.
+    #[error("order {0:?} is not a permutation of 0..{1}")]
+    NotAPermutation(Vec<u32>, usize),
+    /// Unsupported number of tools.
+    #[error("number of tools must be in 1..={MAX_TOOLS}, got {0}")]
+    ToolCount(usize),
+    /// A speed outside the speed set, or two equal speeds.
+    #[error("speeds {0:?} must be two different values from {1:?}")]
+    Speeds(Vec<u32>, Vec<u32>),
+    /// `p_correct` outside `[0, 1]`.
+    #[error("p_correct must be in [0, 1], got {0}")]
+    Probability(f64),
+}
+
+/// An OTD instance: the number of tools, the true order, and the observation accuracy.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Otd {
+    workspace: WorkspaceConfig,
+    p_correct: f64,
+    schema: Vec<FeatureSpec>,
+    obs_schema: Vec<FeatureSpec>,
+    human_features: Vec<usize>,
+    net_inputs: Vec<usize>,
+    known_obs: Vec<usize>,
+}
+
+impl Otd {
+    /// OTD with `order` as the human's tool order, a perfect basket observation.
+    pub fn new(order: &[u32]) -> Result<Self, DomainError> {
+        let n = order.len();
+        if n == 0 || n > MAX_TOOLS {
+            return Err(DomainError::ToolCount(n));
+        }
+        let mut seen = vec![false; n];
+        for &tool in order {
+            match seen.get_mut(tool as usize) {
+                Some(slot) if !*slot => *slot = true,
+                _ => return Err(DomainError::NotAPermutation(order.to_vec(), n)),
+            }
+        }
+        let workspace = WorkspaceConfig {
+            layout: Layout::OneWorkRoom,
+            n_tools: n,
+            copies: 1,
+            humans: vec![HumanSpec {
+                order: order.iter().map(|&t| t as u8).collect(),
+                duration: OTD_STAGE_DURATION,
+            }],
+        };
+        let mut schema = vec![
+            FeatureSpec::new("spot", 3),
+            FeatureSpec::new("t", TIME_CARDINALITY),
+            FeatureSpec::new("room", 2),
+        ];
+        let mut obs_schema = vec![FeatureSpec::new("room", 2)];
+        for _ in 0..n {
+            schema.push(FeatureSpec::new("basket", 2));
+            obs_schema.push(FeatureSpec::new("basket", 2));
+        }
+        schema.push(FeatureSpec::new("stage", n as u16 + 1));
+        obs_schema.push(FeatureSpec::new("stage_seen", n as u16 + 1));
+        let mut otd = Self {
+            workspace,
+            p_correct: 1.0,
+            schema,
+            obs_schema,
+            human_features: (3..=3 + n).collect(),
+            net_inputs: (2..=3 + n).collect(),
+            known_obs: Vec::new(),
+        };
+        otd.known_obs = otd.known_obs_for(1.0);
+        Ok(otd)
+    }
+
+    /// The default OTD with three tools in the given order.
+    pub fn with_order(order: [u32; 3]) -> Self {
+        Self::new(&order).expect("a permutation of 0..3")
+    }
+
+    /// Sets the probability that the basket is observed correctly.
+    pub fn with_p_correct(mut self, p_correct: f64) -> Result<Self, DomainError> {
+        if !(0.0..=1.0).contains(&p_correct) {
+            return Err(DomainError::Probability(p_correct));
+        }
+        self.p_correct = p_correct;
+        self.known_obs = self.known_obs_for(p_correct);
+        Ok(self)
+    }
+
+    fn known_obs_for(&self, p_correct: f64) -> Vec<usize> {
+        if p_correct < 1.0 {
+            vec![0]
+        } else {
+            (0..=self.n_tools()).collect()
+        }
+    }
+
+    /// Number of tools `T`.
+    pub fn n_tools(&self) -> usize {
+        self.workspace.n_tools
+    }
+
+    /// Probability that the basket observation is correct.
+    pub fn p_correct(&self) -> f64 {
+        self.p_correct
+    }
+
+    /// The true tool order.
+    pub fn order(&self) -> &[u8] {
+        &self.workspace.humans[0].order
+    }
+
+    /// The physical workspace of this instance.
+    pub fn workspace(&self) -> &WorkspaceConfig {
+        &self.workspace
+    }
+
+    fn stage_index(&self) -> usize {
+        3 + self.n_tools()
+    }
+
+    /// The observation of `next` with the basket read correctly.
+    fn exact_observation(&self, next: &FeatureVec) -> FeatureVec {
+        let n = self.n_tools();
+        let mut obs = FeatureVec::zeros(n + 2);
+        obs.set(0, next.get(2));
+        for i in 0..n {
+            obs.set(1 + i, next.get(3 + i));
+        }
+        if next.get(2) == 1 {
+            obs.set(n + 1, next.get(self.stage_index()));
+        }
+        obs
+    }
+}
+
+/// All permutations of `0..n` in lexicographic order.
+pub fn permutations(n: usize) -> Vec<Vec<u32>> {
+    fn extend(prefix: &mut Vec<u32>, used: &mut [bool], out: &mut Vec<Vec<u32>>) {
+        if prefix.len() == used.len() {
+            out.push(prefix.clone());
+            return;
+        }
+        for i in 0..used.len() {
+            if !used[i] {
+                used[i] = true;
+                prefix.push(i as u32);
+                extend(prefix, used, out);
+                prefix.pop();
+                used[i] = false;
+            }
+        }
+    }
+    let mut out = Vec::new();
+    extend(&mut Vec::with_capacity(n), &mut vec![false; n], &mut out);
+    out
+}
+
+impl Pomdp for Otd {
+    type State = WorldState;
+    type Obs = FeatureVec;
+
+    fn num_actions(&self) -> usize {
+        self.workspace.num_actions()
+    }
+
+    fn discount(&self) -> f64 {
+        GAMMA
+    }
+
+    fn horizon(&self) -> usize {
+        HORIZON
+    }
+
+    fn sample_initial_state<R: Rng + ?Sized>(&self, _rng: &mut R) -> WorldState {
+        self.workspace.initial_state()
+    }
+
+    fn step<R: Rng + ?Sized>(
+        &self,
+        state: &WorldState,
+        action: Action,
+        rng: &mut R,
+    ) -> Transition<WorldState, FeatureVec> {
+        let macro_action = self
+            .workspace
+            .macro_action(action)
+            .expect("action index in range");
+        let mut next = *state;
+        let outcome = self.workspace.execute(&mut next, macro_action);
+        let stage_advanced = next.humans[0].stage > state.humans[0].stage;
+        let mut reward = -f64::from(outcome.duration);
+        if matches!(macro_action, MacroAction::Deliver(_)) && stage_advanced {
+            reward += DELIVERY_REWARD;
+        }
+        let next_features = self.features(&next);
+        let mut obs = self.exact_observation(&next_features);
+        if self.p_correct < 1.0 && !rng.random_bool(self.p_correct) {
+            for i in 0..self.n_tools() {
+                obs.set(1 + i, 0);
+            }
+        }
+        Transition {
+            state: next,
+            obs,
+            reward,
+            terminal: usize::from(next.humans[0].stage) >= self.n_tools(),
+        }
+    }
+
+    fn action_name(&self, action: Action) -> String {
+        match self.workspace.macro_action(action) {
+            Some(MacroAction::GetTool(i)) => format!("Get{i}"),
+            Some(MacroAction::Deliver(_)) => "Deliver".to_string(),
+            None => format!("a{action}"),
+        }
+    }
+}
+
+impl FactoredPomdp for Otd {
+    fn name(&self) -> &'static str {
+        "otd"
+    }
+
+    fn truth(&self) -> Vec<u32> {
+        self.order().iter().map(|&t| u32::from(t)).collect()
+    }
+
+    fn prior_hypotheses(&self) -> Vec<Self> {
+        permutations(self.n_tools())
+            .iter()
+            .map(|order| {
+                let mut hypothesis = Self::new(order).expect("a permutation");
+                hypothesis.p_correct = self.p_correct;
+                hypothesis.known_obs = self.known_obs.clone();
+                hypothesis
+            })
+            .collect()
+    }
+
+    fn state_schema(&self) -> &[FeatureSpec] {
+        &self.schema
+    }
+
+    fn obs_schema(&self) -> &[FeatureSpec] {
+        &self.obs_schema
+    }
+
+    fn features(&self, state: &WorldState) -> FeatureVec {
+        let n = self.n_tools();
+        let mut f = FeatureVec::zeros(n + 4);
+        f.set(0, state.spot.index());
+        f.set(1, state.t);
+        f.set(2, self.workspace.layout.room(state.spot));
+        for i in 0..n {
+            f.set(3 + i, u16::from(state.basket[i]));
+        }
+        f.set(3 + n, u16::from(state.humans[0].stage));
+        f
+    }
+
+    fn initial_features(&self) -> FeatureVec {
+        self.features(&self.workspace.initial_state())
+    }
+
+    fn spot_feature(&self) -> usize {
+        0
+    }
+
+    fn time_feature(&self) -> usize {
+        1
+    }
+
+    fn room_feature(&self) -> usize {
+        2
+    }
+
+    fn human_features(&self) -> &[usize] {
+        &self.human_features
+    }
+
+    fn max_duration(&self) -> u16 {
+        13
+    }
+
+    fn net_input_features(&self) -> &[usize] {
+        &self.net_inputs
+    }
+
+    fn known_transition(&self, state: &FeatureVec, action: Action) -> FeatureVec {
+        known_robot_transition(&self.workspace, state, action)
+    }
+
+    fn known_obs_features(&self) -> &[usize] {
+        &self.known_obs
+    }
+
+    fn known_observation(&self, next: &FeatureVec, obs: &mut FeatureVec) {
+        let exact = self.exact_observation(next);
+        for &i in &self.known_obs {
+            obs.set(i, exact.get(i));
+        }
+    }
+
+    fn reward(&self, state: &FeatureVec, action: Action, next: &FeatureVec) -> f64 {
+        let stage = self.stage_index();
+        let mut reward = -f64::from(next.get(1).saturating_sub(state.get(1)));
+        if action == self.n_tools() && next.get(stage) > state.get(stage) {
+            reward += DELIVERY_REWARD;
+        }
+        reward
+    }
+
+    fn is_terminal(&self, next: &FeatureVec) -> bool {
+        usize::from(next.get(self.stage_index())) >= self.n_tools()
+    }
+}
+
+/// `T_r` on features `[spot, t, room, ...]`: drive to the macro-action's goal.
+pub(crate) fn known_robot_transition(
+    workspace: &WorkspaceConfig,
+    state: &FeatureVec,
+    action: Action,
+) -> FeatureVec {
+    let macro_action = workspace.macro_action(action).expect("action in range");
+    let spot = Spot::from_index(state.get(0)).expect("a valid spot feature");
+    let duration = macro_duration(workspace.layout, spot, state.get(1), macro_action);
+    let goal = macro_action.goal();
+    let mut next = *state;
+    next.set(0, goal.index());
+    next.set(1, state.get(1) + duration);
+    next.set(2, workspace.layout.room(goal));
+    next
+}

@@ -1,0 +1,302 @@
+//! Speedy-Tools-Delivery (SPEC section 3): two humans of unknown, different speeds both need
+//! tools 0, 1, 2 in that order; the table holds two copies of each.
+//!
+//! State features `[spot, t, room, basket_0..2 (counts), gone_0..2, next_0, next_1, b_speed]`
+//! (`gone_i` = both copies of tool `i` handed out, `next_j` = human `j`'s next requested tool
+//! = its stage, `b_speed` = 1 iff human 0 is faster). Observation features
+//! `[room, basket_0..2, gone_0..2 (seen in the tool room), stage_0 (seen in room 1),
+//! stage_1 (seen in room 2)]`.
+
+use rand::Rng;
+
+use crate::factored::FactoredPomdp;
+use crate::features::{FeatureSpec, FeatureVec};
+use crate::otd::{
+    DELIVERY_REWARD, DomainError, GAMMA, HORIZON, TIME_CARDINALITY, known_robot_transition,
+};
+use crate::pomdp::{Action, Pomdp, Transition};
+use crate::workspace::{HumanSpec, Layout, MacroAction, WorkspaceConfig, WorldState};
+
+/// The speed set `S` (stage durations in primitive steps).
+pub const SPEEDS: [u32; 3] = [10, 20, 30];
+/// Waiting penalty per macro step of the faster human.
+pub const FAST_WAIT_PENALTY: f64 = 30.0;
+/// Waiting penalty per macro step of the slower human.
+pub const SLOW_WAIT_PENALTY: f64 = 10.0;
+
+const N_TOOLS: usize = 3;
+const BASKET: usize = 3;
+const GONE: usize = 6;
+const NEXT: usize = 9;
+const B_SPEED: usize = 11;
+
+/// An STD instance: the two humans' speeds.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Speedy {
+    workspace: WorkspaceConfig,
+    speeds: [u32; 2],
+    schema: Vec<FeatureSpec>,
+    obs_schema: Vec<FeatureSpec>,
+}
+
+const HUMAN_FEATURES: [usize; 9] = [3, 4, 5, 6, 7, 8, 9, 10, 11];
+const NET_INPUTS: [usize; 10] = [2, 3, 4, 5, 6, 7, 8, 9, 10, 11];
+const KNOWN_OBS: [usize; 4] = [0, 1, 2, 3];
+
+impl Speedy {
+    /// STD with human 0 working at `speeds[0]` and human 1 at `speeds[1]`.
+    pub fn new(speeds: &[u32]) -> Result<Self, DomainError> {
+        let valid = speeds.len() == 2
+            && speeds.iter().all(|s| SPEEDS.contains(s))
+            && speeds[0] != speeds[1];
+        if !valid {
+            return Err(DomainError::Speeds(speeds.to_vec(), SPEEDS.to_vec()));
+        }
+        let human = |speed: u32| HumanSpec {
+            order: vec![0, 1, 2],
+            duration: speed as i16,
+        };
+        let workspace = WorkspaceConfig {
+            layout: Layout::TwoWorkRooms,
+            n_tools: N_TOOLS,
+            copies: 2,
+            humans: vec![human(speeds[0]), human(speeds[1])],
+        };
+        let schema = vec![
+            FeatureSpec::new("spot", 4),
+            FeatureSpec::new("t", TIME_CARDINALITY),
+            FeatureSpec::new("room", 3),
+            FeatureSpec::new("basket", 3),
+            FeatureSpec::new("basket", 3),
+            FeatureSpec::new("basket", 3),
+            FeatureSpec::new("gone", 2),
+            FeatureSpec::new("gone", 2),
+            FeatureSpec::new("gone", 2),
+            FeatureSpec::new("next", 4),
+            FeatureSpec::new("next", 4),
+            FeatureSpec::new("b_speed", 2),
+        ];
+        let obs_schema = vec![
+            FeatureSpec::new("room", 3),
+            FeatureSpec::new("basket", 3),
+            FeatureSpec::new("basket", 3),
+            FeatureSpec::new("basket", 3),
+            FeatureSpec::new("gone_seen", 2),
+            FeatureSpec::new("gone_seen", 2),
+            FeatureSpec::new("gone_seen", 2),
+            FeatureSpec::new("stage0_seen", 4),
+            FeatureSpec::new("stage1_seen", 4),
+        ];
+        Ok(Self {
+            workspace,
+            speeds: [speeds[0], speeds[1]],
+            schema,
+            obs_schema,
+        })
+    }
+
+    /// The two speeds.
+    pub fn speeds(&self) -> [u32; 2] {
+        self.speeds
+    }
+
+    /// The physical workspace of this instance.
+    pub fn workspace(&self) -> &WorkspaceConfig {
+        &self.workspace
+    }
+
+    fn observation(next: &FeatureVec) -> FeatureVec {
+        let mut obs = FeatureVec::zeros(9);
+        let room = next.get(2);
+        obs.set(0, room);
+        for i in 0..N_TOOLS {
+            obs.set(1 + i, next.get(BASKET + i));
+            if room == 0 {
+                obs.set(4 + i, next.get(GONE + i));
+            }
+        }
+        match room {
+            1 => obs.set(7, next.get(NEXT)),
+            2 => obs.set(8, next.get(NEXT + 1)),
+            _ => {}
+        }
+        obs
+    }
+
+    fn penalty(b_speed: u16, human: usize) -> f64 {
+        let human0_faster = b_speed == 1;
+        if (human == 0) == human0_faster {
+            FAST_WAIT_PENALTY
+        } else {
+            SLOW_WAIT_PENALTY
+        }
+    }
+}
+
+impl Pomdp for Speedy {
+    type State = WorldState;
+    type Obs = FeatureVec;
+
+    fn num_actions(&self) -> usize {
+        self.workspace.num_actions()
+    }
+
+    fn discount(&self) -> f64 {
+        GAMMA
+    }
+
+    fn horizon(&self) -> usize {
+        HORIZON
+    }
+
+    fn sample_initial_state<R: Rng + ?Sized>(&self, _rng: &mut R) -> WorldState {
+        self.workspace.initial_state()
+    }
+
+    fn step<R: Rng + ?Sized>(
+        &self,
+        state: &WorldState,
+        action: Action,
+        _rng: &mut R,
+    ) -> Transition<WorldState, FeatureVec> {
+        let macro_action = self
+            .workspace
+            .macro_action(action)
+            .expect("action index in range");
+        let mut next = *state;
+        let outcome = self.workspace.execute(&mut next, macro_action);
+        let b_speed = u16::from(self.speeds[0] < self.speeds[1]);
+        let mut reward = -f64::from(outcome.duration);
+        for (j, &served) in outcome.served.iter().enumerate() {
+            reward += if served {
+                DELIVERY_REWARD
+            } else {
+                -Self::penalty(b_speed, j)
+            };
+        }
+        let features = self.features(&next);
+        Transition {
+            state: next,
+            obs: Self::observation(&features),
+            reward,
+            terminal: self.is_terminal(&features),
+        }
+    }
+
+    fn action_name(&self, action: Action) -> String {
+        match self.workspace.macro_action(action) {
+            Some(MacroAction::GetTool(i)) => format!("Get{i}"),
+            Some(MacroAction::Deliver(j)) => format!("Del{j}"),
+            None => format!("a{action}"),
+        }
+    }
+}
+
+impl FactoredPomdp for Speedy {
+    fn name(&self) -> &'static str {
+        "std"
+    }
+
+    fn truth(&self) -> Vec<u32> {
+        self.speeds.to_vec()
+    }
+
+    fn prior_hypotheses(&self) -> Vec<Self> {
+        let mut all = Vec::new();
+        for &a in &SPEEDS {
+            for &b in &SPEEDS {
+                if a != b {
+                    all.push(Self::new(&[a, b]).expect("valid speeds"));
+                }
+            }
+        }
+        all
+    }
+
+    fn state_schema(&self) -> &[FeatureSpec] {
+        &self.schema
+    }
+
+    fn obs_schema(&self) -> &[FeatureSpec] {
+        &self.obs_schema
+    }
+
+    fn features(&self, state: &WorldState) -> FeatureVec {
+        let mut f = FeatureVec::zeros(12);
+        f.set(0, state.spot.index());
+        f.set(1, state.t);
+        f.set(2, self.workspace.layout.room(state.spot));
+        for i in 0..N_TOOLS {
+            f.set(BASKET + i, u16::from(state.basket[i]));
+            f.set(
+                GONE + i,
+                u16::from(state.handed[i] >= self.workspace.copies),
+            );
+        }
+        f.set(NEXT, u16::from(state.humans[0].stage));
+        f.set(NEXT + 1, u16::from(state.humans[1].stage));
+        f.set(B_SPEED, u16::from(self.speeds[0] < self.speeds[1]));
+        f
+    }
+
+    fn initial_features(&self) -> FeatureVec {
+        self.features(&self.workspace.initial_state())
+    }
+
+    fn spot_feature(&self) -> usize {
+        0
+    }
+
+    fn time_feature(&self) -> usize {
+        1
+    }
+
+    fn room_feature(&self) -> usize {
+        2
+    }
+
+    fn human_features(&self) -> &[usize] {
+        &HUMAN_FEATURES
+    }
+
+    fn max_duration(&self) -> u16 {
+        13
+    }
+
+    fn net_input_features(&self) -> &[usize] {
+        &NET_INPUTS
+    }
+
+    fn known_transition(&self, state: &FeatureVec, action: Action) -> FeatureVec {
+        known_robot_transition(&self.workspace, state, action)
+    }
+
+    fn known_obs_features(&self) -> &[usize] {
+        &KNOWN_OBS
+    }
+
+    fn known_observation(&self, next: &FeatureVec, obs: &mut FeatureVec) {
+        let exact = Self::observation(next);
+        for &i in &KNOWN_OBS {
+            obs.set(i, exact.get(i));
+        }
+    }
+
+    fn reward(&self, state: &FeatureVec, action: Action, next: &FeatureVec) -> f64 {
+        let mut reward = -f64::from(next.get(1).saturating_sub(state.get(1)));
+        let b_speed = state.get(B_SPEED);
+        for j in 0..2 {
+            let served = action == N_TOOLS + j && next.get(NEXT + j) > state.get(NEXT + j);
+            reward += if served {
+                DELIVERY_REWARD
+            } else {
+                -Self::penalty(b_speed, j)
+            };
+        }
+        reward
+    }
+
+    fn is_terminal(&self, next: &FeatureVec) -> bool {
+        (0..N_TOOLS).all(|i| next.get(BASKET + i) == 0 && next.get(GONE + i) == 1)
+    }
+}

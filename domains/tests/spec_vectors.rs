@@ -1,0 +1,249 @@
+//! The SPEC test vectors, step by step, and property tests of both domains.
+
+use proptest::prelude::*;
+use rand::SeedableRng;
+use rand_pcg::Pcg64Mcg;
+use robrl_domains::{FactoredPomdp, FeatureVec, Otd, Pomdp, Speedy, discounted_return};
+
+struct Expected<'a> {
+    actions: &'a [usize],
+    times: &'a [u16],
+    rewards: &'a [f64],
+}
+
+/// Plays `actions` and checks t, reward, terminal (only after the last step) per step; returns
+/// the observations and the discounted return.
+fn play<P: FactoredPomdp>(domain: &P, expected: &Expected<'_>) -> (Vec<FeatureVec>, f64) {
+    let mut rng = Pcg64Mcg::seed_from_u64(7);
+    let mut state = domain.sample_initial_state(&mut rng);
+    let mut rewards = Vec::new();
+    let mut observations = Vec::new();
+    for (k, &action) in expected.actions.iter().enumerate() {
+        let before = domain.features(&state);
+        let step = domain.step(&state, action, &mut rng);
+        let after = domain.features(&step.state);
+        assert_eq!(
+            after.get(domain.time_feature()),
+            expected.times[k],
+            "t after step {}",
+            k + 1
+        );
+        assert_eq!(step.reward, expected.rewards[k], "reward of step {}", k + 1);
+        assert_eq!(
+            step.terminal,
+            k + 1 == expected.actions.len(),
+            "terminal flag of step {}",
+            k + 1
+        );
+        // The factored view agrees with the simulator on every step.
+        let known = domain.known_transition(&before, action);
+        for i in [
+            domain.spot_feature(),
+            domain.time_feature(),
+            domain.room_feature(),
+        ] {
+            assert_eq!(
+                known.get(i),
+                after.get(i),
+                "T_r feature {i} at step {}",
+                k + 1
+            );
+        }
+        assert_eq!(domain.reward(&before, action, &after), step.reward);
+        assert_eq!(domain.is_terminal(&after), step.terminal);
+        let mut known_obs = step.obs;
+        domain.known_observation(&after, &mut known_obs);
+        assert_eq!(known_obs, step.obs, "O_r agrees at step {}", k + 1);
+        rewards.push(step.reward);
+        observations.push(step.obs);
+        state = step.state;
+    }
+    (observations, discounted_return(&rewards, domain.discount()))
+}
+
+#[test]
+fn otd_spec_vector_order_012() {
+    let otd = Otd::with_order([0, 1, 2]);
+    let (get0, get1, get2, deliver) = (0, 1, 2, 3);
+    let expected = Expected {
+        actions: &[get0, deliver, get1, deliver, get2, deliver],
+        times: &[12, 20, 33, 41, 54, 62],
+        rewards: &[-12.0, 92.0, -13.0, 92.0, -13.0, 92.0],
+    };
+    let (observations, ret) = play(&otd, &expected);
+    let want: Vec<FeatureVec> = [
+        [0, 1, 0, 0, 0],
+        [1, 0, 0, 0, 1],
+        [0, 0, 1, 0, 0],
+        [1, 0, 0, 0, 2],
+        [0, 0, 0, 1, 0],
+        [1, 0, 0, 0, 3],
+    ]
+    .iter()
+    .map(|o| FeatureVec::from_slice(o))
+    .collect();
+    assert_eq!(observations, want);
+    assert!((ret - 203.145).abs() < 5e-4, "discounted return {ret}");
+}
+
+#[test]
+fn otd_deliver_right_after_success_is_a_one_step_wait() {
+    let otd = Otd::with_order([0, 1, 2]);
+    let mut rng = Pcg64Mcg::seed_from_u64(1);
+    let mut s = otd.sample_initial_state(&mut rng);
+    let mut times = Vec::new();
+    let mut rewards = Vec::new();
+    for a in [0, 1, 2, 3, 3, 3, 3, 3] {
+        let step = otd.step(&s, a, &mut rng);
+        times.push(step.state.t);
+        rewards.push(step.reward);
+        assert!(!step.terminal);
+        s = step.state;
+    }
+    assert_eq!(times, vec![12, 18, 24, 32, 33, 34, 35, 36]);
+    assert_eq!(rewards[3], 92.0);
+    assert_eq!(&rewards[4..], &[-1.0; 4]);
+    assert_eq!(s.humans[0].stage, 1);
+}
+
+#[test]
+fn otd_other_orders_deliver_only_the_requested_tool() {
+    let otd = Otd::with_order([0, 2, 1]);
+    let mut rng = Pcg64Mcg::seed_from_u64(1);
+    let s = otd.sample_initial_state(&mut rng);
+    let s = otd.step(&s, 0, &mut rng).state;
+    let s = otd.step(&s, 3, &mut rng).state; // tool 0 delivered: stage 1 wants tool 2
+    let wrong = otd.step(&otd.step(&s, 1, &mut rng).state, 3, &mut rng);
+    assert_eq!(wrong.reward, -8.0);
+    assert_eq!(wrong.obs.get(4), 1, "stage unchanged");
+}
+
+#[test]
+fn std_spec_vector_speeds_10_20() {
+    let speedy = Speedy::new(&[10, 20]).expect("valid speeds");
+    let (get0, get1, get2, del0, del1) = (0, 1, 2, 3, 4);
+    let expected = Expected {
+        actions: &[
+            get0, get0, del0, del1, get1, get1, del0, del1, get2, get2, del0, del1,
+        ],
+        times: &[12, 18, 26, 28, 41, 47, 55, 57, 70, 76, 84, 86],
+        rewards: &[
+            -52.0, -46.0, 82.0, 68.0, -53.0, -46.0, 82.0, 68.0, -53.0, -46.0, 82.0, 68.0,
+        ],
+    };
+    let (observations, ret) = play(&speedy, &expected);
+    assert!((ret - 89.230).abs() < 5e-4, "discounted return {ret}");
+    // After the second Get0 in the tool room: two tool-0 copies in the basket, tool 0 gone.
+    assert_eq!(observations[1].as_slice(), &[0, 2, 0, 0, 1, 0, 0, 0, 0]);
+    // At D0 after serving human 0: its stage is seen, human 1's is not.
+    assert_eq!(observations[2].as_slice(), &[1, 1, 0, 0, 0, 0, 0, 1, 0]);
+    assert_eq!(observations[3].as_slice(), &[2, 0, 0, 0, 0, 0, 0, 0, 1]);
+}
+
+#[test]
+fn std_penalties_follow_who_is_faster() {
+    let slow_first = Speedy::new(&[20, 10]).expect("valid speeds");
+    let mut rng = Pcg64Mcg::seed_from_u64(3);
+    let s = slow_first.sample_initial_state(&mut rng);
+    let step = slow_first.step(&s, 0, &mut rng);
+    assert_eq!(step.reward, -12.0 - 10.0 - 30.0);
+    let s = slow_first.step(&step.state, 0, &mut rng).state;
+    // Serving the slow human 0 first: human 1 (fast) waits, -30.
+    assert_eq!(slow_first.step(&s, 3, &mut rng).reward, -8.0 + 100.0 - 30.0);
+}
+
+#[test]
+fn bad_truths_are_rejected() {
+    assert!(Otd::new(&[0, 0, 1]).is_err());
+    assert!(Otd::new(&[0, 1, 3]).is_err());
+    assert!(Otd::new(&[]).is_err());
+    assert!(Speedy::new(&[10, 10]).is_err());
+    assert!(Speedy::new(&[10, 15]).is_err());
+    assert!(Speedy::new(&[10, 20, 30]).is_err());
+    assert!(Otd::with_order([0, 1, 2]).with_p_correct(1.5).is_err());
+}
+
+#[test]
+fn priors_enumerate_every_hypothesis_once() {
+    let otd = Otd::with_order([0, 1, 2]);
+    let truths: Vec<Vec<u32>> = otd.prior_hypotheses().iter().map(|h| h.truth()).collect();
+    assert_eq!(truths.len(), 6);
+    assert_eq!(truths[0], vec![0, 1, 2]);
+    assert_eq!(truths[1], vec![0, 2, 1]);
+    let four = Otd::new(&[3, 2, 1, 0]).expect("permutation");
+    assert_eq!(four.prior_hypotheses().len(), 24);
+    let speedy = Speedy::new(&[10, 20]).expect("valid");
+    let pairs: Vec<Vec<u32>> = speedy
+        .prior_hypotheses()
+        .iter()
+        .map(|h| h.truth())
+        .collect();
+    assert_eq!(pairs.len(), 6);
+    assert!(pairs.iter().all(|p| p[0] != p[1]));
+}
+
+#[test]
+fn imperfect_observation_hides_the_basket_sometimes() {
+    let otd = Otd::with_order([0, 1, 2])
+        .with_p_correct(0.5)
+        .expect("valid p");
+    assert_eq!(otd.known_obs_features(), &[0]);
+    let mut rng = Pcg64Mcg::seed_from_u64(11);
+    let s = otd.sample_initial_state(&mut rng);
+    let blanks = (0..2000)
+        .filter(|_| otd.step(&s, 0, &mut rng).obs.get(1) == 0)
+        .count();
+    assert!(
+        (800..1200).contains(&blanks),
+        "{blanks} blank baskets of 2000"
+    );
+}
+
+fn rollout<P: Pomdp>(domain: &P, actions: &[usize], seed: u64) -> Vec<(P::Obs, f64, bool)> {
+    let mut rng = Pcg64Mcg::seed_from_u64(seed);
+    let mut s = domain.sample_initial_state(&mut rng);
+    let mut out = Vec::new();
+    for &a in actions.iter().take(domain.horizon()) {
+        let step = domain.step(&s, a % domain.num_actions(), &mut rng);
+        out.push((step.obs, step.reward, step.terminal));
+        if step.terminal {
+            break;
+        }
+        s = step.state;
+    }
+    out
+}
+
+proptest! {
+    #[test]
+    fn same_seed_same_trajectory(actions in prop::collection::vec(0usize..5, 1..20), seed: u64) {
+        let otd = Otd::with_order([0, 2, 1]).with_p_correct(0.85).expect("valid p");
+        prop_assert_eq!(rollout(&otd, &actions, seed), rollout(&otd, &actions, seed));
+        let speedy = Speedy::new(&[20, 10]).expect("valid");
+        prop_assert_eq!(rollout(&speedy, &actions, seed), rollout(&speedy, &actions, seed));
+    }
+
+    #[test]
+    fn rewards_finite_and_terminal_only_when_done(actions in prop::collection::vec(0usize..5, 1..20)) {
+        let otd = Otd::with_order([1, 0, 2]);
+        let mut rng = Pcg64Mcg::seed_from_u64(0);
+        let mut s = otd.sample_initial_state(&mut rng);
+        for &a in &actions {
+            let step = otd.step(&s, a % 4, &mut rng);
+            prop_assert!(step.reward.is_finite() && step.reward >= -13.0 && step.reward <= 99.0);
+            prop_assert_eq!(step.terminal, step.state.humans[0].stage == 3);
+            if step.terminal { break; }
+            s = step.state;
+        }
+        let speedy = Speedy::new(&[10, 30]).expect("valid");
+        let mut s = speedy.sample_initial_state(&mut rng);
+        for &a in &actions {
+            let step = speedy.step(&s, a, &mut rng);
+            prop_assert!(step.reward.is_finite() && step.reward >= -53.0 && step.reward <= 100.0);
+            let done = (0..3).all(|i| step.state.basket[i] == 0 && step.state.handed[i] == 2);
+            prop_assert_eq!(step.terminal, done);
+            if step.terminal { break; }
+            s = step.state;
+        }
+    }
+}
