@@ -1,0 +1,240 @@
+//! Agents and the episode loop shared by experiments and the runtime.
+//!
+//! An [`Agent`] acts, then observes. All its randomness comes from generators seeded by
+//! `(run seed, episode, step, purpose)` ([`crate::seed`]), so an episode is a pure function of
+//! the run seed, the agent's state at the episode start and the simulation budget.
+
+use rand::Rng;
+use robrl_domains::{Action, FactoredPomdp, FeatureVec, discounted_return};
+use serde::{Deserialize, Serialize};
+
+use crate::clock::Clock;
+use crate::filter::{FilterStats, rejection_update};
+use crate::planner::{Pomcp, PomcpConfig, SearchStats};
+use crate::seed::{Purpose, rng_for};
+
+/// Where in a run a decision is made.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct StepContext {
+    /// The run's seed.
+    pub run_seed: u64,
+    /// Episode index, from 0.
+    pub episode: u64,
+    /// Step index within the episode, from 0.
+    pub step: u64,
+    /// Steps left before the episode cap.
+    pub steps_left: usize,
+}
+
+/// Something that picks actions and learns from observations.
+pub trait Agent {
+    /// A short name, as on the command line.
+    fn name(&self) -> &str;
+    /// Called before the first step of every episode.
+    fn begin_episode(&mut self, run_seed: u64, episode: u64);
+    /// Picks the action of this step.
+    fn act(&mut self, ctx: &StepContext, clock: &dyn Clock) -> (Action, Option<SearchStats>);
+    /// Takes in the observation that followed `action`.
+    fn observe(
+        &mut self,
+        ctx: &StepContext,
+        action: Action,
+        obs: &FeatureVec,
+    ) -> Option<FilterStats>;
+}
+
+/// One step of an episode, as recorded.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct StepRecord {
+    /// The action taken.
+    pub action: Action,
+    /// The reward received.
+    pub reward: f64,
+    /// The observation received.
+    pub obs: Vec<u16>,
+    /// The planner's statistics, if the agent planned.
+    pub search: Option<SearchStats>,
+    /// The belief update's statistics, if the agent tracks a belief.
+    pub filter: Option<FilterStats>,
+}
+
+/// A finished episode.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct EpisodeRecord {
+    /// Its steps.
+    pub steps: Vec<StepRecord>,
+    /// Discounted return, the first reward undiscounted.
+    pub discounted_return: f64,
+    /// Whether it ended in a terminal state (rather than at the step cap).
+    pub terminal: bool,
+}
+
+/// Runs one episode of `agent` in the true `world`.
+pub fn run_episode<D: FactoredPomdp>(
+    world: &D,
+    agent: &mut dyn Agent,
+    run_seed: u64,
+    episode: u64,
+    clock: &dyn Clock,
+) -> EpisodeRecord {
+    agent.begin_episode(run_seed, episode);
+    let mut state = world.sample_initial_state(&mut rng_for(run_seed, episode, 0, Purpose::World));
+    let mut steps = Vec::new();
+    let mut terminal = false;
+    for k in 0..world.horizon() {
+        let ctx = StepContext {
+            run_seed,
+            episode,
+            step: k as u64,
+            steps_left: world.horizon() - k,
+        };
+        let (action, search) = agent.act(&ctx, clock);
+        let mut rng = rng_for(run_seed, episode, k as u64 + 1, Purpose::World);
+        let step = world.step(&state, action, &mut rng);
+        let filter = if step.terminal || k + 1 == world.horizon() {
+            None
+        } else {
+            agent.observe(&ctx, action, &step.obs)
+        };
+        steps.push(StepRecord {
+            action,
+            reward: step.reward,
+            obs: step.obs.as_slice().to_vec(),
+            search,
+            filter,
+        });
+        state = step.state;
+        if step.terminal {
+            terminal = true;
+            break;
+        }
+    }
+    let rewards: Vec<f64> = steps.iter().map(|s| s.reward).collect();
+    EpisodeRecord {
+        discounted_return: discounted_return(&rewards, world.discount()),
+        steps,
+        terminal,
+    }
+}
+
+/// Uniformly random actions.
+#[derive(Debug)]
+pub struct RandomAgent {
+    num_actions: usize,
+}
+
+impl RandomAgent {
+    /// A random agent over `num_actions` actions.
+    pub fn new(num_actions: usize) -> Self {
+        Self { num_actions }
+    }
+}
+
+impl Agent for RandomAgent {
+    fn name(&self) -> &str {
+        "random"
+    }
+
+    fn begin_episode(&mut self, _run_seed: u64, _episode: u64) {}
+
+    fn act(&mut self, ctx: &StepContext, _clock: &dyn Clock) -> (Action, Option<SearchStats>) {
+        let mut rng = rng_for(ctx.run_seed, ctx.episode, ctx.step, Purpose::RandomPolicy);
+        (rng.random_range(0..self.num_actions), None)
+    }
+
+    fn observe(&mut self, _: &StepContext, _: Action, _: &FeatureVec) -> Option<FilterStats> {
+        None
+    }
+}
+
+/// Settings of a belief tracked by rejection sampling.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct BeliefConfig {
+    /// Particles `P`.
+    pub particles: usize,
+    /// Proposal attempts per update before the fallback, as a multiple of `P`.
+    pub attempts_per_particle: u64,
+}
+
+impl Default for BeliefConfig {
+    fn default() -> Self {
+        Self {
+            particles: 1024,
+            attempts_per_particle: 64,
+        }
+    }
+}
+
+/// POMCP on the true model with a rejection-sampling belief: the paper's upper bound.
+#[derive(Debug)]
+pub struct PomcpTrueAgent<D: FactoredPomdp> {
+    model: D,
+    planner: PomcpConfig,
+    belief: BeliefConfig,
+    particles: Vec<D::State>,
+    tree: Pomcp<FeatureVec>,
+}
+
+impl<D: FactoredPomdp> PomcpTrueAgent<D> {
+    /// Plans on `model` (the true domain) with the given search and belief settings.
+    pub fn new(model: D, planner: PomcpConfig, belief: BeliefConfig) -> Self {
+        Self {
+            model,
+            planner,
+            belief,
+            particles: Vec::new(),
+            tree: Pomcp::new(),
+        }
+    }
+}
+
+impl<D: FactoredPomdp> Agent for PomcpTrueAgent<D> {
+    fn name(&self) -> &str {
+        "pomcp-true"
+    }
+
+    fn begin_episode(&mut self, run_seed: u64, episode: u64) {
+        let mut rng = rng_for(run_seed, episode, 0, Purpose::EpisodeStart);
+        self.particles = (0..self.belief.particles)
+            .map(|_| self.model.sample_initial_state(&mut rng))
+            .collect();
+    }
+
+    fn act(&mut self, ctx: &StepContext, clock: &dyn Clock) -> (Action, Option<SearchStats>) {
+        let mut rng = rng_for(ctx.run_seed, ctx.episode, ctx.step, Purpose::Plan);
+        let particles = &self.particles;
+        let sample =
+            |rng: &mut rand_pcg::Pcg64Mcg| particles[rng.random_range(0..particles.len())].clone();
+        let plan = self.tree.search(
+            &self.model,
+            sample,
+            ctx.steps_left,
+            &self.planner,
+            clock,
+            &mut rng,
+        );
+        (plan.action, Some(plan.stats))
+    }
+
+    fn observe(
+        &mut self,
+        ctx: &StepContext,
+        action: Action,
+        obs: &FeatureVec,
+    ) -> Option<FilterStats> {
+        let mut rng = rng_for(ctx.run_seed, ctx.episode, ctx.step, Purpose::Belief);
+        let target = self.belief.particles;
+        let cap = self.belief.attempts_per_particle * target as u64;
+        let (particles, stats) = rejection_update(
+            &self.model,
+            &self.particles,
+            action,
+            obs,
+            target,
+            cap,
+            &mut rng,
+        );
+        self.particles = particles;
+        Some(stats)
+    }
+}

@@ -1,0 +1,176 @@
+//! Single-sample forward / backward on a borrowed parameter slice (the planner's hot path).
+
+use rand::Rng;
+
+use super::kernels::{axpy, cross_entropy_in_place, dot, draw_keep, gemv_acc, tanh_in_place};
+use super::{LayerLayout, MlpShape};
+
+pub(super) use super::kernels::sample_heads;
+
+/// Reusable buffers for single-sample passes. Any `Scratch` works with any shape (it resizes
+/// itself on the first use with a new shape); once sized, forward, sampling and SGD steps do
+/// not allocate.
+#[derive(Clone, Debug, Default)]
+pub struct Scratch {
+    /// First hidden layer after tanh, before dropout.
+    pub(super) a1: Vec<f32>,
+    /// Dropout keep factors (`0` or `1/(1-p)`).
+    pub(super) keep: Vec<f32>,
+    /// First hidden layer after dropout.
+    pub(super) d1: Vec<f32>,
+    pub(super) a2: Vec<f32>,
+    pub(super) a3: Vec<f32>,
+    /// Output logits of the last forward pass.
+    pub(super) logits: Vec<f32>,
+    /// Softmax scratch.
+    pub(super) probs: Vec<f32>,
+    /// Backward deltas (d loss / d pre-activation) of layers 4, 3, 2, 1.
+    pub(super) g4: Vec<f32>,
+    pub(super) g3: Vec<f32>,
+    pub(super) g2: Vec<f32>,
+    pub(super) g1: Vec<f32>,
+}
+
+impl Scratch {
+    /// Buffers sized for `shape`.
+    pub fn new(shape: &MlpShape) -> Self {
+        let mut s = Self::default();
+        s.prepare(shape.hidden, shape.output());
+        s
+    }
+
+    /// Logits of the last forward pass.
+    pub fn logits(&self) -> &[f32] {
+        &self.logits
+    }
+
+    fn prepare(&mut self, h: usize, o: usize) {
+        if self.a1.len() != h {
+            for v in [
+                &mut self.a1,
+                &mut self.keep,
+                &mut self.d1,
+                &mut self.a2,
+                &mut self.a3,
+                &mut self.g3,
+                &mut self.g2,
+                &mut self.g1,
+            ] {
+                v.resize(h, 0.0);
+            }
+        }
+        if self.logits.len() != o {
+            for v in [&mut self.logits, &mut self.probs, &mut self.g4] {
+                v.resize(o, 0.0);
+            }
+        }
+    }
+}
+
+/// `y = b + W x` for one layer.
+#[inline]
+fn affine(y: &mut [f32], params: &[f32], l: LayerLayout, x: &[f32]) {
+    y.copy_from_slice(&params[l.bias_range()]);
+    gemv_acc(y, &params[l.weight_range()], x);
+}
+
+/// Panics unless `targets` has one in-range class per head.
+pub(super) fn check_targets(heads: &[usize], targets: &[u8]) {
+    assert_eq!(
+        targets.len(),
+        heads.len(),
+        "targets.len() != number of heads"
+    );
+    for (&k, &t) in heads.iter().zip(targets) {
+        assert!(
+            usize::from(t) < k,
+            "target class {t} out of range for a head of size {k}"
+        );
+    }
+}
+
+/// Forward pass with a fresh dropout mask; leaves activations and logits in `s`.
+pub(super) fn forward<R: Rng + ?Sized>(
+    shape: &MlpShape,
+    params: &[f32],
+    x: &[f32],
+    rng: &mut R,
+    s: &mut Scratch,
+) {
+    assert_eq!(x.len(), shape.input, "x.len() != shape.input");
+    s.prepare(shape.hidden, shape.output());
+    let [l1, l2, l3, l4] = shape.layout().layers;
+    affine(&mut s.a1, params, l1, x);
+    tanh_in_place(&mut s.a1);
+    draw_keep(&mut s.keep, shape.dropout, rng);
+    for ((d, a), k) in s.d1.iter_mut().zip(&s.a1).zip(&s.keep) {
+        *d = a * k;
+    }
+    affine(&mut s.a2, params, l2, &s.d1);
+    tanh_in_place(&mut s.a2);
+    affine(&mut s.a3, params, l3, &s.a2);
+    tanh_in_place(&mut s.a3);
+    affine(&mut s.logits, params, l4, &s.a3);
+}
+
+/// Sum over heads of `ln softmax[target]` for the logits of the last forward pass.
+pub(super) fn log_prob_of_last(heads: &[usize], targets: &[u8], s: &mut Scratch) -> f32 {
+    s.probs.copy_from_slice(&s.logits);
+    -cross_entropy_in_place(heads, &mut s.probs, targets, 1.0)
+}
+
+/// Forward pass, loss, and the deltas of all layers (w.r.t. the current `params`). Returns the
+/// loss; `apply` then turns the deltas into a parameter update.
+pub(super) fn forward_backward<R: Rng + ?Sized>(
+    shape: &MlpShape,
+    params: &[f32],
+    x: &[f32],
+    targets: &[u8],
+    rng: &mut R,
+    s: &mut Scratch,
+) -> f32 {
+    check_targets(&shape.heads, targets);
+    forward(shape, params, x, rng, s);
+    s.g4.copy_from_slice(&s.logits);
+    let loss = cross_entropy_in_place(&shape.heads, &mut s.g4, targets, 1.0);
+    let [_, l2, l3, l4] = shape.layout().layers;
+    let w4 = params[l4.weight_range()].chunks_exact(l4.fan_out);
+    for ((g, a), col) in s.g3.iter_mut().zip(&s.a3).zip(w4) {
+        *g = dot(col, &s.g4) * (1.0 - a * a);
+    }
+    let w3 = params[l3.weight_range()].chunks_exact(l3.fan_out);
+    for ((g, a), col) in s.g2.iter_mut().zip(&s.a2).zip(w3) {
+        *g = dot(col, &s.g3) * (1.0 - a * a);
+    }
+    let w2 = params[l2.weight_range()].chunks_exact(l2.fan_out);
+    for ((g, (a, k)), col) in s.g1.iter_mut().zip(s.a1.iter().zip(&s.keep)).zip(w2) {
+        *g = if *k == 0.0 {
+            0.0
+        } else {
+            dot(col, &s.g2) * (k * (1.0 - a * a))
+        };
+    }
+    loss
+}
+
+/// `dst[W] += alpha * g input^T`, `dst[b] += alpha * g` for one layer.
+#[inline]
+fn outer(dst: &mut [f32], l: LayerLayout, alpha: f32, input: &[f32], g: &[f32]) {
+    let (w, b) = dst[l.weight..l.end()].split_at_mut(l.bias - l.weight);
+    for (col, &xc) in w.chunks_exact_mut(l.fan_out).zip(input) {
+        if xc != 0.0 {
+            axpy(col, alpha * xc, g);
+        }
+    }
+    axpy(b, alpha, g);
+}
+
+/// `dst += alpha * gradient` of the last `forward_backward` (flat layout). `dst` may be the
+/// parameters themselves (SGD with `alpha = -lr`): the deltas were computed beforehand.
+pub(super) fn apply(shape: &MlpShape, dst: &mut [f32], alpha: f32, x: &[f32], s: &Scratch) {
+    let [l1, l2, l3, l4] = shape.layout().layers;
+    outer(dst, l4, alpha, &s.a3, &s.g4);
+    outer(dst, l3, alpha, &s.a2, &s.g3);
+    outer(dst, l2, alpha, &s.d1, &s.g2);
+    outer(dst, l1, alpha, x, &s.g1);
+}

@@ -1,0 +1,16 @@
+//! # robrl-actors
+//!
+//! What each actor of robrl *is*, as pure cores with no I/O: time ([`clock`]) and randomness
+//! ([`seed`]) are injected. The runtime wraps these cores in processes; experiments run them in
+//! one process, so the paper's curves come from exactly the code that runs on the robot.
+//!
+//! - [`planner`]: POMCP, anytime under a simulation budget and/or a deadline.
+//! - [`filter`]: rejection-sampling particle filter over a known model.
+//! - [`agent`]: agents (POMCP on the true model, random) and the episode loop.
+
+pub mod agent;
+pub mod clock;
+pub mod filter;
+pub mod learner;
+pub mod planner;
+pub mod seed;

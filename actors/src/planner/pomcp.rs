@@ -1,0 +1,309 @@
+//! POMCP (Silver & Veness 2010) over any generative [`Pomdp`].
+//!
+//! Guarantees:
+//! - Each simulation draws one state from the root belief and follows it through the tree and a
+//!   uniformly random rollout to the remaining horizon; tree actions are chosen by UCB1 with a
+//!   configurable exploration constant, untried actions first (in index order).
+//! - The executed action is the root action with the highest mean value.
+//! - Anytime: the search stops at the simulation budget or at the deadline read from the
+//!   injected [`Clock`], whichever comes first; the clock is read between simulations, so the
+//!   overshoot is at most one simulation. At least one simulation always runs, so a valid
+//!   action is always returned.
+//! - Deterministic: the same model, belief, generator state and simulation budget give the
+//!   same action and the same statistics (elapsed time aside).
+//!
+//! The tree lives in two flat arenas (observation nodes and action nodes); children of an
+//! action are a linked list of observation nodes, searched linearly: branching on observations
+//! is small in the tool-delivery domains, and no node allocates on its own.
+
+use std::time::Duration;
+
+use rand::Rng;
+use robrl_domains::{Action, Pomdp};
+use serde::{Deserialize, Serialize};
+
+use crate::clock::Clock;
+
+/// Budget and exploration of one search.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PomcpConfig {
+    /// UCB1 exploration constant `c` in `Q + c * sqrt(ln N / n)`.
+    pub exploration: f64,
+    /// Stop after this many simulations (`None`: only the deadline stops the search).
+    pub max_simulations: Option<u64>,
+    /// Stop once this much time has passed on the clock (`None`: only the budget stops it).
+    pub deadline: Option<Duration>,
+}
+
+impl PomcpConfig {
+    /// A deterministic budget of `simulations` simulations and no deadline.
+    pub fn with_simulations(simulations: u64, exploration: f64) -> Self {
+        Self {
+            exploration,
+            max_simulations: Some(simulations),
+            deadline: None,
+        }
+    }
+}
+
+/// What a search did.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct SearchStats {
+    /// Simulations run.
+    pub simulations: u64,
+    /// Observation (history) nodes in the tree, the root included.
+    pub tree_nodes: u64,
+    /// Deepest tree level reached (the root is depth 0).
+    pub max_depth: u32,
+    /// Time on the injected clock from the start to the end of the search.
+    pub elapsed: Duration,
+    /// Whether the deadline, not the budget, ended the search.
+    pub hit_deadline: bool,
+}
+
+/// The outcome of a search: the action, the root statistics, and what the search did.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Plan {
+    /// The root action with the highest mean value.
+    pub action: Action,
+    /// Per root action: (visits, mean value).
+    pub root: Vec<(u32, f64)>,
+    /// Search statistics.
+    pub stats: SearchStats,
+}
+
+const NONE: u32 = u32::MAX;
+
+#[derive(Clone, Debug)]
+struct ObsNode<O> {
+    /// The observation that led here (`None` at the root).
+    obs: Option<O>,
+    visits: u32,
+    /// Index of this node's first action node (its actions are contiguous).
+    first_action: u32,
+    next_sibling: u32,
+}
+
+#[derive(Clone, Copy, Debug)]
+struct ActionNode {
+    visits: u32,
+    value: f64,
+    first_child: u32,
+}
+
+/// A reusable POMCP search tree (reuse it across searches to keep its arenas allocated).
+#[derive(Debug)]
+pub struct Pomcp<O> {
+    nodes: Vec<ObsNode<O>>,
+    actions: Vec<ActionNode>,
+    num_actions: usize,
+    max_depth: u32,
+}
+
+impl<O: Copy + Eq + std::fmt::Debug> Default for Pomcp<O> {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl<O: Copy + Eq + std::fmt::Debug> Pomcp<O> {
+    /// An empty search tree.
+    pub fn new() -> Self {
+        Self {
+            nodes: Vec::new(),
+            actions: Vec::new(),
+            num_actions: 0,
+            max_depth: 0,
+        }
+    }
+
+    /// Runs one search from the belief `sample_root` draws from, with `horizon` steps left.
+    pub fn search<P, R, F>(
+        &mut self,
+        model: &P,
+        mut sample_root: F,
+        horizon: usize,
+        config: &PomcpConfig,
+        clock: &dyn Clock,
+        rng: &mut R,
+    ) -> Plan
+    where
+        P: Pomdp<Obs = O>,
+        R: Rng + ?Sized,
+        F: FnMut(&mut R) -> P::State,
+    {
+        let start = clock.now();
+        self.num_actions = model.num_actions();
+        self.nodes.clear();
+        self.actions.clear();
+        self.max_depth = 0;
+        let root = self.new_node(None);
+        let mut stats = SearchStats::default();
+        loop {
+            let state = sample_root(rng);
+            self.simulate(model, state, root, 0, horizon, config.exploration, rng);
+            stats.simulations += 1;
+            if config
+                .max_simulations
+                .is_some_and(|max| stats.simulations >= max)
+            {
+                break;
+            }
+            if let Some(deadline) = config.deadline {
+                if clock.now().saturating_sub(start) >= deadline {
+                    stats.hit_deadline = true;
+                    break;
+                }
+            }
+        }
+        stats.elapsed = clock.now().saturating_sub(start);
+        stats.tree_nodes = self.nodes.len() as u64;
+        stats.max_depth = self.max_depth;
+        let first = self.nodes[root as usize].first_action as usize;
+        let root_actions = &self.actions[first..first + self.num_actions];
+        let action = root_actions
+            .iter()
+            .enumerate()
+            .filter(|(_, a)| a.visits > 0)
+            .max_by(|(_, x), (_, y)| x.value.total_cmp(&y.value))
+            .map_or(0, |(i, _)| i);
+        Plan {
+            action,
+            root: root_actions.iter().map(|a| (a.visits, a.value)).collect(),
+            stats,
+        }
+    }
+
+    fn new_node(&mut self, obs: Option<O>) -> u32 {
+        let id = self.nodes.len() as u32;
+        self.nodes.push(ObsNode {
+            obs,
+            visits: 0,
+            first_action: self.actions.len() as u32,
+            next_sibling: NONE,
+        });
+        self.actions.extend(std::iter::repeat_n(
+            ActionNode {
+                visits: 0,
+                value: 0.0,
+                first_child: NONE,
+            },
+            self.num_actions,
+        ));
+        id
+    }
+
+    /// The child of action node `action_id` reached by `obs`, created if new.
+    /// Returns the child and whether it was created.
+    fn child(&mut self, action_id: usize, obs: O) -> (u32, bool) {
+        let mut cursor = self.actions[action_id].first_child;
+        while cursor != NONE {
+            let node = &self.nodes[cursor as usize];
+            if node.obs == Some(obs) {
+                return (cursor, false);
+            }
+            cursor = node.next_sibling;
+        }
+        let id = self.new_node(Some(obs));
+        self.nodes[id as usize].next_sibling = self.actions[action_id].first_child;
+        self.actions[action_id].first_child = id;
+        (id, true)
+    }
+
+    fn select(&self, node: u32, exploration: f64) -> usize {
+        let node = &self.nodes[node as usize];
+        let first = node.first_action as usize;
+        let stats = &self.actions[first..first + self.num_actions];
+        if let Some(untried) = stats.iter().position(|a| a.visits == 0) {
+            return untried;
+        }
+        let log_n = f64::from(node.visits.max(1)).ln();
+        let mut best = 0;
+        let mut best_score = f64::NEG_INFINITY;
+        for (i, a) in stats.iter().enumerate() {
+            let score = a.value + exploration * (log_n / f64::from(a.visits)).sqrt();
+            if score > best_score {
+                best_score = score;
+                best = i;
+            }
+        }
+        best
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn simulate<P, R>(
+        &mut self,
+        model: &P,
+        state: P::State,
+        node: u32,
+        depth: usize,
+        horizon: usize,
+        exploration: f64,
+        rng: &mut R,
+    ) -> f64
+    where
+        P: Pomdp<Obs = O>,
+        R: Rng + ?Sized,
+    {
+        if depth >= horizon {
+            return 0.0;
+        }
+        self.max_depth = self.max_depth.max(depth as u32);
+        let action = self.select(node, exploration);
+        let step = model.step(&state, action, rng);
+        let action_id = self.nodes[node as usize].first_action as usize + action;
+        let future = if step.terminal || depth + 1 >= horizon {
+            0.0
+        } else {
+            let (child, created) = self.child(action_id, step.obs);
+            if created {
+                self.nodes[child as usize].visits += 1;
+                rollout(model, step.state, depth + 1, horizon, rng)
+            } else {
+                self.simulate(
+                    model,
+                    step.state,
+                    child,
+                    depth + 1,
+                    horizon,
+                    exploration,
+                    rng,
+                )
+            }
+        };
+        let ret = step.reward + model.discount() * future;
+        let node = &mut self.nodes[node as usize];
+        node.visits += 1;
+        let stats = &mut self.actions[action_id];
+        stats.visits += 1;
+        stats.value += (ret - stats.value) / f64::from(stats.visits);
+        ret
+    }
+}
+
+/// Discounted return of a uniformly random policy from `state` until terminal or the horizon.
+pub fn rollout<P, R>(
+    model: &P,
+    mut state: P::State,
+    depth: usize,
+    horizon: usize,
+    rng: &mut R,
+) -> f64
+where
+    P: Pomdp,
+    R: Rng + ?Sized,
+{
+    let mut ret = 0.0;
+    let mut discount = 1.0;
+    for _ in depth..horizon {
+        let action = rng.random_range(0..model.num_actions());
+        let step = model.step(&state, action, rng);
+        ret += discount * step.reward;
+        if step.terminal {
+            break;
+        }
+        discount *= model.discount();
+        state = step.state;
+    }
+    ret
+}

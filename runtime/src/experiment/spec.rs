@@ -1,0 +1,189 @@
+//! Validated experiment settings: parsed once from the command line, checked, then trusted.
+//!
+//! | Name | Default | Meaning | Range |
+//! |---|---|---|---|
+//! | domain | otd | `otd` or `std` | |
+//! | agent | pomcp-true | comma-separated agents | `pomcp-true`, `random` |
+//! | truth | 0,1,2 (otd), 10,20 (std) | tool order / two speeds | a permutation / two different speeds of {10,20,30} |
+//! | runs | 1 | independent runs (seeds `seed..seed+runs`) | >= 1 |
+//! | episodes | 5 | episodes per run | 1..=10000 |
+//! | sims | 1024 | POMCP simulations per step | >= 1 |
+//! | exploration | 112 (otd), 500 (std) | UCB1 constant | > 0, finite |
+//! | particles | 1024 | belief particles | >= 1 |
+//! | seed | 0 | first run seed | |
+//! | deadline-ms | none | planning deadline per step (breaks determinism) | >= 1 |
+//! | jobs | cores | runs in parallel | >= 1 |
+
+use std::path::PathBuf;
+use std::time::Duration;
+
+use robrl_domains::{DomainError, Otd, Speedy};
+
+/// A user error in the arguments: the argument's name and what is wrong with it.
+#[derive(Debug, thiserror::Error, PartialEq)]
+#[error("invalid value for --{arg}: {reason}")]
+pub struct UsageError {
+    /// The argument, without the leading dashes.
+    pub arg: &'static str,
+    /// What is wrong.
+    pub reason: String,
+}
+
+impl UsageError {
+    /// An error about `--arg`.
+    pub fn new(arg: &'static str, reason: impl Into<String>) -> Self {
+        Self {
+            arg,
+            reason: reason.into(),
+        }
+    }
+}
+
+/// Which domain an experiment runs on.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum DomainKind {
+    /// Ordered-Tools-Delivery.
+    Otd,
+    /// Speedy-Tools-Delivery.
+    Std,
+}
+
+impl DomainKind {
+    /// Parses `otd` or `std`.
+    pub fn parse(text: &str) -> Result<Self, UsageError> {
+        match text {
+            "otd" => Ok(Self::Otd),
+            "std" => Ok(Self::Std),
+            other => Err(UsageError::new(
+                "domain",
+                format!("unknown domain '{other}' (expected otd or std)"),
+            )),
+        }
+    }
+
+    /// Name as on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Otd => "otd",
+            Self::Std => "std",
+        }
+    }
+
+    /// The default truth of the domain.
+    pub fn default_truth(self) -> Vec<u32> {
+        match self {
+            Self::Otd => vec![0, 1, 2],
+            Self::Std => vec![10, 20],
+        }
+    }
+
+    /// The exploration constant chosen for the domain (see the README's sweep).
+    pub fn default_exploration(self) -> f64 {
+        match self {
+            Self::Otd => 112.0,
+            Self::Std => 500.0,
+        }
+    }
+}
+
+/// An agent an experiment can run.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum AgentKind {
+    /// POMCP on the true model: the upper bound.
+    PomcpTrue,
+    /// Uniformly random actions.
+    Random,
+}
+
+impl AgentKind {
+    /// Parses one agent name.
+    pub fn parse(text: &str) -> Result<Self, UsageError> {
+        match text {
+            "pomcp-true" => Ok(Self::PomcpTrue),
+            "random" => Ok(Self::Random),
+            other => Err(UsageError::new(
+                "agent",
+                format!("unknown agent '{other}' (expected pomcp-true or random)"),
+            )),
+        }
+    }
+
+    /// Name as on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::PomcpTrue => "pomcp-true",
+            Self::Random => "random",
+        }
+    }
+}
+
+/// The true domain instance of an experiment.
+#[derive(Clone, Debug, PartialEq)]
+pub enum World {
+    /// OTD with its true order.
+    Otd(Otd),
+    /// STD with its true speeds.
+    Std(Speedy),
+}
+
+impl World {
+    /// Builds the true domain from `--domain` and `--truth`.
+    pub fn build(domain: DomainKind, truth: &[u32]) -> Result<Self, UsageError> {
+        let invalid = |e: DomainError| UsageError::new("truth", e.to_string());
+        match domain {
+            DomainKind::Otd => Otd::new(truth).map(World::Otd).map_err(invalid),
+            DomainKind::Std => Speedy::new(truth).map(World::Std).map_err(invalid),
+        }
+    }
+}
+
+/// A checked experiment.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ExperimentSpec {
+    /// The domain kind.
+    pub domain: DomainKind,
+    /// The true domain.
+    pub world: World,
+    /// The truth as given.
+    pub truth: Vec<u32>,
+    /// Agents, each run on the same seeds.
+    pub agents: Vec<AgentKind>,
+    /// Runs per agent.
+    pub runs: u64,
+    /// Episodes per run.
+    pub episodes: u64,
+    /// Simulations per planning step.
+    pub sims: u64,
+    /// UCB1 exploration constant.
+    pub exploration: f64,
+    /// Belief particles.
+    pub particles: usize,
+    /// Seed of the first run.
+    pub seed: u64,
+    /// Planning deadline, if any.
+    pub deadline: Option<Duration>,
+    /// Runs executed in parallel.
+    pub jobs: usize,
+    /// Output directory.
+    pub out: PathBuf,
+}
+
+/// Parses a comma-separated list of unsigned integers for `--arg`.
+pub fn parse_list(arg: &'static str, text: &str) -> Result<Vec<u32>, UsageError> {
+    text.split(',')
+        .map(|item| {
+            item.trim().parse::<u32>().map_err(|_| {
+                UsageError::new(arg, format!("'{item}' is not a non-negative integer"))
+            })
+        })
+        .collect()
+}
+
+/// Checks that a count is at least one.
+pub fn positive(arg: &'static str, value: u64) -> Result<u64, UsageError> {
+    if value == 0 {
+        Err(UsageError::new(arg, "must be at least 1"))
+    } else {
+        Ok(value)
+    }
+}

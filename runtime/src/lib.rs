@@ -1,0 +1,11 @@
+//! # robrl-runtime
+//!
+//! How robrl's actor cores live and are driven: the `robrl` command line, experiments,
+//! results files, tables, plots and benchmarks.
+
+pub mod bench;
+pub mod cli;
+pub mod experiment;
+pub mod plot;
+pub mod report;
+pub mod results;

@@ -1,0 +1,592 @@
+//! Learning-curve plots (PNG) with 1-standard-error bands.
+//!
+//! Text is rendered with fonts embedded in the binary (from
+//! `epaint_default_fonts`) through plotters' `ab_glyph` backend, so no system
+//! fonts or fontconfig are needed. Fonts are registered lazily by
+//! [`learning_curves_png`]; [`register_fonts`] can be called to do it (and
+//! surface errors) up front.
+
+use std::fs::File;
+use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
+
+use plotters::prelude::*;
+use plotters::style::{FontStyle, register_font};
+
+use crate::results::{ExperimentResults, write_atomic};
+
+/// Image size in pixels.
+pub const PLOT_SIZE: (u32, u32) = (1000, 600);
+
+/// One learning curve: per-episode mean and standard error.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Curve {
+    /// Legend label.
+    pub label: String,
+    /// Mean discounted return of episode `i + 1`.
+    pub mean: Vec<f64>,
+    /// Standard error of episode `i + 1`.
+    pub stderr: Vec<f64>,
+}
+
+impl Curve {
+    /// A curve from its parts.
+    pub fn new(label: impl Into<String>, mean: Vec<f64>, stderr: Vec<f64>) -> Self {
+        Self {
+            label: label.into(),
+            mean,
+            stderr,
+        }
+    }
+
+    /// The curve of a results set, labelled with its agent name.
+    pub fn from_results(results: &ExperimentResults) -> Self {
+        Self::new(
+            results.agent.clone(),
+            results.mean.clone(),
+            results.stderr.clone(),
+        )
+    }
+
+    /// The same curve with another label.
+    pub fn with_label(mut self, label: impl Into<String>) -> Self {
+        self.label = label.into();
+        self
+    }
+}
+
+/// Errors producing a plot.
+#[derive(Debug, thiserror::Error)]
+pub enum PlotError {
+    /// Nothing to plot.
+    #[error("no curves to plot")]
+    NoCurves,
+    /// A curve has no points.
+    #[error("curve {label:?} has no episodes")]
+    EmptyCurve {
+        /// The curve's label.
+        label: String,
+    },
+    /// `mean` and `stderr` lengths differ.
+    #[error("curve {label:?} has {mean} means but {stderr} standard errors")]
+    LengthMismatch {
+        /// The curve's label.
+        label: String,
+        /// Number of means.
+        mean: usize,
+        /// Number of standard errors.
+        stderr: usize,
+    },
+    /// A mean or stderr is NaN/infinite, or a stderr is negative.
+    #[error("curve {label:?}: invalid {what} {value} at episode {episode} (1-based)")]
+    InvalidValue {
+        /// The curve's label.
+        label: String,
+        /// `"mean"` or `"stderr"`.
+        what: &'static str,
+        /// 1-based episode.
+        episode: usize,
+        /// The offending value.
+        value: f64,
+    },
+    /// The embedded fonts could not be registered.
+    #[error("cannot register embedded font {0:?}")]
+    Font(&'static str),
+    /// Rendering or encoding failed.
+    #[error("plot {}: drawing failed: {message}", path.display())]
+    Draw {
+        /// The destination file.
+        path: PathBuf,
+        /// The plotters error, rendered.
+        message: String,
+    },
+    /// Filesystem error.
+    #[error("plot {}: {source}", path.display())]
+    Io {
+        /// The file involved (destination or its temporary sibling).
+        path: PathBuf,
+        /// Underlying error.
+        #[source]
+        source: std::io::Error,
+    },
+}
+
+/// Registers the embedded fonts with plotters (idempotent, thread-safe):
+/// `"sans-serif"` is Ubuntu Light and `"monospace"` is Hack, both from
+/// `epaint_default_fonts`. Called by [`learning_curves_png`]; calling it
+/// yourself is only needed to draw other plotters charts with text.
+pub fn register_fonts() -> Result<(), PlotError> {
+    static DONE: OnceLock<Result<(), &'static str>> = OnceLock::new();
+    DONE.get_or_init(|| {
+        let fonts: [(&'static str, &'static [u8]); 3] = [
+            ("sans-serif", epaint_default_fonts::UBUNTU_LIGHT),
+            ("serif", epaint_default_fonts::UBUNTU_LIGHT),
+            ("monospace", epaint_default_fonts::HACK_REGULAR),
+        ];
+        for (name, bytes) in fonts {
+            register_font(name, FontStyle::Normal, bytes).map_err(|_| name)?;
+        }
+        Ok(())
+    })
+    .map_err(PlotError::Font)
+}
+
+/// Colours of successive curves (matplotlib's "tab10").
+const PALETTE: [RGBColor; 8] = [
+    RGBColor(31, 119, 180),
+    RGBColor(255, 127, 14),
+    RGBColor(44, 160, 44),
+    RGBColor(214, 39, 40),
+    RGBColor(148, 103, 189),
+    RGBColor(140, 86, 75),
+    RGBColor(227, 119, 194),
+    RGBColor(23, 190, 207),
+];
+
+/// Colour of the upper-bound curve.
+const BOUND_COLOR: RGBColor = RGBColor(40, 40, 40);
+
+/// Draws learning curves to a 1000x600 PNG at `path`.
+///
+/// x is the 1-based episode, y the mean discounted return. Each curve is a
+/// solid line with a translucent ±1 standard-error band in its own colour;
+/// `upper_bound` (e.g. POMCP on the true model) is a dark dashed line with a
+/// faint band. Curves may have different lengths. The file is written
+/// atomically (rendered to a temporary sibling, fsynced, renamed), and
+/// missing parent directories are created.
+///
+/// Errors on no curves, an empty curve, mismatched `mean`/`stderr` lengths,
+/// or NaN/infinite values (or a negative stderr).
+pub fn learning_curves_png(
+    path: &Path,
+    title: &str,
+    curves: &[Curve],
+    upper_bound: Option<&Curve>,
+) -> Result<(), PlotError> {
+    let all: Vec<&Curve> = curves.iter().chain(upper_bound).collect();
+    if all.is_empty() {
+        return Err(PlotError::NoCurves);
+    }
+    for c in &all {
+        validate(c)?;
+    }
+    register_fonts()?;
+
+    let mut draw_error = None;
+    write_atomic(path, "png", |tmp| {
+        if let Err(message) = render(tmp, title, curves, upper_bound) {
+            draw_error = Some(message);
+            return Err(std::io::Error::other("drawing failed"));
+        }
+        File::open(tmp)?.sync_all()
+    })
+    .map_err(|(p, source)| match draw_error.take() {
+        Some(message) => PlotError::Draw {
+            path: path.to_path_buf(),
+            message,
+        },
+        None => PlotError::Io { path: p, source },
+    })
+}
+
+fn validate(c: &Curve) -> Result<(), PlotError> {
+    if c.mean.len() != c.stderr.len() {
+        return Err(PlotError::LengthMismatch {
+            label: c.label.clone(),
+            mean: c.mean.len(),
+            stderr: c.stderr.len(),
+        });
+    }
+    if c.mean.is_empty() {
+        return Err(PlotError::EmptyCurve {
+            label: c.label.clone(),
+        });
+    }
+    let bad = |what, episode: usize, value| PlotError::InvalidValue {
+        label: c.label.clone(),
+        what,
+        episode: episode + 1,
+        value,
+    };
+    for (e, (&m, &s)) in c.mean.iter().zip(&c.stderr).enumerate() {
+        if !m.is_finite() {
+            return Err(bad("mean", e, m));
+        }
+        if !s.is_finite() || s < 0.0 {
+            return Err(bad("stderr", e, s));
+        }
+    }
+    Ok(())
+}
+
+/// Axis ranges: x covers all episodes, y covers every band, padded.
+fn ranges(curves: &[&Curve]) -> ((f64, f64), (f64, f64)) {
+    let episodes = curves.iter().map(|c| c.mean.len()).max().unwrap_or(1);
+    let x = if episodes <= 1 {
+        (0.5, 1.5)
+    } else {
+        (1.0, episodes as f64)
+    };
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for c in curves {
+        for (m, s) in c.mean.iter().zip(&c.stderr) {
+            lo = lo.min(m - s);
+            hi = hi.max(m + s);
+        }
+    }
+    let span = hi - lo;
+    let pad = if span > 1e-9 * (1.0 + hi.abs().max(lo.abs())) {
+        0.06 * span
+    } else {
+        // All values equal: centre them in a unit-ish window.
+        0.5f64.max(0.1 * hi.abs())
+    };
+    (x, (lo - pad, hi + pad))
+}
+
+/// Renders to `path` (whose extension selects PNG). Errors are rendered as
+/// strings because plotters' error type is generic over the backend.
+fn render(
+    path: &Path,
+    title: &str,
+    curves: &[Curve],
+    upper_bound: Option<&Curve>,
+) -> Result<(), String> {
+    let all: Vec<&Curve> = curves.iter().chain(upper_bound).collect();
+    let ((x0, x1), (y0, y1)) = ranges(&all);
+    let max_episodes = all.iter().map(|c| c.mean.len()).max().unwrap_or(1);
+    let e = |err: &dyn std::fmt::Display| err.to_string();
+
+    let root = BitMapBackend::new(path, PLOT_SIZE).into_drawing_area();
+    root.fill(&WHITE).map_err(|x| e(&x))?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(title, ("sans-serif", 28))
+        .margin(16)
+        .x_label_area_size(50)
+        .y_label_area_size(70)
+        .build_cartesian_2d(x0..x1, y0..y1)
+        .map_err(|x| e(&x))?;
+
+    let x_labels = max_episodes.clamp(2, 11);
+    let decimals = tick_decimals(y1 - y0, 8);
+    chart
+        .configure_mesh()
+        .x_desc("episode")
+        .y_desc("discounted return")
+        .axis_desc_style(("sans-serif", 20))
+        .label_style(("sans-serif", 16))
+        .x_labels(x_labels)
+        .y_labels(8)
+        .x_label_formatter(&|x| {
+            if (x - x.round()).abs() < 1e-6 {
+                format!("{}", x.round() as i64)
+            } else {
+                String::new()
+            }
+        })
+        .y_label_formatter(&|y| format_tick(*y, decimals))
+        .light_line_style(RGBColor(246, 246, 246))
+        .bold_line_style(RGBColor(215, 215, 215))
+        .draw()
+        .map_err(|x| e(&x))?;
+
+    let points = |c: &Curve| -> Vec<(f64, f64)> {
+        c.mean
+            .iter()
+            .enumerate()
+            .map(|(i, &m)| ((i + 1) as f64, m))
+            .collect()
+    };
+
+    // Bands first so that every line is drawn above every band.
+    let bands = curves
+        .iter()
+        .enumerate()
+        .map(|(i, c)| (c, PALETTE[i % PALETTE.len()].mix(0.22)))
+        .chain(upper_bound.map(|c| (c, BOUND_COLOR.mix(0.08))));
+    for (c, colour) in bands {
+        draw_band(&mut chart, c, colour).map_err(|x| e(&x))?;
+    }
+
+    for (i, c) in curves.iter().enumerate() {
+        let colour = PALETTE[i % PALETTE.len()];
+        let style = colour.stroke_width(2);
+        chart
+            .draw_series(LineSeries::new(points(c), style))
+            .map_err(|x| e(&x))?
+            .label(c.label.clone())
+            .legend(move |(x, y)| {
+                EmptyElement::at((x, y))
+                    + Rectangle::new([(0, -6), (21, 6)], colour.mix(0.22).filled())
+                    + PathElement::new(vec![(0, 0), (21, 0)], style)
+            });
+        if c.mean.len() == 1 {
+            draw_markers(&mut chart, c, colour).map_err(|x| e(&x))?;
+        }
+    }
+
+    if let Some(c) = upper_bound {
+        let style = BOUND_COLOR.stroke_width(2);
+        chart
+            .draw_series(DashedLineSeries::new(points(c), 9, 6, style))
+            .map_err(|x| e(&x))?
+            .label(c.label.clone())
+            .legend(move |(x, y)| {
+                EmptyElement::at((x, y))
+                    + PathElement::new(vec![(0, 0), (8, 0)], style)
+                    + PathElement::new(vec![(13, 0), (21, 0)], style)
+            });
+        if c.mean.len() == 1 {
+            draw_markers(&mut chart, c, BOUND_COLOR).map_err(|x| e(&x))?;
+        }
+    }
+
+    chart
+        .configure_series_labels()
+        .position(legend_position(&all, (x0, x1), (y0, y1)))
+        .background_style(WHITE.mix(0.85))
+        .border_style(RGBColor(160, 160, 160))
+        .label_font(("sans-serif", 18))
+        .margin(12)
+        .draw()
+        .map_err(|x| e(&x))?;
+
+    root.present().map_err(|x| e(&x))?;
+    Ok(())
+}
+
+type Chart<'a, 'b> = ChartContext<
+    'a,
+    BitMapBackend<'b>,
+    Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
+>;
+
+type DrawResult =
+    Result<(), DrawingAreaErrorKind<<BitMapBackend<'static> as DrawingBackend>::ErrorType>>;
+
+/// The ±1 standard-error band: a polygon, or a vertical bar for a single
+/// episode.
+fn draw_band(chart: &mut Chart<'_, '_>, c: &Curve, colour: RGBAColor) -> DrawResult {
+    if c.mean.len() == 1 {
+        let (m, s) = (c.mean[0], c.stderr[0]);
+        chart.draw_series(std::iter::once(Rectangle::new(
+            [(0.97, m - s), (1.03, m + s)],
+            colour.filled(),
+        )))?;
+        return Ok(());
+    }
+    let upper = c.mean.iter().zip(&c.stderr).map(|(m, s)| m + s);
+    let lower = c.mean.iter().zip(&c.stderr).map(|(m, s)| m - s);
+    let mut poly: Vec<(f64, f64)> = upper
+        .enumerate()
+        .map(|(i, y)| ((i + 1) as f64, y))
+        .collect();
+    let lower: Vec<(f64, f64)> = lower
+        .enumerate()
+        .map(|(i, y)| ((i + 1) as f64, y))
+        .collect();
+    poly.extend(lower.into_iter().rev());
+    chart.draw_series(std::iter::once(Polygon::new(poly, colour.filled())))?;
+    Ok(())
+}
+
+/// Point markers (used when a curve has a single episode and its line
+/// would be invisible).
+fn draw_markers(chart: &mut Chart<'_, '_>, c: &Curve, colour: RGBColor) -> DrawResult {
+    chart.draw_series(
+        c.mean
+            .iter()
+            .enumerate()
+            .map(|(i, &m)| Circle::new(((i + 1) as f64, m), 5, colour.filled())),
+    )?;
+    Ok(())
+}
+
+/// Decimals needed for y ticks when about `labels` ticks span `span`.
+fn tick_decimals(span: f64, labels: usize) -> usize {
+    let step = span / labels as f64;
+    if !(step.is_finite() && step > 0.0) {
+        return 2;
+    }
+    (-step.log10()).ceil().clamp(0.0, 6.0) as usize
+}
+
+/// Tick label with `decimals` decimals and no negative zero.
+fn format_tick(y: f64, decimals: usize) -> String {
+    let s = format!("{y:.decimals$}");
+    if s.starts_with('-') && s[1..].chars().all(|c| c == '0' || c == '.') {
+        s[1..].to_string()
+    } else {
+        s
+    }
+}
+
+/// The legend corner whose region (35% of the width, 35% of the height)
+/// holds the fewest band points, preferring lower right, then upper right.
+fn legend_position(curves: &[&Curve], x: (f64, f64), y: (f64, f64)) -> SeriesLabelPosition {
+    let corners = [
+        (SeriesLabelPosition::LowerRight, true, false),
+        (SeriesLabelPosition::UpperRight, true, true),
+        (SeriesLabelPosition::LowerLeft, false, false),
+        (SeriesLabelPosition::UpperLeft, false, true),
+    ];
+    let (xw, yh) = (x.1 - x.0, y.1 - y.0);
+    let occupancy = |right: bool, upper: bool| -> usize {
+        let in_x = |px: f64| {
+            let f = (px - x.0) / xw;
+            if right { f >= 0.65 } else { f <= 0.35 }
+        };
+        let in_y = |py: f64| {
+            let f = (py - y.0) / yh;
+            if upper { f >= 0.65 } else { f <= 0.35 }
+        };
+        curves
+            .iter()
+            .flat_map(|c| c.mean.iter().zip(&c.stderr).enumerate())
+            .filter(|(i, _)| in_x((i + 1) as f64))
+            .map(|(_, (m, s))| {
+                // Count the mean and both band edges.
+                [m - s, *m, m + s].into_iter().filter(|&v| in_y(v)).count()
+            })
+            .sum()
+    };
+    let mut best = (usize::MAX, SeriesLabelPosition::LowerRight);
+    for (pos, right, upper) in corners {
+        let n = occupancy(right, upper);
+        if n < best.0 {
+            best = (n, pos);
+        }
+    }
+    best.1
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const PNG_SIGNATURE: [u8; 8] = [0x89, b'P', b'N', b'G', 0x0D, 0x0A, 0x1A, 0x0A];
+
+    fn check_png(path: &Path) {
+        let bytes = std::fs::read(path).unwrap();
+        assert!(bytes.len() > 10_000, "PNG only {} bytes", bytes.len());
+        assert_eq!(bytes[..8], PNG_SIGNATURE);
+        // IHDR: width and height big-endian at offsets 16 and 20.
+        let w = u32::from_be_bytes(bytes[16..20].try_into().unwrap());
+        let h = u32::from_be_bytes(bytes[20..24].try_into().unwrap());
+        assert_eq!((w, h), PLOT_SIZE);
+        // No temporary left behind.
+        let n = std::fs::read_dir(path.parent().unwrap()).unwrap().count();
+        assert_eq!(n, 1);
+    }
+
+    fn demo_curves(n: usize) -> (Vec<Curve>, Curve) {
+        let f = |scale: f64, offset: f64| -> Vec<f64> {
+            (0..n)
+                .map(|i| offset + scale * (1.0 - (-(i as f64) / 12.0).exp()))
+                .collect()
+        };
+        let bapomcp = Curve::new(
+            "BA-POMCP",
+            f(9.0, -4.0),
+            (0..n).map(|i| 1.5 / (1.0 + i as f64 / 10.0)).collect(),
+        );
+        let prior = Curve::new("POMCP (prior)", f(2.0, -3.0), vec![0.8; n]);
+        let bound = Curve::new("POMCP (true model)", vec![5.5; n], vec![0.3; n]);
+        (vec![bapomcp, prior], bound)
+    }
+
+    #[test]
+    fn two_curves_and_upper_bound() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("curves.png");
+        let (curves, bound) = demo_curves(50);
+        learning_curves_png(&path, "tiger: learning curves", &curves, Some(&bound)).unwrap();
+        check_png(&path);
+        if let Ok(keep) = std::env::var("ROBRL_KEEP_PLOT") {
+            std::fs::copy(&path, keep).unwrap();
+        }
+    }
+
+    #[test]
+    fn one_episode_and_constant_values() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("one.png");
+        let (curves, bound) = demo_curves(1);
+        learning_curves_png(&path, "one episode", &curves, Some(&bound)).unwrap();
+        check_png(&path);
+        if let Ok(keep) = std::env::var("ROBRL_KEEP_PLOT_ONE") {
+            std::fs::copy(&path, keep).unwrap();
+        }
+
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("flat.png");
+        let flat = Curve::new("flat", vec![2.0; 10], vec![0.0; 10]);
+        learning_curves_png(&path, "flat", std::slice::from_ref(&flat), None).unwrap();
+        check_png(&path);
+
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("mixed.png");
+        let falling = Curve::new(
+            "falling",
+            (0..10).map(|i| 3.0 - 0.5 * i as f64).collect(),
+            vec![0.2; 10],
+        );
+        learning_curves_png(&path, "flat and falling", &[flat, falling], None).unwrap();
+        check_png(&path);
+        if let Ok(keep) = std::env::var("ROBRL_KEEP_PLOT_FLAT") {
+            std::fs::copy(&path, keep).unwrap();
+        }
+    }
+
+    #[test]
+    fn invalid_input_is_rejected_without_output() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("bad.png");
+        let nan = Curve::new("nan", vec![1.0, f64::NAN], vec![0.1, 0.1]);
+        let e = learning_curves_png(&path, "t", &[nan], None).unwrap_err();
+        assert!(
+            matches!(
+                e,
+                PlotError::InvalidValue {
+                    what: "mean",
+                    episode: 2,
+                    ..
+                }
+            ),
+            "{e}"
+        );
+        let mismatch = Curve::new("m", vec![1.0, 2.0], vec![0.1]);
+        let e = learning_curves_png(&path, "t", &[mismatch], None).unwrap_err();
+        assert!(matches!(e, PlotError::LengthMismatch { .. }), "{e}");
+        let empty = Curve::new("e", vec![], vec![]);
+        let e = learning_curves_png(&path, "t", &[empty], None).unwrap_err();
+        assert!(matches!(e, PlotError::EmptyCurve { .. }), "{e}");
+        let e = learning_curves_png(&path, "t", &[], None).unwrap_err();
+        assert!(matches!(e, PlotError::NoCurves), "{e}");
+        let neg = Curve::new("neg", vec![1.0], vec![-0.1]);
+        let bound = Curve::new("ok", vec![1.0], vec![0.0]);
+        let e = learning_curves_png(&path, "t", &[bound], Some(&neg)).unwrap_err();
+        assert!(
+            matches!(e, PlotError::InvalidValue { what: "stderr", .. }),
+            "{e}"
+        );
+        assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0);
+    }
+
+    #[test]
+    fn fonts_register_idempotently() {
+        register_fonts().unwrap();
+        register_fonts().unwrap();
+    }
+
+    #[test]
+    fn tick_format() {
+        assert_eq!(format_tick(-0.001, 2), "0.00");
+        assert_eq!(format_tick(-0.0, 0), "0");
+        assert_eq!(format_tick(12.345, 1), "12.3");
+        assert_eq!(format_tick(-150.2, 0), "-150");
+        assert_eq!(tick_decimals(12.0, 8), 0);
+        assert_eq!(tick_decimals(0.5, 8), 2);
+        assert_eq!(tick_decimals(0.0, 8), 2);
+    }
+}
