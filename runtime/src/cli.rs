@@ -5,6 +5,8 @@ use std::time::Duration;
 
 use clap::{Args, Parser, Subcommand};
 
+use robrl_actors::learner::prior::PriorTraining;
+
 use crate::experiment::spec::{parse_list, positive};
 use crate::experiment::{AgentKind, DomainKind, ExperimentSpec, UsageError, World};
 
@@ -22,6 +24,8 @@ pub struct Cli {
 pub enum Command {
     /// Learning curves of agents on a simulated domain (results.json, table, PNG).
     Experiment(ExperimentArgs),
+    /// Trains a prior ensemble (one parameter set per hypothesis) and writes it to a file.
+    Prior(PriorCommandArgs),
     /// Prints throughput figures of the cores.
     Bench(BenchArgs),
 }
@@ -65,6 +69,85 @@ pub struct ExperimentArgs {
     /// Output directory.
     #[arg(long, default_value = "out/experiment")]
     pub out: PathBuf,
+    /// No progress bar.
+    #[arg(long)]
+    pub quiet: bool,
+    /// Probability that the basket is observed correctly (otd's imperfect observation model).
+    #[arg(long, default_value_t = 1.0)]
+    pub p_correct: f64,
+    /// The same probability in the prior's training data (default: --p-correct).
+    #[arg(long)]
+    pub prior_p_correct: Option<f64>,
+    /// Prior training settings.
+    #[command(flatten)]
+    pub prior: PriorArgs,
+    /// Directory of cached priors.
+    #[arg(long, default_value = "out/priors")]
+    pub prior_cache: PathBuf,
+    /// Belief-update attempt cap, as a multiple of the particle count.
+    #[arg(long, default_value_t = 32)]
+    pub attempts: u64,
+}
+
+/// How prior ensembles are trained.
+#[derive(Debug, Args, Clone)]
+pub struct PriorArgs {
+    /// Full-batch epochs per prior member.
+    #[arg(long, default_value_t = 2000)]
+    pub prior_epochs: usize,
+    /// Random-policy transitions per prior member.
+    #[arg(long, default_value_t = 1000)]
+    pub prior_samples: usize,
+    /// Learning rate of prior training.
+    #[arg(long, default_value_t = 0.1)]
+    pub prior_lr: f32,
+    /// Seed of the prior ensemble.
+    #[arg(long, default_value_t = 0)]
+    pub prior_seed: u64,
+}
+
+impl PriorArgs {
+    /// Checks the settings.
+    pub fn validate(&self) -> Result<PriorTraining, UsageError> {
+        let epochs = positive("prior-epochs", self.prior_epochs as u64)? as usize;
+        let samples = positive("prior-samples", self.prior_samples as u64)? as usize;
+        if !(self.prior_lr.is_finite() && self.prior_lr > 0.0) {
+            return Err(UsageError::new("prior-lr", "must be a positive finite number"));
+        }
+        Ok(PriorTraining {
+            samples,
+            epochs,
+            learning_rate: self.prior_lr,
+            seed: self.prior_seed,
+            ..PriorTraining::default()
+        })
+    }
+}
+
+/// Arguments of `robrl prior`.
+#[derive(Debug, Args, Clone)]
+pub struct PriorCommandArgs {
+    /// Domain: otd or std.
+    #[arg(long, default_value = "otd")]
+    pub domain: String,
+    /// Model variant: factored, baddr, trans or obs.
+    #[arg(long, default_value = "factored")]
+    pub variant: String,
+    /// Number of tools (otd).
+    #[arg(long, default_value_t = 3)]
+    pub tools: usize,
+    /// Probability that the basket is observed correctly in the training data (otd).
+    #[arg(long, default_value_t = 1.0)]
+    pub p_correct: f64,
+    /// Training settings.
+    #[command(flatten)]
+    pub prior: PriorArgs,
+    /// Output file.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Threads training members in parallel (default: available cores).
+    #[arg(long)]
+    pub jobs: Option<usize>,
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
@@ -118,10 +201,12 @@ impl ExperimentArgs {
             Some(ms) => Some(Duration::from_millis(positive("deadline-ms", ms)?)),
             None => None,
         };
-        let jobs = match self.jobs {
-            Some(jobs) => positive("jobs", jobs as u64)? as usize,
-            None => std::thread::available_parallelism().map_or(1, |n| n.get()),
-        };
+        let jobs = jobs_or_cores(self.jobs)?;
+        let world = world.with_p_correct("p-correct", self.p_correct)?;
+        let prior_p = self.prior_p_correct.unwrap_or(self.p_correct);
+        let prior_world = World::build(domain, &domain.default_truth())
+            .and_then(|w| w.with_p_correct("prior-p-correct", prior_p))?;
+        let attempts_per_particle = positive("attempts", self.attempts)?;
         Ok(ExperimentSpec {
             domain,
             world,
@@ -136,6 +221,63 @@ impl ExperimentArgs {
             deadline,
             jobs,
             out: self.out.clone(),
+            prior_world,
+            prior: self.prior.validate()?,
+            prior_cache: self.prior_cache.clone(),
+            attempts_per_particle,
+        })
+    }
+}
+
+/// `--jobs`, or the number of available cores.
+pub fn jobs_or_cores(jobs: Option<usize>) -> Result<usize, UsageError> {
+    match jobs {
+        Some(jobs) => Ok(positive("jobs", jobs as u64)? as usize),
+        None => Ok(std::thread::available_parallelism().map_or(1, |n| n.get())),
+    }
+}
+
+/// A checked `robrl prior` call.
+#[derive(Debug, Clone)]
+pub struct PriorCommand {
+    /// A domain instance whose hypotheses the prior covers.
+    pub world: World,
+    /// The variant.
+    pub variant: robrl_actors::learner::Variant,
+    /// Training settings.
+    pub training: PriorTraining,
+    /// Output file.
+    pub out: PathBuf,
+    /// Threads.
+    pub jobs: usize,
+}
+
+impl PriorCommandArgs {
+    /// Checks every argument.
+    pub fn validate(&self) -> Result<PriorCommand, UsageError> {
+        let domain = DomainKind::parse(&self.domain)?;
+        let variant = robrl_actors::learner::Variant::parse(&self.variant).ok_or_else(|| {
+            UsageError::new("variant", format!("unknown variant '{}' (expected factored, baddr, trans or obs)", self.variant))
+        })?;
+        let truth = match domain {
+            DomainKind::Otd => {
+                if !(1..=robrl_domains::workspace::MAX_TOOLS).contains(&self.tools) {
+                    return Err(UsageError::new("tools", format!("must be in 1..={}", robrl_domains::workspace::MAX_TOOLS)));
+                }
+                (0..self.tools as u32).collect()
+            }
+            DomainKind::Std => domain.default_truth(),
+        };
+        let world = World::build(domain, &truth)?.with_p_correct("p-correct", self.p_correct)?;
+        if self.out.is_dir() {
+            return Err(UsageError::new("out", format!("{} is a directory", self.out.display())));
+        }
+        Ok(PriorCommand {
+            world,
+            variant,
+            training: self.prior.validate()?,
+            out: self.out.clone(),
+            jobs: jobs_or_cores(self.jobs)?,
         })
     }
 }

@@ -7,5 +7,6 @@ pub mod bench;
 pub mod cli;
 pub mod experiment;
 pub mod plot;
+pub mod prior_store;
 pub mod report;
 pub mod results;

@@ -1,28 +1,98 @@
 //! The `robrl` binary.
 
+use std::path::Path;
 use std::process::ExitCode;
+use std::sync::Mutex;
 
 use clap::Parser;
-use indicatif::{ProgressBar, ProgressStyle};
+use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
+use robrl_actors::learner::Variant;
+use robrl_actors::learner::prior::train_ensemble;
 use robrl_runtime::bench;
-use robrl_runtime::cli::{BenchArgs, Cli, Command, ExperimentArgs};
+use robrl_runtime::cli::{BenchArgs, Cli, Command, ExperimentArgs, PriorCommandArgs};
 use robrl_runtime::experiment::output::{prepare_out_dir, write_outputs};
-use robrl_runtime::experiment::{AgentKind, Progress, Silent, UsageError, run_experiment};
+use robrl_runtime::experiment::{AgentKind, Progress, UsageError, World, run_experiment};
+use robrl_runtime::prior_store::{Provenance, write_prior};
 use robrl_runtime::report::episode_table;
 
 /// Exit code of a usage error (bad argument, config or file given by the user).
 const USAGE: u8 = 2;
 
-struct Bar(ProgressBar);
+/// Progress bars on stderr (hidden with `--quiet`).
+struct Bars {
+    multi: MultiProgress,
+    episodes: ProgressBar,
+    prior: Mutex<Option<ProgressBar>>,
+    quiet: bool,
+}
 
-impl Progress for Bar {
-    fn episode_done(&self, agent: AgentKind, seed: u64, episode: u64, ret: f64) {
-        self.0.set_message(format!(
-            "{} seed {seed} ep {}: {ret:.2}",
-            agent.name(),
-            episode + 1
+fn style(template: &str) -> ProgressStyle {
+    ProgressStyle::with_template(template)
+        .expect("a valid template")
+        .progress_chars("=> ")
+}
+
+impl Bars {
+    fn new(total_episodes: u64, quiet: bool) -> Self {
+        let multi = MultiProgress::new();
+        let episodes = if quiet {
+            ProgressBar::hidden()
+        } else {
+            multi.add(ProgressBar::new(total_episodes))
+        };
+        episodes.set_style(style(
+            "{elapsed_precise} [{bar:30}] {pos}/{len} episodes (eta {eta}) {msg}",
         ));
-        self.0.inc(1);
+        Self {
+            multi,
+            episodes,
+            prior: Mutex::new(None),
+            quiet,
+        }
+    }
+
+    fn finish(&self) {
+        self.episodes.finish_and_clear();
+    }
+}
+
+impl Progress for Bars {
+    fn prior_started(&self, variant: Variant, epochs: u64) {
+        let bar = if self.quiet {
+            ProgressBar::hidden()
+        } else {
+            self.multi.add(ProgressBar::new(epochs))
+        };
+        bar.set_style(style(
+            "{elapsed_precise} [{bar:30}] {pos}/{len} prior epochs (eta {eta}) {msg}",
+        ));
+        bar.set_message(format!("{} prior", variant.name()));
+        *self.prior.lock().expect("progress lock") = Some(bar);
+    }
+
+    fn prior_epoch(&self) {
+        if let Some(bar) = self.prior.lock().expect("progress lock").as_ref() {
+            bar.inc(1);
+        }
+    }
+
+    fn prior_ready(&self, path: &Path, provenance: Provenance) {
+        if let Some(bar) = self.prior.lock().expect("progress lock").take() {
+            bar.finish_and_clear();
+        }
+        let how = match provenance {
+            Provenance::Cached => "reusing cached prior",
+            Provenance::Trained => "trained prior",
+        };
+        if !self.quiet {
+            let _ = self.multi.println(format!("{how} {}", path.display()));
+        }
+    }
+
+    fn episode_done(&self, agent: AgentKind, seed: u64, episode: u64, ret: f64) {
+        self.episodes
+            .set_message(format!("{} seed {seed} ep {}: {ret:.2}", agent.name(), episode + 1));
+        self.episodes.inc(1);
     }
 }
 
@@ -30,34 +100,19 @@ fn experiment(args: &ExperimentArgs) -> anyhow::Result<()> {
     let spec = args.validate()?;
     prepare_out_dir(&spec.out)?;
     let total = spec.runs * spec.episodes * spec.agents.len() as u64;
-    let bar = if args.quiet {
-        ProgressBar::hidden()
-    } else {
-        ProgressBar::new(total)
-    };
-    bar.set_style(
-        ProgressStyle::with_template(
-            "{elapsed_precise} [{bar:30}] {pos}/{len} episodes (eta {eta}) {msg}",
-        )
-        .expect("a valid template")
-        .progress_chars("=> "),
-    );
-    let progress = Bar(bar);
-    let all = if args.quiet {
-        run_experiment(&spec, &Silent)?
-    } else {
-        run_experiment(&spec, &progress)?
-    };
-    progress.0.finish_and_clear();
+    let bars = Bars::new(total, args.quiet);
+    let all = run_experiment(&spec, &bars)?;
+    bars.finish();
     let refs: Vec<_> = all.iter().collect();
     println!(
-        "{} truth {:?}, {} run(s) x {} episode(s), {} sims, exploration {}",
+        "{} truth {:?}, {} run(s) x {} episode(s), {} sims, exploration {}, {} particles",
         spec.domain.name(),
         spec.truth,
         spec.runs,
         spec.episodes,
         spec.sims,
-        spec.exploration
+        spec.exploration,
+        spec.particles
     );
     print!("{}", episode_table(&refs));
     for path in write_outputs(&spec.out, &all)? {
@@ -66,20 +121,59 @@ fn experiment(args: &ExperimentArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
+fn prior(args: &PriorCommandArgs) -> anyhow::Result<()> {
+    let command = args.validate()?;
+    let bars = Bars::new(0, args.quiet);
+    let params = command.world.prior_params();
+    let started = std::time::Instant::now();
+    let ensemble = match &command.world {
+        World::Otd(domain) => {
+            let epochs = 2 * domain.prior_hypotheses_len() * command.training.epochs as u64;
+            bars.prior_started(command.variant, epochs);
+            train_ensemble(domain, command.variant, &command.training, params, command.jobs, &|| bars.prior_epoch())?
+        }
+        World::Std(domain) => {
+            let epochs = 2 * domain.prior_hypotheses_len() * command.training.epochs as u64;
+            bars.prior_started(command.variant, epochs);
+            train_ensemble(domain, command.variant, &command.training, params, command.jobs, &|| bars.prior_epoch())?
+        }
+    };
+    write_prior(&command.out, &ensemble)?;
+    bars.prior_ready(&command.out, Provenance::Trained);
+    println!(
+        "{} members in {:.1} s ({:.2} s per member on {} thread(s))",
+        ensemble.members.len(),
+        started.elapsed().as_secs_f64(),
+        started.elapsed().as_secs_f64() / ensemble.members.len() as f64 * command.jobs.min(ensemble.members.len()) as f64,
+        command.jobs
+    );
+    for member in &ensemble.members {
+        println!(
+            "  truth {:?}: final loss transition {:.4}, observation {:.4}",
+            member.truth, member.final_loss.0, member.final_loss.1
+        );
+    }
+    println!("wrote {}", command.out.display());
+    Ok(())
+}
+
+trait HypothesisCount {
+    fn prior_hypotheses_len(&self) -> u64;
+}
+
+impl<D: robrl_domains::FactoredPomdp> HypothesisCount for D {
+    fn prior_hypotheses_len(&self) -> u64 {
+        self.prior_hypotheses().len() as u64
+    }
+}
+
 fn bench_command(args: &BenchArgs) -> anyhow::Result<()> {
     match args.target.as_str() {
         "planner" => {
-            print!(
-                "{}",
-                bench::render(&bench::planner_figures(args.sims, args.searches))
-            );
+            print!("{}", bench::render(&bench::planner_figures(args.sims, args.searches)));
             Ok(())
         }
-        other => Err(UsageError::new(
-            "target",
-            format!("unknown bench '{other}' (expected planner)"),
-        )
-        .into()),
+        other => Err(UsageError::new("target", format!("unknown bench '{other}' (expected planner)")).into()),
     }
 }
 
@@ -89,10 +183,7 @@ fn parse_cli() -> Result<Cli, ExitCode> {
         use clap::error::ErrorKind;
         if matches!(
             error.kind(),
-            ErrorKind::DisplayHelp | ErrorKind::DisplayVersion
-        ) || matches!(
-            error.kind(),
-            ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand
+            ErrorKind::DisplayHelp | ErrorKind::DisplayVersion | ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand
         ) {
             let _ = error.print();
             return ExitCode::SUCCESS;
@@ -112,17 +203,18 @@ fn main() -> ExitCode {
     };
     let outcome = match &cli.command {
         Command::Experiment(args) => experiment(args),
+        Command::Prior(args) => prior(args),
         Command::Bench(args) => bench_command(args),
     };
     match outcome {
         Ok(()) => ExitCode::SUCCESS,
         Err(error) => {
             eprintln!("robrl: error: {error:#}");
-            if error.downcast_ref::<UsageError>().is_some() {
-                ExitCode::from(USAGE)
-            } else {
-                ExitCode::FAILURE
-            }
+            let is_usage = error.downcast_ref::<UsageError>().is_some()
+                || error.downcast_ref::<robrl_runtime::prior_store::StoreError>().is_some_and(|e| {
+                    matches!(e, robrl_runtime::prior_store::StoreError::Invalid { .. })
+                });
+            if is_usage { ExitCode::from(USAGE) } else { ExitCode::FAILURE }
         }
     }
 }

@@ -29,9 +29,10 @@
 //! Nothing here reads a global RNG, a clock or the environment: for a given shape, parameter
 //! vector, input and RNG state, every function returns bitwise-identical results (and leaves the
 //! RNG in the same state) on every run of the same build on the same machine. The single-sample
-//! paths use fixed-order scalar loops and are also reproducible across machines; the batch paths
-//! use nalgebra's gemm (matrixmultiply), whose kernel is chosen at run time from the CPU features,
-//! so they may differ in the last bits between CPUs.
+//! paths use fixed-order loops (no FMA contraction, no run-time kernel choice; only `exp`/`ln`
+//! in the softmax come from the platform's libm). The batch paths use nalgebra's gemm
+//! (matrixmultiply), whose kernel is chosen at run time from the CPU features, so between
+//! different CPUs batch results may differ in the last bits.
 //!
 //! # Parameter layout
 //!
@@ -64,237 +65,30 @@
 //! targets are `n * heads.len()` class indices, sample-major.
 
 mod batch;
+mod codec;
 mod kernels;
+mod shape;
 mod single;
 #[cfg(test)]
 mod tests;
 
-use std::ops::Range;
-
 use rand::Rng;
-use serde::{Deserialize, Serialize};
+use serde::Serialize;
 
 pub use batch::BatchScratch;
+pub use codec::{MLP_FORMAT_VERSION, MLP_MAGIC};
+pub use shape::{
+    DEFAULT_DROPOUT, DEFAULT_HIDDEN, LayerLayout, MAX_HEAD_SIZE, MlpError, MlpLayout, MlpShape,
+    NUM_LAYERS,
+};
 pub use single::Scratch;
 
-/// Version of the [`Mlp::to_bytes`] format; [`Mlp::from_bytes`] rejects any other.
-pub const MLP_FORMAT_VERSION: u32 = 1;
-/// Magic prefix of the [`Mlp::to_bytes`] format.
-pub const MLP_MAGIC: [u8; 4] = *b"RMLP";
-/// Default hidden width.
-pub const DEFAULT_HIDDEN: usize = 128;
-/// Default dropout rate.
-pub const DEFAULT_DROPOUT: f32 = 0.1;
-/// Largest allowed head size (class indices are `u8`).
-pub const MAX_HEAD_SIZE: usize = 256;
-/// Number of affine layers.
-pub const NUM_LAYERS: usize = 4;
-
-/// Errors of shape validation, construction and (de)serialization.
-#[derive(Debug, thiserror::Error)]
-pub enum MlpError {
-    /// The shape is unusable (zero sizes, bad head size, bad dropout rate, overflow).
-    #[error("invalid MLP shape: {0}")]
-    InvalidShape(String),
-    /// The parameter vector does not have `shape.num_params()` entries.
-    #[error("MLP parameter count mismatch: shape needs {expected}, got {actual}")]
-    ParamCount {
-        /// `shape.num_params()`.
-        expected: usize,
-        /// Length of the given parameter vector.
-        actual: usize,
-    },
-    /// A decoded parameter is NaN or infinite.
-    #[error("MLP parameter {index} is not finite")]
-    NonFinite {
-        /// Index into the flat parameter vector.
-        index: usize,
-    },
-    /// The bytes do not start with [`MLP_MAGIC`] (or are shorter than the header).
-    #[error("not an MLP blob (bad magic or truncated header)")]
-    BadMagic,
-    /// The bytes were written by another format version.
-    #[error("unsupported MLP format version {found} (expected {expected})")]
-    Version {
-        /// Version found in the header.
-        found: u32,
-        /// [`MLP_FORMAT_VERSION`].
-        expected: u32,
-    },
-    /// The MessagePack body could not be decoded (truncated or corrupt).
-    #[error("MLP decode failed: {0}")]
-    Decode(#[from] rmp_serde::decode::Error),
-    /// The MessagePack body could not be encoded.
-    #[error("MLP encode failed: {0}")]
-    Encode(#[from] rmp_serde::encode::Error),
-    /// Bytes left over after the body.
-    #[error("{0} trailing bytes after the MLP body")]
-    TrailingBytes(usize),
-}
-
-/// Shape of a network: sizes and dropout rate. Validate with [`MlpShape::validate`].
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct MlpShape {
-    /// Input width `I`.
-    pub input: usize,
-    /// Hidden width `H` (all three hidden layers).
-    pub hidden: usize,
-    /// Sizes of the categorical output heads, each in `1..=MAX_HEAD_SIZE`.
-    pub heads: Vec<usize>,
-    /// Dropout rate after the first hidden layer, in `[0, 1)`.
-    pub dropout: f32,
-}
-
-/// Where one affine layer lives in the flat parameter vector.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub struct LayerLayout {
-    /// Input width of the layer (columns of `W`).
-    pub fan_in: usize,
-    /// Output width of the layer (rows of `W`).
-    pub fan_out: usize,
-    /// Offset of `W` (column-major, `fan_out x fan_in`).
-    pub weight: usize,
-    /// Offset of the bias (`fan_out` values), `weight + fan_in * fan_out`.
-    pub bias: usize,
-}
-
-impl LayerLayout {
-    /// Index range of the weight matrix.
-    pub fn weight_range(&self) -> Range<usize> {
-        self.weight..self.bias
-    }
-    /// Index range of the bias.
-    pub fn bias_range(&self) -> Range<usize> {
-        self.bias..self.end()
-    }
-    /// One past the last parameter of the layer.
-    pub fn end(&self) -> usize {
-        self.bias + self.fan_out
-    }
-}
-
-/// Offsets of the four layers, in order (see the module doc).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub struct MlpLayout {
-    /// `[input->hidden, hidden->hidden, hidden->hidden, hidden->output]`.
-    pub layers: [LayerLayout; NUM_LAYERS],
-}
-
-impl MlpShape {
-    /// Shape with the default hidden width and dropout rate.
-    pub fn new(input: usize, heads: Vec<usize>) -> Self {
-        Self {
-            input,
-            hidden: DEFAULT_HIDDEN,
-            heads,
-            dropout: DEFAULT_DROPOUT,
-        }
-    }
-
-    /// Output width `O = sum(heads)` (saturating).
-    pub fn output(&self) -> usize {
-        self.heads.iter().fold(0usize, |a, &h| a.saturating_add(h))
-    }
-
-    /// Number of parameters `H*(I + 2H + O + 3) + O` (saturating: an absurd shape never panics).
-    pub fn num_params(&self) -> usize {
-        self.checked_num_params().unwrap_or(usize::MAX)
-    }
-
-    fn checked_num_params(&self) -> Option<usize> {
-        let h = self.hidden;
-        let o = self
-            .heads
-            .iter()
-            .try_fold(0usize, |a, &k| a.checked_add(k))?;
-        let inner = self
-            .input
-            .checked_add(h.checked_mul(2)?)?
-            .checked_add(o)?
-            .checked_add(3)?;
-        h.checked_mul(inner)?.checked_add(o)
-    }
-
-    /// Layer offsets (meaningful for a valid shape).
-    pub fn layout(&self) -> MlpLayout {
-        let (i, h, o) = (self.input, self.hidden, self.output());
-        let mut start = 0usize;
-        let mut layer = |fan_in: usize, fan_out: usize| {
-            let weight = start;
-            let bias = weight.saturating_add(fan_in.saturating_mul(fan_out));
-            let l = LayerLayout {
-                fan_in,
-                fan_out,
-                weight,
-                bias,
-            };
-            start = l.bias.saturating_add(fan_out);
-            l
-        };
-        MlpLayout {
-            layers: [layer(i, h), layer(h, h), layer(h, h), layer(h, o)],
-        }
-    }
-
-    /// Checks that the shape is usable: `input >= 1`, `hidden >= 1`, at least one head, every
-    /// head in `1..=MAX_HEAD_SIZE`, `dropout` finite in `[0, 1)`, parameter count fits `usize`.
-    pub fn validate(&self) -> Result<(), MlpError> {
-        let bad = |m: String| Err(MlpError::InvalidShape(m));
-        if self.input == 0 {
-            return bad("input width is 0".into());
-        }
-        if self.hidden == 0 {
-            return bad("hidden width is 0".into());
-        }
-        if self.heads.is_empty() {
-            return bad("no output heads".into());
-        }
-        if let Some(&k) = self.heads.iter().find(|&&k| k == 0 || k > MAX_HEAD_SIZE) {
-            return bad(format!("head size {k} not in 1..={MAX_HEAD_SIZE}"));
-        }
-        if !(self.dropout.is_finite() && (0.0..1.0).contains(&self.dropout)) {
-            return bad(format!("dropout rate {} not in [0, 1)", self.dropout));
-        }
-        if self.checked_num_params().is_none() {
-            return bad("parameter count overflows".into());
-        }
-        Ok(())
-    }
-
-    /// Checks the shape and that `params_len == self.num_params()`.
-    fn check_params(&self, params_len: usize) -> Result<(), MlpError> {
-        self.validate()?;
-        let expected = self.num_params();
-        if params_len != expected {
-            return Err(MlpError::ParamCount {
-                expected,
-                actual: params_len,
-            });
-        }
-        Ok(())
-    }
-}
-
 /// An owned network: its shape and its flat parameter vector (`params.len() == num_params()`).
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(try_from = "RawMlp")]
+#[derive(Clone, Debug, PartialEq, Serialize, serde::Deserialize)]
+#[serde(try_from = "codec::RawMlp")]
 pub struct Mlp {
     shape: MlpShape,
     params: Vec<f32>,
-}
-
-/// Unvalidated serde image of [`Mlp`].
-#[derive(Deserialize)]
-struct RawMlp {
-    shape: MlpShape,
-    params: Vec<f32>,
-}
-
-impl TryFrom<RawMlp> for Mlp {
-    type Error = MlpError;
-    fn try_from(raw: RawMlp) -> Result<Self, MlpError> {
-        Mlp::from_parts(raw.shape, raw.params)
-    }
 }
 
 /// A borrowed, read-only network: the inference API on a parameter slice (e.g. in an arena).
@@ -434,43 +228,6 @@ impl Mlp {
         batch: &mut BatchScratch,
     ) -> (f32, Vec<f32>) {
         self.as_ref().loss_and_grad(xs, targets, rng, batch)
-    }
-
-    /// Serialises as `MLP_MAGIC ++ MLP_FORMAT_VERSION (u32 little-endian) ++ MessagePack(self)`.
-    pub fn to_bytes(&self) -> Result<Vec<u8>, MlpError> {
-        let mut out = Vec::with_capacity(8 + 5 * self.params.len() + 64);
-        out.extend_from_slice(&MLP_MAGIC);
-        out.extend_from_slice(&MLP_FORMAT_VERSION.to_le_bytes());
-        rmp_serde::encode::write(&mut out, self)?;
-        Ok(out)
-    }
-
-    /// Inverse of [`Mlp::to_bytes`]. Checks the magic, the version, the shape, the parameter
-    /// count, that every parameter is finite and that no bytes are left over. Never panics.
-    pub fn from_bytes(bytes: &[u8]) -> Result<Self, MlpError> {
-        let (magic, rest) = bytes.split_at_checked(4).ok_or(MlpError::BadMagic)?;
-        if magic != MLP_MAGIC {
-            return Err(MlpError::BadMagic);
-        }
-        let (version, body) = rest.split_at_checked(4).ok_or(MlpError::BadMagic)?;
-        let found = u32::from_le_bytes([version[0], version[1], version[2], version[3]]);
-        if found != MLP_FORMAT_VERSION {
-            return Err(MlpError::Version {
-                found,
-                expected: MLP_FORMAT_VERSION,
-            });
-        }
-        let mut de = rmp_serde::Deserializer::new(body);
-        let raw = RawMlp::deserialize(&mut de)?;
-        let left = de.into_inner().len();
-        if left != 0 {
-            return Err(MlpError::TrailingBytes(left));
-        }
-        let mlp = Mlp::from_parts(raw.shape, raw.params)?;
-        if let Some(index) = mlp.params.iter().position(|p| !p.is_finite()) {
-            return Err(MlpError::NonFinite { index });
-        }
-        Ok(mlp)
     }
 }
 

@@ -1,1 +1,13 @@
+//! The Bayesian learner: dropout networks, the factored Bayes-adaptive model, the particle
+//! belief and its rejection-sampling update, prior ensembles, and the learning agent.
+
+pub mod agent;
+pub mod belief;
 pub mod mlp;
+pub mod model;
+pub mod prior;
+pub mod variant;
+
+pub use belief::{Belief, BeliefSettings, UpdateStats};
+pub use model::{BaModel, BaState, ParticleNets};
+pub use variant::{NetSpec, Variant};

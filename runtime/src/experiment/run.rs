@@ -3,20 +3,31 @@
 //! Runs are independent (each has its own seed and its own agent), so running them on several
 //! threads changes nothing in the results: a run is a pure function of its seed and budget.
 
+use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 use anyhow::{Context, Result};
 use robrl_actors::agent::{Agent, BeliefConfig, PomcpTrueAgent, RandomAgent, run_episode};
 use robrl_actors::clock::MonotonicClock;
+use robrl_actors::learner::agent::BaAgent;
+use robrl_actors::learner::prior::PriorEnsemble;
+use robrl_actors::learner::{BeliefSettings, Variant};
 use robrl_actors::planner::PomcpConfig;
 use robrl_domains::FactoredPomdp;
 
 use super::spec::{AgentKind, ExperimentSpec, World};
+use crate::prior_store::{Provenance, load_or_train};
 use crate::results::{ExperimentResults, RunResult};
 
-/// Called after every finished episode (for progress bars).
+/// Called as work finishes (for progress bars).
 pub trait Progress: Sync {
+    /// Training of a prior with `epochs` epochs in all begins.
+    fn prior_started(&self, variant: Variant, epochs: u64);
+    /// One more epoch of prior training finished.
+    fn prior_epoch(&self);
+    /// A prior is ready.
+    fn prior_ready(&self, path: &Path, provenance: Provenance);
     /// One more episode of `agent` finished with discounted return `ret`.
     fn episode_done(&self, agent: AgentKind, run_seed: u64, episode: u64, ret: f64);
 }
@@ -25,26 +36,56 @@ pub trait Progress: Sync {
 pub struct Silent;
 
 impl Progress for Silent {
+    fn prior_started(&self, _: Variant, _: u64) {}
+    fn prior_epoch(&self) {}
+    fn prior_ready(&self, _: &Path, _: Provenance) {}
     fn episode_done(&self, _: AgentKind, _: u64, _: u64, _: f64) {}
 }
 
 /// Runs every agent of `spec` and collects one results set per agent.
-pub fn run_experiment(
-    spec: &ExperimentSpec,
-    progress: &dyn Progress,
-) -> Result<Vec<ExperimentResults>> {
+pub fn run_experiment(spec: &ExperimentSpec, progress: &dyn Progress) -> Result<Vec<ExperimentResults>> {
     spec.agents
         .iter()
-        .map(|&agent| match &spec.world {
-            World::Otd(world) => run_agent(spec, world, agent, progress),
-            World::Std(world) => run_agent(spec, world, agent, progress),
+        .map(|&agent| match (&spec.world, &spec.prior_world) {
+            (World::Otd(world), World::Otd(prior)) => run_agent(spec, world, prior, agent, progress),
+            (World::Std(world), World::Std(prior)) => run_agent(spec, world, prior, agent, progress),
+            _ => unreachable!("the prior world is built from the same domain"),
         })
         .collect()
 }
 
+/// The prior of `variant` for `spec`, loaded from the cache or trained.
+pub fn prior_for<D: FactoredPomdp + Sync>(
+    spec: &ExperimentSpec,
+    prior_domain: &D,
+    variant: Variant,
+    progress: &dyn Progress,
+) -> Result<(PriorEnsemble, PathBuf)> {
+    let members = prior_domain.prior_hypotheses().len() as u64;
+    progress.prior_started(variant, 2 * members * spec.prior.epochs as u64);
+    let (prior, path, provenance) = load_or_train(
+        prior_domain,
+        variant,
+        &spec.prior,
+        spec.prior_world.prior_params(),
+        &spec.prior_cache,
+        spec.jobs,
+        &|| progress.prior_epoch(),
+    )?;
+    progress.prior_ready(&path, provenance);
+    Ok((prior, path))
+}
+
 /// The configuration recorded in `results.json`.
-pub fn config_json(spec: &ExperimentSpec, agent: AgentKind) -> serde_json::Value {
+pub fn config_json(spec: &ExperimentSpec, agent: AgentKind, prior: Option<&Path>) -> serde_json::Value {
+    let learner = matches!(agent, AgentKind::Learner(_));
     serde_json::json!({
+        "prior": prior.map(|p| p.display().to_string()),
+        "prior_training": learner.then_some(&spec.prior),
+        "attempts_per_particle": learner.then_some(spec.attempts_per_particle),
+        "learning_rate": learner.then_some(0.001),
+        "p_correct": match &spec.world { World::Otd(otd) => otd.p_correct(), World::Std(_) => 1.0 },
+        "prior_p_correct": match &spec.prior_world { World::Otd(otd) => otd.p_correct(), World::Std(_) => 1.0 },
         "runs": spec.runs,
         "episodes": spec.episodes,
         "sims": if agent == AgentKind::Random { None } else { Some(spec.sims) },
@@ -60,31 +101,48 @@ pub fn config_json(spec: &ExperimentSpec, agent: AgentKind) -> serde_json::Value
 fn build_agent<D: FactoredPomdp + 'static>(
     spec: &ExperimentSpec,
     world: &D,
+    prior_domain: &D,
     kind: AgentKind,
+    prior: Option<&PriorEnsemble>,
 ) -> Box<dyn Agent> {
-    match kind {
-        AgentKind::Random => Box::new(RandomAgent::new(world.num_actions())),
-        AgentKind::PomcpTrue => {
-            let planner = PomcpConfig {
-                exploration: spec.exploration,
-                max_simulations: Some(spec.sims),
-                deadline: spec.deadline,
-            };
+    let planner = PomcpConfig {
+        exploration: spec.exploration,
+        max_simulations: Some(spec.sims),
+        deadline: spec.deadline,
+    };
+    match (kind, prior) {
+        (AgentKind::Random, _) => Box::new(RandomAgent::new(world.num_actions())),
+        (AgentKind::PomcpTrue, _) => {
             let belief = BeliefConfig {
                 particles: spec.particles,
-                ..BeliefConfig::default()
+                attempts_per_particle: spec.attempts_per_particle,
             };
             Box::new(PomcpTrueAgent::new(world.clone(), planner, belief))
         }
+        (AgentKind::Learner(_), Some(prior)) => {
+            let settings = BeliefSettings {
+                particles: spec.particles,
+                attempts_per_particle: spec.attempts_per_particle,
+                ..BeliefSettings::default()
+            };
+            Box::new(BaAgent::new(prior_domain.clone(), prior, planner, settings))
+        }
+        (AgentKind::Learner(_), None) => unreachable!("a learner's prior is loaded before its runs"),
     }
 }
 
 fn run_agent<D: FactoredPomdp + Sync + 'static>(
     spec: &ExperimentSpec,
     world: &D,
+    prior_domain: &D,
     kind: AgentKind,
     progress: &dyn Progress,
 ) -> Result<ExperimentResults> {
+    let prior = match kind {
+        AgentKind::Learner(variant) => Some(prior_for(spec, prior_domain, variant, progress)?),
+        _ => None,
+    };
+    let prior_ref = prior.as_ref().map(|(p, _)| p);
     let next = AtomicUsize::new(0);
     let runs: Mutex<Vec<Option<RunResult>>> = Mutex::new(vec![None; spec.runs as usize]);
     std::thread::scope(|scope| {
@@ -96,7 +154,7 @@ fn run_agent<D: FactoredPomdp + Sync + 'static>(
                         break;
                     }
                     let seed = spec.seed + r as u64;
-                    let mut agent = build_agent(spec, world, kind);
+                    let mut agent = build_agent(spec, world, prior_domain, kind, prior_ref);
                     let clock = MonotonicClock::start();
                     let returns = (0..spec.episodes)
                         .map(|episode| {
@@ -121,7 +179,7 @@ fn run_agent<D: FactoredPomdp + Sync + 'static>(
         world.name(),
         kind.name(),
         spec.truth.clone(),
-        config_json(spec, kind),
+        config_json(spec, kind, prior.as_ref().map(|(_, path)| path.as_path())),
         runs,
     )
     .context("collecting results")

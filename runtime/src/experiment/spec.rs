@@ -3,7 +3,7 @@
 //! | Name | Default | Meaning | Range |
 //! |---|---|---|---|
 //! | domain | otd | `otd` or `std` | |
-//! | agent | pomcp-true | comma-separated agents | `pomcp-true`, `random` |
+//! | agent | pomcp-true | comma-separated agents | `pomcp-true`, `random`, `factored`, `baddr`, `trans`, `obs` |
 //! | truth | 0,1,2 (otd), 10,20 (std) | tool order / two speeds | a permutation / two different speeds of {10,20,30} |
 //! | runs | 1 | independent runs (seeds `seed..seed+runs`) | >= 1 |
 //! | episodes | 5 | episodes per run | 1..=10000 |
@@ -13,10 +13,20 @@
 //! | seed | 0 | first run seed | |
 //! | deadline-ms | none | planning deadline per step (breaks determinism) | >= 1 |
 //! | jobs | cores | runs in parallel | >= 1 |
+//! | p-correct | 1 | probability the basket is observed correctly (otd) | [0, 1] |
+//! | prior-p-correct | p-correct | the same, in the prior's training data | [0, 1] |
+//! | prior-epochs | 2000 | full-batch epochs per prior member | >= 1 |
+//! | prior-samples | 1000 | random-policy transitions per prior member | >= 1 |
+//! | prior-lr | 0.1 | prior training learning rate | > 0 |
+//! | prior-seed | 0 | seed of the prior ensemble | |
+//! | prior-cache | out/priors | directory of cached priors | |
+//! | attempts | 32 | belief-update attempt cap per particle | >= 1 |
 
 use std::path::PathBuf;
 use std::time::Duration;
 
+use robrl_actors::learner::Variant;
+use robrl_actors::learner::prior::PriorTraining;
 use robrl_domains::{DomainError, Otd, Speedy};
 
 /// A user error in the arguments: the argument's name and what is wrong with it.
@@ -93,6 +103,8 @@ pub enum AgentKind {
     PomcpTrue,
     /// Uniformly random actions.
     Random,
+    /// A Bayes-adaptive learner of one variant (`factored`, `baddr`, `trans`, `obs`).
+    Learner(Variant),
 }
 
 impl AgentKind {
@@ -101,10 +113,14 @@ impl AgentKind {
         match text {
             "pomcp-true" => Ok(Self::PomcpTrue),
             "random" => Ok(Self::Random),
-            other => Err(UsageError::new(
-                "agent",
-                format!("unknown agent '{other}' (expected pomcp-true or random)"),
-            )),
+            other => Variant::parse(other).map(Self::Learner).ok_or_else(|| {
+                UsageError::new(
+                    "agent",
+                    format!(
+                        "unknown agent '{other}' (expected pomcp-true, random, factored, baddr, trans or obs)"
+                    ),
+                )
+            }),
         }
     }
 
@@ -113,6 +129,7 @@ impl AgentKind {
         match self {
             Self::PomcpTrue => "pomcp-true",
             Self::Random => "random",
+            Self::Learner(variant) => variant.name(),
         }
     }
 }
@@ -133,6 +150,30 @@ impl World {
         match domain {
             DomainKind::Otd => Otd::new(truth).map(World::Otd).map_err(invalid),
             DomainKind::Std => Speedy::new(truth).map(World::Std).map_err(invalid),
+        }
+    }
+
+    /// The same world with basket observations correct with probability `p_correct`
+    /// (`--p-correct`; OTD only).
+    pub fn with_p_correct(self, arg: &'static str, p_correct: f64) -> Result<Self, UsageError> {
+        match self {
+            World::Otd(otd) => otd
+                .with_p_correct(p_correct)
+                .map(World::Otd)
+                .map_err(|e| UsageError::new(arg, e.to_string())),
+            World::Std(_) if p_correct == 1.0 => Ok(self),
+            World::Std(_) => Err(UsageError::new(arg, "only the otd domain has an imperfect observation variant")),
+        }
+    }
+
+    /// Domain parameters a prior's training data depends on (recorded in its header).
+    pub fn prior_params(&self) -> Vec<(String, String)> {
+        match self {
+            World::Otd(otd) => vec![
+                ("n_tools".into(), otd.n_tools().to_string()),
+                ("p_correct".into(), otd.p_correct().to_string()),
+            ],
+            World::Std(_) => vec![("speeds".into(), format!("{:?}", robrl_domains::speedy::SPEEDS))],
         }
     }
 }
@@ -166,6 +207,15 @@ pub struct ExperimentSpec {
     pub jobs: usize,
     /// Output directory.
     pub out: PathBuf,
+    /// The domain the prior's hypotheses are built from (the truth is never read from it; its
+    /// observation accuracy is the prior data's, `--prior-p-correct`).
+    pub prior_world: World,
+    /// Prior ensemble training.
+    pub prior: PriorTraining,
+    /// Where priors are cached.
+    pub prior_cache: PathBuf,
+    /// Belief update attempt cap, per particle.
+    pub attempts_per_particle: u64,
 }
 
 /// Parses a comma-separated list of unsigned integers for `--arg`.

@@ -46,15 +46,44 @@ pub(super) fn axpy(y: &mut [f32], a: f32, x: &[f32]) {
 }
 
 /// `y += W x` for `W` column-major `y.len() x x.len()`; columns with `x[c] == 0` are skipped
-/// (one-hot inputs and dropped units cost nothing).
+/// (one-hot inputs and dropped units cost nothing). Every `y[r]` receives its terms
+/// `x[c] * W[r, c]` one at a time in increasing `c`: the row blocking below (partial sums kept in
+/// registers) changes speed, not results.
 #[inline]
 pub(super) fn gemv_acc(y: &mut [f32], w: &[f32], x: &[f32]) {
     let rows = y.len();
-    for (col, &xc) in w.chunks_exact(rows).zip(x) {
-        if xc != 0.0 {
-            axpy(y, xc, col);
+    let mut r0 = 0;
+    while r0 + 32 <= rows {
+        gemv_block::<32>(y, w, x, r0);
+        r0 += 32;
+    }
+    while r0 + 8 <= rows {
+        gemv_block::<8>(y, w, x, r0);
+        r0 += 8;
+    }
+    if r0 < rows {
+        for (col, &xc) in w.chunks_exact(rows).zip(x) {
+            if xc != 0.0 {
+                axpy(&mut y[r0..], xc, &col[r0..]);
+            }
         }
     }
+}
+
+/// Rows `r0..r0 + B` of [`gemv_acc`].
+#[inline(always)]
+fn gemv_block<const B: usize>(y: &mut [f32], w: &[f32], x: &[f32], r0: usize) {
+    let rows = y.len();
+    let mut acc = [0.0f32; B];
+    acc.copy_from_slice(&y[r0..r0 + B]);
+    for (col, &xc) in w.chunks_exact(rows).zip(x) {
+        if xc != 0.0 {
+            for (a, wi) in acc.iter_mut().zip(&col[r0..r0 + B]) {
+                *a += xc * wi;
+            }
+        }
+    }
+    y[r0..r0 + B].copy_from_slice(&acc);
 }
 
 /// Dot product with 8 interleaved partial sums (fixed order, vectorisable).

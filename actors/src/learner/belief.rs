@@ -1,0 +1,235 @@
+//! The particle belief over `(state, networks)` and its rejection-sampling update (SPEC 4).
+//!
+//! After a real step `(a, o)`: draw a particle uniformly, propose `s'` with its frozen networks
+//! (known parts exact), compare the known part of the observation first (no observation-net
+//! pass on a mismatch), then the sampled learned part; on acceptance the particle gets its own
+//! copy of the networks and one SGD step on `(s, a, s', o)` (learning rate 0.001), until `P`
+//! particles are accepted.
+//!
+//! The attempts are capped at `attempts_per_particle * P`. Fallback, counted in
+//! [`UpdateStats`]: if some particles were accepted, the belief is refilled by resampling them
+//! (duplicates share their networks, no extra SGD); if none was, the proposals whose known
+//! observation part matched (or, failing that, all proposals) are kept as proposed, and each
+//! still takes its SGD step on the real `o`, so the networks learn to explain what they could
+//! not. Weights persist across episodes; [`Belief::reset_states`]
+//! only resets states to each particle's `s0`.
+
+use std::sync::Arc;
+
+use rand::Rng;
+use robrl_domains::{Action, FactoredPomdp, FeatureVec, Pomdp};
+use serde::{Deserialize, Serialize};
+
+use super::model::{BaModel, BaState, ModelScratch, ParticleNets};
+
+/// Settings of the belief.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct BeliefSettings {
+    /// Number of particles `P`.
+    pub particles: usize,
+    /// Attempt cap per update, as a multiple of `P`.
+    pub attempts_per_particle: u64,
+    /// Online SGD learning rate.
+    pub learning_rate: f32,
+}
+
+impl Default for BeliefSettings {
+    fn default() -> Self {
+        Self {
+            particles: 1024,
+            attempts_per_particle: 32,
+            learning_rate: 0.001,
+        }
+    }
+}
+
+/// What one update did.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct UpdateStats {
+    /// Proposals drawn.
+    pub attempts: u64,
+    /// Proposals accepted (observation matched).
+    pub accepted: u64,
+    /// Proposals rejected on the known observation part alone.
+    pub rejected_known: u64,
+    /// The cap was hit with some accepted: refilled by resampling them.
+    pub fallback_resampled: bool,
+    /// The cap was hit with none accepted: unmatched proposals kept, trained on the real `o`.
+    pub fallback_unmatched: bool,
+}
+
+impl UpdateStats {
+    /// Accepted proposals per attempt.
+    pub fn acceptance_rate(&self) -> f64 {
+        if self.attempts == 0 { 0.0 } else { self.accepted as f64 / self.attempts as f64 }
+    }
+}
+
+/// A particle of the belief: its state, its networks, and the `s0` it resets to.
+#[derive(Clone, Debug)]
+pub struct Particle {
+    /// State and networks.
+    pub state: BaState,
+    /// Where the state returns at an episode start (the `s0` of its prior hypothesis).
+    pub initial: FeatureVec,
+}
+
+/// The belief: `P` particles with their own networks.
+#[derive(Clone, Debug)]
+pub struct Belief {
+    particles: Vec<Particle>,
+}
+
+impl Belief {
+    /// The initial belief: `P` draws from the model's prior `p(s0, w)`.
+    pub fn from_prior<D: FactoredPomdp, R: Rng + ?Sized>(model: &BaModel<D>, particles: usize, rng: &mut R) -> Self {
+        let particles = (0..particles)
+            .map(|_| {
+                let state = model.sample_initial_state(rng);
+                Particle {
+                    initial: state.features,
+                    state,
+                }
+            })
+            .collect();
+        Self { particles }
+    }
+
+    /// The particles.
+    pub fn particles(&self) -> &[Particle] {
+        &self.particles
+    }
+
+    /// Number of particles.
+    pub fn len(&self) -> usize {
+        self.particles.len()
+    }
+
+    /// `true` for an empty belief (never after construction with `P >= 1`).
+    pub fn is_empty(&self) -> bool {
+        self.particles.is_empty()
+    }
+
+    /// A uniformly drawn particle's state (a root sample for the planner).
+    pub fn sample<R: Rng + ?Sized>(&self, rng: &mut R) -> BaState {
+        self.particles[rng.random_range(0..self.particles.len())].state.clone()
+    }
+
+    /// Resets every state to its `s0`, keeping the networks (an episode start).
+    pub fn reset_states(&mut self) {
+        for particle in &mut self.particles {
+            particle.state.features = particle.initial;
+        }
+    }
+
+    /// Distinct network sets held (shared copies counted once).
+    pub fn distinct_networks(&self) -> usize {
+        let mut pointers: Vec<*const ParticleNets> =
+            self.particles.iter().map(|p| Arc::as_ptr(&p.state.nets)).collect();
+        pointers.sort_unstable();
+        pointers.dedup();
+        pointers.len()
+    }
+
+    /// Bytes of network parameters held (shared copies counted once).
+    pub fn network_bytes(&self) -> usize {
+        let per_set = self.particles.first().map_or(0, |p| p.state.nets.num_params());
+        self.distinct_networks() * per_set * std::mem::size_of::<f32>()
+    }
+
+    /// The rejection-sampling update after the real step `(action, obs)`.
+    pub fn update<D: FactoredPomdp, R: Rng + ?Sized>(
+        &mut self,
+        model: &BaModel<D>,
+        action: Action,
+        obs: &FeatureVec,
+        settings: &BeliefSettings,
+        rng: &mut R,
+    ) -> UpdateStats {
+        let target = self.particles.len();
+        let cap = settings.attempts_per_particle.saturating_mul(target as u64).max(1);
+        let mut scratch = ModelScratch::default();
+        let mut stats = UpdateStats::default();
+        let mut accepted: Vec<Particle> = Vec::with_capacity(target);
+        // Proposals kept for the unmatched fallback: (particle index, s'), known part matching first.
+        let mut matched_known: Vec<(usize, FeatureVec)> = Vec::new();
+        let mut unmatched: Vec<(usize, FeatureVec)> = Vec::new();
+        while accepted.len() < target && stats.attempts < cap {
+            stats.attempts += 1;
+            let index = rng.random_range(0..self.particles.len());
+            let particle = &self.particles[index];
+            let s = &particle.state.features;
+            let nets = &particle.state.nets;
+            let next = model.sample_next(s, action, nets, &mut scratch, rng);
+            let mut candidate = model.known_observation(&next);
+            if !model.known_part_matches(&candidate, obs) {
+                stats.rejected_known += 1;
+                if unmatched.len() < target {
+                    unmatched.push((index, next));
+                }
+                continue;
+            }
+            model.sample_observation(s, action, &next, nets, &mut candidate, &mut scratch, rng);
+            if candidate == *obs {
+                let nets = learn(model, nets, s, action, &next, obs, settings, &mut scratch, rng);
+                accepted.push(Particle {
+                    state: BaState { features: next, nets },
+                    initial: particle.initial,
+                });
+            } else if matched_known.len() < target {
+                matched_known.push((index, next));
+            }
+        }
+        stats.accepted = accepted.len() as u64;
+        if accepted.is_empty() {
+            stats.fallback_unmatched = true;
+            let pool = if matched_known.is_empty() { unmatched } else { matched_known };
+            for (index, next) in pool {
+                let particle = &self.particles[index];
+                let s = &particle.state.features;
+                let nets = learn(model, &particle.state.nets, s, action, &next, obs, settings, &mut scratch, rng);
+                accepted.push(Particle {
+                    state: BaState { features: next, nets },
+                    initial: particle.initial,
+                });
+            }
+        }
+        if accepted.len() < target {
+            stats.fallback_resampled |= !stats.fallback_unmatched;
+            let distinct = accepted.len();
+            while accepted.len() < target {
+                let copy = accepted[rng.random_range(0..distinct)].clone();
+                accepted.push(copy);
+            }
+        }
+        self.particles = accepted;
+        stats
+    }
+}
+
+/// A copy of `nets` after one SGD step on `(s, a, s', o)`.
+#[allow(clippy::too_many_arguments)]
+fn learn<D: FactoredPomdp, R: Rng + ?Sized>(
+    model: &BaModel<D>,
+    nets: &Arc<ParticleNets>,
+    state: &FeatureVec,
+    action: Action,
+    next: &FeatureVec,
+    obs: &FeatureVec,
+    settings: &BeliefSettings,
+    scratch: &mut ModelScratch,
+    rng: &mut R,
+) -> Arc<ParticleNets> {
+    let mut own = ParticleNets::clone(nets);
+    let lr = settings.learning_rate;
+    let spec = model.spec();
+    spec.encode_transition_input(state, action, &mut scratch.input);
+    spec.encode_transition_targets(state, next, &mut scratch.classes);
+    own.transition
+        .sgd_step(&scratch.input, &scratch.classes, lr, rng, &mut scratch.net);
+    spec.encode_observation_input(state, action, next, &mut scratch.input);
+    spec.encode_observation_targets(obs, &mut scratch.classes);
+    own.observation
+        .sgd_step(&scratch.input, &scratch.classes, lr, rng, &mut scratch.net);
+    Arc::new(own)
+}
