@@ -68,3 +68,114 @@ pub fn render(figures: &[Figure]) -> String {
         .map(|f| format!("{:<width$}  {:>14.1} {}\n", f.name, f.value, f.unit))
         .collect()
 }
+
+/// Learner figures on the factored OTD model: network passes, the belief update at `P`,
+/// POMCP on the Bayes-adaptive model, prior training time per parameter set, memory per
+/// particle. Trains one prior member with `training` for the timing, and uses `prior` (any
+/// ensemble of the factored OTD variant) for the belief and the planner.
+pub fn learner_figures(
+    training: &robrl_actors::learner::prior::PriorTraining,
+    prior: &robrl_actors::learner::prior::PriorEnsemble,
+    particles: usize,
+    sims: u64,
+) -> Vec<Figure> {
+    use robrl_actors::learner::mlp::Scratch;
+    use robrl_actors::learner::prior::train_member;
+    use robrl_actors::learner::{BaModel, Belief, BeliefSettings, NetSpec, Variant};
+
+    let otd = Otd::with_order([0, 1, 2]);
+    let spec = NetSpec::new(&otd, Variant::Factored);
+    let model = BaModel::new(otd.clone(), spec.clone(), prior.particles());
+    let nets = &prior.members[0].nets;
+    let mut rng = rng_for(0, 0, 0, Purpose::Plan);
+    let mut figures = Vec::new();
+
+    let mut scratch = Scratch::default();
+    let x: Vec<f32> = (0..spec.transition_input())
+        .map(|i| (i % 3) as f32)
+        .collect();
+    let targets = vec![0u8; spec.transition.len()];
+    let passes = 20_000;
+    let started = Instant::now();
+    for _ in 0..passes {
+        std::hint::black_box(nets.transition.forward(&x, &mut rng, &mut scratch)[0]);
+    }
+    figures.push(Figure {
+        name: "transition net forward (128 wide)".into(),
+        value: started.elapsed().as_secs_f64() * 1e6 / f64::from(passes),
+        unit: "us",
+    });
+    let mut copy = nets.transition.clone();
+    let started = Instant::now();
+    for _ in 0..passes {
+        std::hint::black_box(copy.sgd_step(&x, &targets, 0.001, &mut rng, &mut scratch));
+    }
+    figures.push(Figure {
+        name: "forward + backward + SGD step".into(),
+        value: started.elapsed().as_secs_f64() * 1e6 / f64::from(passes),
+        unit: "us",
+    });
+
+    let settings = BeliefSettings {
+        particles,
+        ..BeliefSettings::default()
+    };
+    let belief = Belief::from_prior(&model, particles, &mut rng);
+    // A real first step: Get-Tool(0) from the start, observed in the tool room with tool 0.
+    let obs = FeatureVec::from_slice(&[0, 1, 0, 0, 0]);
+    let mut updated = belief.clone();
+    let started = Instant::now();
+    let stats = updated.update(&model, 0, &obs, &settings, &mut rng);
+    figures.push(Figure {
+        name: format!("belief update, P = {particles} (Get0, first step)"),
+        value: started.elapsed().as_secs_f64() * 1e3,
+        unit: "ms",
+    });
+    figures.push(Figure {
+        name: "belief update acceptance rate".into(),
+        value: stats.acceptance_rate() * 100.0,
+        unit: "%",
+    });
+
+    let mut tree = Pomcp::<FeatureVec>::new();
+    let config = PomcpConfig::with_simulations(sims, 112.0);
+    let clock = MonotonicClock::start();
+    let started = Instant::now();
+    let plan = tree.search(
+        &model,
+        |r: &mut rand_pcg::Pcg64Mcg| updated.sample(r),
+        19,
+        &config,
+        &clock,
+        &mut rng,
+    );
+    figures.push(Figure {
+        name: format!("POMCP on the Bayes-adaptive model ({sims} sims, after Get0)"),
+        value: plan.stats.simulations as f64 / started.elapsed().as_secs_f64(),
+        unit: "sims/s",
+    });
+
+    let started = Instant::now();
+    let member = train_member(&otd, Variant::Factored, training, 7, &|| {});
+    figures.push(Figure {
+        name: format!(
+            "prior training per parameter set ({} epochs, {} samples)",
+            training.epochs, training.samples
+        ),
+        value: started.elapsed().as_secs_f64(),
+        unit: "s",
+    });
+    if let Ok(member) = member {
+        figures.push(Figure {
+            name: "memory per particle (both nets, own copy)".into(),
+            value: (member.nets.num_params() * std::mem::size_of::<f32>()) as f64 / 1024.0,
+            unit: "KiB",
+        });
+    }
+    figures.push(Figure {
+        name: format!("belief network memory after one update, P = {particles}"),
+        value: updated.network_bytes() as f64 / (1024.0 * 1024.0),
+        unit: "MiB",
+    });
+    figures
+}

@@ -104,6 +104,9 @@ pub struct PriorArgs {
     /// Seed of the prior ensemble.
     #[arg(long, default_value_t = 0)]
     pub prior_seed: u64,
+    /// Hidden width of the networks (the paper: 128).
+    #[arg(long, default_value_t = 128)]
+    pub prior_hidden: usize,
 }
 
 impl PriorArgs {
@@ -112,12 +115,20 @@ impl PriorArgs {
         let epochs = positive("prior-epochs", self.prior_epochs as u64)? as usize;
         let samples = positive("prior-samples", self.prior_samples as u64)? as usize;
         if !(self.prior_lr.is_finite() && self.prior_lr > 0.0) {
-            return Err(UsageError::new("prior-lr", "must be a positive finite number"));
+            return Err(UsageError::new(
+                "prior-lr",
+                "must be a positive finite number",
+            ));
+        }
+        let hidden = positive("prior-hidden", self.prior_hidden as u64)? as usize;
+        if hidden > 4096 {
+            return Err(UsageError::new("prior-hidden", "at most 4096"));
         }
         Ok(PriorTraining {
             samples,
             epochs,
             learning_rate: self.prior_lr,
+            hidden,
             seed: self.prior_seed,
             ..PriorTraining::default()
         })
@@ -156,8 +167,17 @@ pub struct PriorCommandArgs {
 /// Arguments of `robrl bench`.
 #[derive(Debug, Args, Clone)]
 pub struct BenchArgs {
-    /// What to measure: planner.
+    /// What to measure: planner or learner.
     pub target: String,
+    /// Particles of the belief (learner).
+    #[arg(long, default_value_t = 1024)]
+    pub particles: usize,
+    /// Prior training settings (learner: the factored OTD prior, cached like experiments').
+    #[command(flatten)]
+    pub prior: PriorArgs,
+    /// Directory of cached priors (learner).
+    #[arg(long, default_value = "out/priors")]
+    pub prior_cache: PathBuf,
     /// Simulations per search.
     #[arg(long, default_value_t = 1024)]
     pub sims: u64,
@@ -257,12 +277,21 @@ impl PriorCommandArgs {
     pub fn validate(&self) -> Result<PriorCommand, UsageError> {
         let domain = DomainKind::parse(&self.domain)?;
         let variant = robrl_actors::learner::Variant::parse(&self.variant).ok_or_else(|| {
-            UsageError::new("variant", format!("unknown variant '{}' (expected factored, baddr, trans or obs)", self.variant))
+            UsageError::new(
+                "variant",
+                format!(
+                    "unknown variant '{}' (expected factored, baddr, trans or obs)",
+                    self.variant
+                ),
+            )
         })?;
         let truth = match domain {
             DomainKind::Otd => {
                 if !(1..=robrl_domains::workspace::MAX_TOOLS).contains(&self.tools) {
-                    return Err(UsageError::new("tools", format!("must be in 1..={}", robrl_domains::workspace::MAX_TOOLS)));
+                    return Err(UsageError::new(
+                        "tools",
+                        format!("must be in 1..={}", robrl_domains::workspace::MAX_TOOLS),
+                    ));
                 }
                 (0..self.tools as u32).collect()
             }
@@ -270,7 +299,10 @@ impl PriorCommandArgs {
         };
         let world = World::build(domain, &truth)?.with_p_correct("p-correct", self.p_correct)?;
         if self.out.is_dir() {
-            return Err(UsageError::new("out", format!("{} is a directory", self.out.display())));
+            return Err(UsageError::new(
+                "out",
+                format!("{} is a directory", self.out.display()),
+            ));
         }
         Ok(PriorCommand {
             world,

@@ -90,8 +90,11 @@ impl Progress for Bars {
     }
 
     fn episode_done(&self, agent: AgentKind, seed: u64, episode: u64, ret: f64) {
-        self.episodes
-            .set_message(format!("{} seed {seed} ep {}: {ret:.2}", agent.name(), episode + 1));
+        self.episodes.set_message(format!(
+            "{} seed {seed} ep {}: {ret:.2}",
+            agent.name(),
+            episode + 1
+        ));
         self.episodes.inc(1);
     }
 }
@@ -103,9 +106,11 @@ fn experiment(args: &ExperimentArgs) -> anyhow::Result<()> {
     let bars = Bars::new(total, args.quiet);
     let all = run_experiment(&spec, &bars)?;
     bars.finish();
+    // Files first: a closed stdout must never cost the results.
+    let written = write_outputs(&spec.out, &all)?;
     let refs: Vec<_> = all.iter().collect();
-    println!(
-        "{} truth {:?}, {} run(s) x {} episode(s), {} sims, exploration {}, {} particles",
+    let mut text = format!(
+        "{} truth {:?}, {} run(s) x {} episode(s), {} sims, exploration {}, {} particles\n",
         spec.domain.name(),
         spec.truth,
         spec.runs,
@@ -114,11 +119,18 @@ fn experiment(args: &ExperimentArgs) -> anyhow::Result<()> {
         spec.exploration,
         spec.particles
     );
-    print!("{}", episode_table(&refs));
-    for path in write_outputs(&spec.out, &all)? {
-        println!("wrote {}", path.display());
+    text.push_str(&episode_table(&refs));
+    for path in written {
+        text.push_str(&format!("wrote {}\n", path.display()));
     }
+    say(&text);
     Ok(())
+}
+
+/// Prints to stdout; a closed pipe (`robrl ... | head`) is not an error.
+fn say(text: &str) {
+    use std::io::Write;
+    let _ = std::io::stdout().lock().write_all(text.as_bytes());
 }
 
 fn prior(args: &PriorCommandArgs) -> anyhow::Result<()> {
@@ -130,30 +142,46 @@ fn prior(args: &PriorCommandArgs) -> anyhow::Result<()> {
         World::Otd(domain) => {
             let epochs = 2 * domain.prior_hypotheses_len() * command.training.epochs as u64;
             bars.prior_started(command.variant, epochs);
-            train_ensemble(domain, command.variant, &command.training, params, command.jobs, &|| bars.prior_epoch())?
+            train_ensemble(
+                domain,
+                command.variant,
+                &command.training,
+                params,
+                command.jobs,
+                &|| bars.prior_epoch(),
+            )?
         }
         World::Std(domain) => {
             let epochs = 2 * domain.prior_hypotheses_len() * command.training.epochs as u64;
             bars.prior_started(command.variant, epochs);
-            train_ensemble(domain, command.variant, &command.training, params, command.jobs, &|| bars.prior_epoch())?
+            train_ensemble(
+                domain,
+                command.variant,
+                &command.training,
+                params,
+                command.jobs,
+                &|| bars.prior_epoch(),
+            )?
         }
     };
     write_prior(&command.out, &ensemble)?;
     bars.prior_ready(&command.out, Provenance::Trained);
-    println!(
-        "{} members in {:.1} s ({:.2} s per member on {} thread(s))",
+    let mut text = format!(
+        "{} members in {:.1} s ({:.2} s per member on {} thread(s))\n",
         ensemble.members.len(),
         started.elapsed().as_secs_f64(),
-        started.elapsed().as_secs_f64() / ensemble.members.len() as f64 * command.jobs.min(ensemble.members.len()) as f64,
+        started.elapsed().as_secs_f64() / ensemble.members.len() as f64
+            * command.jobs.min(ensemble.members.len()) as f64,
         command.jobs
     );
     for member in &ensemble.members {
-        println!(
-            "  truth {:?}: final loss transition {:.4}, observation {:.4}",
+        text.push_str(&format!(
+            "  truth {:?}: final loss transition {:.4}, observation {:.4}\n",
             member.truth, member.final_loss.0, member.final_loss.1
-        );
+        ));
     }
-    println!("wrote {}", command.out.display());
+    text.push_str(&format!("wrote {}\n", command.out.display()));
+    say(&text);
     Ok(())
 }
 
@@ -170,10 +198,45 @@ impl<D: robrl_domains::FactoredPomdp> HypothesisCount for D {
 fn bench_command(args: &BenchArgs) -> anyhow::Result<()> {
     match args.target.as_str() {
         "planner" => {
-            print!("{}", bench::render(&bench::planner_figures(args.sims, args.searches)));
+            say(&bench::render(&bench::planner_figures(
+                args.sims,
+                args.searches,
+            )));
             Ok(())
         }
-        other => Err(UsageError::new("target", format!("unknown bench '{other}' (expected planner)")).into()),
+        "learner" => {
+            let training = args.prior.validate()?;
+            if args.particles == 0 {
+                return Err(UsageError::new("particles", "must be at least 1").into());
+            }
+            let otd = robrl_domains::Otd::with_order([0, 1, 2]);
+            let params = World::Otd(otd.clone()).prior_params();
+            let bars = Bars::new(0, false);
+            bars.prior_started(Variant::Factored, 12 * training.epochs as u64);
+            let jobs = std::thread::available_parallelism().map_or(1, |n| n.get());
+            let (prior, path, provenance) = robrl_runtime::prior_store::load_or_train(
+                &otd,
+                Variant::Factored,
+                &training,
+                params,
+                &args.prior_cache,
+                jobs,
+                &|| bars.prior_epoch(),
+            )?;
+            bars.prior_ready(&path, provenance);
+            say(&bench::render(&bench::learner_figures(
+                &training,
+                &prior,
+                args.particles,
+                args.sims,
+            )));
+            Ok(())
+        }
+        other => Err(UsageError::new(
+            "target",
+            format!("unknown bench '{other}' (expected planner or learner)"),
+        )
+        .into()),
     }
 }
 
@@ -183,7 +246,9 @@ fn parse_cli() -> Result<Cli, ExitCode> {
         use clap::error::ErrorKind;
         if matches!(
             error.kind(),
-            ErrorKind::DisplayHelp | ErrorKind::DisplayVersion | ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand
+            ErrorKind::DisplayHelp
+                | ErrorKind::DisplayVersion
+                | ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand
         ) {
             let _ = error.print();
             return ExitCode::SUCCESS;
@@ -211,10 +276,16 @@ fn main() -> ExitCode {
         Err(error) => {
             eprintln!("robrl: error: {error:#}");
             let is_usage = error.downcast_ref::<UsageError>().is_some()
-                || error.downcast_ref::<robrl_runtime::prior_store::StoreError>().is_some_and(|e| {
-                    matches!(e, robrl_runtime::prior_store::StoreError::Invalid { .. })
-                });
-            if is_usage { ExitCode::from(USAGE) } else { ExitCode::FAILURE }
+                || error
+                    .downcast_ref::<robrl_runtime::prior_store::StoreError>()
+                    .is_some_and(|e| {
+                        matches!(e, robrl_runtime::prior_store::StoreError::Invalid { .. })
+                    });
+            if is_usage {
+                ExitCode::from(USAGE)
+            } else {
+                ExitCode::FAILURE
+            }
         }
     }
 }

@@ -11,7 +11,9 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use robrl_actors::learner::Variant;
-use robrl_actors::learner::prior::{PriorEnsemble, PriorError, PriorHeader, PriorTraining, expected_header, train_ensemble};
+use robrl_actors::learner::prior::{
+    PriorEnsemble, PriorError, PriorHeader, PriorTraining, expected_header, train_ensemble,
+};
 use robrl_domains::FactoredPomdp;
 
 use crate::results::write_atomic;
@@ -44,13 +46,23 @@ pub enum StoreError {
 pub fn cache_path(cache: &Path, header: &PriorHeader) -> PathBuf {
     let encoded = rmp_serde::to_vec_named(header).unwrap_or_default();
     let key = crc32fast::hash(&encoded);
-    cache.join(format!("{}-{}-{key:08x}.prior", header.domain, header.variant.name()))
+    cache.join(format!(
+        "{}-{}-{key:08x}.prior",
+        header.domain,
+        header.variant.name()
+    ))
 }
 
 /// Reads a prior and checks it against `expected`.
 pub fn read_prior(path: &Path, expected: &PriorHeader) -> Result<PriorEnsemble, StoreError> {
-    let bytes = fs::read(path).map_err(|source| StoreError::Io { path: path.to_path_buf(), source })?;
-    let invalid = |source| StoreError::Invalid { path: path.to_path_buf(), source };
+    let bytes = fs::read(path).map_err(|source| StoreError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    let invalid = |source| StoreError::Invalid {
+        path: path.to_path_buf(),
+        source,
+    };
     let prior = PriorEnsemble::from_bytes(&bytes).map_err(invalid)?;
     prior.header.check_matches(expected).map_err(invalid)?;
     Ok(prior)
@@ -58,9 +70,10 @@ pub fn read_prior(path: &Path, expected: &PriorHeader) -> Result<PriorEnsemble, 
 
 /// Writes a prior atomically.
 pub fn write_prior(path: &Path, prior: &PriorEnsemble) -> Result<(), StoreError> {
-    let bytes = prior
-        .to_bytes()
-        .map_err(|source| StoreError::Invalid { path: path.to_path_buf(), source })?;
+    let bytes = prior.to_bytes().map_err(|source| StoreError::Invalid {
+        path: path.to_path_buf(),
+        source,
+    })?;
     write_atomic(path, "tmp", |tmp| {
         let mut file = File::create(tmp)?;
         file.write_all(&bytes)?;

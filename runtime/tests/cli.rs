@@ -185,3 +185,121 @@ fn bench_planner_prints_throughput() {
     let output = robrl(&["bench", "nothing"]);
     assert_eq!(output.status.code(), Some(2));
 }
+
+const TINY_PRIOR: [&str; 6] = [
+    "--prior-hidden",
+    "8",
+    "--prior-epochs",
+    "5",
+    "--prior-samples",
+    "50",
+];
+
+#[test]
+fn learner_reuses_its_cached_prior_and_rejects_a_corrupt_one() {
+    let dir = tempfile::tempdir().expect("a temp dir");
+    let cache = dir.path().join("priors");
+    let out = dir.path().join("out");
+    let mut args = vec![
+        "experiment",
+        "--agent",
+        "factored",
+        "--episodes",
+        "1",
+        "--sims",
+        "32",
+        "--particles",
+        "16",
+        "--quiet",
+        "--prior-cache",
+        cache.to_str().expect("utf-8"),
+        "--out",
+        out.to_str().expect("utf-8"),
+    ];
+    args.extend(TINY_PRIOR);
+    let first = robrl(&args);
+    assert!(
+        first.status.success(),
+        "{}",
+        String::from_utf8_lossy(&first.stderr)
+    );
+    let priors: Vec<_> = std::fs::read_dir(&cache)
+        .expect("cache dir")
+        .map(|e| e.expect("entry").path())
+        .collect();
+    assert_eq!(priors.len(), 1, "one cached prior: {priors:?}");
+    let modified = std::fs::metadata(&priors[0])
+        .expect("metadata")
+        .modified()
+        .expect("mtime");
+    let second = robrl(&args);
+    assert!(second.status.success());
+    assert_eq!(
+        std::fs::metadata(&priors[0])
+            .expect("metadata")
+            .modified()
+            .expect("mtime"),
+        modified,
+        "reused, not retrained"
+    );
+    let results = std::fs::read(out.join("results.json")).expect("results");
+    // Corrupt the cached prior: the next run refuses it with one line naming the file.
+    let mut bytes = std::fs::read(&priors[0]).expect("read");
+    let at = bytes.len() / 2;
+    bytes[at] ^= 0xff;
+    std::fs::write(&priors[0], &bytes).expect("write");
+    let third = robrl(&args);
+    assert_eq!(third.status.code(), Some(2));
+    let stderr = String::from_utf8_lossy(&third.stderr);
+    assert_eq!(stderr.trim().lines().count(), 1, "{stderr}");
+    assert!(
+        stderr.contains("checksum") && stderr.contains(".prior"),
+        "{stderr}"
+    );
+    assert_eq!(
+        std::fs::read(&priors[0]).expect("read"),
+        bytes,
+        "the corrupt file is kept for inspection"
+    );
+    assert_eq!(
+        std::fs::read(out.join("results.json")).expect("results"),
+        results,
+        "earlier results untouched"
+    );
+}
+
+#[test]
+fn prior_command_writes_a_checked_file() {
+    let dir = tempfile::tempdir().expect("a temp dir");
+    let file = dir.path().join("std.prior");
+    let mut args = vec![
+        "prior",
+        "--domain",
+        "std",
+        "--variant",
+        "baddr",
+        "--quiet",
+        "--out",
+        file.to_str().expect("utf-8"),
+    ];
+    args.extend(TINY_PRIOR);
+    let output = robrl(&args);
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    assert!(stdout.contains("6 members"), "{stdout}");
+    let bytes = std::fs::read(&file).expect("prior file");
+    assert!(bytes.starts_with(b"RBRLPRIR"));
+    let bad = robrl(&[
+        "prior",
+        "--variant",
+        "deep",
+        "--out",
+        file.to_str().expect("utf-8"),
+    ]);
+    assert_eq!(bad.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("--variant"));
+}

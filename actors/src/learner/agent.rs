@@ -27,7 +27,12 @@ pub struct BaAgent<D: FactoredPomdp> {
 impl<D: FactoredPomdp> BaAgent<D> {
     /// An agent of `prior`'s variant on `domain` (its structure only: the agent never reads
     /// the domain's truth).
-    pub fn new(domain: D, prior: &PriorEnsemble, planner: PomcpConfig, settings: BeliefSettings) -> Self {
+    pub fn new(
+        domain: D,
+        prior: &PriorEnsemble,
+        planner: PomcpConfig,
+        settings: BeliefSettings,
+    ) -> Self {
         let spec = NetSpec::new(&domain, prior.header.variant);
         Self {
             model: BaModel::new(domain, spec, prior.particles()),
@@ -70,7 +75,11 @@ impl<D: FactoredPomdp> Agent for BaAgent<D> {
             Some(belief) => belief.reset_states(),
             None => {
                 let mut rng = rng_for(run_seed, episode, 0, Purpose::EpisodeStart);
-                self.belief = Some(Belief::from_prior(&self.model, self.settings.particles, &mut rng));
+                self.belief = Some(Belief::from_prior(
+                    &self.model,
+                    self.settings.particles,
+                    &mut rng,
+                ));
             }
         }
     }
@@ -79,11 +88,23 @@ impl<D: FactoredPomdp> Agent for BaAgent<D> {
         let belief = self.belief.as_ref().expect("begin_episode ran first");
         let mut rng = rng_for(ctx.run_seed, ctx.episode, ctx.step, Purpose::Plan);
         let sample = |rng: &mut rand_pcg::Pcg64Mcg| belief.sample(rng);
-        let plan = self.tree.search(&self.model, sample, ctx.steps_left, &self.planner, clock, &mut rng);
+        let plan = self.tree.search(
+            &self.model,
+            sample,
+            ctx.steps_left,
+            &self.planner,
+            clock,
+            &mut rng,
+        );
         (plan.action, Some(plan.stats))
     }
 
-    fn observe(&mut self, ctx: &StepContext, action: Action, obs: &FeatureVec) -> Option<FilterStats> {
+    fn observe(
+        &mut self,
+        ctx: &StepContext,
+        action: Action,
+        obs: &FeatureVec,
+    ) -> Option<FilterStats> {
         let belief = self.belief.as_mut().expect("begin_episode ran first");
         let mut rng = rng_for(ctx.run_seed, ctx.episode, ctx.step, Purpose::Belief);
         let stats = belief.update(&self.model, action, obs, &self.settings, &mut rng);

@@ -61,7 +61,11 @@ pub struct UpdateStats {
 impl UpdateStats {
     /// Accepted proposals per attempt.
     pub fn acceptance_rate(&self) -> f64 {
-        if self.attempts == 0 { 0.0 } else { self.accepted as f64 / self.attempts as f64 }
+        if self.attempts == 0 {
+            0.0
+        } else {
+            self.accepted as f64 / self.attempts as f64
+        }
     }
 }
 
@@ -82,7 +86,11 @@ pub struct Belief {
 
 impl Belief {
     /// The initial belief: `P` draws from the model's prior `p(s0, w)`.
-    pub fn from_prior<D: FactoredPomdp, R: Rng + ?Sized>(model: &BaModel<D>, particles: usize, rng: &mut R) -> Self {
+    pub fn from_prior<D: FactoredPomdp, R: Rng + ?Sized>(
+        model: &BaModel<D>,
+        particles: usize,
+        rng: &mut R,
+    ) -> Self {
         let particles = (0..particles)
             .map(|_| {
                 let state = model.sample_initial_state(rng);
@@ -112,7 +120,9 @@ impl Belief {
 
     /// A uniformly drawn particle's state (a root sample for the planner).
     pub fn sample<R: Rng + ?Sized>(&self, rng: &mut R) -> BaState {
-        self.particles[rng.random_range(0..self.particles.len())].state.clone()
+        self.particles[rng.random_range(0..self.particles.len())]
+            .state
+            .clone()
     }
 
     /// Resets every state to its `s0`, keeping the networks (an episode start).
@@ -124,8 +134,11 @@ impl Belief {
 
     /// Distinct network sets held (shared copies counted once).
     pub fn distinct_networks(&self) -> usize {
-        let mut pointers: Vec<*const ParticleNets> =
-            self.particles.iter().map(|p| Arc::as_ptr(&p.state.nets)).collect();
+        let mut pointers: Vec<*const ParticleNets> = self
+            .particles
+            .iter()
+            .map(|p| Arc::as_ptr(&p.state.nets))
+            .collect();
         pointers.sort_unstable();
         pointers.dedup();
         pointers.len()
@@ -133,7 +146,10 @@ impl Belief {
 
     /// Bytes of network parameters held (shared copies counted once).
     pub fn network_bytes(&self) -> usize {
-        let per_set = self.particles.first().map_or(0, |p| p.state.nets.num_params());
+        let per_set = self
+            .particles
+            .first()
+            .map_or(0, |p| p.state.nets.num_params());
         self.distinct_networks() * per_set * std::mem::size_of::<f32>()
     }
 
@@ -147,7 +163,10 @@ impl Belief {
         rng: &mut R,
     ) -> UpdateStats {
         let target = self.particles.len();
-        let cap = settings.attempts_per_particle.saturating_mul(target as u64).max(1);
+        let cap = settings
+            .attempts_per_particle
+            .saturating_mul(target as u64)
+            .max(1);
         let mut scratch = ModelScratch::default();
         let mut stats = UpdateStats::default();
         let mut accepted: Vec<Particle> = Vec::with_capacity(target);
@@ -171,9 +190,22 @@ impl Belief {
             }
             model.sample_observation(s, action, &next, nets, &mut candidate, &mut scratch, rng);
             if candidate == *obs {
-                let nets = learn(model, nets, s, action, &next, obs, settings, &mut scratch, rng);
+                let nets = learn(
+                    model,
+                    nets,
+                    s,
+                    action,
+                    &next,
+                    obs,
+                    settings,
+                    &mut scratch,
+                    rng,
+                );
                 accepted.push(Particle {
-                    state: BaState { features: next, nets },
+                    state: BaState {
+                        features: next,
+                        nets,
+                    },
                     initial: particle.initial,
                 });
             } else if matched_known.len() < target {
@@ -183,13 +215,30 @@ impl Belief {
         stats.accepted = accepted.len() as u64;
         if accepted.is_empty() {
             stats.fallback_unmatched = true;
-            let pool = if matched_known.is_empty() { unmatched } else { matched_known };
+            let pool = if matched_known.is_empty() {
+                unmatched
+            } else {
+                matched_known
+            };
             for (index, next) in pool {
                 let particle = &self.particles[index];
                 let s = &particle.state.features;
-                let nets = learn(model, &particle.state.nets, s, action, &next, obs, settings, &mut scratch, rng);
+                let nets = learn(
+                    model,
+                    &particle.state.nets,
+                    s,
+                    action,
+                    &next,
+                    obs,
+                    settings,
+                    &mut scratch,
+                    rng,
+                );
                 accepted.push(Particle {
-                    state: BaState { features: next, nets },
+                    state: BaState {
+                        features: next,
+                        nets,
+                    },
                     initial: particle.initial,
                 });
             }

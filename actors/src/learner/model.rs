@@ -108,7 +108,8 @@ impl<D: FactoredPomdp> BaModel<D> {
         } else {
             *state
         };
-        self.spec.encode_transition_input(state, action, &mut scratch.input);
+        self.spec
+            .encode_transition_input(state, action, &mut scratch.input);
         scratch.classes.resize(self.spec.transition.len(), 0);
         nets.transition
             .sample(&scratch.input, rng, &mut scratch.net, &mut scratch.classes);
@@ -153,7 +154,8 @@ impl<D: FactoredPomdp> BaModel<D> {
         scratch: &mut ModelScratch,
         rng: &mut R,
     ) {
-        self.spec.encode_observation_input(state, action, next, &mut scratch.input);
+        self.spec
+            .encode_observation_input(state, action, next, &mut scratch.input);
         scratch.classes.resize(self.spec.observation.len(), 0);
         nets.observation
             .sample(&scratch.input, rng, &mut scratch.net, &mut scratch.classes);
@@ -184,11 +186,24 @@ impl<D: FactoredPomdp> Pomdp for BaModel<D> {
         self.prior[rng.random_range(0..self.prior.len())].clone()
     }
 
-    fn step<R: Rng + ?Sized>(&self, state: &BaState, action: Action, rng: &mut R) -> Transition<BaState, FeatureVec> {
+    fn step<R: Rng + ?Sized>(
+        &self,
+        state: &BaState,
+        action: Action,
+        rng: &mut R,
+    ) -> Transition<BaState, FeatureVec> {
         let mut scratch = self.scratch.borrow_mut();
         let next = self.sample_next(&state.features, action, &state.nets, &mut scratch, rng);
         let mut obs = self.known_observation(&next);
-        self.sample_observation(&state.features, action, &next, &state.nets, &mut obs, &mut scratch, rng);
+        self.sample_observation(
+            &state.features,
+            action,
+            &next,
+            &state.nets,
+            &mut obs,
+            &mut scratch,
+            rng,
+        );
         Transition {
             reward: self.domain.reward(&state.features, action, &next),
             terminal: self.domain.is_terminal(&next),

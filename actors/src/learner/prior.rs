@@ -114,7 +114,9 @@ pub enum PriorError {
         found: u32,
     },
     /// Shorter or longer than its header says.
-    #[error("prior is truncated or has trailing bytes ({found} payload bytes, header says {expected})")]
+    #[error(
+        "prior is truncated or has trailing bytes ({found} payload bytes, header says {expected})"
+    )]
     Length {
         /// Payload bytes present.
         found: u64,
@@ -146,7 +148,12 @@ pub enum PriorError {
 }
 
 /// The header a prior for `domain` and `variant` trained with `training` must have.
-pub fn expected_header<D: FactoredPomdp>(domain: &D, variant: Variant, training: &PriorTraining, params: Vec<(String, String)>) -> PriorHeader {
+pub fn expected_header<D: FactoredPomdp>(
+    domain: &D,
+    variant: Variant,
+    training: &PriorTraining,
+    params: Vec<(String, String)>,
+) -> PriorHeader {
     let spec = NetSpec::new(domain, variant);
     PriorHeader {
         format_version: PRIOR_FORMAT_VERSION,
@@ -162,21 +169,45 @@ pub fn expected_header<D: FactoredPomdp>(domain: &D, variant: Variant, training:
 impl PriorHeader {
     /// Checks that `self` (from a file) matches `expected`, naming the first differing field.
     pub fn check_matches(&self, expected: &PriorHeader) -> Result<(), PriorError> {
-        let mismatch = |field, found: String, expected: String| Err(PriorError::Mismatch { field, found, expected });
+        let mismatch = |field, found: String, expected: String| {
+            Err(PriorError::Mismatch {
+                field,
+                found,
+                expected,
+            })
+        };
         if self.domain != expected.domain {
             return mismatch("domain", self.domain.clone(), expected.domain.clone());
         }
         if self.variant != expected.variant {
-            return mismatch("variant", self.variant.name().into(), expected.variant.name().into());
+            return mismatch(
+                "variant",
+                self.variant.name().into(),
+                expected.variant.name().into(),
+            );
         }
         if self.domain_params != expected.domain_params {
-            return mismatch("domain_params", format!("{:?}", self.domain_params), format!("{:?}", expected.domain_params));
+            return mismatch(
+                "domain_params",
+                format!("{:?}", self.domain_params),
+                format!("{:?}", expected.domain_params),
+            );
         }
         if self.training != expected.training {
-            return mismatch("training", format!("{:?}", self.training), format!("{:?}", expected.training));
+            return mismatch(
+                "training",
+                format!("{:?}", self.training),
+                format!("{:?}", expected.training),
+            );
         }
-        if self.transition_shape != expected.transition_shape || self.observation_shape != expected.observation_shape {
-            return mismatch("network shapes", format!("{:?}", self.transition_shape), format!("{:?}", expected.transition_shape));
+        if self.transition_shape != expected.transition_shape
+            || self.observation_shape != expected.observation_shape
+        {
+            return mismatch(
+                "network shapes",
+                format!("{:?}", self.transition_shape),
+                format!("{:?}", expected.transition_shape),
+            );
         }
         Ok(())
     }
@@ -198,7 +229,12 @@ pub struct Dataset {
 }
 
 /// Random-policy transitions of `hypothesis`'s true simulator, encoded for `spec`.
-pub fn random_policy_dataset<D: FactoredPomdp, R: Rng + ?Sized>(hypothesis: &D, spec: &NetSpec, samples: usize, rng: &mut R) -> Dataset {
+pub fn random_policy_dataset<D: FactoredPomdp, R: Rng + ?Sized>(
+    hypothesis: &D,
+    spec: &NetSpec,
+    samples: usize,
+    rng: &mut R,
+) -> Dataset {
     let mut data = Dataset::default();
     let (mut input, mut targets) = (Vec::new(), Vec::new());
     let mut state = hypothesis.sample_initial_state(rng);
@@ -206,7 +242,10 @@ pub fn random_policy_dataset<D: FactoredPomdp, R: Rng + ?Sized>(hypothesis: &D, 
     while data.len < samples {
         let action = rng.random_range(0..hypothesis.num_actions());
         let step = hypothesis.step(&state, action, rng);
-        let (s, next) = (hypothesis.features(&state), hypothesis.features(&step.state));
+        let (s, next) = (
+            hypothesis.features(&state),
+            hypothesis.features(&step.state),
+        );
         spec.encode_transition_input(&s, action, &mut input);
         data.transition_x.extend_from_slice(&input);
         spec.encode_transition_targets(&s, &next, &mut targets);
@@ -228,12 +267,22 @@ pub fn random_policy_dataset<D: FactoredPomdp, R: Rng + ?Sized>(hypothesis: &D, 
 }
 
 /// Trains one member on `hypothesis`; `on_epoch` is called after every epoch of each net.
-pub fn train_member<D: FactoredPomdp>(hypothesis: &D, variant: Variant, training: &PriorTraining, seed: u64, on_epoch: &dyn Fn()) -> Result<PriorMember, MlpError> {
+pub fn train_member<D: FactoredPomdp>(
+    hypothesis: &D,
+    variant: Variant,
+    training: &PriorTraining,
+    seed: u64,
+    on_epoch: &dyn Fn(),
+) -> Result<PriorMember, MlpError> {
     let spec = NetSpec::new(hypothesis, variant);
     let mut rng = Pcg64Mcg::seed_from_u64(seed);
     let data = random_policy_dataset(hypothesis, &spec, training.samples, &mut rng);
     let mut batch = BatchScratch::new();
-    let mut train = |shape: MlpShape, xs: &[f32], ys: &[u8], rng: &mut Pcg64Mcg| -> Result<(Mlp, f32), MlpError> {
+    let mut train = |shape: MlpShape,
+                     xs: &[f32],
+                     ys: &[u8],
+                     rng: &mut Pcg64Mcg|
+     -> Result<(Mlp, f32), MlpError> {
         let mut net = Mlp::new(shape, rng)?;
         let mut loss = f32::NAN;
         for _ in 0..training.epochs {
@@ -242,28 +291,51 @@ pub fn train_member<D: FactoredPomdp>(hypothesis: &D, variant: Variant, training
         }
         Ok((net, loss))
     };
-    let (transition, t_loss) = train(spec.transition_shape(training.hidden, training.dropout), &data.transition_x, &data.transition_y, &mut rng)?;
-    let (observation, o_loss) = train(spec.observation_shape(training.hidden, training.dropout), &data.observation_x, &data.observation_y, &mut rng)?;
+    let (transition, t_loss) = train(
+        spec.transition_shape(training.hidden, training.dropout),
+        &data.transition_x,
+        &data.transition_y,
+        &mut rng,
+    )?;
+    let (observation, o_loss) = train(
+        spec.observation_shape(training.hidden, training.dropout),
+        &data.observation_x,
+        &data.observation_y,
+        &mut rng,
+    )?;
     Ok(PriorMember {
         truth: hypothesis.truth(),
         initial: hypothesis.initial_features().as_slice().to_vec(),
-        nets: ParticleNets { transition, observation },
+        nets: ParticleNets {
+            transition,
+            observation,
+        },
         final_loss: (t_loss, o_loss),
     })
 }
 
 /// Trains the ensemble of `domain`'s prior hypotheses on `jobs` threads.
 /// `on_epoch` is called after every epoch of every net (2 x members x epochs calls).
-pub fn train_ensemble<D: FactoredPomdp + Sync>(domain: &D, variant: Variant, training: &PriorTraining, params: Vec<(String, String)>, jobs: usize, on_epoch: &(dyn Fn() + Sync)) -> Result<PriorEnsemble, MlpError> {
+pub fn train_ensemble<D: FactoredPomdp + Sync>(
+    domain: &D,
+    variant: Variant,
+    training: &PriorTraining,
+    params: Vec<(String, String)>,
+    jobs: usize,
+    on_epoch: &(dyn Fn() + Sync),
+) -> Result<PriorEnsemble, MlpError> {
     let hypotheses = domain.prior_hypotheses();
     let next = AtomicUsize::new(0);
-    let members: Mutex<Vec<Option<Result<PriorMember, MlpError>>>> = Mutex::new((0..hypotheses.len()).map(|_| None).collect());
+    let members: Mutex<Vec<Option<Result<PriorMember, MlpError>>>> =
+        Mutex::new((0..hypotheses.len()).map(|_| None).collect());
     std::thread::scope(|scope| {
         for _ in 0..jobs.clamp(1, hypotheses.len()) {
             scope.spawn(|| {
                 loop {
                     let k = next.fetch_add(1, Ordering::Relaxed);
-                    let Some(hypothesis) = hypotheses.get(k) else { break };
+                    let Some(hypothesis) = hypotheses.get(k) else {
+                        break;
+                    };
                     let seed = derive_seed(training.seed, k as u64, 0, Purpose::Prior);
                     let member = train_member(hypothesis, variant, training, seed, on_epoch);
                     members.lock().expect("no trainer panicked")[k] = Some(member);
@@ -297,7 +369,8 @@ impl PriorEnsemble {
 
     /// Encodes the ensemble (see the module doc for the format).
     pub fn to_bytes(&self) -> Result<Vec<u8>, PriorError> {
-        let payload = rmp_serde::to_vec_named(self).map_err(|e| PriorError::Decode(e.to_string()))?;
+        let payload =
+            rmp_serde::to_vec_named(self).map_err(|e| PriorError::Decode(e.to_string()))?;
         let mut bytes = Vec::with_capacity(payload.len() + 24);
         bytes.extend_from_slice(&PRIOR_MAGIC);
         bytes.extend_from_slice(&PRIOR_FORMAT_VERSION.to_le_bytes());
@@ -321,14 +394,20 @@ impl PriorEnsemble {
         let expected = u64::from_le_bytes(bytes[16..24].try_into().expect("8 bytes"));
         let payload = &bytes[24..];
         if payload.len() as u64 != expected {
-            return Err(PriorError::Length { found: payload.len() as u64, expected });
+            return Err(PriorError::Length {
+                found: payload.len() as u64,
+                expected,
+            });
         }
         if crc32fast::hash(payload) != crc {
             return Err(PriorError::Checksum);
         }
-        let ensemble: PriorEnsemble = rmp_serde::from_slice(payload).map_err(|e| PriorError::Decode(e.to_string()))?;
+        let ensemble: PriorEnsemble =
+            rmp_serde::from_slice(payload).map_err(|e| PriorError::Decode(e.to_string()))?;
         for (k, member) in ensemble.members.iter().enumerate() {
-            if *member.nets.transition.shape() != ensemble.header.transition_shape || *member.nets.observation.shape() != ensemble.header.observation_shape {
+            if *member.nets.transition.shape() != ensemble.header.transition_shape
+                || *member.nets.observation.shape() != ensemble.header.observation_shape
+            {
                 return Err(PriorError::MemberShape(k));
             }
         }

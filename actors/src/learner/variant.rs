@@ -31,7 +31,12 @@ pub enum Variant {
 
 impl Variant {
     /// All variants, in the order of the ablation.
-    pub const ALL: [Variant; 4] = [Variant::Factored, Variant::Baddr, Variant::Trans, Variant::Obs];
+    pub const ALL: [Variant; 4] = [
+        Variant::Factored,
+        Variant::Baddr,
+        Variant::Trans,
+        Variant::Obs,
+    ];
 
     /// Name as on the command line.
     pub fn name(self) -> &'static str {
@@ -92,9 +97,18 @@ impl NetSpec {
         let card = |i: usize| usize::from(schema[i].cardinality);
         let mut transition = Vec::new();
         if !variant.knows_transition() {
-            transition.push((TransitionTarget::Feature(domain.spot_feature()), card(domain.spot_feature())));
-            transition.push((TransitionTarget::Duration, usize::from(domain.max_duration()) + 1));
-            transition.push((TransitionTarget::Feature(domain.room_feature()), card(domain.room_feature())));
+            transition.push((
+                TransitionTarget::Feature(domain.spot_feature()),
+                card(domain.spot_feature()),
+            ));
+            transition.push((
+                TransitionTarget::Duration,
+                usize::from(domain.max_duration()) + 1,
+            ));
+            transition.push((
+                TransitionTarget::Feature(domain.room_feature()),
+                card(domain.room_feature()),
+            ));
         }
         for &i in domain.human_features() {
             transition.push((TransitionTarget::Feature(i), card(i)));
@@ -116,20 +130,36 @@ impl NetSpec {
     }
 
     /// Writes the transition net input for `(s, a)` into `input`.
-    pub fn encode_transition_input(&self, state: &FeatureVec, action: Action, input: &mut Vec<f32>) {
+    pub fn encode_transition_input(
+        &self,
+        state: &FeatureVec,
+        action: Action,
+        input: &mut Vec<f32>,
+    ) {
         input.clear();
         input.extend(self.inputs.iter().map(|&i| f32::from(state.get(i))));
         input.extend((0..self.actions).map(|k| if k == action { 1.0 } else { 0.0 }));
     }
 
     /// Writes the observation net input for `(s, a, s')` into `input`.
-    pub fn encode_observation_input(&self, state: &FeatureVec, action: Action, next: &FeatureVec, input: &mut Vec<f32>) {
+    pub fn encode_observation_input(
+        &self,
+        state: &FeatureVec,
+        action: Action,
+        next: &FeatureVec,
+        input: &mut Vec<f32>,
+    ) {
         self.encode_transition_input(state, action, input);
         input.extend(self.inputs.iter().map(|&i| f32::from(next.get(i))));
     }
 
     /// The transition net's targets for `(s, s')`.
-    pub fn encode_transition_targets(&self, state: &FeatureVec, next: &FeatureVec, out: &mut Vec<u8>) {
+    pub fn encode_transition_targets(
+        &self,
+        state: &FeatureVec,
+        next: &FeatureVec,
+        out: &mut Vec<u8>,
+    ) {
         out.clear();
         let t = self.time_feature;
         out.extend(self.transition.iter().map(|&(target, _)| match target {
@@ -195,7 +225,9 @@ mod tests {
 
     #[test]
     fn imperfect_observation_moves_the_basket_to_the_learned_part() {
-        let otd = Otd::with_order([0, 1, 2]).with_p_correct(0.5).expect("valid");
+        let otd = Otd::with_order([0, 1, 2])
+            .with_p_correct(0.5)
+            .expect("valid");
         let spec = NetSpec::new(&otd, Variant::Factored);
         assert_eq!(spec.observation.len(), 4, "basket bits and stage");
     }

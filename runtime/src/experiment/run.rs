@@ -43,12 +43,19 @@ impl Progress for Silent {
 }
 
 /// Runs every agent of `spec` and collects one results set per agent.
-pub fn run_experiment(spec: &ExperimentSpec, progress: &dyn Progress) -> Result<Vec<ExperimentResults>> {
+pub fn run_experiment(
+    spec: &ExperimentSpec,
+    progress: &dyn Progress,
+) -> Result<Vec<ExperimentResults>> {
     spec.agents
         .iter()
         .map(|&agent| match (&spec.world, &spec.prior_world) {
-            (World::Otd(world), World::Otd(prior)) => run_agent(spec, world, prior, agent, progress),
-            (World::Std(world), World::Std(prior)) => run_agent(spec, world, prior, agent, progress),
+            (World::Otd(world), World::Otd(prior)) => {
+                run_agent(spec, world, prior, agent, progress)
+            }
+            (World::Std(world), World::Std(prior)) => {
+                run_agent(spec, world, prior, agent, progress)
+            }
             _ => unreachable!("the prior world is built from the same domain"),
         })
         .collect()
@@ -77,7 +84,11 @@ pub fn prior_for<D: FactoredPomdp + Sync>(
 }
 
 /// The configuration recorded in `results.json`.
-pub fn config_json(spec: &ExperimentSpec, agent: AgentKind, prior: Option<&Path>) -> serde_json::Value {
+pub fn config_json(
+    spec: &ExperimentSpec,
+    agent: AgentKind,
+    prior: Option<&Path>,
+) -> serde_json::Value {
     let learner = matches!(agent, AgentKind::Learner(_));
     serde_json::json!({
         "prior": prior.map(|p| p.display().to_string()),
@@ -127,7 +138,9 @@ fn build_agent<D: FactoredPomdp + 'static>(
             };
             Box::new(BaAgent::new(prior_domain.clone(), prior, planner, settings))
         }
-        (AgentKind::Learner(_), None) => unreachable!("a learner's prior is loaded before its runs"),
+        (AgentKind::Learner(_), None) => {
+            unreachable!("a learner's prior is loaded before its runs")
+        }
     }
 }
 

@@ -19,6 +19,7 @@
 //! | prior-samples | 1000 | random-policy transitions per prior member | >= 1 |
 //! | prior-lr | 0.1 | prior training learning rate | > 0 |
 //! | prior-seed | 0 | seed of the prior ensemble | |
+//! | prior-hidden | 128 | hidden width of the networks | 1..=4096 |
 //! | prior-cache | out/priors | directory of cached priors | |
 //! | attempts | 32 | belief-update attempt cap per particle | >= 1 |
 
@@ -162,7 +163,10 @@ impl World {
                 .map(World::Otd)
                 .map_err(|e| UsageError::new(arg, e.to_string())),
             World::Std(_) if p_correct == 1.0 => Ok(self),
-            World::Std(_) => Err(UsageError::new(arg, "only the otd domain has an imperfect observation variant")),
+            World::Std(_) => Err(UsageError::new(
+                arg,
+                "only the otd domain has an imperfect observation variant",
+            )),
         }
     }
 
@@ -173,7 +177,10 @@ impl World {
                 ("n_tools".into(), otd.n_tools().to_string()),
                 ("p_correct".into(), otd.p_correct().to_string()),
             ],
-            World::Std(_) => vec![("speeds".into(), format!("{:?}", robrl_domains::speedy::SPEEDS))],
+            World::Std(_) => vec![(
+                "speeds".into(),
+                format!("{:?}", robrl_domains::speedy::SPEEDS),
+            )],
         }
     }
 }

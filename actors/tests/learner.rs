@@ -1,0 +1,252 @@
+//! The Bayesian learner's cores: the model's known parts, the belief update, copy on write,
+//! the prior file format.
+
+use std::sync::OnceLock;
+
+use rand::SeedableRng;
+use rand_pcg::Pcg64Mcg;
+use robrl_actors::learner::prior::{
+    PriorEnsemble, PriorError, PriorTraining, expected_header, train_ensemble,
+};
+use robrl_actors::learner::{BaModel, Belief, BeliefSettings, NetSpec, Variant};
+use robrl_domains::{FactoredPomdp, FeatureVec, Otd, Pomdp};
+
+fn tiny_training() -> PriorTraining {
+    PriorTraining {
+        samples: 300,
+        epochs: 60,
+        hidden: 16,
+        ..PriorTraining::default()
+    }
+}
+
+fn tiny_prior(variant: Variant) -> PriorEnsemble {
+    let otd = Otd::with_order([0, 1, 2]);
+    train_ensemble(&otd, variant, &tiny_training(), vec![], 2, &|| {}).expect("training works")
+}
+
+fn factored_prior() -> &'static PriorEnsemble {
+    static PRIOR: OnceLock<PriorEnsemble> = OnceLock::new();
+    PRIOR.get_or_init(|| tiny_prior(Variant::Factored))
+}
+
+fn model(prior: &PriorEnsemble) -> BaModel<Otd> {
+    let otd = Otd::with_order([0, 1, 2]);
+    let spec = NetSpec::new(&otd, prior.header.variant);
+    BaModel::new(otd, spec, prior.particles())
+}
+
+#[test]
+fn known_parts_are_exact_and_learned_parts_in_range() {
+    let model = model(factored_prior());
+    let otd = Otd::with_order([0, 1, 2]);
+    let mut rng = Pcg64Mcg::seed_from_u64(1);
+    let mut state = model.sample_initial_state(&mut rng);
+    for action in [0, 3, 1, 3, 2, 3, 3, 0] {
+        let step = model.step(&state, action, &mut rng);
+        let known = otd.known_transition(&state.features, action);
+        for i in [0, 1, 2] {
+            assert_eq!(step.state.features.get(i), known.get(i), "T_r feature {i}");
+        }
+        let mut known_obs = step.obs;
+        otd.known_observation(&step.state.features, &mut known_obs);
+        assert_eq!(known_obs, step.obs, "O_r part of the observation");
+        assert!(step.state.features.get(6) <= 3, "stage in range");
+        assert!(
+            std::sync::Arc::ptr_eq(&step.state.nets, &state.nets),
+            "networks frozen in a simulation"
+        );
+        state = step.state;
+    }
+}
+
+#[test]
+fn belief_shares_networks_until_updated_and_keeps_them_across_episodes() {
+    let prior = factored_prior();
+    let model = model(prior);
+    let mut rng = Pcg64Mcg::seed_from_u64(2);
+    let mut belief = Belief::from_prior(&model, 200, &mut rng);
+    assert_eq!(belief.len(), 200);
+    assert!(
+        belief.distinct_networks() <= prior.members.len(),
+        "copies share the members' weights"
+    );
+    let shared_bytes = belief.network_bytes();
+    let obs = FeatureVec::from_slice(&[0, 1, 0, 0, 0]);
+    let settings = BeliefSettings {
+        particles: 200,
+        ..BeliefSettings::default()
+    };
+    let stats = belief.update(&model, 0, &obs, &settings, &mut rng);
+    assert_eq!(stats.accepted, 200);
+    assert!(!stats.fallback_resampled && !stats.fallback_unmatched);
+    assert!(stats.attempts >= 200 && stats.acceptance_rate() > 0.0);
+    assert_eq!(
+        belief.distinct_networks(),
+        200,
+        "every accepted particle took its own SGD step"
+    );
+    assert!(belief.network_bytes() > shared_bytes);
+    for particle in belief.particles() {
+        assert_eq!(
+            particle.state.features.get(3),
+            1,
+            "the observed basket holds tool 0"
+        );
+    }
+    let before: Vec<_> = belief
+        .particles()
+        .iter()
+        .map(|p| p.state.nets.clone())
+        .collect();
+    belief.reset_states();
+    for (particle, nets) in belief.particles().iter().zip(&before) {
+        assert_eq!(
+            particle.state.features, particle.initial,
+            "state back to s0"
+        );
+        assert!(
+            std::sync::Arc::ptr_eq(&particle.state.nets, nets),
+            "weights kept"
+        );
+    }
+}
+
+#[test]
+fn belief_update_is_deterministic_for_a_seed() {
+    let model = model(factored_prior());
+    let run = || {
+        let mut rng = Pcg64Mcg::seed_from_u64(9);
+        let mut belief = Belief::from_prior(&model, 64, &mut rng);
+        let settings = BeliefSettings {
+            particles: 64,
+            ..BeliefSettings::default()
+        };
+        let stats = belief.update(
+            &model,
+            1,
+            &FeatureVec::from_slice(&[0, 0, 1, 0, 0]),
+            &settings,
+            &mut rng,
+        );
+        let first: Vec<f32> = belief.particles()[0].state.nets.transition.params()[..32].to_vec();
+        (stats, first)
+    };
+    assert_eq!(run(), run());
+}
+
+#[test]
+fn an_unexplainable_observation_uses_the_counted_fallback() {
+    let model = model(factored_prior());
+    let mut rng = Pcg64Mcg::seed_from_u64(3);
+    let mut belief = Belief::from_prior(&model, 32, &mut rng);
+    // Get-Tool ends in the tool room: room 1 contradicts the known T_r and O_r.
+    let impossible = FeatureVec::from_slice(&[1, 1, 0, 0, 0]);
+    let settings = BeliefSettings {
+        particles: 32,
+        attempts_per_particle: 4,
+        ..BeliefSettings::default()
+    };
+    let stats = belief.update(&model, 0, &impossible, &settings, &mut rng);
+    assert_eq!(stats.attempts, 128, "the cap holds");
+    assert_eq!(stats.accepted, 0);
+    assert_eq!(stats.rejected_known, 128);
+    assert!(stats.fallback_unmatched);
+    assert_eq!(belief.len(), 32, "the belief keeps its size");
+}
+
+#[test]
+fn prior_bytes_roundtrip_and_reject_corruption() {
+    let prior = factored_prior();
+    let bytes = prior.to_bytes().expect("encodes");
+    assert_eq!(&PriorEnsemble::from_bytes(&bytes).expect("decodes"), prior);
+    let mut flipped = bytes.clone();
+    let last = flipped.len() - 10;
+    flipped[last] ^= 0x40;
+    assert!(matches!(
+        PriorEnsemble::from_bytes(&flipped),
+        Err(PriorError::Checksum)
+    ));
+    assert!(matches!(
+        PriorEnsemble::from_bytes(&bytes[..bytes.len() - 1]),
+        Err(PriorError::Length { .. })
+    ));
+    assert!(matches!(
+        PriorEnsemble::from_bytes(b"not a prior at all, really"),
+        Err(PriorError::Magic)
+    ));
+    let mut version = bytes.clone();
+    version[8] = 99;
+    assert!(matches!(
+        PriorEnsemble::from_bytes(&version),
+        Err(PriorError::Version { found: 99 })
+    ));
+}
+
+#[test]
+fn prior_header_mismatch_names_the_field() {
+    let prior = factored_prior();
+    let otd = Otd::with_order([0, 1, 2]);
+    let same = expected_header(&otd, Variant::Factored, &tiny_training(), vec![]);
+    prior.header.check_matches(&same).expect("matches itself");
+    let other_variant = expected_header(&otd, Variant::Baddr, &tiny_training(), vec![]);
+    let err = prior
+        .header
+        .check_matches(&other_variant)
+        .expect_err("variant differs");
+    assert!(err.to_string().contains("variant"), "{err}");
+    let more_epochs = PriorTraining {
+        epochs: 61,
+        ..tiny_training()
+    };
+    let err = prior
+        .header
+        .check_matches(&expected_header(
+            &otd,
+            Variant::Factored,
+            &more_epochs,
+            vec![],
+        ))
+        .expect_err("training differs");
+    assert!(err.to_string().contains("training"), "{err}");
+}
+
+#[test]
+fn prior_training_is_independent_of_thread_count() {
+    let otd = Otd::with_order([0, 1, 2]);
+    let training = PriorTraining {
+        samples: 50,
+        epochs: 5,
+        hidden: 8,
+        ..PriorTraining::default()
+    };
+    let one = train_ensemble(&otd, Variant::Obs, &training, vec![], 1, &|| {}).expect("trains");
+    let two = train_ensemble(&otd, Variant::Obs, &training, vec![], 2, &|| {}).expect("trains");
+    assert_eq!(one, two);
+    assert_eq!(one.members.len(), 6);
+    assert_eq!(one.members[1].truth, vec![0, 2, 1]);
+}
+
+#[test]
+fn every_variant_plans_and_updates() {
+    for variant in Variant::ALL {
+        let prior = tiny_prior(variant);
+        let model = model(&prior);
+        let mut rng = Pcg64Mcg::seed_from_u64(4);
+        let mut belief = Belief::from_prior(&model, 16, &mut rng);
+        let settings = BeliefSettings {
+            particles: 16,
+            ..BeliefSettings::default()
+        };
+        let stats = belief.update(
+            &model,
+            0,
+            &FeatureVec::from_slice(&[0, 1, 0, 0, 0]),
+            &settings,
+            &mut rng,
+        );
+        assert_eq!(belief.len(), 16, "{variant:?}: {stats:?}");
+        let step = model.step(&belief.sample(&mut rng), 3, &mut rng);
+        assert!(step.reward.is_finite());
+    }
+}

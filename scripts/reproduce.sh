@@ -1,0 +1,35 @@
+#!/usr/bin/env bash
+# Reproduces every figure of the README (release build; about an hour on 2 cores).
+# Usage: scripts/reproduce.sh [OUT]   (default OUT=out/paper)
+set -euo pipefail
+cd "$(dirname "$0")/.."
+OUT=${1:-out/paper}
+cargo build --release -p robrl-runtime
+# Run a private copy, so rebuilding the workspace meanwhile cannot change a running campaign.
+R=$(mktemp -d)/robrl
+cp ./target/release/robrl "$R"
+
+Q=--quiet
+
+# Issue 2: the upper bound and the sanity check.
+for order in 0,1,2 0,2,1 1,0,2 1,2,0 2,0,1 2,1,0; do
+  $R experiment $Q --domain otd --agent pomcp-true --truth $order --runs 1 --episodes 20 --sims 1024 --out $OUT/pomcp-true/otd-$order
+done
+for sims in 1024 4096 16384; do
+  for speeds in 10,20 20,10; do
+    $R experiment $Q --domain std --agent pomcp-true --truth $speeds --runs 1 --episodes 20 --sims $sims --out $OUT/pomcp-true/std-$speeds-$sims
+  done
+done
+$R experiment $Q --domain otd --agent random --runs 1 --episodes 500 --out $OUT/random-otd
+
+# Issue 3: the paper's learning curves.
+for order in 0,1,2 0,2,1; do
+  $R experiment $Q --domain otd --agent factored,pomcp-true --truth $order --runs 5 --episodes 10 --out $OUT/otd-$order
+done
+for speeds in 10,20 20,10; do
+  $R experiment $Q --domain std --agent factored,pomcp-true --truth $speeds --runs 5 --episodes 20 --out $OUT/std-$speeds
+done
+# Ablation (same prior training budget for every variant) and the imperfect observation model.
+$R experiment $Q --domain otd --agent factored,baddr,trans,obs,pomcp-true --truth 0,2,1 --runs 5 --episodes 10 --out $OUT/ablation
+$R experiment $Q --domain otd --agent factored,pomcp-true --truth 0,2,1 --runs 5 --episodes 10 \
+  --p-correct 0.85 --prior-p-correct 0.5 --out $OUT/imperfect

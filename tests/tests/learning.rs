@@ -1,0 +1,64 @@
+//! Reduced versions of the paper's experiments: they fail if learning stops improving the
+//! return, or if a run stops being a pure function of its seed and budget.
+//!
+//! The networks are narrower (32 instead of 128 units) and the budgets smaller than the README's
+//! full runs, so the suite stays within minutes on 2 cores; the algorithm is the same.
+
+use clap::Parser;
+use robrl_runtime::cli::{Cli, Command};
+use robrl_runtime::experiment::{Silent, run_experiment};
+use robrl_runtime::results::ExperimentResults;
+
+fn run(args: &str, dir: &std::path::Path) -> Vec<ExperimentResults> {
+    let line = format!(
+        "robrl experiment --quiet --jobs 2 --prior-cache {} --out {} {args}",
+        dir.join("priors").display(),
+        dir.join("out").display()
+    );
+    let cli = Cli::try_parse_from(line.split_whitespace()).expect("valid arguments");
+    let Command::Experiment(args) = cli.command else {
+        unreachable!("an experiment command")
+    };
+    let spec = args.validate().expect("valid settings");
+    run_experiment(&spec, &Silent).expect("the experiment runs")
+}
+
+const REDUCED: &str = "--domain otd --truth 0,2,1 --runs 2 --episodes 3 --sims 256 --particles 128 \
+                       --prior-hidden 32 --prior-epochs 1000 --prior-samples 1000";
+
+#[test]
+fn factored_agent_learns_the_order_within_an_episode() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let results = run(&format!("--agent factored {REDUCED}"), dir.path());
+    let factored = &results[0];
+    let first = factored.mean[0];
+    let later = factored.mean_over(2..=3);
+    assert!(
+        later >= 200.0,
+        "episodes 2-3 average {later:.2}, expected the optimum (203.145)"
+    );
+    assert!(
+        first < later,
+        "episode 1 ({first:.2}) starts from the prior and is lower"
+    );
+    // The same seeds and budget give the same returns, with the prior now read from the cache.
+    let again = run(&format!("--agent factored {REDUCED}"), dir.path());
+    assert_eq!(
+        again[0].runs, factored.runs,
+        "a run is a pure function of seed and budget"
+    );
+}
+
+#[test]
+fn std_learner_improves_on_its_prior() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let results = run(
+        "--agent factored --domain std --truth 20,10 --runs 2 --episodes 4 --sims 512 --particles 128 \
+         --prior-hidden 32 --prior-epochs 1000 --prior-samples 1000",
+        dir.path(),
+    );
+    let curve = &results[0].mean;
+    assert!(curve.iter().all(|r| r.is_finite()));
+    let later = results[0].mean_over(3..=4);
+    assert!(later > 40.0, "episodes 3-4 average {later:.2}: {curve:?}");
+}
