@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# Reproduces every figure of the README (release build; about an hour on 2 cores).
+# Reproduces every figure of the README (release build; about an hour on 2 cores, most of it
+# training the six prior ensembles, which are cached in out/priors for later runs).
 # Usage: scripts/reproduce.sh [OUT]   (default OUT=out/paper)
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -8,8 +9,19 @@ cargo build --release -p robrl-runtime
 # Run a private copy, so rebuilding the workspace meanwhile cannot change a running campaign.
 R=$(mktemp -d)/robrl
 cp ./target/release/robrl "$R"
-
 Q=--quiet
+
+# Issue 3: the paper's learning curves (pomcp-true alongside as the dotted upper bound).
+for order in 0,2,1 0,1,2; do
+  $R experiment $Q --domain otd --agent factored,pomcp-true --truth $order --runs 5 --episodes 10 --out $OUT/otd-$order
+done
+# Ablation (the same prior training budget for every variant) and the imperfect observation model.
+$R experiment $Q --domain otd --agent factored,baddr,trans,obs,pomcp-true --truth 0,2,1 --runs 5 --episodes 10 --out $OUT/ablation
+$R experiment $Q --domain otd --agent factored,pomcp-true --truth 0,2,1 --runs 5 --episodes 10 \
+  --p-correct 0.85 --prior-p-correct 0.5 --out $OUT/imperfect
+for speeds in 10,20 20,10; do
+  $R experiment $Q --domain std --agent factored,pomcp-true --truth $speeds --runs 5 --episodes 20 --out $OUT/std-$speeds
+done
 
 # Issue 2: the upper bound and the sanity check.
 for order in 0,1,2 0,2,1 1,0,2 1,2,0 2,0,1 2,1,0; do
@@ -21,15 +33,3 @@ for sims in 1024 4096 16384; do
   done
 done
 $R experiment $Q --domain otd --agent random --runs 1 --episodes 500 --out $OUT/random-otd
-
-# Issue 3: the paper's learning curves.
-for order in 0,1,2 0,2,1; do
-  $R experiment $Q --domain otd --agent factored,pomcp-true --truth $order --runs 5 --episodes 10 --out $OUT/otd-$order
-done
-for speeds in 10,20 20,10; do
-  $R experiment $Q --domain std --agent factored,pomcp-true --truth $speeds --runs 5 --episodes 20 --out $OUT/std-$speeds
-done
-# Ablation (same prior training budget for every variant) and the imperfect observation model.
-$R experiment $Q --domain otd --agent factored,baddr,trans,obs,pomcp-true --truth 0,2,1 --runs 5 --episodes 10 --out $OUT/ablation
-$R experiment $Q --domain otd --agent factored,pomcp-true --truth 0,2,1 --runs 5 --episodes 10 \
-  --p-correct 0.85 --prior-p-correct 0.5 --out $OUT/imperfect

@@ -28,6 +28,8 @@ pub enum Command {
     Prior(PriorCommandArgs),
     /// Prints throughput figures of the cores.
     Bench(BenchArgs),
+    /// Prints a markdown table of results.json files (one column per file).
+    Report(ReportArgs),
 }
 
 /// Arguments of `robrl experiment`.
@@ -51,7 +53,7 @@ pub struct ExperimentArgs {
     /// POMCP simulations per step.
     #[arg(long, default_value_t = 1024)]
     pub sims: u64,
-    /// UCB1 exploration constant (default: 112 for otd, 500 for std).
+    /// UCB1 exploration constant (default: 300 for otd, 500 for std).
     #[arg(long, allow_negative_numbers = true)]
     pub exploration: Option<f64>,
     /// Belief particles.
@@ -96,7 +98,7 @@ pub struct PriorArgs {
     #[arg(long, default_value_t = 2000)]
     pub prior_epochs: usize,
     /// Random-policy transitions per prior member.
-    #[arg(long, default_value_t = 1000)]
+    #[arg(long, default_value_t = 3000)]
     pub prior_samples: usize,
     /// Learning rate of prior training.
     #[arg(long, default_value_t = 0.1)]
@@ -162,6 +164,14 @@ pub struct PriorCommandArgs {
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
+}
+
+/// Arguments of `robrl report`.
+#[derive(Debug, Args, Clone)]
+pub struct ReportArgs {
+    /// results.json files.
+    #[arg(required = true)]
+    pub files: Vec<PathBuf>,
 }
 
 /// Arguments of `robrl bench`.

@@ -9,7 +9,7 @@ use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
 use robrl_actors::learner::Variant;
 use robrl_actors::learner::prior::train_ensemble;
 use robrl_runtime::bench;
-use robrl_runtime::cli::{BenchArgs, Cli, Command, ExperimentArgs, PriorCommandArgs};
+use robrl_runtime::cli::{BenchArgs, Cli, Command, ExperimentArgs, PriorCommandArgs, ReportArgs};
 use robrl_runtime::experiment::output::{prepare_out_dir, write_outputs};
 use robrl_runtime::experiment::{AgentKind, Progress, UsageError, World, run_experiment};
 use robrl_runtime::prior_store::{Provenance, write_prior};
@@ -195,6 +195,18 @@ impl<D: robrl_domains::FactoredPomdp> HypothesisCount for D {
     }
 }
 
+fn report(args: &ReportArgs) -> anyhow::Result<()> {
+    let all = args
+        .files
+        .iter()
+        .map(robrl_runtime::results::ExperimentResults::read_json)
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(|e| UsageError::new("files", e.to_string()))?;
+    let refs: Vec<_> = all.iter().collect();
+    say(&robrl_runtime::report::markdown_table(&refs));
+    Ok(())
+}
+
 fn bench_command(args: &BenchArgs) -> anyhow::Result<()> {
     match args.target.as_str() {
         "planner" => {
@@ -270,6 +282,7 @@ fn main() -> ExitCode {
         Command::Experiment(args) => experiment(args),
         Command::Prior(args) => prior(args),
         Command::Bench(args) => bench_command(args),
+        Command::Report(args) => report(args),
     };
     match outcome {
         Ok(()) => ExitCode::SUCCESS,

@@ -50,7 +50,10 @@ pub struct PriorTraining {
 impl Default for PriorTraining {
     fn default() -> Self {
         Self {
-            samples: 1000,
+            // The SPEC leaves the data size open. With 1000 random-policy transitions the later
+            // stages (reached only after lucky deliveries) are too rare, and the nets
+            // extrapolate there; 3000 covers them (README, "Prior data size").
+            samples: 3000,
             epochs: 2000,
             learning_rate: 0.1,
             hidden: 128,

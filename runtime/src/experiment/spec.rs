@@ -8,7 +8,7 @@
 //! | runs | 1 | independent runs (seeds `seed..seed+runs`) | >= 1 |
 //! | episodes | 5 | episodes per run | 1..=10000 |
 //! | sims | 1024 | POMCP simulations per step | >= 1 |
-//! | exploration | 112 (otd), 500 (std) | UCB1 constant | > 0, finite |
+//! | exploration | 300 (otd), 500 (std) | UCB1 constant | > 0, finite |
 //! | particles | 1024 | belief particles | >= 1 |
 //! | seed | 0 | first run seed | |
 //! | deadline-ms | none | planning deadline per step (breaks determinism) | >= 1 |
@@ -16,7 +16,7 @@
 //! | p-correct | 1 | probability the basket is observed correctly (otd) | [0, 1] |
 //! | prior-p-correct | p-correct | the same, in the prior's training data | [0, 1] |
 //! | prior-epochs | 2000 | full-batch epochs per prior member | >= 1 |
-//! | prior-samples | 1000 | random-policy transitions per prior member | >= 1 |
+//! | prior-samples | 3000 | random-policy transitions per prior member | >= 1 |
 //! | prior-lr | 0.1 | prior training learning rate | > 0 |
 //! | prior-seed | 0 | seed of the prior ensemble | |
 //! | prior-hidden | 128 | hidden width of the networks | 1..=4096 |
@@ -91,7 +91,7 @@ impl DomainKind {
     /// The exploration constant chosen for the domain (see the README's sweep).
     pub fn default_exploration(self) -> f64 {
         match self {
-            Self::Otd => 112.0,
+            Self::Otd => 300.0,
             Self::Std => 500.0,
         }
     }

@@ -1,0 +1,305 @@
+//! The `robrl up` config: a TOML document parsed once into a checked [`Config`], then trusted.
+//!
+//! Guarantees:
+//! - every table denies unknown keys; every key has a default, so an empty file (or no file:
+//!   [`DEFAULT_TOML`], the embedded `deploy/robrl.toml`) is a complete config;
+//! - a [`Config`] only exists with every value in the ranges below;
+//! - a bad config is one [`ConfigError`] whose one-line message names the origin (file, embedded
+//!   default or command line), the line when known, and the key path, e.g.
+//!   `robrl.toml:7: planner.deadline_ms: must be >= 1` or
+//!   `robrl.toml:3: unknown key 'plannr' in [actors] (expected start)`;
+//! - command-line [`Overrides`] go through the same checks as the file.
+//!
+//! | Name | Default | Meaning | Range |
+//! |---|---|---|---|
+//! | `run.domain` | `otd` | the problem | `otd`, `std` |
+//! | `run.truth` | `[0, 1, 2]` (otd), `[10, 20]` (std) | hidden truth: tool order (otd), two speeds (std) | a permutation of `0..n`, n in 1..=8 / two different speeds of {10, 20, 30} |
+//! | `run.episodes` | `5` | episodes of the run | 1..=10000 |
+//! | `run.seed` | `0` | run seed (every random draw derives from it) | any u64 |
+//! | `run.out` | `out/run` | directory of journals, snapshots and results | non-empty path |
+//! | `planner.sims` | unset | POMCP simulations per step; unset: until the deadline | >= 1 |
+//! | `planner.deadline_ms` | `2500` | planning deadline per step | 1..=600000 |
+//! | `planner.exploration` | `112` (otd), `500` (std) | UCB1 exploration constant | > 0, finite |
+//! | `learner.particles` | `1024` | belief particles | >= 1 |
+//! | `learner.attempts` | `32` | belief-update attempt cap, per particle | >= 1 |
+//! | `learner.prior_cache` | `out/priors` | directory of cached prior ensembles | non-empty path |
+//! | `learner.prior.epochs` | `2000` | full-batch epochs per prior member | >= 1 |
+//! | `learner.prior.samples` | `1000` | random-policy transitions per prior member | >= 1 |
+//! | `learner.prior.lr` | `0.1` | prior training learning rate | > 0, finite |
+//! | `learner.prior.hidden` | `128` | hidden width of the networks | 1..=4096 |
+//! | `learner.prior.dropout` | `0.1` | dropout rate | [0, 1) |
+//! | `learner.prior.seed` | `0` | seed of the prior ensemble | any u64 |
+//! | `world.mode` | `lockstep` | `lockstep`: time advances only on commands; `realtime`: with the wall clock | `lockstep`, `realtime` |
+//! | `world.time_scale` | `1.0` | simulated seconds per wall second (realtime) | (0, 1000] |
+//! | `supervisor.max_restarts` | `5` | restarts of one actor allowed within `window_s`; one more escalates | 0..=100 |
+//! | `supervisor.window_s` | `60` | restart-intensity window | 1..=86400 |
+//! | `supervisor.backoff_initial_ms` | `100` | delay before the first restart; doubles per quick crash | 1..=60000 |
+//! | `supervisor.backoff_max_ms` | `5000` | cap of the restart delay | `backoff_initial_ms`..=600000 |
+//! | `supervisor.stable_s` | `30` | an actor up this long has its backoff reset | 1..=86400 |
+//! | `supervisor.heartbeat_timeout_ms` | `5000` | silence after which an actor counts as hung and is killed | > `planner.deadline_ms`, <= 600000 |
+//! | `supervisor.grace_ms` | `3000` | SIGTERM-to-SIGKILL delay per actor at stop | 1..=5000 (the unit's `TimeoutStopSec=30` covers 5 actors) |
+//! | `actors.start` | `["world", "perception", "controller", "planner", "learner"]` | actors to run, in start order (stopped in reverse) | non-empty, distinct, of `world`, `controller`, `learner`, `planner`, `perception` |
+
+mod error;
+mod raw;
+mod validate;
+
+#[cfg(test)]
+mod tests;
+
+use std::fmt;
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+use robrl_actors::learner::prior::PriorTraining;
+
+use crate::experiment::DomainKind;
+
+pub use error::{ConfigError, Location, Origin};
+
+use raw::RawConfig;
+
+/// `deploy/robrl.toml`, the default config, as compiled into the binary.
+pub const DEFAULT_TOML: &str = include_str!("../../../deploy/robrl.toml");
+
+/// One of the actors, each run as `robrl actor <name>`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub enum Actor {
+    /// The simulated workspace.
+    World,
+    /// Executes macro-actions.
+    Controller,
+    /// Journals steps and updates the belief.
+    Learner,
+    /// POMCP under a deadline.
+    Planner,
+    /// Step counting and tool detection.
+    Perception,
+}
+
+impl Actor {
+    /// Every actor.
+    pub const ALL: [Actor; 5] = [
+        Actor::World,
+        Actor::Controller,
+        Actor::Learner,
+        Actor::Planner,
+        Actor::Perception,
+    ];
+
+    /// The name used on the command line and in the config.
+    pub fn name(self) -> &'static str {
+        match self {
+            Actor::World => "world",
+            Actor::Controller => "controller",
+            Actor::Learner => "learner",
+            Actor::Planner => "planner",
+            Actor::Perception => "perception",
+        }
+    }
+
+    /// The actor of a name.
+    pub fn parse(name: &str) -> Option<Actor> {
+        Actor::ALL.into_iter().find(|actor| actor.name() == name)
+    }
+}
+
+impl fmt::Display for Actor {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// How the simulated world advances time.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum WorldMode {
+    /// Only on controller commands: deterministic.
+    Lockstep,
+    /// With the wall clock, scaled by `time_scale`.
+    Realtime,
+}
+
+impl WorldMode {
+    /// The name used in the config.
+    pub fn name(self) -> &'static str {
+        match self {
+            WorldMode::Lockstep => "lockstep",
+            WorldMode::Realtime => "realtime",
+        }
+    }
+}
+
+/// `[run]`, checked.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RunSettings {
+    /// The problem.
+    pub domain: DomainKind,
+    /// The hidden truth, valid for `domain`.
+    pub truth: Vec<u32>,
+    /// Episodes of the run.
+    pub episodes: u64,
+    /// Run seed.
+    pub seed: u64,
+    /// Output directory.
+    pub out: PathBuf,
+}
+
+/// `[planner]`, checked.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PlannerSettings {
+    /// Simulations per step; `None`: until the deadline.
+    pub sims: Option<u64>,
+    /// Planning deadline per step.
+    pub deadline: Duration,
+    /// UCB1 exploration constant.
+    pub exploration: f64,
+}
+
+/// `[learner]`, checked.
+#[derive(Clone, Debug, PartialEq)]
+pub struct LearnerSettings {
+    /// Belief particles.
+    pub particles: usize,
+    /// Belief-update attempt cap per particle.
+    pub attempts_per_particle: u64,
+    /// Directory of cached priors.
+    pub prior_cache: PathBuf,
+    /// Prior ensemble training.
+    pub prior: PriorTraining,
+}
+
+/// `[world]`, checked.
+#[derive(Clone, Debug, PartialEq)]
+pub struct WorldSettings {
+    /// How time advances.
+    pub mode: WorldMode,
+    /// Simulated seconds per wall second (realtime).
+    pub time_scale: f64,
+}
+
+/// `[supervisor]`, checked.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct SupervisorSettings {
+    /// Restarts of one actor allowed within `window`.
+    pub max_restarts: u32,
+    /// Restart-intensity window.
+    pub window: Duration,
+    /// Delay before the first restart of a crash streak.
+    pub backoff_initial: Duration,
+    /// Cap of the restart delay (>= `backoff_initial`).
+    pub backoff_max: Duration,
+    /// Uptime after which an actor's backoff resets.
+    pub stable: Duration,
+    /// Heartbeat silence after which an actor counts as hung.
+    pub heartbeat_timeout: Duration,
+    /// SIGTERM-to-SIGKILL delay per actor.
+    pub grace: Duration,
+}
+
+/// `[actors]`, checked.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct ActorSettings {
+    /// Actors to run, in start order; non-empty and distinct.
+    pub start: Vec<Actor>,
+}
+
+/// A checked config.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Config {
+    /// `[run]`.
+    pub run: RunSettings,
+    /// `[planner]`.
+    pub planner: PlannerSettings,
+    /// `[learner]`.
+    pub learner: LearnerSettings,
+    /// `[world]`.
+    pub world: WorldSettings,
+    /// `[supervisor]`.
+    pub supervisor: SupervisorSettings,
+    /// `[actors]`.
+    pub actors: ActorSettings,
+}
+
+impl Default for Config {
+    fn default() -> Self {
+        validate::check(&RawConfig::default()).expect("the built-in defaults are valid")
+    }
+}
+
+/// Values given on the command line, applied on top of the file and checked with it.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Overrides {
+    /// `run.domain`.
+    pub domain: Option<String>,
+    /// `run.truth`.
+    pub truth: Option<Vec<u32>>,
+    /// `run.episodes`.
+    pub episodes: Option<u64>,
+    /// `run.seed`.
+    pub seed: Option<u64>,
+    /// `run.out`.
+    pub out: Option<PathBuf>,
+    /// `planner.sims`.
+    pub sims: Option<u64>,
+    /// `planner.deadline_ms`.
+    pub deadline_ms: Option<u64>,
+    /// `planner.exploration`.
+    pub exploration: Option<f64>,
+    /// `learner.particles`.
+    pub particles: Option<u64>,
+    /// `learner.prior_cache`.
+    pub prior_cache: Option<PathBuf>,
+    /// `world.mode`.
+    pub mode: Option<String>,
+    /// `world.time_scale`.
+    pub time_scale: Option<f64>,
+    /// `actors.start`.
+    pub actors: Option<Vec<String>>,
+}
+
+impl Config {
+    /// Reads `path` (or the embedded default when `None`), applies `overrides`, checks everything.
+    pub fn load(path: Option<&Path>, overrides: &Overrides) -> Result<Config, ConfigError> {
+        match path {
+            Some(path) => {
+                let text =
+                    std::fs::read_to_string(path).map_err(|error| ConfigError::Unreadable {
+                        path: path.to_owned(),
+                        error,
+                    })?;
+                Config::parse(&text, &Origin::File(path.to_owned()), overrides)
+            }
+            None => Config::parse(DEFAULT_TOML, &Origin::Embedded, overrides),
+        }
+    }
+
+    /// Parses a TOML text from `origin`, applies `overrides`, checks everything.
+    pub fn parse(
+        text: &str,
+        origin: &Origin,
+        overrides: &Overrides,
+    ) -> Result<Config, ConfigError> {
+        let mut raw: RawConfig =
+            toml::from_str(text).map_err(|e| error::from_toml(text, origin, &e))?;
+        let overridden = validate::apply(overrides, &mut raw);
+        validate::check(&raw).map_err(|bad| {
+            let (origin, line) = if overridden.contains(&bad.key) {
+                (Origin::CommandLine, None)
+            } else {
+                (origin.clone(), error::line_of_key(text, bad.key))
+            };
+            ConfigError::Invalid {
+                at: Location { origin, line },
+                key: bad.key.to_owned(),
+                reason: bad.reason,
+            }
+        })
+    }
+
+    /// The config as TOML (every value explicit); parsing it gives back an equal config. This is
+    /// what the supervisor hands its actors with `--config`, so overrides reach them too.
+    pub fn to_toml(&self) -> Result<String, ConfigError> {
+        toml::to_string_pretty(&validate::unchecked(self))
+            .map_err(|e| ConfigError::Serialize(e.to_string()))
+    }
+}

@@ -1,0 +1,173 @@
+//! The serde layer of the config: the TOML document as written, before any checking.
+//!
+//! Every table denies unknown keys and every key has a default, so an empty document is the
+//! default config. The defaults live here and only here; `deploy/robrl.toml` restates them and a
+//! test keeps the two equal.
+
+use std::path::PathBuf;
+
+use serde::{Deserialize, Serialize};
+
+/// The whole document.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default, expecting = "a robrl config table")]
+pub(crate) struct RawConfig {
+    pub run: RawRun,
+    pub planner: RawPlanner,
+    pub learner: RawLearner,
+    pub world: RawWorld,
+    pub supervisor: RawSupervisor,
+    pub actors: RawActors,
+}
+
+/// `[run]`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default, expecting = "a [run] table")]
+pub(crate) struct RawRun {
+    pub domain: String,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub truth: Option<Vec<u32>>,
+    pub episodes: u64,
+    pub seed: u64,
+    pub out: PathBuf,
+}
+
+impl Default for RawRun {
+    fn default() -> Self {
+        Self {
+            domain: "otd".into(),
+            truth: None,
+            episodes: 5,
+            seed: 0,
+            out: "out/run".into(),
+        }
+    }
+}
+
+/// `[planner]`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default, expecting = "a [planner] table")]
+pub(crate) struct RawPlanner {
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub sims: Option<u64>,
+    pub deadline_ms: u64,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub exploration: Option<f64>,
+}
+
+impl Default for RawPlanner {
+    fn default() -> Self {
+        Self {
+            sims: None,
+            deadline_ms: 2500,
+            exploration: None,
+        }
+    }
+}
+
+/// `[learner]`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default, expecting = "a [learner] table")]
+pub(crate) struct RawLearner {
+    pub particles: u64,
+    pub attempts: u64,
+    pub prior_cache: PathBuf,
+    pub prior: RawPrior,
+}
+
+impl Default for RawLearner {
+    fn default() -> Self {
+        Self {
+            particles: 1024,
+            attempts: 32,
+            prior_cache: "out/priors".into(),
+            prior: RawPrior::default(),
+        }
+    }
+}
+
+/// `[learner.prior]`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default, expecting = "a [learner.prior] table")]
+pub(crate) struct RawPrior {
+    pub epochs: u64,
+    pub samples: u64,
+    pub lr: f32,
+    pub hidden: u64,
+    pub dropout: f32,
+    pub seed: u64,
+}
+
+impl Default for RawPrior {
+    fn default() -> Self {
+        Self {
+            epochs: 2000,
+            samples: 1000,
+            lr: 0.1,
+            hidden: 128,
+            dropout: 0.1,
+            seed: 0,
+        }
+    }
+}
+
+/// `[world]`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default, expecting = "a [world] table")]
+pub(crate) struct RawWorld {
+    pub mode: String,
+    pub time_scale: f64,
+}
+
+impl Default for RawWorld {
+    fn default() -> Self {
+        Self {
+            mode: "lockstep".into(),
+            time_scale: 1.0,
+        }
+    }
+}
+
+/// `[supervisor]`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default, expecting = "a [supervisor] table")]
+pub(crate) struct RawSupervisor {
+    pub max_restarts: u64,
+    pub window_s: u64,
+    pub backoff_initial_ms: u64,
+    pub backoff_max_ms: u64,
+    pub stable_s: u64,
+    pub heartbeat_timeout_ms: u64,
+    pub grace_ms: u64,
+}
+
+impl Default for RawSupervisor {
+    fn default() -> Self {
+        Self {
+            max_restarts: 5,
+            window_s: 60,
+            backoff_initial_ms: 100,
+            backoff_max_ms: 5000,
+            stable_s: 30,
+            heartbeat_timeout_ms: 5000,
+            grace_ms: 3000,
+        }
+    }
+}
+
+/// `[actors]`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default, expecting = "an [actors] table")]
+pub(crate) struct RawActors {
+    pub start: Vec<String>,
+}
+
+impl Default for RawActors {
+    fn default() -> Self {
+        Self {
+            start: ["world", "perception", "controller", "planner", "learner"]
+                .map(String::from)
+                .to_vec(),
+        }
+    }
+}

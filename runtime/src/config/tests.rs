@@ -1,0 +1,235 @@
+use std::path::Path;
+use std::time::Duration;
+
+use super::*;
+
+fn file() -> Origin {
+    Origin::File("robrl.toml".into())
+}
+
+fn parse(text: &str) -> Result<Config, ConfigError> {
+    Config::parse(text, &file(), &Overrides::default())
+}
+
+fn error(text: &str) -> String {
+    parse(text).expect_err("a bad config").to_string()
+}
+
+#[test]
+fn embedded_default_parses_and_equals_the_defaults() {
+    let embedded = Config::load(None, &Overrides::default()).expect("the embedded default");
+    assert_eq!(embedded, Config::default());
+    assert_eq!(parse("").expect("an empty file"), Config::default());
+}
+
+#[test]
+fn defaults_are_the_documented_ones() {
+    let c = Config::default();
+    assert_eq!(c.run.domain, DomainKind::Otd);
+    assert_eq!(c.run.truth, vec![0, 1, 2]);
+    assert_eq!(c.planner.sims, None);
+    assert_eq!(c.planner.deadline, Duration::from_millis(2500));
+    assert_eq!(c.planner.exploration, 112.0);
+    assert_eq!(c.learner.prior, PriorTraining::default());
+    assert_eq!(c.world.mode, WorldMode::Lockstep);
+    assert_eq!(c.supervisor.max_restarts, 5);
+    assert_eq!(c.supervisor.grace, Duration::from_millis(3000));
+    assert_eq!(
+        c.actors.start,
+        vec![
+            Actor::World,
+            Actor::Perception,
+            Actor::Controller,
+            Actor::Planner,
+            Actor::Learner
+        ]
+    );
+}
+
+#[test]
+fn domain_dependent_defaults_follow_the_domain() {
+    let c = parse("[run]\ndomain = \"std\"\n").expect("std");
+    assert_eq!(c.run.truth, vec![10, 20]);
+    assert_eq!(c.planner.exploration, 500.0);
+}
+
+#[test]
+fn bad_values_name_file_line_and_key() {
+    let cases: &[(&str, &str)] = &[
+        (
+            "[planner]\ndeadline_ms = 0\n",
+            "robrl.toml:2: planner.deadline_ms: must be >= 1 (got 0)",
+        ),
+        (
+            "[run]\ndomain = \"xtd\"\n",
+            "robrl.toml:2: run.domain: unknown domain 'xtd' (expected otd or std)",
+        ),
+        (
+            "[run]\nepochs = 3\n",
+            "robrl.toml:2: unknown key 'epochs' in [run] (expected one of domain, truth, episodes, seed, out)",
+        ),
+        (
+            "[actors]\nplannr = 1\n",
+            "robrl.toml:2: unknown key 'plannr' in [actors] (expected start)",
+        ),
+        (
+            "[plannr]\nsims = 1\n",
+            "robrl.toml:1: unknown key 'plannr' in the top level (expected one of run, planner, learner, world, supervisor, actors)",
+        ),
+        (
+            "[learner.prior]\nepochs = 1.5\n",
+            "robrl.toml:2: learner.prior.epochs: invalid type: floating point `1.5`, expected u64",
+        ),
+        (
+            "[learner]\nprior = { hidden = 5000 }\n",
+            "robrl.toml:2: learner.prior.hidden: must be <= 4096 (got 5000)",
+        ),
+        (
+            "[planner]\nsims = -3\n",
+            "robrl.toml:2: planner.sims: invalid value: integer `-3`, expected u64",
+        ),
+        (
+            "[actors]\nstart = [\"world\", \"wrld\"]\n",
+            "robrl.toml:2: actors.start: unknown actor 'wrld' (expected world, controller, learner, planner or perception)",
+        ),
+        (
+            "[actors]\nstart = [\"world\", \"world\"]\n",
+            "robrl.toml:2: actors.start: 'world' given twice",
+        ),
+        (
+            "[actors]\nstart = [1]\n",
+            "robrl.toml:2: actors.start: invalid type: integer `1`, expected a string",
+        ),
+        ("[actors]\nstart = []\n", "robrl.toml:2: actors.start: must name at least one actor"),
+        (
+            "[supervisor]\nbackoff_initial_ms = 500\nbackoff_max_ms = 100\n",
+            "robrl.toml:3: supervisor.backoff_max_ms: must be >= 500 (got 100) (and >= supervisor.backoff_initial_ms)",
+        ),
+        (
+            "[planner]\ndeadline_ms = 9000\n",
+            "robrl.toml: supervisor.heartbeat_timeout_ms: must exceed planner.deadline_ms (9000), or a planning step looks like a hang (got 5000)",
+        ),
+        (
+            "[supervisor]\ngrace_ms = 6000\n",
+            "robrl.toml:2: supervisor.grace_ms: must be <= 5000 (got 6000)",
+        ),
+        (
+            "[run]\ntruth = [0, 0, 1]\n",
+            "robrl.toml:2: run.truth: ",
+        ),
+        ("[world]\ntime_scale = 0\n", "robrl.toml:2: world.time_scale: must be > 0 and finite (got 0)"),
+        ("[world]\nmode = \"fast\"\n", "robrl.toml:2: world.mode: unknown mode 'fast' (expected lockstep or realtime)"),
+        ("[learner.prior]\ndropout = 1.0\n", "robrl.toml:2: learner.prior.dropout: must be in [0, 1) (got 1)"),
+        ("planner = 3\n", "robrl.toml:1: planner: invalid type: integer `3`, expected a [planner] table"),
+        ("[learner\n", "robrl.toml:1: invalid TOML: "),
+    ];
+    for (text, expected) in cases {
+        let got = error(text);
+        assert!(
+            got.starts_with(expected),
+            "config {text:?}\n  got      {got}\n  expected {expected}"
+        );
+        assert_eq!(got.lines().count(), 1, "one line: {got}");
+    }
+}
+
+#[test]
+fn errors_expose_the_key_path() {
+    let e = parse("[actors]\nplannr = 1\n").expect_err("unknown key");
+    assert_eq!(e.key().as_deref(), Some("actors.plannr"));
+    let e = parse("[plannr]\n").expect_err("unknown section");
+    assert_eq!(e.key().as_deref(), Some("plannr"));
+    let e = parse("[planner]\ndeadline_ms = 0\n").expect_err("bad value");
+    assert_eq!(e.key().as_deref(), Some("planner.deadline_ms"));
+}
+
+#[test]
+fn an_unreadable_file_is_named() {
+    let missing = Path::new("/nonexistent/robrl-config.toml");
+    let e = Config::load(Some(missing), &Overrides::default()).expect_err("missing");
+    let text = e.to_string();
+    assert!(
+        text.starts_with("/nonexistent/robrl-config.toml: cannot read config file: "),
+        "{text}"
+    );
+    assert_eq!(text.lines().count(), 1);
+}
+
+#[test]
+fn a_file_is_read() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let path = dir.path().join("robrl.toml");
+    std::fs::write(&path, "[run]\nepochs = 1\n").expect("write");
+    let e = Config::load(Some(&path), &Overrides::default()).expect_err("bad key");
+    assert!(e.to_string().starts_with(&format!("{}:2: unknown key 'epochs' in [run]", path.display())));
+    std::fs::write(&path, "[run]\nepisodes = 7\n").expect("write");
+    let c = Config::load(Some(&path), &Overrides::default()).expect("good file");
+    assert_eq!(c.run.episodes, 7);
+}
+
+#[test]
+fn overrides_apply_on_top_and_are_checked_as_command_line() {
+    let overrides = Overrides {
+        domain: Some("std".into()),
+        episodes: Some(3),
+        sims: Some(64),
+        actors: Some(vec!["world".into(), "learner".into()]),
+        ..Overrides::default()
+    };
+    let c = Config::parse("[run]\nepisodes = 9\nseed = 4\n", &file(), &overrides).expect("ok");
+    assert_eq!(c.run.domain, DomainKind::Std);
+    assert_eq!(c.run.truth, vec![10, 20]);
+    assert_eq!(c.run.episodes, 3);
+    assert_eq!(c.run.seed, 4);
+    assert_eq!(c.planner.sims, Some(64));
+    assert_eq!(c.actors.start, vec![Actor::World, Actor::Learner]);
+
+    let bad = Overrides {
+        deadline_ms: Some(0),
+        ..Overrides::default()
+    };
+    let e = Config::parse("[planner]\ndeadline_ms = 10\n", &file(), &bad).expect_err("bad");
+    assert_eq!(
+        e.to_string(),
+        "command line: planner.deadline_ms: must be >= 1 (got 0)"
+    );
+    let e = Config::load(None, &bad).expect_err("bad");
+    assert!(e.to_string().starts_with("command line: planner.deadline_ms"));
+}
+
+#[test]
+fn embedded_default_errors_say_so() {
+    let e = Config::parse("[run]\nseed = -1\n", &Origin::Embedded, &Overrides::default())
+        .expect_err("bad");
+    assert!(
+        e.to_string().starts_with("<embedded default config>:2: run.seed: "),
+        "{e}"
+    );
+}
+
+#[test]
+fn to_toml_round_trips() {
+    let overrides = Overrides {
+        domain: Some("std".into()),
+        truth: Some(vec![30, 10]),
+        sims: Some(10),
+        out: Some("/tmp/robrl run".into()),
+        time_scale: Some(2.5),
+        mode: Some("realtime".into()),
+        ..Overrides::default()
+    };
+    for config in [Config::default(), Config::load(None, &overrides).expect("ok")] {
+        let text = config.to_toml().expect("toml");
+        let back = parse(&text).expect("parses back");
+        assert_eq!(back, config, "{text}");
+    }
+}
+
+#[test]
+fn actor_names_round_trip() {
+    for actor in Actor::ALL {
+        assert_eq!(Actor::parse(actor.name()), Some(actor));
+        assert_eq!(actor.to_string(), actor.name());
+    }
+    assert_eq!(Actor::parse("wrld"), None);
+}

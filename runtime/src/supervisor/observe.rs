@@ -1,0 +1,182 @@
+//! What the supervisor reports: a [`Record`] for everything it does, in the order it does it,
+//! and one status line per finished episode.
+//!
+//! The process plumbing hands every record to an [`Observer`]; [`Console`] (the default) prints
+//! episode status lines on stdout and logs the rest through `tracing`; tests collect records and
+//! assert on their order.
+
+use std::time::Duration;
+
+use super::policy::{Exit, Outcome, Reason};
+use crate::config::Actor;
+
+/// A finished episode, as reported by the learner.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct EpisodeStatus {
+    /// The episode, from 0.
+    pub episode: u64,
+    /// Steps taken.
+    pub steps: u64,
+    /// The discounted return.
+    pub ret: f64,
+}
+
+/// One thing the supervisor did or saw.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Record {
+    /// Spawned `actor` as process `pid`.
+    Spawned {
+        /// Which.
+        actor: Actor,
+        /// Its process id.
+        pid: Option<u32>,
+    },
+    /// Could not spawn `actor`.
+    SpawnFailed {
+        /// Which.
+        actor: Actor,
+        /// Why.
+        error: String,
+    },
+    /// `actor`'s process ended.
+    Exited {
+        /// Which.
+        actor: Actor,
+        /// How.
+        exit: Exit,
+    },
+    /// `actor`'s heartbeat is overdue.
+    HeartbeatMissed {
+        /// Which.
+        actor: Actor,
+    },
+    /// `actor` will be spawned again after `after`.
+    RestartScheduled {
+        /// Which.
+        actor: Actor,
+        /// The backoff.
+        after: Duration,
+    },
+    /// The before-respawn hook ran for `actor`.
+    BeforeRespawn {
+        /// Which.
+        actor: Actor,
+    },
+    /// The before-respawn hook failed for `actor` (it is respawned anyway).
+    HookFailed {
+        /// Which.
+        actor: Actor,
+        /// Why.
+        error: String,
+    },
+    /// Stopping began; the live actors will be stopped in `order`.
+    Stopping {
+        /// Stopping order.
+        order: Vec<Actor>,
+    },
+    /// Sent SIGTERM to `actor`.
+    Terminating {
+        /// Which.
+        actor: Actor,
+    },
+    /// Sent SIGKILL to `actor`.
+    Killing {
+        /// Which.
+        actor: Actor,
+    },
+    /// Gave up.
+    Escalated {
+        /// Why.
+        reason: Reason,
+    },
+    /// An episode finished.
+    EpisodeDone {
+        /// The learner's report.
+        status: EpisodeStatus,
+        /// Restarts scheduled so far in the run.
+        restarts: u32,
+    },
+    /// Every actor is gone.
+    Finished {
+        /// How the run ended.
+        outcome: Outcome,
+    },
+}
+
+/// Receives every record, `at` the time since the supervisor started.
+pub trait Observer: Send {
+    /// One record.
+    fn record(&mut self, at: Duration, record: &Record);
+}
+
+/// The status line of a finished episode.
+pub fn status_line(status: &EpisodeStatus, episodes: u64, restarts: u32) -> String {
+    format!(
+        "episode {}/{episodes}: return {:.2}, {} steps, {restarts} restart(s)",
+        status.episode + 1,
+        status.ret,
+        status.steps
+    )
+}
+
+/// Episode status lines on stdout, everything else through `tracing`.
+#[derive(Clone, Copy, Debug)]
+pub struct Console {
+    /// Episodes of the run (the denominator of status lines).
+    pub episodes: u64,
+}
+
+impl Observer for Console {
+    fn record(&mut self, at: Duration, record: &Record) {
+        let t = at.as_secs_f64();
+        match record {
+            Record::EpisodeDone { status, restarts } => {
+                use std::io::Write;
+                let line = status_line(status, self.episodes, *restarts);
+                // A closed stdout must not stop the run.
+                let _ = writeln!(std::io::stdout().lock(), "{line}");
+            }
+            Record::Spawned { actor, pid } => {
+                tracing::info!(t, %actor, pid = pid.unwrap_or(0), "spawned");
+            }
+            Record::SpawnFailed { actor, error } => {
+                tracing::warn!(t, %actor, %error, "spawn failed");
+            }
+            Record::Exited { actor, exit } => tracing::info!(t, %actor, %exit, "exited"),
+            Record::HeartbeatMissed { actor } => tracing::warn!(t, %actor, "heartbeat missed"),
+            Record::RestartScheduled { actor, after } => {
+                tracing::warn!(t, %actor, after_ms = after.as_millis() as u64, "restarting");
+            }
+            Record::BeforeRespawn { actor } => tracing::debug!(t, %actor, "before respawn"),
+            Record::HookFailed { actor, error } => {
+                tracing::warn!(t, %actor, %error, "before-respawn hook failed");
+            }
+            Record::Stopping { order } => {
+                let order: Vec<&str> = order.iter().map(|a| a.name()).collect();
+                tracing::info!(t, order = order.join(","), "stopping");
+            }
+            Record::Terminating { actor } => tracing::info!(t, %actor, "SIGTERM"),
+            Record::Killing { actor } => tracing::warn!(t, %actor, "SIGKILL"),
+            Record::Escalated { reason } => tracing::error!(t, %reason, "escalating"),
+            Record::Finished { outcome } => tracing::info!(t, ?outcome, "finished"),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn status_lines_count_episodes_from_one() {
+        let status = EpisodeStatus {
+            episode: 2,
+            steps: 14,
+            ret: -12.5,
+        };
+        assert_eq!(
+            status_line(&status, 5, 1),
+            "episode 3/5: return -12.50, 14 steps, 1 restart(s)"
+        );
+    }
+}

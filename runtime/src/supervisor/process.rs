@@ -1,0 +1,478 @@
+//! The thin tokio plumbing around [`Policy`]: spawn actor processes, reap them, handle the
+//! supervisor's own SIGTERM/SIGINT, run backoff and grace timers, feed events to the policy and
+//! carry out its decisions. It decides nothing itself.
+//!
+//! Guarantees:
+//! - every child is spawned with `kill_on_drop` (a dropped supervisor SIGKILLs what is left), stdin
+//!   closed, and its own process group, so a terminal's Ctrl-C reaches only the supervisor, which
+//!   then stops the actors in reverse order;
+//! - a child's process is owned by one task that also signals it, and it signals only while the
+//!   child is unreaped, so a signal never reaches a recycled pid;
+//! - the [`BeforeRespawn`] hook runs before every restart (not before the first start), so dead
+//!   iceoryx2 nodes of the crashed process are cleaned before its successor opens its ports;
+//! - [`Supervisor::run`] returns only once every child it spawned has been reaped.
+//!
+//! SIGTERM is sent with the system's `kill` command: the workspace denies `unsafe` and has no
+//! signal crate (`rustix` with `process` would replace it). Should `kill` fail, the grace timer's
+//! SIGKILL still stops the child.
+
+use std::collections::BTreeMap;
+use std::future::Future;
+use std::io;
+use std::os::unix::process::ExitStatusExt;
+use std::path::PathBuf;
+use std::process::{ExitStatus, Stdio};
+use std::time::Duration;
+
+use tokio::process::{Child, Command};
+use tokio::sync::mpsc;
+use tokio::time::{Instant, sleep_until};
+
+use super::observe::{Console, EpisodeStatus, Observer, Record};
+use super::policy::{Decision, Event, Exit, Outcome, Policy};
+use crate::config::{Actor, Config, SupervisorSettings};
+
+/// Makes the command that runs an actor.
+pub trait CommandBuilder: Send {
+    /// The command for `actor` (the supervisor adds stdin, process group and kill-on-drop).
+    fn command(&self, actor: Actor) -> Command;
+}
+
+impl<F: Fn(Actor) -> Command + Send> CommandBuilder for F {
+    fn command(&self, actor: Actor) -> Command {
+        self(actor)
+    }
+}
+
+/// `<exe> actor <name> --config <config>`: the production command.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct ActorCommand {
+    exe: PathBuf,
+    config: PathBuf,
+}
+
+impl ActorCommand {
+    /// Actors run as `exe`, reading `config`.
+    pub fn new(exe: impl Into<PathBuf>, config: impl Into<PathBuf>) -> Self {
+        Self {
+            exe: exe.into(),
+            config: config.into(),
+        }
+    }
+
+    /// Actors run as this very binary, reading `config`.
+    pub fn current_exe(config: impl Into<PathBuf>) -> io::Result<Self> {
+        Ok(Self::new(std::env::current_exe()?, config))
+    }
+}
+
+impl CommandBuilder for ActorCommand {
+    fn command(&self, actor: Actor) -> Command {
+        let mut command = Command::new(&self.exe);
+        command
+            .arg("actor")
+            .arg(actor.name())
+            .arg("--config")
+            .arg(&self.config);
+        command
+    }
+}
+
+/// An error of the before-respawn hook.
+pub type HookError = Box<dyn std::error::Error + Send + Sync>;
+
+/// Runs before an actor is respawned (the lead's iceoryx2 dead-node cleanup goes here).
+pub trait BeforeRespawn: Send {
+    /// Called after `actor`'s last process was reaped and before its next one is spawned. A
+    /// failure is recorded and the actor is respawned anyway.
+    fn before_respawn(&mut self, actor: Actor) -> Result<(), HookError>;
+}
+
+impl<F: FnMut(Actor) -> Result<(), HookError> + Send> BeforeRespawn for F {
+    fn before_respawn(&mut self, actor: Actor) -> Result<(), HookError> {
+        self(actor)
+    }
+}
+
+/// A hook that does nothing.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct NoCleanup;
+
+impl BeforeRespawn for NoCleanup {
+    fn before_respawn(&mut self, _actor: Actor) -> Result<(), HookError> {
+        Ok(())
+    }
+}
+
+/// What the rest of the runtime tells the supervisor while it runs.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Input {
+    /// An actor's heartbeat is overdue (detected by the iceoryx2 thread's deadlines).
+    HeartbeatMissed(Actor),
+    /// The learner finished an episode.
+    EpisodeDone(EpisodeStatus),
+}
+
+/// A future that resolves on the first SIGTERM or SIGINT. Later ones are absorbed: the stop
+/// sequence runs to its end (bounded by the grace period per actor).
+pub fn stop_signals() -> io::Result<impl Future<Output = ()> + Send + 'static> {
+    use tokio::signal::unix::{SignalKind, signal};
+    let mut term = signal(SignalKind::terminate())?;
+    let mut int = signal(SignalKind::interrupt())?;
+    Ok(async move {
+        tokio::select! {
+            _ = term.recv() => {}
+            _ = int.recv() => {}
+        }
+    })
+}
+
+/// The supervisor: a policy, how to make actor commands, a respawn hook and an observer.
+pub struct Supervisor {
+    policy: Policy,
+    commands: Box<dyn CommandBuilder>,
+    hook: Box<dyn BeforeRespawn>,
+    observer: Box<dyn Observer>,
+}
+
+impl Supervisor {
+    /// Supervises `start` (in start order) under `settings`, reporting to a [`Console`].
+    pub fn new(
+        settings: &SupervisorSettings,
+        start: &[Actor],
+        commands: impl CommandBuilder + 'static,
+    ) -> Self {
+        Self {
+            policy: Policy::new(settings, start),
+            commands: Box::new(commands),
+            hook: Box::new(NoCleanup),
+            observer: Box::new(Console { episodes: 0 }),
+        }
+    }
+
+    /// Supervises the config's actors under its `[supervisor]` settings.
+    pub fn from_config(config: &Config, commands: impl CommandBuilder + 'static) -> Self {
+        Self::new(&config.supervisor, &config.actors.start, commands).with_observer(Console {
+            episodes: config.run.episodes,
+        })
+    }
+
+    /// Runs `hook` before every respawn.
+    pub fn with_hook(mut self, hook: impl BeforeRespawn + 'static) -> Self {
+        self.hook = Box::new(hook);
+        self
+    }
+
+    /// Reports to `observer` instead.
+    pub fn with_observer(mut self, observer: impl Observer + 'static) -> Self {
+        self.observer = Box::new(observer);
+        self
+    }
+
+    /// Starts the actors and supervises them until the policy decides to exit: all actors gone
+    /// after `stop` resolved, a completed run, or an escalation. Drop the `inputs` sender when
+    /// there is nothing to report; a resolved `stop` is acted on once.
+    pub async fn run(
+        self,
+        mut inputs: mpsc::UnboundedReceiver<Input>,
+        stop: impl Future<Output = ()> + Send,
+    ) -> Outcome {
+        let (ended_tx, mut ended_rx) = mpsc::unbounded_channel();
+        let mut shell = Shell {
+            sup: self,
+            clock: Instant::now(),
+            children: BTreeMap::new(),
+            pending: Vec::new(),
+            ended_tx,
+            generation: 0,
+            restarts: 0,
+            stopping: false,
+            outcome: None,
+        };
+        for actor in shell.sup.policy.start_order() {
+            if shell.stopping {
+                break;
+            }
+            shell.spawn(actor);
+        }
+        tokio::pin!(stop);
+        let mut stop_armed = true;
+        let mut inputs_open = true;
+        loop {
+            if let (Some(outcome), true) = (shell.outcome, shell.children.is_empty()) {
+                return outcome;
+            }
+            let wake = shell.next_wake();
+            let far = Instant::now() + Duration::from_secs(86_400);
+            tokio::select! {
+                () = &mut stop, if stop_armed => {
+                    stop_armed = false;
+                    shell.feed(Event::StopRequested);
+                }
+                Some(ended) = ended_rx.recv() => shell.ended(ended),
+                input = inputs.recv(), if inputs_open => match input {
+                    Some(input) => shell.input(input),
+                    None => inputs_open = false,
+                },
+                () = sleep_until(wake.unwrap_or(far)), if wake.is_some() => shell.wake(),
+            }
+        }
+    }
+}
+
+/// A signal for a child's task.
+#[derive(Clone, Copy, Debug)]
+enum Sig {
+    Term,
+    Kill,
+}
+
+/// A live child, as seen from the supervisor.
+struct ChildHandle {
+    generation: u64,
+    signals: mpsc::UnboundedSender<Sig>,
+}
+
+/// A child's task reports its end.
+struct Ended {
+    actor: Actor,
+    generation: u64,
+    exit: Exit,
+}
+
+/// The running supervisor's state.
+struct Shell {
+    sup: Supervisor,
+    clock: Instant,
+    children: BTreeMap<Actor, ChildHandle>,
+    /// Restarts waiting for their backoff, in due order.
+    pending: Vec<(Instant, Actor)>,
+    ended_tx: mpsc::UnboundedSender<Ended>,
+    generation: u64,
+    restarts: u32,
+    stopping: bool,
+    outcome: Option<Outcome>,
+}
+
+impl Shell {
+    fn now(&self) -> Duration {
+        Instant::now().saturating_duration_since(self.clock)
+    }
+
+    fn record(&mut self, record: Record) {
+        let at = self.now();
+        self.sup.observer.record(at, &record);
+    }
+
+    fn feed(&mut self, event: Event) {
+        let now = self.now();
+        for decision in self.sup.policy.decide(now, event) {
+            self.execute(now, decision);
+        }
+    }
+
+    fn execute(&mut self, now: Duration, decision: Decision) {
+        match decision {
+            Decision::Restart { actor, after } => {
+                let due = self.clock + now + after;
+                let at = self.pending.partition_point(|&(d, _)| d <= due);
+                self.pending.insert(at, (due, actor));
+                self.restarts = self.restarts.saturating_add(1);
+                self.record(Record::RestartScheduled { actor, after });
+            }
+            Decision::Escalate { reason } => self.record(Record::Escalated { reason }),
+            Decision::Ignore => {}
+            Decision::StopAll { order } => {
+                self.pending.clear();
+                self.stopping = true;
+                self.record(Record::Stopping { order });
+            }
+            Decision::Terminate { actor } => {
+                self.signal(actor, Sig::Term);
+                self.record(Record::Terminating { actor });
+            }
+            Decision::Kill { actor } => {
+                self.signal(actor, Sig::Kill);
+                self.record(Record::Killing { actor });
+            }
+            Decision::Exit { outcome } => {
+                self.outcome = Some(outcome);
+                self.record(Record::Finished { outcome });
+                // The policy exits once it saw every child go; anything left is a bug: reap it.
+                let left: Vec<Actor> = self.children.keys().copied().collect();
+                for actor in left {
+                    self.signal(actor, Sig::Kill);
+                }
+            }
+        }
+    }
+
+    fn signal(&mut self, actor: Actor, sig: Sig) {
+        if let Some(child) = self.children.get(&actor) {
+            // A closed channel means the task is reporting the exit right now.
+            let _ = child.signals.send(sig);
+        }
+    }
+
+    fn spawn(&mut self, actor: Actor) {
+        let mut command = self.sup.commands.command(actor);
+        command
+            .stdin(Stdio::null())
+            .kill_on_drop(true)
+            .process_group(0);
+        match command.spawn() {
+            Ok(child) => {
+                self.generation += 1;
+                let generation = self.generation;
+                let pid = child.id();
+                let (signals, rx) = mpsc::unbounded_channel();
+                self.children
+                    .insert(actor, ChildHandle { generation, signals });
+                let ended = self.ended_tx.clone();
+                tokio::spawn(watch(child, actor, generation, rx, ended));
+                self.record(Record::Spawned { actor, pid });
+                self.feed(Event::Started { actor });
+            }
+            Err(error) => {
+                self.record(Record::SpawnFailed {
+                    actor,
+                    error: error.to_string(),
+                });
+                self.feed(Event::ChildExited {
+                    actor,
+                    exit: Exit::SpawnFailed,
+                });
+            }
+        }
+    }
+
+    fn ended(&mut self, ended: Ended) {
+        let current = self
+            .children
+            .get(&ended.actor)
+            .is_some_and(|c| c.generation == ended.generation);
+        if !current {
+            return;
+        }
+        self.children.remove(&ended.actor);
+        self.record(Record::Exited {
+            actor: ended.actor,
+            exit: ended.exit,
+        });
+        self.feed(Event::ChildExited {
+            actor: ended.actor,
+            exit: ended.exit,
+        });
+    }
+
+    fn input(&mut self, input: Input) {
+        match input {
+            Input::HeartbeatMissed(actor) => {
+                self.record(Record::HeartbeatMissed { actor });
+                self.feed(Event::HeartbeatMissed { actor });
+            }
+            Input::EpisodeDone(status) => {
+                let restarts = self.restarts;
+                self.record(Record::EpisodeDone { status, restarts });
+            }
+        }
+    }
+
+    fn next_wake(&self) -> Option<Instant> {
+        let restart = self.pending.first().map(|&(due, _)| due);
+        let tick = self.sup.policy.next_deadline().map(|d| self.clock + d);
+        match (restart, tick) {
+            (Some(a), Some(b)) => Some(a.min(b)),
+            (a, b) => a.or(b),
+        }
+    }
+
+    fn wake(&mut self) {
+        while let Some(&(due, actor)) = self.pending.first() {
+            if due > Instant::now() {
+                break;
+            }
+            self.pending.remove(0);
+            match self.sup.hook.before_respawn(actor) {
+                Ok(()) => self.record(Record::BeforeRespawn { actor }),
+                Err(error) => self.record(Record::HookFailed {
+                    actor,
+                    error: error.to_string(),
+                }),
+            }
+            self.spawn(actor);
+        }
+        if self
+            .sup
+            .policy
+            .next_deadline()
+            .is_some_and(|d| d <= self.now())
+        {
+            self.feed(Event::Tick);
+        }
+    }
+}
+
+/// Owns one child: reaps it, signals it while it is unreaped, reports its end.
+async fn watch(
+    mut child: Child,
+    actor: Actor,
+    generation: u64,
+    mut signals: mpsc::UnboundedReceiver<Sig>,
+    ended: mpsc::UnboundedSender<Ended>,
+) {
+    let pid = child.id();
+    let exit = loop {
+        tokio::select! {
+            status = child.wait() => break exit_of(status),
+            Some(sig) = signals.recv() => match sig {
+                Sig::Kill => {
+                    if let Err(error) = child.start_kill() {
+                        tracing::warn!(%actor, %error, "SIGKILL failed");
+                    }
+                }
+                Sig::Term => {
+                    if let (Ok(None), Some(pid)) = (child.try_wait(), pid) {
+                        terminate(actor, pid).await;
+                    }
+                }
+            },
+        }
+    };
+    let _ = ended.send(Ended {
+        actor,
+        generation,
+        exit,
+    });
+}
+
+/// SIGTERM through `kill(1)`; the caller holds the unreaped child, so `pid` is still its own.
+async fn terminate(actor: Actor, pid: u32) {
+    let status = Command::new("kill")
+        .args(["-s", "TERM", &pid.to_string()])
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .status()
+        .await;
+    match status {
+        Ok(status) if status.success() => {}
+        Ok(status) => tracing::warn!(%actor, pid, %status, "kill -TERM failed"),
+        Err(error) => tracing::warn!(%actor, pid, %error, "cannot run kill"),
+    }
+}
+
+fn exit_of(status: io::Result<ExitStatus>) -> Exit {
+    match status {
+        Ok(status) => match (status.code(), status.signal()) {
+            (Some(code), _) => Exit::Code(code),
+            (None, Some(signal)) => Exit::Signal(signal),
+            (None, None) => Exit::Lost,
+        },
+        Err(_) => Exit::Lost,
+    }
+}
+
+#[cfg(test)]
+#[path = "process_tests.rs"]
+mod tests;

@@ -1,0 +1,260 @@
+use super::*;
+
+/// Two sets of (transition 5 params, observation 3 params), three particles, two features each.
+struct Fixture {
+    nets: Vec<Vec<f32>>,
+    particle_sets: Vec<u32>,
+    states: Vec<u16>,
+}
+
+impl Fixture {
+    fn new() -> Self {
+        Self {
+            nets: vec![
+                vec![0.5, -1.0, 2.0, f32::MIN_POSITIVE, -0.0],
+                vec![3.0, 4.0, 5.0],
+                vec![10.0, 11.0, 12.0, 13.0, 14.0],
+                vec![-3.0, -4.0, f32::MAX],
+            ],
+            particle_sets: vec![1, 0, 1],
+            states: vec![0, 1, 2, 3, u16::MAX, 5],
+        }
+    }
+
+    fn write(&self) -> (BeliefHeader, Vec<f32>) {
+        let refs: Vec<&[f32]> = self.nets.iter().map(Vec::as_slice).collect();
+        let input = ArenaInput {
+            run: 9,
+            episode: 2,
+            step: 4,
+            nets_per_set: 2,
+            nets: &refs,
+            particle_sets: &self.particle_sets,
+            state_len: 2,
+            states: &self.states,
+        };
+        let len = input.shape().expect("valid").len().expect("fits");
+        let mut out = vec![f32::NAN; len];
+        let header = write_arena(&input, &mut out).expect("written");
+        (header, out)
+    }
+}
+
+#[test]
+fn round_trip_borrows_every_net_and_particle_in_place() {
+    let fx = Fixture::new();
+    let (header, payload) = fx.write();
+    assert_eq!(header.magic, ARENA_MAGIC);
+    assert_eq!((header.run, header.episode, header.step), (9, 2, 4));
+    let view = read_arena(&header, &payload).expect("valid");
+    assert_eq!((view.particles(), view.sets()), (3, 2));
+    for set in 0..2 {
+        for net in 0..2 {
+            let got = view.net(set, net).expect("present");
+            assert_eq!(
+                got.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+                fx.nets[set * 2 + net]
+                    .iter()
+                    .map(|v| v.to_bits())
+                    .collect::<Vec<_>>()
+            );
+            // In place: the slice points into the payload.
+            assert!(payload.as_ptr_range().contains(&got.as_ptr()));
+        }
+    }
+    assert_eq!(view.particle_set(2), Some(1));
+    assert_eq!(view.particle_net(1, 1), Some(&fx.nets[1][..]));
+    let state: Vec<u16> = view.particle_state(2).expect("present").collect();
+    assert_eq!(state, vec![u16::MAX, 5]);
+    assert!(view.net(2, 0).is_none());
+    assert!(view.net(0, 2).is_none());
+    assert!(view.particle_set(3).is_none());
+    assert!(view.particle_state(3).is_none());
+}
+
+#[test]
+fn sections_are_aligned_and_padding_is_zero() {
+    let (header, payload) = Fixture::new().write();
+    for offset in [
+        header.sets_offset,
+        header.particle_sets_offset,
+        header.states_offset,
+    ] {
+        assert_eq!(offset % 64, 0);
+    }
+    assert_eq!(u64::from(header.set_stride_bytes) % 64, 0);
+    assert_eq!(header.payload_bytes, payload.len() as u64 * 4);
+    // 8 params per set, padded to 16.
+    assert!(payload[8..16].iter().all(|v| v.to_bits() == 0));
+    assert!(payload.iter().all(|v| !v.is_nan()));
+}
+
+#[test]
+fn the_header_is_padding_free() {
+    assert_eq!(std::mem::size_of::<BeliefHeader>(), 96);
+}
+
+#[test]
+fn a_flipped_weight_bit_is_caught_by_the_digest() {
+    let (header, mut payload) = Fixture::new().write();
+    payload[1] = f32::from_bits(payload[1].to_bits() ^ 1);
+    assert!(matches!(
+        read_arena(&header, &payload),
+        Err(ArenaError::Digest { .. })
+    ));
+}
+
+#[test]
+fn a_changed_header_field_is_caught() {
+    let (header, payload) = Fixture::new().write();
+    let mut h = header;
+    h.step += 1;
+    assert!(matches!(
+        read_arena(&h, &payload),
+        Err(ArenaError::Digest { .. })
+    ));
+    let mut h = header;
+    h.magic ^= 1;
+    assert!(matches!(
+        read_arena(&h, &payload),
+        Err(ArenaError::Magic { .. })
+    ));
+    let mut h = header;
+    h.version += 1;
+    assert!(matches!(
+        read_arena(&h, &payload),
+        Err(ArenaError::Version { .. })
+    ));
+    let mut h = header;
+    h.states_offset += 4;
+    assert!(matches!(
+        read_arena(&h, &payload),
+        Err(ArenaError::Layout {
+            field: "states_offset",
+            ..
+        })
+    ));
+    let mut h = header;
+    h.net_params[3] = 1;
+    assert!(matches!(
+        read_arena(&h, &payload),
+        Err(ArenaError::Layout {
+            field: "net_params",
+            ..
+        })
+    ));
+    let mut h = header;
+    h.particles = u32::MAX;
+    assert!(read_arena(&h, &payload).is_err());
+    let mut h = header;
+    h.nets_per_set = 0;
+    assert!(matches!(
+        read_arena(&h, &payload),
+        Err(ArenaError::NetsPerSet { nets: 0 })
+    ));
+}
+
+#[test]
+fn a_short_payload_is_rejected() {
+    let (header, payload) = Fixture::new().write();
+    assert!(matches!(
+        read_arena(&header, &payload[..payload.len() - 1]),
+        Err(ArenaError::Short { .. })
+    ));
+}
+
+#[test]
+fn a_forged_particle_index_is_rejected_even_with_a_matching_digest() {
+    let (mut header, mut payload) = Fixture::new().write();
+    let at = (header.particle_sets_offset / 4) as usize;
+    payload[at] = f32::from_bits(7);
+    header.digest = digest(&header, &payload);
+    assert!(matches!(
+        read_arena(&header, &payload),
+        Err(ArenaError::ParticleSet { set: 7, .. })
+    ));
+}
+
+#[test]
+fn a_default_header_is_rejected() {
+    assert!(matches!(
+        read_arena(&BeliefHeader::default(), &[]),
+        Err(ArenaError::Magic { found: 0 })
+    ));
+}
+
+#[test]
+fn bad_inputs_are_rejected_before_writing() {
+    let a = [1.0f32, 2.0];
+    let b = [1.0f32];
+    let mut out = vec![0.0f32; 256];
+    let input = |nets: &[&[f32]], particle_sets: &[u32], states: &[u16]| {
+        let nets: Vec<&[f32]> = nets.to_vec();
+        let particle_sets = particle_sets.to_vec();
+        let states = states.to_vec();
+        let input = ArenaInput {
+            run: 0,
+            episode: 0,
+            step: 0,
+            nets_per_set: 2,
+            nets: &nets,
+            particle_sets: &particle_sets,
+            state_len: 1,
+            states: &states,
+        };
+        write_arena(&input, &mut out.clone()).map(|_| ())
+    };
+    assert!(matches!(
+        input(&[&a], &[0], &[0]),
+        Err(ArenaError::Ragged { .. })
+    ));
+    assert!(matches!(
+        input(&[&a, &b, &b, &b], &[0], &[0]),
+        Err(ArenaError::ShapeMismatch { set: 1, net: 0, .. })
+    ));
+    assert!(matches!(
+        input(&[&a, &b], &[1], &[0]),
+        Err(ArenaError::ParticleSet { set: 1, .. })
+    ));
+    assert!(matches!(
+        input(&[&a, &b], &[0], &[0, 1]),
+        Err(ArenaError::States { .. })
+    ));
+    assert!(matches!(
+        input(&[&a, &b], &[], &[]),
+        Err(ArenaError::Empty)
+    ));
+    assert!(matches!(
+        input(&[&a, &[]], &[0], &[0]),
+        Err(ArenaError::EmptyNet { net: 1 })
+    ));
+    assert!(input(&[&a, &b], &[0, 0], &[3, 4]).is_ok());
+    out.truncate(3);
+    let nets: [&[f32]; 2] = [&a, &b];
+    let short = ArenaInput {
+        run: 0,
+        episode: 0,
+        step: 0,
+        nets_per_set: 2,
+        nets: &nets,
+        particle_sets: &[0],
+        state_len: 0,
+        states: &[],
+    };
+    assert!(matches!(
+        write_arena(&short, &mut out),
+        Err(ArenaError::Short { .. })
+    ));
+}
+
+#[test]
+fn shapes_that_overflow_are_rejected() {
+    assert!(matches!(
+        ArenaShape::new(&[usize::MAX / 2], 3, 1, 0),
+        Err(ArenaError::TooLarge)
+    ));
+    assert!(matches!(
+        ArenaShape::new(&[1, 1, 1, 1, 1], 1, 1, 0),
+        Err(ArenaError::NetsPerSet { nets: 5 })
+    ));
+}

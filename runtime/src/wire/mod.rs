@@ -1,0 +1,161 @@
+//! The wire: the one place that defines what actors exchange and how.
+//!
+//! Every stream, payload type, service name and quality-of-service setting lives here; actors
+//! never name a service or pick a buffer size themselves, they go through [`services`] (over
+//! iceoryx2) or through a [`crate::transport::Transport`], which uses the same tables.
+//!
+//! | Stream | Payload | Publisher | Subscribers | Module |
+//! |---|---|---|---|---|
+//! | `plan_request` | [`PlanRequest`] (bytes) | learner | planner | [`messages::learner_to_planner`] |
+//! | `belief` | weight arena: [`BeliefHeader`] + `[f32]` | learner | planner | [`arena`] |
+//! | `action` | [`ActionMsg`] (bytes) | planner | controller, learner | [`messages::planner_to_controller`] |
+//! | `step_outcome` | [`StepOutcome`] (bytes) | controller | perception | [`messages::controller_to_perception`] |
+//! | `observation` | [`Observation`] (bytes) | perception | learner | [`messages::perception_to_learner`] |
+//! | `heartbeat` | [`Heartbeat`] (bytes) | every actor | supervisor | [`messages::actor_to_supervisor`] |
+//! | `status` | [`Status`] (bytes) | every actor | supervisor | [`messages::actor_to_supervisor`] |
+//! | `depth_frame` | [`DepthFrame`] (fixed size) | camera / world | perception | [`frames`] |
+//! | `rgb_frame` | [`RgbFrame`] (fixed size) | camera / world | perception | [`frames`] |
+//!
+//! Guarantees:
+//! - Control messages are framed with [`WIRE_VERSION`] and a per-stream kind byte; a frame of
+//!   another version, of another stream, truncated, or not decodable is rejected with a typed
+//!   [`WireError`] (and counted by the transports), never a panic.
+//! - Sensor frames and the belief header are `#[repr(C)]` plain-integer types with a versioned
+//!   `#[type_name]`, so a process built from other sources cannot open the service by accident.
+//! - Every stream keeps a history of one sample for late subscribers and bounded subscriber
+//!   buffers that drop the oldest sample on overflow ([`services::qos`]).
+//!
+//! Any change to a payload layout, a field of a control message or a QoS value that another
+//! process must agree on bumps [`WIRE_VERSION`] (and the `.vN` suffix of the type names).
+
+pub mod arena;
+pub mod codec;
+pub mod frames;
+pub mod messages;
+pub mod services;
+
+use std::fmt;
+
+pub use arena::{ArenaError, ArenaInput, ArenaShape, ArenaView, BeliefHeader};
+pub use codec::{Message, RejectReason, Rejections, WireError, decode, encode, encode_into};
+pub use frames::{DepthFrame, Frame, FrameHeader, RgbFrame};
+pub use messages::actor_to_supervisor::{Heartbeat, Status};
+pub use messages::controller_to_perception::StepOutcome;
+pub use messages::learner_to_planner::PlanRequest;
+pub use messages::perception_to_learner::Observation;
+pub use messages::planner_to_controller::ActionMsg;
+pub use services::{Qos, RunPrefix, ServiceError};
+
+/// Version of everything on the wire (control framing, message fields, payload layouts, QoS).
+pub const WIRE_VERSION: u16 = 1;
+
+/// What a stream carries.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum PayloadKind {
+    /// A control message: rmp-serde bytes framed by [`codec`].
+    Bytes,
+    /// A fixed-size sensor frame (a [`Frame`] type).
+    Frame,
+    /// The belief weight arena ([`arena`]).
+    Belief,
+}
+
+/// Every stream of the system. The discriminant is the kind byte of a control frame.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+#[repr(u8)]
+pub enum Stream {
+    /// Learner asks the planner for the action of a step.
+    PlanRequest = 0,
+    /// Planner's chosen action.
+    Action = 1,
+    /// Controller's result of executing a macro-action.
+    StepOutcome = 2,
+    /// The full observation of a step, as the learner consumes it.
+    Observation = 3,
+    /// Liveness of an actor.
+    Heartbeat = 4,
+    /// Human-readable status lines of an actor.
+    Status = 5,
+    /// Turtlebot depth camera frames.
+    DepthFrame = 6,
+    /// Table camera RGB frames.
+    RgbFrame = 7,
+    /// The learner's belief as a weight arena.
+    Belief = 8,
+}
+
+impl Stream {
+    /// Number of streams.
+    pub const COUNT: usize = 9;
+
+    /// Every stream, in discriminant order.
+    pub const ALL: [Stream; Stream::COUNT] = [
+        Stream::PlanRequest,
+        Stream::Action,
+        Stream::StepOutcome,
+        Stream::Observation,
+        Stream::Heartbeat,
+        Stream::Status,
+        Stream::DepthFrame,
+        Stream::RgbFrame,
+        Stream::Belief,
+    ];
+
+    /// Dense index (the discriminant), for per-stream tables.
+    pub const fn index(self) -> usize {
+        self as usize
+    }
+
+    /// The stream of a kind byte, if any.
+    pub fn from_index(index: usize) -> Option<Stream> {
+        Stream::ALL.get(index).copied()
+    }
+
+    /// The last segment of its service names.
+    pub const fn name(self) -> &'static str {
+        match self {
+            Stream::PlanRequest => "plan_request",
+            Stream::Action => "action",
+            Stream::StepOutcome => "step_outcome",
+            Stream::Observation => "observation",
+            Stream::Heartbeat => "heartbeat",
+            Stream::Status => "status",
+            Stream::DepthFrame => "depth_frame",
+            Stream::RgbFrame => "rgb_frame",
+            Stream::Belief => "belief",
+        }
+    }
+
+    /// What the stream carries.
+    pub const fn payload(self) -> PayloadKind {
+        match self {
+            Stream::DepthFrame | Stream::RgbFrame => PayloadKind::Frame,
+            Stream::Belief => PayloadKind::Belief,
+            _ => PayloadKind::Bytes,
+        }
+    }
+}
+
+impl fmt::Display for Stream {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn stream_indices_are_dense_and_names_unique() {
+        for (i, s) in Stream::ALL.iter().enumerate() {
+            assert_eq!(s.index(), i);
+            assert_eq!(Stream::from_index(i), Some(*s));
+        }
+        assert_eq!(Stream::from_index(Stream::COUNT), None);
+        let mut names: Vec<_> = Stream::ALL.iter().map(|s| s.name()).collect();
+        names.sort_unstable();
+        names.dedup();
+        assert_eq!(names.len(), Stream::COUNT);
+    }
+}
