@@ -117,6 +117,25 @@ pub fn run_episode<D: FactoredPomdp>(
     }
 }
 
+/// One planning step: a search seeded by `(run, episode, step, Plan)` from the belief that
+/// `sample` draws from, with the steps left of `ctx` as the horizon.
+pub fn plan_step<P, F>(
+    tree: &mut Pomcp<P::Obs>,
+    model: &P,
+    sample: F,
+    ctx: &StepContext,
+    config: &PomcpConfig,
+    clock: &dyn Clock,
+) -> (Action, Option<SearchStats>)
+where
+    P: robrl_domains::Pomdp,
+    F: FnMut(&mut rand_pcg::Pcg64Mcg) -> P::State,
+{
+    let mut rng = rng_for(ctx.run_seed, ctx.episode, ctx.step, Purpose::Plan);
+    let plan = tree.search(model, sample, ctx.steps_left, config, clock, &mut rng);
+    (plan.action, Some(plan.stats))
+}
+
 /// Uniformly random actions.
 #[derive(Debug)]
 pub struct RandomAgent {
@@ -201,19 +220,17 @@ impl<D: FactoredPomdp> Agent for PomcpTrueAgent<D> {
     }
 
     fn act(&mut self, ctx: &StepContext, clock: &dyn Clock) -> (Action, Option<SearchStats>) {
-        let mut rng = rng_for(ctx.run_seed, ctx.episode, ctx.step, Purpose::Plan);
         let particles = &self.particles;
         let sample =
             |rng: &mut rand_pcg::Pcg64Mcg| particles[rng.random_range(0..particles.len())].clone();
-        let plan = self.tree.search(
+        plan_step(
+            &mut self.tree,
             &self.model,
             sample,
-            ctx.steps_left,
+            ctx,
             &self.planner,
             clock,
-            &mut rng,
-        );
-        (plan.action, Some(plan.stats))
+        )
     }
 
     fn observe(

@@ -5,8 +5,12 @@
 
 pub mod bench;
 pub mod cli;
+pub mod config;
 pub mod experiment;
 pub mod plot;
 pub mod prior_store;
 pub mod report;
 pub mod results;
+pub mod supervisor;
+pub mod transport;
+pub mod wire;

@@ -139,30 +139,8 @@ fn prior(args: &PriorCommandArgs) -> anyhow::Result<()> {
     let params = command.world.prior_params();
     let started = std::time::Instant::now();
     let ensemble = match &command.world {
-        World::Otd(domain) => {
-            let epochs = 2 * domain.prior_hypotheses_len() * command.training.epochs as u64;
-            bars.prior_started(command.variant, epochs);
-            train_ensemble(
-                domain,
-                command.variant,
-                &command.training,
-                params,
-                command.jobs,
-                &|| bars.prior_epoch(),
-            )?
-        }
-        World::Std(domain) => {
-            let epochs = 2 * domain.prior_hypotheses_len() * command.training.epochs as u64;
-            bars.prior_started(command.variant, epochs);
-            train_ensemble(
-                domain,
-                command.variant,
-                &command.training,
-                params,
-                command.jobs,
-                &|| bars.prior_epoch(),
-            )?
-        }
+        World::Otd(domain) => train_with_bars(domain, &command, params, &bars)?,
+        World::Std(domain) => train_with_bars(domain, &command, params, &bars)?,
     };
     write_prior(&command.out, &ensemble)?;
     bars.prior_ready(&command.out, Provenance::Trained);
@@ -185,14 +163,25 @@ fn prior(args: &PriorCommandArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-trait HypothesisCount {
-    fn prior_hypotheses_len(&self) -> u64;
-}
-
-impl<D: robrl_domains::FactoredPomdp> HypothesisCount for D {
-    fn prior_hypotheses_len(&self) -> u64 {
-        self.prior_hypotheses().len() as u64
-    }
+fn train_with_bars<D: robrl_domains::FactoredPomdp + Sync>(
+    domain: &D,
+    command: &robrl_runtime::cli::PriorCommand,
+    params: Vec<(String, String)>,
+    bars: &Bars,
+) -> anyhow::Result<robrl_actors::learner::prior::PriorEnsemble> {
+    let members = domain.prior_hypotheses().len() as u64;
+    bars.prior_started(
+        command.variant,
+        2 * members * command.training.epochs as u64,
+    );
+    Ok(train_ensemble(
+        domain,
+        command.variant,
+        &command.training,
+        params,
+        command.jobs,
+        &|| bars.prior_epoch(),
+    )?)
 }
 
 fn report(args: &ReportArgs) -> anyhow::Result<()> {

@@ -59,5 +59,8 @@ fn std_learner_runs_reproducibly_from_its_prior() {
     assert_eq!(curve.len(), 2);
     assert!(curve.iter().all(|r| r.is_finite()));
     let again = run(args, dir.path());
-    assert_eq!(again[0].runs, results[0].runs, "a run is a pure function of seed and budget");
+    assert_eq!(
+        again[0].runs, results[0].runs,
+        "a run is a pure function of seed and budget"
+    );
 }

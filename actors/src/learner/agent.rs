@@ -7,7 +7,7 @@ use super::belief::{Belief, BeliefSettings, UpdateStats};
 use super::model::BaModel;
 use super::prior::PriorEnsemble;
 use super::variant::{NetSpec, Variant};
-use crate::agent::{Agent, StepContext};
+use crate::agent::{Agent, StepContext, plan_step};
 use crate::clock::Clock;
 use crate::filter::FilterStats;
 use crate::planner::{Pomcp, PomcpConfig, SearchStats};
@@ -86,17 +86,15 @@ impl<D: FactoredPomdp> Agent for BaAgent<D> {
 
     fn act(&mut self, ctx: &StepContext, clock: &dyn Clock) -> (Action, Option<SearchStats>) {
         let belief = self.belief.as_ref().expect("begin_episode ran first");
-        let mut rng = rng_for(ctx.run_seed, ctx.episode, ctx.step, Purpose::Plan);
         let sample = |rng: &mut rand_pcg::Pcg64Mcg| belief.sample(rng);
-        let plan = self.tree.search(
+        plan_step(
+            &mut self.tree,
             &self.model,
             sample,
-            ctx.steps_left,
+            ctx,
             &self.planner,
             clock,
-            &mut rng,
-        );
-        (plan.action, Some(plan.stats))
+        )
     }
 
     fn observe(

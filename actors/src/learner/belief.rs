@@ -153,6 +153,42 @@ impl Belief {
         self.distinct_networks() * per_set * std::mem::size_of::<f32>()
     }
 
+    /// Particle `index` moved to `next`, with its own networks after one SGD step on
+    /// `(s, a, s', o)`.
+    #[allow(clippy::too_many_arguments)]
+    fn learned<D: FactoredPomdp, R: Rng + ?Sized>(
+        &self,
+        model: &BaModel<D>,
+        index: usize,
+        action: Action,
+        next: FeatureVec,
+        obs: &FeatureVec,
+        settings: &BeliefSettings,
+        scratch: &mut ModelScratch,
+        rng: &mut R,
+    ) -> Particle {
+        let particle = &self.particles[index];
+        let s = &particle.state.features;
+        let nets = learn(
+            model,
+            &particle.state.nets,
+            s,
+            action,
+            &next,
+            obs,
+            settings,
+            scratch,
+            rng,
+        );
+        Particle {
+            state: BaState {
+                features: next,
+                nets,
+            },
+            initial: particle.initial,
+        }
+    }
+
     /// The rejection-sampling update after the real step `(action, obs)`.
     pub fn update<D: FactoredPomdp, R: Rng + ?Sized>(
         &mut self,
@@ -190,24 +226,16 @@ impl Belief {
             }
             model.sample_observation(s, action, &next, nets, &mut candidate, &mut scratch, rng);
             if candidate == *obs {
-                let nets = learn(
+                accepted.push(self.learned(
                     model,
-                    nets,
-                    s,
+                    index,
                     action,
-                    &next,
+                    next,
                     obs,
                     settings,
                     &mut scratch,
                     rng,
-                );
-                accepted.push(Particle {
-                    state: BaState {
-                        features: next,
-                        nets,
-                    },
-                    initial: particle.initial,
-                });
+                ));
             } else if matched_known.len() < target {
                 matched_known.push((index, next));
             }
@@ -221,26 +249,16 @@ impl Belief {
                 matched_known
             };
             for (index, next) in pool {
-                let particle = &self.particles[index];
-                let s = &particle.state.features;
-                let nets = learn(
+                accepted.push(self.learned(
                     model,
-                    &particle.state.nets,
-                    s,
+                    index,
                     action,
-                    &next,
+                    next,
                     obs,
                     settings,
                     &mut scratch,
                     rng,
-                );
-                accepted.push(Particle {
-                    state: BaState {
-                        features: next,
-                        nets,
-                    },
-                    initial: particle.initial,
-                });
+                ));
             }
         }
         if accepted.len() < target {

@@ -19,12 +19,12 @@
 //! | `run.out` | `out/run` | directory of journals, snapshots and results | non-empty path |
 //! | `planner.sims` | unset | POMCP simulations per step; unset: until the deadline | >= 1 |
 //! | `planner.deadline_ms` | `2500` | planning deadline per step | 1..=600000 |
-//! | `planner.exploration` | `112` (otd), `500` (std) | UCB1 exploration constant | > 0, finite |
+//! | `planner.exploration` | `300` (otd), `500` (std) | UCB1 exploration constant | > 0, finite |
 //! | `learner.particles` | `1024` | belief particles | >= 1 |
 //! | `learner.attempts` | `32` | belief-update attempt cap, per particle | >= 1 |
 //! | `learner.prior_cache` | `out/priors` | directory of cached prior ensembles | non-empty path |
 //! | `learner.prior.epochs` | `2000` | full-batch epochs per prior member | >= 1 |
-//! | `learner.prior.samples` | `1000` | random-policy transitions per prior member | >= 1 |
+//! | `learner.prior.samples` | `3000` | random-policy transitions per prior member | >= 1 |
 //! | `learner.prior.lr` | `0.1` | prior training learning rate | > 0, finite |
 //! | `learner.prior.hidden` | `128` | hidden width of the networks | 1..=4096 |
 //! | `learner.prior.dropout` | `0.1` | dropout rate | [0, 1) |

@@ -6,6 +6,7 @@
 
 use std::path::PathBuf;
 
+use robrl_actors::learner::prior::PriorTraining;
 use serde::{Deserialize, Serialize};
 
 /// The whole document.
@@ -99,14 +100,16 @@ pub(crate) struct RawPrior {
 }
 
 impl Default for RawPrior {
+    /// The learner's own defaults, so the two cannot drift apart.
     fn default() -> Self {
+        let t = PriorTraining::default();
         Self {
-            epochs: 2000,
-            samples: 1000,
-            lr: 0.1,
-            hidden: 128,
-            dropout: 0.1,
-            seed: 0,
+            epochs: t.epochs as u64,
+            samples: t.samples as u64,
+            lr: t.learning_rate,
+            hidden: t.hidden as u64,
+            dropout: t.dropout,
+            seed: t.seed,
         }
     }
 }

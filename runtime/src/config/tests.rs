@@ -29,7 +29,7 @@ fn defaults_are_the_documented_ones() {
     assert_eq!(c.run.truth, vec![0, 1, 2]);
     assert_eq!(c.planner.sims, None);
     assert_eq!(c.planner.deadline, Duration::from_millis(2500));
-    assert_eq!(c.planner.exploration, 112.0);
+    assert_eq!(c.planner.exploration, DomainKind::Otd.default_exploration());
     assert_eq!(c.learner.prior, PriorTraining::default());
     assert_eq!(c.world.mode, WorldMode::Lockstep);
     assert_eq!(c.supervisor.max_restarts, 5);
@@ -50,7 +50,7 @@ fn defaults_are_the_documented_ones() {
 fn domain_dependent_defaults_follow_the_domain() {
     let c = parse("[run]\ndomain = \"std\"\n").expect("std");
     assert_eq!(c.run.truth, vec![10, 20]);
-    assert_eq!(c.planner.exploration, 500.0);
+    assert_eq!(c.planner.exploration, DomainKind::Std.default_exploration());
 }
 
 #[test]
@@ -100,7 +100,10 @@ fn bad_values_name_file_line_and_key() {
             "[actors]\nstart = [1]\n",
             "robrl.toml:2: actors.start: invalid type: integer `1`, expected a string",
         ),
-        ("[actors]\nstart = []\n", "robrl.toml:2: actors.start: must name at least one actor"),
+        (
+            "[actors]\nstart = []\n",
+            "robrl.toml:2: actors.start: must name at least one actor",
+        ),
         (
             "[supervisor]\nbackoff_initial_ms = 500\nbackoff_max_ms = 100\n",
             "robrl.toml:3: supervisor.backoff_max_ms: must be >= 500 (got 100) (and >= supervisor.backoff_initial_ms)",
@@ -113,14 +116,23 @@ fn bad_values_name_file_line_and_key() {
             "[supervisor]\ngrace_ms = 6000\n",
             "robrl.toml:2: supervisor.grace_ms: must be <= 5000 (got 6000)",
         ),
+        ("[run]\ntruth = [0, 0, 1]\n", "robrl.toml:2: run.truth: "),
         (
-            "[run]\ntruth = [0, 0, 1]\n",
-            "robrl.toml:2: run.truth: ",
+            "[world]\ntime_scale = 0\n",
+            "robrl.toml:2: world.time_scale: must be > 0 and finite (got 0)",
         ),
-        ("[world]\ntime_scale = 0\n", "robrl.toml:2: world.time_scale: must be > 0 and finite (got 0)"),
-        ("[world]\nmode = \"fast\"\n", "robrl.toml:2: world.mode: unknown mode 'fast' (expected lockstep or realtime)"),
-        ("[learner.prior]\ndropout = 1.0\n", "robrl.toml:2: learner.prior.dropout: must be in [0, 1) (got 1)"),
-        ("planner = 3\n", "robrl.toml:1: planner: invalid type: integer `3`, expected a [planner] table"),
+        (
+            "[world]\nmode = \"fast\"\n",
+            "robrl.toml:2: world.mode: unknown mode 'fast' (expected lockstep or realtime)",
+        ),
+        (
+            "[learner.prior]\ndropout = 1.0\n",
+            "robrl.toml:2: learner.prior.dropout: must be in [0, 1) (got 1)",
+        ),
+        (
+            "planner = 3\n",
+            "robrl.toml:1: planner: invalid type: integer `3`, expected a [planner] table",
+        ),
         ("[learner\n", "robrl.toml:1: invalid TOML: "),
     ];
     for (text, expected) in cases {
@@ -161,7 +173,10 @@ fn a_file_is_read() {
     let path = dir.path().join("robrl.toml");
     std::fs::write(&path, "[run]\nepochs = 1\n").expect("write");
     let e = Config::load(Some(&path), &Overrides::default()).expect_err("bad key");
-    assert!(e.to_string().starts_with(&format!("{}:2: unknown key 'epochs' in [run]", path.display())));
+    assert!(e.to_string().starts_with(&format!(
+        "{}:2: unknown key 'epochs' in [run]",
+        path.display()
+    )));
     std::fs::write(&path, "[run]\nepisodes = 7\n").expect("write");
     let c = Config::load(Some(&path), &Overrides::default()).expect("good file");
     assert_eq!(c.run.episodes, 7);
@@ -194,15 +209,23 @@ fn overrides_apply_on_top_and_are_checked_as_command_line() {
         "command line: planner.deadline_ms: must be >= 1 (got 0)"
     );
     let e = Config::load(None, &bad).expect_err("bad");
-    assert!(e.to_string().starts_with("command line: planner.deadline_ms"));
+    assert!(
+        e.to_string()
+            .starts_with("command line: planner.deadline_ms")
+    );
 }
 
 #[test]
 fn embedded_default_errors_say_so() {
-    let e = Config::parse("[run]\nseed = -1\n", &Origin::Embedded, &Overrides::default())
-        .expect_err("bad");
+    let e = Config::parse(
+        "[run]\nseed = -1\n",
+        &Origin::Embedded,
+        &Overrides::default(),
+    )
+    .expect_err("bad");
     assert!(
-        e.to_string().starts_with("<embedded default config>:2: run.seed: "),
+        e.to_string()
+            .starts_with("<embedded default config>:2: run.seed: "),
         "{e}"
     );
 }
@@ -218,7 +241,10 @@ fn to_toml_round_trips() {
         mode: Some("realtime".into()),
         ..Overrides::default()
     };
-    for config in [Config::default(), Config::load(None, &overrides).expect("ok")] {
+    for config in [
+        Config::default(),
+        Config::load(None, &overrides).expect("ok"),
+    ] {
         let text = config.to_toml().expect("toml");
         let back = parse(&text).expect("parses back");
         assert_eq!(back, config, "{text}");
@@ -232,4 +258,48 @@ fn actor_names_round_trip() {
         assert_eq!(actor.to_string(), actor.name());
     }
     assert_eq!(Actor::parse("wrld"), None);
+}
+
+#[test]
+fn the_doc_table_has_a_row_for_every_key() {
+    fn keys(prefix: &str, table: &toml::Table, out: &mut Vec<String>) {
+        for (key, value) in table {
+            let path = if prefix.is_empty() {
+                key.clone()
+            } else {
+                format!("{prefix}.{key}")
+            };
+            match value {
+                toml::Value::Table(inner) => keys(&path, inner, out),
+                _ => out.push(path),
+            }
+        }
+    }
+    let mut config = Config::default();
+    config.planner.sims = Some(1);
+    let table: toml::Table = config.to_toml().expect("toml").parse().expect("parses");
+    let mut all = Vec::new();
+    keys("", &table, &mut all);
+    assert_eq!(all.len(), 27, "{all:?}");
+    let doc = include_str!("mod.rs");
+    for key in all {
+        assert!(
+            doc.contains(&format!("//! | `{key}` |")),
+            "no doc row for {key}"
+        );
+    }
+}
+
+#[test]
+fn sample_messages_read_well() {
+    // Shown in the report; also checks that no message spans lines.
+    for text in [
+        "[planner]\ndeadline_ms = 0\n",
+        "[actors]\nplannr = 1\n",
+        "[run]\ntruth = [0, 0, 1]\n",
+    ] {
+        let message = error(text);
+        println!("{message}");
+        assert!(!message.contains('\n'));
+    }
 }

@@ -183,11 +183,16 @@ fn check_supervisor(raw: &RawSupervisor, deadline: Duration) -> Result<Superviso
         1,
         60_000,
     )?;
-    let max = within("supervisor.backoff_max_ms", raw.backoff_max_ms, initial, 600_000)
-        .map_err(|e| Bad {
-            reason: format!("{} (and >= supervisor.backoff_initial_ms)", e.reason),
-            ..e
-        })?;
+    let max = within(
+        "supervisor.backoff_max_ms",
+        raw.backoff_max_ms,
+        initial,
+        600_000,
+    )
+    .map_err(|e| Bad {
+        reason: format!("{} (and >= supervisor.backoff_initial_ms)", e.reason),
+        ..e
+    })?;
     let stable_s = within("supervisor.stable_s", raw.stable_s, 1, 86_400)?;
     let deadline_ms = u64::try_from(deadline.as_millis()).unwrap_or(u64::MAX);
     let heartbeat = within(

@@ -220,12 +220,24 @@ fn decision_table() {
                     ],
                 ),
                 (150, StopRequested, vec![Ignore]),
-                (200, exited(L, Exit::Signal(15)), vec![Terminate { actor: C }]),
+                (
+                    200,
+                    exited(L, Exit::Signal(15)),
+                    vec![Terminate { actor: C }],
+                ),
                 (1_199, Tick, vec![Ignore]),
                 (1_200, Tick, vec![Kill { actor: C }]),
                 (1_300, Tick, vec![Ignore]),
-                (1_300, exited(C, Exit::Signal(9)), vec![Terminate { actor: W }]),
-                (1_400, exited(W, Exit::Code(0)), vec![exit(Outcome::Stopped)]),
+                (
+                    1_300,
+                    exited(C, Exit::Signal(9)),
+                    vec![Terminate { actor: W }],
+                ),
+                (
+                    1_400,
+                    exited(W, Exit::Code(0)),
+                    vec![exit(Outcome::Stopped)],
+                ),
             ],
         ),
         scenario(
@@ -296,9 +308,17 @@ fn decision_table() {
                 (20, HeartbeatMissed { actor: W }, vec![Ignore]),
                 (30, HeartbeatMissed { actor: C }, vec![Kill { actor: C }]),
                 (2_000, Tick, vec![Ignore]),
-                (2_010, exited(C, Exit::Signal(9)), vec![Terminate { actor: W }]),
+                (
+                    2_010,
+                    exited(C, Exit::Signal(9)),
+                    vec![Terminate { actor: W }],
+                ),
                 (3_010, Tick, vec![Kill { actor: W }]),
-                (3_020, exited(W, Exit::Signal(9)), vec![exit(Outcome::Stopped)]),
+                (
+                    3_020,
+                    exited(W, Exit::Signal(9)),
+                    vec![exit(Outcome::Stopped)],
+                ),
             ],
         ),
         scenario(
@@ -360,8 +380,16 @@ fn decision_table() {
                     vec![StopAll { order: vec![C] }, Terminate { actor: C }],
                 ),
                 (30, started(W), vec![Ignore]),
-                (40, exited(C, Exit::Signal(15)), vec![Terminate { actor: W }]),
-                (50, exited(W, Exit::Signal(15)), vec![exit(Outcome::Stopped)]),
+                (
+                    40,
+                    exited(C, Exit::Signal(15)),
+                    vec![Terminate { actor: W }],
+                ),
+                (
+                    50,
+                    exited(W, Exit::Signal(15)),
+                    vec![exit(Outcome::Stopped)],
+                ),
             ],
         ),
     ];
@@ -380,7 +408,11 @@ fn grace_deadline_is_announced_only_while_waiting_for_a_terminated_actor() {
     policy.decide(ms(500), StopRequested);
     assert_eq!(policy.next_deadline(), Some(ms(1_500)));
     policy.decide(ms(1_500), Tick);
-    assert_eq!(policy.next_deadline(), None, "killed: nothing more to wait for");
+    assert_eq!(
+        policy.next_deadline(),
+        None,
+        "killed: nothing more to wait for"
+    );
     policy.decide(ms(1_600), exited(C, Exit::Signal(9)));
     assert_eq!(policy.next_deadline(), Some(ms(2_600)));
     assert_eq!(policy.outcome(), None);

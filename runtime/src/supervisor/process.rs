@@ -326,8 +326,13 @@ impl Shell {
                 let generation = self.generation;
                 let pid = child.id();
                 let (signals, rx) = mpsc::unbounded_channel();
-                self.children
-                    .insert(actor, ChildHandle { generation, signals });
+                self.children.insert(
+                    actor,
+                    ChildHandle {
+                        generation,
+                        signals,
+                    },
+                );
                 let ended = self.ended_tx.clone();
                 tokio::spawn(watch(child, actor, generation, rx, ended));
                 self.record(Record::Spawned { actor, pid });

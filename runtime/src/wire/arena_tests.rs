@@ -220,10 +220,7 @@ fn bad_inputs_are_rejected_before_writing() {
         input(&[&a, &b], &[0], &[0, 1]),
         Err(ArenaError::States { .. })
     ));
-    assert!(matches!(
-        input(&[&a, &b], &[], &[]),
-        Err(ArenaError::Empty)
-    ));
+    assert!(matches!(input(&[&a, &b], &[], &[]), Err(ArenaError::Empty)));
     assert!(matches!(
         input(&[&a, &[]], &[0], &[0]),
         Err(ArenaError::EmptyNet { net: 1 })

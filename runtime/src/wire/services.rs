@@ -205,7 +205,8 @@ pub fn iceoryx_config(prefix: &RunPrefix) -> Result<Config, ServiceError> {
     let mut cfg = Config::default();
     cfg.global.prefix = FileName::new(prefix.file_prefix().as_bytes())
         .map_err(ServiceError::ipc(IpcOp::Config, "global.prefix"))?;
-    let root = Path::new(IPC_ROOT.as_bytes()).map_err(ServiceError::ipc(IpcOp::Config, IPC_ROOT))?;
+    let root =
+        Path::new(IPC_ROOT.as_bytes()).map_err(ServiceError::ipc(IpcOp::Config, IPC_ROOT))?;
     cfg.global.set_root_path(&root);
     cfg.global.node.cleanup_dead_nodes_on_creation = true;
     cfg.global.node.cleanup_dead_nodes_on_destruction = true;
@@ -284,7 +285,10 @@ pub const fn qos(stream: Stream) -> Qos {
     }
 }
 
-fn with_qos<P, H>(builder: PubSubBuilder<P, H, ipc::Service>, q: Qos) -> PubSubBuilder<P, H, ipc::Service>
+fn with_qos<P, H>(
+    builder: PubSubBuilder<P, H, ipc::Service>,
+    q: Qos,
+) -> PubSubBuilder<P, H, ipc::Service>
 where
     P: fmt::Debug + IceoryxSend + ?Sized,
     H: fmt::Debug + ZeroCopySend,
