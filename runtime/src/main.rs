@@ -185,12 +185,24 @@ fn train_with_bars<D: robrl_domains::FactoredPomdp + Sync>(
 }
 
 fn report(args: &ReportArgs) -> anyhow::Result<()> {
-    let all = args
+    let mut all = args
         .files
         .iter()
         .map(robrl_runtime::results::ExperimentResults::read_json)
         .collect::<Result<Vec<_>, _>>()
         .map_err(|e| UsageError::new("files", e.to_string()))?;
+    // Columns are labelled by agent; when an agent repeats, its truth tells the columns apart.
+    let repeated = |name: &str| all.iter().filter(|r| r.agent == name).count() > 1;
+    let labels: Vec<String> = all
+        .iter()
+        .map(|r| {
+            let truth: Vec<String> = r.truth.iter().map(u32::to_string).collect();
+            if repeated(&r.agent) { format!("{} ({})", r.agent, truth.join(",")) } else { r.agent.clone() }
+        })
+        .collect();
+    for (results, label) in all.iter_mut().zip(labels) {
+        results.agent = label;
+    }
     let refs: Vec<_> = all.iter().collect();
     say(&robrl_runtime::report::markdown_table(&refs));
     Ok(())

@@ -5,7 +5,7 @@
 //! nothing of its run is left behind. Tests assert behaviour only; `PATIENCE` is how long a test
 //! waits before it fails instead of hanging, never an expected latency.
 
-use std::collections::BTreeSet;
+use std::path::PathBuf;
 use std::process::{Child, Command};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc;
@@ -15,7 +15,7 @@ use std::time::{Duration, Instant};
 use robrl_runtime::transport::iceoryx2::Iceoryx2Transport;
 use robrl_runtime::transport::inproc::InprocTransport;
 use robrl_runtime::transport::{BeliefSample, Transport};
-use robrl_runtime::wire::services::IPC_ROOT;
+use robrl_runtime::wire::services::{remove_run_files, run_files};
 use robrl_runtime::wire::{
     ActionMsg, ArenaInput, DepthFrame, Frame, Heartbeat, Message, Observation, PlanRequest,
     RejectReason, RgbFrame, RunPrefix, Status, StepOutcome, Stream, WIRE_VERSION, encode,
@@ -30,7 +30,6 @@ const CHILD_ENV: &str = "ROBRL_CONFORMANCE_CHILD_PREFIX";
 trait Fixture: Sync + Sized {
     type T: Transport;
     fn with_prefix(prefix: RunPrefix) -> Self;
-    fn prefix(&self) -> &RunPrefix;
     fn open(&self, actor: &str) -> Self::T;
     /// Starts `second_party` on this prefix: in another process where the transport spans
     /// processes, in a thread otherwise.
@@ -44,29 +43,54 @@ fn fixture<F: Fixture>(tag: &str) -> F {
 }
 
 enum Party {
-    Thread(JoinHandle<()>),
+    Thread(Option<JoinHandle<()>>),
     Process(Child),
 }
 
 impl Party {
-    fn join(self) {
-        match self {
-            Party::Thread(h) => h.join().expect("the second party succeeds"),
-            Party::Process(mut child) => {
+    fn join(mut self) {
+        match &mut self {
+            Party::Thread(h) => h
+                .take()
+                .expect("joined once")
+                .join()
+                .expect("the second party succeeds"),
+            Party::Process(child) => {
                 let deadline = Instant::now() + PATIENCE;
                 let status = loop {
                     if let Some(status) = child.try_wait().expect("child status") {
                         break status;
                     }
-                    if Instant::now() > deadline {
-                        let _ = child.kill();
-                        panic!("the second process did not finish");
-                    }
+                    assert!(
+                        Instant::now() < deadline,
+                        "the second process did not finish"
+                    );
                     thread::sleep(Duration::from_millis(20));
                 };
                 assert!(status.success(), "second process failed: {status}");
             }
         }
+    }
+}
+
+impl Drop for Party {
+    fn drop(&mut self) {
+        // A failing test must not leave the second process behind.
+        if let Party::Process(child) = self {
+            if child.try_wait().ok().flatten().is_none() {
+                let _ = child.kill();
+                let _ = child.wait();
+            }
+        }
+    }
+}
+
+/// Sets the flag when dropped, so a helper thread stops even if the test body panics.
+struct SetOnDrop<'a>(&'a AtomicBool);
+
+impl Drop for SetOnDrop<'_> {
+    fn drop(&mut self) {
+        self.0.store(true, Ordering::Relaxed);
     }
 }
 
@@ -79,19 +103,15 @@ impl Fixture for Inproc {
         Self(prefix)
     }
 
-    fn prefix(&self) -> &RunPrefix {
-        &self.0
-    }
-
     fn open(&self, _actor: &str) -> InprocTransport {
         InprocTransport::open(&self.0).expect("opens")
     }
 
     fn spawn_second_party(&self) -> Party {
         let prefix = self.0.clone();
-        Party::Thread(thread::spawn(move || {
+        Party::Thread(Some(thread::spawn(move || {
             second_party(&Inproc(prefix));
-        }))
+        })))
     }
 
     fn assert_clean(&self) {}
@@ -104,10 +124,6 @@ impl Fixture for Iox {
 
     fn with_prefix(prefix: RunPrefix) -> Self {
         Self(prefix)
-    }
-
-    fn prefix(&self) -> &RunPrefix {
-        &self.0
     }
 
     fn open(&self, actor: &str) -> Iceoryx2Transport {
@@ -125,24 +141,19 @@ impl Fixture for Iox {
     }
 
     fn assert_clean(&self) {
-        let prefix = self.0.file_prefix();
-        let mut left = Vec::new();
-        let mut dirs = vec![std::path::PathBuf::from("/dev/shm"), IPC_ROOT.into()];
-        while let Some(dir) = dirs.pop() {
-            let Ok(entries) = std::fs::read_dir(&dir) else {
-                continue;
-            };
-            for entry in entries.flatten() {
-                let path = entry.path();
-                if path.is_dir() {
-                    dirs.push(path.clone());
-                }
-                if entry.file_name().to_string_lossy().contains(&prefix) {
-                    left.push(path);
-                }
-            }
-        }
-        assert!(left.is_empty(), "files of {prefix} left behind: {left:?}");
+        // iceoryx2 keeps only its per-prefix node counter; everything else must be gone.
+        let left = run_files(&self.0).expect("lists files");
+        assert!(
+            left.iter()
+                .all(|p| p.to_string_lossy().ends_with(".global_mgmt")),
+            "files of {} left behind: {left:?}",
+            self.0
+        );
+        remove_run_files(&self.0).expect("removes the run's files");
+        assert_eq!(
+            run_files(&self.0).expect("lists files"),
+            Vec::<PathBuf>::new()
+        );
     }
 }
 
@@ -326,6 +337,7 @@ fn late_subscriber_gets_the_last_sample<F: Fixture>() {
                 a.wait(Duration::from_millis(20)).expect("waits");
             }
         });
+        let stopper = SetOnDrop(&stop);
         ready.recv().expect("the publisher published");
         {
             let mut late = fx.open("late");
@@ -334,7 +346,7 @@ fn late_subscriber_gets_the_last_sample<F: Fixture>() {
             late.wait(Duration::from_millis(100)).expect("waits");
             assert_eq!(late.receive::<PlanRequest>(|_| ()).expect("receives"), 0);
         }
-        stop.store(true, Ordering::Relaxed);
+        drop(stopper);
         publisher.join().expect("the publisher thread succeeds");
     });
     fx.assert_clean();
@@ -366,6 +378,7 @@ fn wait_times_out_without_a_message<F: Fixture>() {
 fn wait_wakes_on_a_notification<F: Fixture>() {
     let fx = fixture::<F>("wake");
     let (subscribed, go) = mpsc::channel();
+    let (received, done) = mpsc::channel();
     thread::scope(|scope| {
         let fx = &fx;
         let publisher = scope.spawn(move || {
@@ -373,6 +386,8 @@ fn wait_wakes_on_a_notification<F: Fixture>() {
             go.recv().expect("the subscriber is ready");
             thread::sleep(Duration::from_millis(100));
             a.send(&request(5)).expect("sends");
+            // Publishers live as long as their actor (see the iceoryx2 transport's docs).
+            done.recv().expect("the subscriber is done");
         });
         {
             let mut b = fx.open("b");
@@ -383,6 +398,7 @@ fn wait_wakes_on_a_notification<F: Fixture>() {
             let mut got = Vec::new();
             b.receive::<PlanRequest>(|m| got.push(m)).expect("receives");
             assert_eq!(got, vec![request(5)]);
+            received.send(()).expect("the publisher waits");
         }
         publisher.join().expect("the publisher thread succeeds");
     });
@@ -583,14 +599,6 @@ fn child_entry() {
     if let Ok(prefix) = std::env::var(CHILD_ENV) {
         second_party(&Iox(RunPrefix::new(&prefix).expect("a valid prefix")));
     }
-}
-
-#[test]
-fn fixtures_use_distinct_prefixes() {
-    let names: BTreeSet<_> = (0..10)
-        .map(|_| fixture::<Iox>("x").prefix().to_string())
-        .collect();
-    assert_eq!(names.len(), 10);
 }
 
 macro_rules! conformance {

@@ -7,6 +7,11 @@
 //! connected" events whenever they wait, handing late subscribers their history sample; every
 //! send is followed by a notification on the stream's `ready` event service.
 //!
+//! A sample is delivered into the subscriber's queue at `send`, but the subscriber maps the
+//! publisher's memory only when it next receives or waits: samples of a publisher that is gone
+//! by then can be lost. Actors keep their publishers for their whole life, and every step
+//! message is idempotent and re-requested on a deadline, so this only matters to tests.
+//!
 //! The endpoint is `!Send` (iceoryx2 `ipc::Service` ports are): create it on the thread that uses
 //! it and bridge to other threads (or tokio) with channels.
 
@@ -491,7 +496,7 @@ impl Transport for Iceoryx2Transport {
     }
 
     fn publish_belief(&mut self, input: &ArenaInput<'_>) -> Result<BeliefHeader, TransportError> {
-        let len = input.shape()?.len()?;
+        let len = input.shape()?.floats()?;
         let stream = Stream::Belief;
         let outlet = self.outlet(stream)?;
         let publisher: &Publisher<Ipc, [f32], BeliefHeader> =
@@ -527,6 +532,9 @@ impl Transport for Iceoryx2Transport {
                 .receive()
                 .map_err(TransportError::ipc(IpcOp::Receive, stream))?
                 .map(IpcBelief);
+            if latest.is_none() {
+                break;
+            }
         }
         Ok(latest)
     }

@@ -6,8 +6,11 @@
 //! the stream's [`qos`] buffer and drops the oldest sample on overflow; publishing never blocks
 //! on a subscriber; [`Transport::wait`] blocks on a condition variable, never polls.
 //!
-//! Samples are shared (`Arc`), not copied, between subscribers, like shared memory. Unlike
-//! iceoryx2 the twin does not limit how many samples a subscriber holds at once.
+//! Samples are shared (`Arc`), not copied, between subscribers, like shared memory. Known
+//! differences from iceoryx2, none of which a conformant shell may rely on: the twin does not
+//! limit how many samples a subscriber holds at once; it keeps the history per stream where
+//! iceoryx2 keeps it per publisher (the same for single-publisher streams); and it keeps samples
+//! of an endpoint that was dropped before they were received.
 
 use std::any::Any;
 use std::collections::{HashMap, VecDeque};
@@ -220,7 +223,7 @@ impl Transport for InprocTransport {
     }
 
     fn publish_belief(&mut self, input: &ArenaInput<'_>) -> Result<BeliefHeader, TransportError> {
-        let mut payload = vec![0.0f32; input.shape()?.len()?];
+        let mut payload = vec![0.0f32; input.shape()?.floats()?];
         let header = write_arena(input, &mut payload)?;
         self.publish(
             Stream::Belief,

@@ -16,10 +16,11 @@
 //! - Subscriber buffers are bounded ([`crate::wire::services::qos`]); on overflow the oldest
 //!   sample is dropped, a publisher never blocks.
 //! - Publishing wakes the subscribers' [`Transport::wait`]; waiting blocks (never polls) until
-//!   a subscribed stream was notified or the timeout passed. A notification that arrived before
-//!   the call is not lost.
+//!   a subscribed stream has a pending sample or the timeout passed, and returns at once if one
+//!   is already pending, so nothing published before the call is missed. Spurious
+//!   notifications are consumed and never reported.
 //! - Control frames that do not decode are counted in [`Transport::rejections`] and skipped by
-//!   [`Transport::receive`]; nothing from another process can make a transport panic.
+//!   [`Transport::receive`]; no received frame can make a transport panic.
 
 pub mod iceoryx2;
 pub mod inproc;
@@ -70,17 +71,17 @@ impl TransportError {
     }
 }
 
-/// Which subscribed streams were notified during a [`Transport::wait`]; empty on timeout.
+/// Which subscribed streams have pending samples after a [`Transport::wait`]; empty on timeout.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct Wake(u16);
 
 impl Wake {
-    /// Nothing was notified before the timeout.
+    /// Nothing became pending before the timeout.
     pub fn is_timeout(&self) -> bool {
         self.0 == 0
     }
 
-    /// `stream` was notified.
+    /// `stream` has pending samples.
     pub fn contains(&self, stream: Stream) -> bool {
         self.0 & (1 << stream.index()) != 0
     }
@@ -90,7 +91,7 @@ impl Wake {
         self.0 |= 1 << stream.index();
     }
 
-    /// The notified streams.
+    /// The streams with pending samples.
     pub fn streams(&self) -> impl Iterator<Item = Stream> + '_ {
         Stream::ALL.into_iter().filter(|s| self.contains(*s))
     }
@@ -147,7 +148,9 @@ pub trait Transport {
     /// The newest pending belief (older pending ones are released), if any.
     fn receive_belief(&mut self) -> Result<Option<Self::Belief>, TransportError>;
 
-    /// Blocks until a subscribed stream is notified or `timeout` passes.
+    /// Blocks until a subscribed stream has a pending sample or `timeout` passes; returns the
+    /// streams with pending samples (empty on timeout). Publishers on this endpoint serve late
+    /// subscribers meanwhile, so an actor that only publishes still calls it in its loop.
     fn wait(&mut self, timeout: Duration) -> Result<Wake, TransportError>;
 
     /// Control frames rejected so far.

@@ -213,6 +213,68 @@ pub fn iceoryx_config(prefix: &RunPrefix) -> Result<Config, ServiceError> {
     Ok(cfg)
 }
 
+/// Removes every file of the run `prefix` under `/dev/shm` and [`IPC_ROOT`]; returns how many.
+///
+/// iceoryx2 removes its services and nodes itself when the last port goes, but keeps one small
+/// per-prefix segment (`*.global_mgmt`, a node counter) for the life of the machine. Call this
+/// only when no process of the run is alive (the supervisor after its last child exited and its
+/// own endpoint was dropped, a test at its end); it also clears files left by crashed processes.
+pub fn remove_run_files(prefix: &RunPrefix) -> std::io::Result<usize> {
+    let file_prefix = prefix.file_prefix();
+    let mut removed = 0;
+    for dir in run_dirs() {
+        for path in files_under(&dir)? {
+            let ours = path
+                .file_name()
+                .is_some_and(|n| n.to_string_lossy().starts_with(&file_prefix));
+            if ours {
+                std::fs::remove_file(&path)?;
+                removed += 1;
+            }
+        }
+    }
+    Ok(removed)
+}
+
+/// Files of the run `prefix` that exist now (see [`remove_run_files`]).
+pub fn run_files(prefix: &RunPrefix) -> std::io::Result<Vec<std::path::PathBuf>> {
+    let file_prefix = prefix.file_prefix();
+    let mut found = Vec::new();
+    for dir in run_dirs() {
+        found.extend(files_under(&dir)?.into_iter().filter(|p| {
+            p.file_name()
+                .is_some_and(|n| n.to_string_lossy().starts_with(&file_prefix))
+        }));
+    }
+    Ok(found)
+}
+
+fn run_dirs() -> [std::path::PathBuf; 2] {
+    ["/dev/shm".into(), IPC_ROOT.into()]
+}
+
+/// Every file below `dir` (none if `dir` does not exist).
+fn files_under(dir: &std::path::Path) -> std::io::Result<Vec<std::path::PathBuf>> {
+    let mut files = Vec::new();
+    let mut dirs = vec![dir.to_path_buf()];
+    while let Some(dir) = dirs.pop() {
+        let entries = match std::fs::read_dir(&dir) {
+            Ok(entries) => entries,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => continue,
+            Err(e) => return Err(e),
+        };
+        for entry in entries {
+            let entry = entry?;
+            if entry.file_type()?.is_dir() {
+                dirs.push(entry.path());
+            } else {
+                files.push(entry.path());
+            }
+        }
+    }
+    Ok(files)
+}
+
 /// Quality of service of a stream. Shared memory a publisher preallocates, in samples:
 /// [`Qos::preallocated_samples`].
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

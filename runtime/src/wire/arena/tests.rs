@@ -33,7 +33,7 @@ impl Fixture {
             state_len: 2,
             states: &self.states,
         };
-        let len = input.shape().expect("valid").len().expect("fits");
+        let len = input.shape().expect("valid").floats().expect("fits");
         let mut out = vec![f32::NAN; len];
         let header = write_arena(&input, &mut out).expect("written");
         (header, out)

@@ -1,0 +1,168 @@
+//! The belief as a flat weight arena: a [`BeliefHeader`] (the iceoryx2 user header) over an
+//! `[f32]` payload, so the planner borrows the learner's weights in place without decoding.
+//!
+//! Payload layout (offsets in the header are in bytes from the payload start; every section
+//! starts on a 64-byte boundary, padding is zero):
+//!
+//! | Section | Content |
+//! |---|---|
+//! | sets | `sets` network sets, each `set_stride_bytes` long: its `nets_per_set` networks' parameters back to back (net `n` has `net_params[n]` floats) |
+//! | particle sets | per particle, the index of its set, as the `u32` bit pattern of an `f32` |
+//! | states | per particle, `state_len` state features, each a `u16` as the bit pattern of an `f32` |
+//!
+//! Particles sharing networks (copy-on-write in the learner) share a set, so the arena holds
+//! each distinct set once.
+//!
+//! Guarantees: [`write_arena`] fills exactly [`ArenaShape::floats`] floats and returns a header
+//! whose CRC-32 digest covers every header field and every payload byte. [`read_arena`] accepts
+//! a header and payload only if the header is self-consistent (magic, version, shape, offsets
+//! equal to the canonical layout), the payload is long enough, the digest matches, and every
+//! particle refers to an existing set; an [`ArenaView`] then cannot index out of bounds. Both
+//! are pure: no iceoryx2, no allocation.
+
+mod error;
+mod layout;
+mod read;
+mod write;
+
+pub use error::ArenaError;
+pub use layout::{ArenaInput, ArenaLayout, ArenaShape};
+pub use read::{ArenaView, read_arena};
+pub use write::write_arena;
+
+use super::Stream;
+use iceoryx2::prelude::ZeroCopySend;
+
+/// `b"RBLF"` little-endian.
+pub const ARENA_MAGIC: u32 = u32::from_le_bytes(*b"RBLF");
+/// Layout version of the arena.
+pub const ARENA_VERSION: u16 = 1;
+/// Most networks per set (the learner has two: transition and observation).
+pub const MAX_NETS_PER_SET: usize = 4;
+/// Section alignment in floats (64 bytes).
+pub const SECTION_ALIGN: usize = 16;
+
+/// The stream the arena travels on.
+pub const STREAM: Stream = Stream::Belief;
+
+/// Header of a belief arena (an iceoryx2 user header; 96 bytes, no padding).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("robrl.BeliefHeader.v1")]
+pub struct BeliefHeader {
+    /// [`ARENA_MAGIC`].
+    pub magic: u32,
+    /// [`ARENA_VERSION`].
+    pub version: u16,
+    /// Networks per set.
+    pub nets_per_set: u16,
+    /// Run id.
+    pub run: u64,
+    /// Episode of the belief.
+    pub episode: u32,
+    /// Step after whose update the belief holds (0 before the first update).
+    pub step: u32,
+    /// Particles.
+    pub particles: u32,
+    /// Distinct network sets.
+    pub sets: u32,
+    /// State features per particle.
+    pub state_len: u32,
+    /// Bytes from one set to the next.
+    pub set_stride_bytes: u32,
+    /// Parameters of each network of a set (0 beyond `nets_per_set`).
+    pub net_params: [u32; MAX_NETS_PER_SET],
+    /// Byte offset of the sets section.
+    pub sets_offset: u64,
+    /// Byte offset of the particle-set indices.
+    pub particle_sets_offset: u64,
+    /// Byte offset of the particle states.
+    pub states_offset: u64,
+    /// Bytes of payload covered by the digest.
+    pub payload_bytes: u64,
+    /// CRC-32 of every other header field (little-endian, in order) then the payload bytes.
+    pub digest: u32,
+    /// Zero.
+    pub reserved: u32,
+}
+
+impl BeliefHeader {
+    /// The shape the header declares (checked).
+    pub fn shape(&self) -> Result<ArenaShape, ArenaError> {
+        if self.magic != ARENA_MAGIC {
+            return Err(ArenaError::Magic { found: self.magic });
+        }
+        if self.version != ARENA_VERSION {
+            return Err(ArenaError::Version {
+                found: self.version,
+            });
+        }
+        let k = usize::from(self.nets_per_set);
+        if k == 0 || k > MAX_NETS_PER_SET {
+            return Err(ArenaError::NetsPerSet { nets: k });
+        }
+        if let Some(&extra) = self.net_params[k..].iter().find(|&&p| p != 0) {
+            return Err(ArenaError::Layout {
+                field: "net_params",
+                found: u64::from(extra),
+                expected: 0,
+            });
+        }
+        let mut params = [0; MAX_NETS_PER_SET];
+        for (dst, &p) in params.iter_mut().zip(&self.net_params) {
+            *dst = p as usize;
+        }
+        ArenaShape::new(
+            &params[..k],
+            self.sets as usize,
+            self.particles as usize,
+            self.state_len as usize,
+        )
+    }
+
+    /// The header fields covered by the digest, little-endian, in declaration order.
+    fn digested_bytes(&self) -> [u8; 92] {
+        let mut b = [0u8; 92];
+        let mut at = 0;
+        let mut put = |bytes: &[u8]| {
+            b[at..at + bytes.len()].copy_from_slice(bytes);
+            at += bytes.len();
+        };
+        put(&self.magic.to_le_bytes());
+        put(&self.version.to_le_bytes());
+        put(&self.nets_per_set.to_le_bytes());
+        put(&self.run.to_le_bytes());
+        put(&self.episode.to_le_bytes());
+        put(&self.step.to_le_bytes());
+        put(&self.particles.to_le_bytes());
+        put(&self.sets.to_le_bytes());
+        put(&self.state_len.to_le_bytes());
+        put(&self.set_stride_bytes.to_le_bytes());
+        for p in &self.net_params {
+            put(&p.to_le_bytes());
+        }
+        put(&self.sets_offset.to_le_bytes());
+        put(&self.particle_sets_offset.to_le_bytes());
+        put(&self.states_offset.to_le_bytes());
+        put(&self.payload_bytes.to_le_bytes());
+        put(&self.reserved.to_le_bytes());
+        b
+    }
+}
+
+/// CRC-32 of `header` (all fields but `digest`) followed by `payload`'s bytes, little-endian.
+pub fn digest(header: &BeliefHeader, payload: &[f32]) -> u32 {
+    let mut hasher = crc32fast::Hasher::new();
+    hasher.update(&header.digested_bytes());
+    let mut buf = [0u8; 4096];
+    for chunk in payload.chunks(buf.len() / 4) {
+        for (dst, v) in buf.chunks_exact_mut(4).zip(chunk) {
+            dst.copy_from_slice(&v.to_bits().to_le_bytes());
+        }
+        hasher.update(&buf[..chunk.len() * 4]);
+    }
+    hasher.finalize()
+}
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,143 @@
+//! Validating an arena and borrowing it in place.
+
+use super::{ArenaError, ArenaLayout, ArenaShape, BeliefHeader, digest};
+
+/// A validated arena, borrowed in place.
+#[derive(Clone, Copy, Debug)]
+pub struct ArenaView<'a> {
+    header: BeliefHeader,
+    shape: ArenaShape,
+    layout: ArenaLayout,
+    payload: &'a [f32],
+}
+
+/// Validates `header` against `payload` (see the module guarantees) and borrows the weights.
+pub fn read_arena<'a>(
+    header: &BeliefHeader,
+    payload: &'a [f32],
+) -> Result<ArenaView<'a>, ArenaError> {
+    let shape = header.shape()?;
+    let layout = shape.layout()?;
+    let expect = |field, found: u64, expected: usize| {
+        let expected = expected as u64 * 4;
+        if found == expected {
+            Ok(())
+        } else {
+            Err(ArenaError::Layout {
+                field,
+                found,
+                expected,
+            })
+        }
+    };
+    expect(
+        "set_stride_bytes",
+        u64::from(header.set_stride_bytes),
+        layout.set_stride,
+    )?;
+    expect("sets_offset", header.sets_offset, layout.sets_offset)?;
+    expect(
+        "particle_sets_offset",
+        header.particle_sets_offset,
+        layout.particle_sets_offset,
+    )?;
+    expect("states_offset", header.states_offset, layout.states_offset)?;
+    expect("payload_bytes", header.payload_bytes, layout.len)?;
+    if header.reserved != 0 {
+        return Err(ArenaError::Layout {
+            field: "reserved",
+            found: u64::from(header.reserved),
+            expected: 0,
+        });
+    }
+    let payload = payload.get(..layout.len).ok_or(ArenaError::Short {
+        need: layout.len,
+        have: payload.len(),
+    })?;
+    let found = digest(header, payload);
+    if found != header.digest {
+        return Err(ArenaError::Digest {
+            expected: header.digest,
+            found,
+        });
+    }
+    let indices = &payload[layout.particle_sets_offset..][..shape.particles];
+    for (particle, v) in indices.iter().enumerate() {
+        let set = v.to_bits();
+        if set as usize >= shape.sets {
+            return Err(ArenaError::ParticleSet {
+                particle,
+                set: u64::from(set),
+                sets: shape.sets,
+            });
+        }
+    }
+    for (i, v) in payload[layout.states_offset..].iter().enumerate() {
+        let value = v.to_bits();
+        if value > u32::from(u16::MAX) {
+            return Err(ArenaError::StateValue {
+                particle: i / shape.state_len.max(1),
+                value,
+            });
+        }
+    }
+    Ok(ArenaView {
+        header: *header,
+        shape,
+        layout,
+        payload,
+    })
+}
+
+impl<'a> ArenaView<'a> {
+    /// The header it was read with.
+    pub fn header(&self) -> &BeliefHeader {
+        &self.header
+    }
+
+    /// Its shape.
+    pub fn shape(&self) -> &ArenaShape {
+        &self.shape
+    }
+
+    /// Particles.
+    pub fn particles(&self) -> usize {
+        self.shape.particles
+    }
+
+    /// Distinct network sets.
+    pub fn sets(&self) -> usize {
+        self.shape.sets
+    }
+
+    /// Parameters of network `net` of set `set`, in place.
+    pub fn net(&self, set: usize, net: usize) -> Option<&'a [f32]> {
+        if set >= self.shape.sets || net >= self.shape.nets_per_set {
+            return None;
+        }
+        let start = set * self.layout.set_stride + self.layout.net_offsets[net];
+        Some(&self.payload[start..start + self.shape.net_params[net]])
+    }
+
+    /// The set of `particle`.
+    pub fn particle_set(&self, particle: usize) -> Option<usize> {
+        (particle < self.shape.particles)
+            .then(|| self.payload[self.layout.particle_sets_offset + particle].to_bits() as usize)
+    }
+
+    /// Network `net` of `particle`'s set, in place.
+    pub fn particle_net(&self, particle: usize, net: usize) -> Option<&'a [f32]> {
+        self.net(self.particle_set(particle)?, net)
+    }
+
+    /// The state features of `particle`.
+    pub fn particle_state(&self, particle: usize) -> Option<impl Iterator<Item = u16> + 'a> {
+        if particle >= self.shape.particles {
+            return None;
+        }
+        let start = self.layout.states_offset + particle * self.shape.state_len;
+        let slots = &self.payload[start..start + self.shape.state_len];
+        // Values were checked to fit a u16 in `read_arena`.
+        Some(slots.iter().map(|v| v.to_bits() as u16))
+    }
+}

@@ -1,0 +1,66 @@
+//! Laying an arena out in place.
+
+use super::{
+    ARENA_MAGIC, ARENA_VERSION, ArenaError, ArenaInput, ArenaLayout, ArenaShape, BeliefHeader,
+    MAX_NETS_PER_SET, digest,
+};
+
+/// Lays `input` out into `out[..len]` and returns the header with its digest.
+pub fn write_arena(input: &ArenaInput<'_>, out: &mut [f32]) -> Result<BeliefHeader, ArenaError> {
+    let shape = input.shape()?;
+    let layout = shape.layout()?;
+    let have = out.len();
+    let out = out.get_mut(..layout.len).ok_or(ArenaError::Short {
+        need: layout.len,
+        have,
+    })?;
+    let k = shape.nets_per_set;
+    let (sets, rest) = out.split_at_mut(layout.particle_sets_offset);
+    for (set, chunk) in sets.chunks_mut(layout.set_stride).enumerate() {
+        let mut at = 0;
+        for net in &input.nets[set * k..(set + 1) * k] {
+            chunk[at..at + net.len()].copy_from_slice(net);
+            at += net.len();
+        }
+        chunk[at..].fill(0.0);
+    }
+    sets[layout.set_stride * shape.sets..].fill(0.0);
+    let (indices, states) = rest.split_at_mut(layout.states_offset - layout.particle_sets_offset);
+    for (slot, &set) in indices.iter_mut().zip(input.particle_sets) {
+        *slot = f32::from_bits(set);
+    }
+    indices[shape.particles..].fill(0.0);
+    for (slot, &v) in states.iter_mut().zip(input.states) {
+        *slot = f32::from_bits(u32::from(v));
+    }
+    let mut header = header_for(&shape, &layout)?;
+    header.run = input.run;
+    header.episode = input.episode;
+    header.step = input.step;
+    header.digest = digest(&header, out);
+    Ok(header)
+}
+
+fn header_for(shape: &ArenaShape, layout: &ArenaLayout) -> Result<BeliefHeader, ArenaError> {
+    let u32_of = |v: usize| u32::try_from(v).map_err(|_| ArenaError::TooLarge);
+    let bytes = |v: usize| (v as u64) * 4;
+    let mut net_params = [0; MAX_NETS_PER_SET];
+    for (dst, &p) in net_params.iter_mut().zip(&shape.net_params) {
+        *dst = u32_of(p)?;
+    }
+    Ok(BeliefHeader {
+        magic: ARENA_MAGIC,
+        version: ARENA_VERSION,
+        nets_per_set: shape.nets_per_set as u16,
+        particles: u32_of(shape.particles)?,
+        sets: u32_of(shape.sets)?,
+        state_len: u32_of(shape.state_len)?,
+        set_stride_bytes: u32_of(layout.set_stride * 4)?,
+        net_params,
+        sets_offset: bytes(layout.sets_offset),
+        particle_sets_offset: bytes(layout.particle_sets_offset),
+        states_offset: bytes(layout.states_offset),
+        payload_bytes: bytes(layout.len),
+        ..BeliefHeader::default()
+    })
+}
