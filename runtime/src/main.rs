@@ -197,7 +197,11 @@ fn report(args: &ReportArgs) -> anyhow::Result<()> {
         .iter()
         .map(|r| {
             let truth: Vec<String> = r.truth.iter().map(u32::to_string).collect();
-            if repeated(&r.agent) { format!("{} ({})", r.agent, truth.join(",")) } else { r.agent.clone() }
+            if repeated(&r.agent) {
+                format!("{} ({})", r.agent, truth.join(","))
+            } else {
+                r.agent.clone()
+            }
         })
         .collect();
     for (results, label) in all.iter_mut().zip(labels) {

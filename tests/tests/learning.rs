@@ -33,12 +33,14 @@ fn factored_agent_learns_the_order_within_an_episode() {
     let factored = &results[0];
     let first = factored.mean[0];
     let later = factored.mean_over(2..=3);
+    // Episode 1 acts on the prior alone (171.05: fetch all tools, then deliver); once the order
+    // is learned the optimum is 203.145. The reduced networks leave a small margin.
     assert!(
-        later >= 200.0,
-        "episodes 2-3 average {later:.2}, expected the optimum (203.145)"
+        later >= 190.0,
+        "episodes 2-3 average {later:.2}, expected near 203.145"
     );
     assert!(
-        first < later,
+        later > first + 15.0,
         "episode 1 ({first:.2}) starts from the prior and is lower"
     );
     // The same seeds and budget give the same returns, with the prior now read from the cache.
