@@ -7,9 +7,12 @@
 //! - [`planner`]: POMCP, anytime under a simulation budget and/or a deadline.
 //! - [`filter`]: rejection-sampling particle filter over a known model.
 //! - [`agent`]: agents (POMCP on the true model, random) and the episode loop.
+//! - [`controller`]: macro-actions as primitive commands, idempotent by `(episode, step)`.
+//! - [`learner`]: the Bayesian learner (dropout networks, Bayes-adaptive model, belief, priors).
 
 pub mod agent;
 pub mod clock;
+pub mod controller;
 pub mod filter;
 pub mod learner;
 pub mod planner;

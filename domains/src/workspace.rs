@@ -223,7 +223,16 @@ pub struct WorldState {
     pub humans: [Human; MAX_HUMANS],
 }
 
-/// What one macro-action did.
+/// One primitive step of a macro-action, as a controller commands it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub enum Primitive {
+    /// Drive toward (or wait at) the goal of the macro-action.
+    Proceed(MacroAction),
+    /// The final step: arrive at the goal and act (receive the tool, or offer it).
+    Arrive(MacroAction),
+}
+
+/// What one macro-action (or one primitive step of it) did.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct MacroOutcome {
     /// Primitive steps it took.
@@ -273,29 +282,49 @@ impl WorkspaceConfig {
 
     /// Runs one macro-action to completion, primitive step by primitive step: in each step the
     /// robot acts first (on the final step: the hand-over or the delivery check), then every
-    /// human updates.
+    /// human updates. The same as issuing [`Self::primitive_plan`] through
+    /// [`Self::primitive_step`], which is how a controller drives the simulated world.
     pub fn execute(&self, state: &mut WorldState, action: MacroAction) -> MacroOutcome {
+        // On the planner's hot path: the same steps as `primitive_plan`, without the Vec.
         let duration = macro_duration(self.layout, state.spot, state.t, action);
-        let mut outcome = MacroOutcome {
+        for _ in 1..duration {
+            self.primitive_step(state, Primitive::Proceed(action));
+        }
+        let arrived = self.primitive_step(state, Primitive::Arrive(action));
+        MacroOutcome {
             duration,
+            ..arrived
+        }
+    }
+
+    /// The primitive steps of `action` from `state`: `duration - 1` steps of driving or
+    /// waiting, then the step that arrives and acts.
+    pub fn primitive_plan(&self, state: &WorldState, action: MacroAction) -> Vec<Primitive> {
+        let duration = macro_duration(self.layout, state.spot, state.t, action);
+        let mut plan = vec![Primitive::Proceed(action); usize::from(duration.saturating_sub(1))];
+        plan.push(Primitive::Arrive(action));
+        plan
+    }
+
+    /// One primitive step: the robot acts (on [`Primitive::Arrive`]: reaches the goal, then the
+    /// hand-over or the delivery check), then every human updates and time advances by one.
+    pub fn primitive_step(&self, state: &mut WorldState, primitive: Primitive) -> MacroOutcome {
+        let mut outcome = MacroOutcome {
+            duration: 1,
             handed_over: false,
             served: [false; MAX_HUMANS],
         };
-        for step in 1..=duration {
-            if step == duration {
-                state.spot = action.goal();
-                match action {
-                    MacroAction::GetTool(i) => outcome.handed_over = self.hand_over(state, i),
-                    MacroAction::Deliver(j) => {
-                        outcome.served[usize::from(j)] = self.deliver(state, j)
-                    }
-                }
-            }
-            for (human, spec) in state.humans.iter_mut().zip(&self.humans) {
-                spec.update(human);
+        if let Primitive::Arrive(action) = primitive {
+            state.spot = action.goal();
+            match action {
+                MacroAction::GetTool(i) => outcome.handed_over = self.hand_over(state, i),
+                MacroAction::Deliver(j) => outcome.served[usize::from(j)] = self.deliver(state, j),
             }
         }
-        state.t += duration;
+        for (human, spec) in state.humans.iter_mut().zip(&self.humans) {
+            spec.update(human);
+        }
+        state.t += 1;
         outcome
     }
 
@@ -406,6 +435,46 @@ mod tests {
             assert_eq!(Spot::from_index(spot.index()), Some(spot));
         }
         assert_eq!(Spot::from_index(4), None);
+    }
+
+    #[test]
+    fn primitive_steps_replay_execute_exactly() {
+        let cfg = WorkspaceConfig {
+            layout: Layout::TwoWorkRooms,
+            n_tools: 3,
+            copies: 2,
+            humans: vec![
+                HumanSpec {
+                    order: vec![0, 1, 2],
+                    duration: 10,
+                },
+                HumanSpec {
+                    order: vec![0, 1, 2],
+                    duration: 20,
+                },
+            ],
+        };
+        let actions = [
+            MacroAction::GetTool(0),
+            MacroAction::GetTool(0),
+            MacroAction::Deliver(0),
+            MacroAction::Deliver(1),
+            MacroAction::Deliver(1),
+            MacroAction::GetTool(1),
+        ];
+        let (mut whole, mut stepped) = (cfg.initial_state(), cfg.initial_state());
+        for action in actions {
+            let expected = cfg.execute(&mut whole, action);
+            let plan = cfg.primitive_plan(&stepped, action);
+            assert_eq!(plan.len(), usize::from(expected.duration));
+            assert!(matches!(plan.last(), Some(Primitive::Arrive(_))));
+            let served: Vec<[bool; MAX_HUMANS]> = plan
+                .into_iter()
+                .map(|p| cfg.primitive_step(&mut stepped, p).served)
+                .collect();
+            assert_eq!(served.last().copied(), Some(expected.served));
+            assert_eq!(stepped, whole);
+        }
     }
 
     #[test]
