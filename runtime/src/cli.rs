@@ -86,6 +86,10 @@ pub struct ExperimentArgs {
     /// Directory of cached priors.
     #[arg(long, default_value = "out/priors")]
     pub prior_cache: PathBuf,
+    /// A prior file (from `robrl prior`) to use instead of the cache; it must match the
+    /// experiment (domain, variant, shapes, training settings). One learner agent only.
+    #[arg(long = "prior", value_name = "FILE")]
+    pub prior_file: Option<PathBuf>,
     /// Belief-update attempt cap, as a multiple of the particle count.
     #[arg(long, default_value_t = 32)]
     pub attempts: u64,
@@ -237,6 +241,25 @@ impl ExperimentArgs {
         let prior_world = World::build(domain, &domain.default_truth())
             .and_then(|w| w.with_p_correct("prior-p-correct", prior_p))?;
         let attempts_per_particle = positive("attempts", self.attempts)?;
+        let learners = agents
+            .iter()
+            .filter(|a| matches!(a, AgentKind::Learner(_)))
+            .count();
+        let prior_file = match &self.prior_file {
+            Some(_) if learners != 1 => {
+                return Err(UsageError::new(
+                    "prior",
+                    "needs exactly one learner agent (factored, baddr, trans or obs)",
+                ));
+            }
+            Some(path) if !path.is_file() => {
+                return Err(UsageError::new(
+                    "prior",
+                    format!("{}: no such file", path.display()),
+                ));
+            }
+            other => other.clone(),
+        };
         Ok(ExperimentSpec {
             domain,
             world,
@@ -254,6 +277,7 @@ impl ExperimentArgs {
             prior_world,
             prior: self.prior.validate()?,
             prior_cache: self.prior_cache.clone(),
+            prior_file,
             attempts_per_particle,
         })
     }

@@ -303,3 +303,62 @@ fn prior_command_writes_a_checked_file() {
     assert_eq!(bad.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&bad.stderr).contains("--variant"));
 }
+
+#[test]
+fn a_prior_file_made_for_another_variant_is_refused_naming_the_field() {
+    let dir = tempfile::tempdir().expect("a temp dir");
+    let file = dir.path().join("baddr.prior");
+    let out = dir.path().join("out");
+    let mut make = vec![
+        "prior",
+        "--variant",
+        "baddr",
+        "--quiet",
+        "--out",
+        file.to_str().expect("utf-8"),
+    ];
+    make.extend(TINY_PRIOR);
+    assert!(robrl(&make).status.success());
+    let mut use_it = vec![
+        "experiment",
+        "--agent",
+        "factored",
+        "--episodes",
+        "1",
+        "--sims",
+        "16",
+        "--particles",
+        "8",
+        "--quiet",
+        "--prior",
+        file.to_str().expect("utf-8"),
+        "--out",
+        out.to_str().expect("utf-8"),
+    ];
+    use_it.extend(TINY_PRIOR);
+    let refused = robrl(&use_it);
+    assert_eq!(refused.status.code(), Some(2));
+    let stderr = String::from_utf8_lossy(&refused.stderr);
+    assert_eq!(stderr.trim().lines().count(), 1, "{stderr}");
+    assert!(
+        stderr.contains("variant is baddr, expected factored"),
+        "{stderr}"
+    );
+    // The right variant is accepted and used without training.
+    use_it[2] = "baddr";
+    let accepted = robrl(&use_it);
+    assert!(
+        accepted.status.success(),
+        "{}",
+        String::from_utf8_lossy(&accepted.stderr)
+    );
+    let json: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("results.json")).expect("results"))
+            .expect("json");
+    assert!(
+        json["config"]["prior"]
+            .as_str()
+            .expect("prior path")
+            .ends_with("baddr.prior")
+    );
+}

@@ -11,13 +11,13 @@ use anyhow::{Context, Result};
 use robrl_actors::agent::{Agent, BeliefConfig, PomcpTrueAgent, RandomAgent, run_episode};
 use robrl_actors::clock::MonotonicClock;
 use robrl_actors::learner::agent::BaAgent;
-use robrl_actors::learner::prior::PriorEnsemble;
+use robrl_actors::learner::prior::{PriorEnsemble, expected_header};
 use robrl_actors::learner::{BeliefSettings, Variant};
 use robrl_actors::planner::PomcpConfig;
 use robrl_domains::FactoredPomdp;
 
 use super::spec::{AgentKind, ExperimentSpec, World};
-use crate::prior_store::{Provenance, load_or_train};
+use crate::prior_store::{Provenance, load_or_train, read_prior};
 use crate::results::{ExperimentResults, RunResult};
 
 /// Called as work finishes (for progress bars).
@@ -61,13 +61,25 @@ pub fn run_experiment(
         .collect()
 }
 
-/// The prior of `variant` for `spec`, loaded from the cache or trained.
+/// The prior of `variant` for `spec`: the file given with `--prior` (checked against what
+/// this experiment needs), else from the cache, else trained and cached.
 pub fn prior_for<D: FactoredPomdp + Sync>(
     spec: &ExperimentSpec,
     prior_domain: &D,
     variant: Variant,
     progress: &dyn Progress,
 ) -> Result<(PriorEnsemble, PathBuf)> {
+    if let Some(path) = &spec.prior_file {
+        let expected = expected_header(
+            prior_domain,
+            variant,
+            &spec.prior,
+            spec.prior_world.prior_params(),
+        );
+        let prior = read_prior(path, &expected)?;
+        progress.prior_ready(path, Provenance::Cached);
+        return Ok((prior, path.clone()));
+    }
     let members = prior_domain.prior_hypotheses().len() as u64;
     progress.prior_started(variant, 2 * members * spec.prior.epochs as u64);
     let (prior, path, provenance) = load_or_train(

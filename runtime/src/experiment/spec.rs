@@ -21,6 +21,7 @@
 //! | prior-seed | 0 | seed of the prior ensemble | |
 //! | prior-hidden | 128 | hidden width of the networks | 1..=4096 |
 //! | prior-cache | out/priors | directory of cached priors | |
+//! | prior | none | a prior file (from `robrl prior`) to use instead of the cache | one learner agent |
 //! | attempts | 32 | belief-update attempt cap per particle | >= 1 |
 
 use std::path::PathBuf;
@@ -221,6 +222,8 @@ pub struct ExperimentSpec {
     pub prior: PriorTraining,
     /// Where priors are cached.
     pub prior_cache: PathBuf,
+    /// A prior file to use instead of the cache (`--prior`; one learner agent only).
+    pub prior_file: Option<PathBuf>,
     /// Belief update attempt cap, per particle.
     pub attempts_per_particle: u64,
 }
