@@ -2,7 +2,6 @@
 
 use std::time::Instant;
 
-use rand::Rng;
 use robrl_actors::clock::MonotonicClock;
 use robrl_actors::planner::{Pomcp, PomcpConfig};
 use robrl_actors::seed::{Purpose, rng_for};
@@ -38,8 +37,7 @@ pub fn planner_throughput<D: FactoredPomdp>(domain: &D, sims: u64, searches: u64
             &mut rng,
         );
         total += plan.stats.simulations;
-        // Keep the optimiser from discarding the search.
-        std::hint::black_box(plan.action + rng.random_range(0..1));
+        std::hint::black_box(plan.action);
     }
     Figure {
         name: format!("POMCP true model, {} ({sims} sims/search)", domain.name()),
