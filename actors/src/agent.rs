@@ -34,12 +34,13 @@ pub trait Agent {
     fn begin_episode(&mut self, run_seed: u64, episode: u64);
     /// Picks the action of this step.
     fn act(&mut self, ctx: &StepContext, clock: &dyn Clock) -> (Action, Option<SearchStats>);
-    /// Takes in the observation that followed `action`.
+    /// Takes in the observation (and the reward) that followed `action`.
     fn observe(
         &mut self,
         ctx: &StepContext,
         action: Action,
         obs: &FeatureVec,
+        reward: f64,
     ) -> Option<FilterStats>;
 }
 
@@ -94,7 +95,7 @@ pub fn run_episode<D: FactoredPomdp>(
         let filter = if step.terminal || k + 1 == world.horizon() {
             None
         } else {
-            agent.observe(&ctx, action, &step.obs)
+            agent.observe(&ctx, action, &step.obs, step.reward)
         };
         steps.push(StepRecord {
             action,
@@ -161,7 +162,13 @@ impl Agent for RandomAgent {
         (rng.random_range(0..self.num_actions), None)
     }
 
-    fn observe(&mut self, _: &StepContext, _: Action, _: &FeatureVec) -> Option<FilterStats> {
+    fn observe(
+        &mut self,
+        _: &StepContext,
+        _: Action,
+        _: &FeatureVec,
+        _: f64,
+    ) -> Option<FilterStats> {
         None
     }
 }
@@ -238,6 +245,7 @@ impl<D: FactoredPomdp> Agent for PomcpTrueAgent<D> {
         ctx: &StepContext,
         action: Action,
         obs: &FeatureVec,
+        _reward: f64,
     ) -> Option<FilterStats> {
         let mut rng = rng_for(ctx.run_seed, ctx.episode, ctx.step, Purpose::Belief);
         let target = self.belief.particles;

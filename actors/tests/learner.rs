@@ -250,3 +250,48 @@ fn every_variant_plans_and_updates() {
         assert!(step.reward.is_finite());
     }
 }
+
+#[test]
+fn reward_evidence_rejects_proposals_with_another_reward() {
+    use robrl_actors::learner::belief::Evidence;
+    let model = model(factored_prior());
+    let mut rng = Pcg64Mcg::seed_from_u64(6);
+    let obs = FeatureVec::from_slice(&[0, 1, 0, 0, 0]);
+    let settings = BeliefSettings {
+        particles: 16,
+        attempts_per_particle: 4,
+        reward_evidence: true,
+        ..BeliefSettings::default()
+    };
+    // Get-Tool(0) from the start always costs 12 steps: reward -12, so the right reward
+    // changes nothing against an update on the observation alone.
+    let start = Belief::from_prior(&model, 16, &mut rng);
+    let (mut with, mut without) = (start.clone(), start);
+    let evidence = Evidence {
+        obs: &obs,
+        reward: Some(-12.0),
+    };
+    let right = with.update(
+        &model,
+        0,
+        evidence,
+        &settings,
+        &mut Pcg64Mcg::seed_from_u64(1),
+    );
+    let plain = without.update(&model, 0, &obs, &settings, &mut Pcg64Mcg::seed_from_u64(1));
+    assert_eq!(right, plain);
+    let mut belief = Belief::from_prior(&model, 16, &mut rng);
+    let wrong = belief.update(
+        &model,
+        0,
+        Evidence {
+            obs: &obs,
+            reward: Some(-5.0),
+        },
+        &settings,
+        &mut rng,
+    );
+    assert_eq!(wrong.accepted, 0);
+    assert_eq!(wrong.rejected_known, 64);
+    assert!(wrong.fallback_unmatched);
+}

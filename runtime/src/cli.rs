@@ -93,6 +93,10 @@ pub struct ExperimentArgs {
     /// Belief-update attempt cap, as a multiple of the particle count.
     #[arg(long, default_value_t = 32)]
     pub attempts: u64,
+    /// Experimental: the belief update also rejects proposals whose reward differs from the
+    /// real one (not the paper's method; see the README on STD).
+    #[arg(long)]
+    pub reward_evidence: bool,
 }
 
 /// How prior ensembles are trained.
@@ -278,6 +282,7 @@ impl ExperimentArgs {
             prior: self.prior.validate()?,
             prior_cache: self.prior_cache.clone(),
             prior_file,
+            reward_evidence: self.reward_evidence,
             attempts_per_particle,
         })
     }

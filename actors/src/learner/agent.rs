@@ -3,7 +3,7 @@
 
 use robrl_domains::{Action, FactoredPomdp, FeatureVec};
 
-use super::belief::{Belief, BeliefSettings, UpdateStats};
+use super::belief::{Belief, BeliefSettings, Evidence, UpdateStats};
 use super::model::BaModel;
 use super::prior::PriorEnsemble;
 use super::variant::{NetSpec, Variant};
@@ -102,10 +102,15 @@ impl<D: FactoredPomdp> Agent for BaAgent<D> {
         ctx: &StepContext,
         action: Action,
         obs: &FeatureVec,
+        reward: f64,
     ) -> Option<FilterStats> {
         let belief = self.belief.as_mut().expect("begin_episode ran first");
         let mut rng = rng_for(ctx.run_seed, ctx.episode, ctx.step, Purpose::Belief);
-        let stats = belief.update(&self.model, action, obs, &self.settings, &mut rng);
+        let evidence = Evidence {
+            obs,
+            reward: self.settings.reward_evidence.then_some(reward),
+        };
+        let stats = belief.update(&self.model, action, evidence, &self.settings, &mut rng);
         let report = FilterStats {
             attempts: stats.attempts,
             accepted: stats.accepted,

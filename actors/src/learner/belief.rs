@@ -31,6 +31,25 @@ pub struct BeliefSettings {
     pub attempts_per_particle: u64,
     /// Online SGD learning rate.
     pub learning_rate: f32,
+    /// Also reject proposals whose reward differs from the real one (off in the paper's
+    /// method, where only observations are evidence; an experiment for STD, where the speeds
+    /// show in the waiting penalties but hardly in the observations).
+    pub reward_evidence: bool,
+}
+
+/// What a real step showed: its observation, and its reward when that counts as evidence.
+#[derive(Clone, Copy, Debug)]
+pub struct Evidence<'a> {
+    /// The real observation.
+    pub obs: &'a FeatureVec,
+    /// The real reward, if proposals must also match it.
+    pub reward: Option<f64>,
+}
+
+impl<'a> From<&'a FeatureVec> for Evidence<'a> {
+    fn from(obs: &'a FeatureVec) -> Self {
+        Self { obs, reward: None }
+    }
 }
 
 impl Default for BeliefSettings {
@@ -39,6 +58,7 @@ impl Default for BeliefSettings {
             particles: 1024,
             attempts_per_particle: 32,
             learning_rate: 0.001,
+            reward_evidence: false,
         }
     }
 }
@@ -50,7 +70,7 @@ pub struct UpdateStats {
     pub attempts: u64,
     /// Proposals accepted (observation matched).
     pub accepted: u64,
-    /// Proposals rejected on the known observation part alone.
+    /// Proposals rejected on the known observation part (or the reward) alone.
     pub rejected_known: u64,
     /// The cap was hit with some accepted: refilled by resampling them.
     pub fallback_resampled: bool,
@@ -190,14 +210,16 @@ impl Belief {
     }
 
     /// The rejection-sampling update after the real step `(action, obs)`.
-    pub fn update<D: FactoredPomdp, R: Rng + ?Sized>(
+    pub fn update<'e, D: FactoredPomdp, R: Rng + ?Sized>(
         &mut self,
         model: &BaModel<D>,
         action: Action,
-        obs: &FeatureVec,
+        evidence: impl Into<Evidence<'e>>,
         settings: &BeliefSettings,
         rng: &mut R,
     ) -> UpdateStats {
+        let evidence = evidence.into();
+        let obs = evidence.obs;
         let target = self.particles.len();
         let cap = settings
             .attempts_per_particle
@@ -217,7 +239,10 @@ impl Belief {
             let nets = &particle.state.nets;
             let next = model.sample_next(s, action, nets, &mut scratch, rng);
             let mut candidate = model.known_observation(&next);
-            if !model.known_part_matches(&candidate, obs) {
+            let reward_differs = evidence
+                .reward
+                .is_some_and(|r| model.domain().reward(s, action, &next) != r);
+            if reward_differs || !model.known_part_matches(&candidate, obs) {
                 stats.rejected_known += 1;
                 if unmatched.len() < target {
                     unmatched.push((index, next));

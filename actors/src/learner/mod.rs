@@ -8,6 +8,6 @@ pub mod model;
 pub mod prior;
 pub mod variant;
 
-pub use belief::{Belief, BeliefSettings, UpdateStats};
+pub use belief::{Belief, BeliefSettings, Evidence, UpdateStats};
 pub use model::{BaModel, BaState, ParticleNets};
 pub use variant::{NetSpec, Variant};

@@ -106,6 +106,7 @@ pub fn config_json(
         "prior": prior.map(|p| p.display().to_string()),
         "prior_training": learner.then_some(&spec.prior),
         "attempts_per_particle": learner.then_some(spec.attempts_per_particle),
+        "reward_evidence": learner.then_some(spec.reward_evidence),
         "learning_rate": learner.then_some(0.001),
         "p_correct": match &spec.world { World::Otd(otd) => otd.p_correct(), World::Std(_) => 1.0 },
         "prior_p_correct": match &spec.prior_world { World::Otd(otd) => otd.p_correct(), World::Std(_) => 1.0 },
@@ -146,6 +147,7 @@ fn build_agent<D: FactoredPomdp + 'static>(
             let settings = BeliefSettings {
                 particles: spec.particles,
                 attempts_per_particle: spec.attempts_per_particle,
+                reward_evidence: spec.reward_evidence,
                 ..BeliefSettings::default()
             };
             Box::new(BaAgent::new(prior_domain.clone(), prior, planner, settings))

@@ -23,6 +23,7 @@
 //! | prior-cache | out/priors | directory of cached priors | |
 //! | prior | none | a prior file (from `robrl prior`) to use instead of the cache | one learner agent |
 //! | attempts | 32 | belief-update attempt cap per particle | >= 1 |
+//! | reward-evidence | off | the belief update also matches rewards (experimental) | flag |
 
 use std::path::PathBuf;
 use std::time::Duration;
@@ -224,6 +225,8 @@ pub struct ExperimentSpec {
     pub prior_cache: PathBuf,
     /// A prior file to use instead of the cache (`--prior`; one learner agent only).
     pub prior_file: Option<PathBuf>,
+    /// Rewards count as evidence in the belief update (`--reward-evidence`, experimental).
+    pub reward_evidence: bool,
     /// Belief update attempt cap, per particle.
     pub attempts_per_particle: u64,
 }
