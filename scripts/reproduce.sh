@@ -22,6 +22,11 @@ $R experiment $Q --domain otd --agent factored,pomcp-true --truth 0,2,1 --runs 5
 for speeds in 10,20 20,10; do
   $R experiment $Q --domain std --agent factored,pomcp-true --truth $speeds --runs 5 --episodes 20 --out $OUT/std-$speeds
 done
+# Experimental (not the paper's method): rewards as evidence in the belief update.
+for speeds in 10,20 20,10; do
+  $R experiment $Q --domain std --agent factored --truth $speeds --runs 3 --episodes 20 --reward-evidence \
+    --jobs 1 --out $OUT/std-reward-$speeds
+done
 
 # Issue 2: the upper bound and the sanity check.
 for order in 0,1,2 0,2,1 1,0,2 1,2,0 2,0,1 2,1,0; do
