@@ -259,10 +259,9 @@ impl FactoredPomdp for Otd {
         permutations(self.n_tools())
             .iter()
             .map(|order| {
-                let mut hypothesis = Self::new(order).expect("a permutation");
-                hypothesis.p_correct = self.p_correct;
-                hypothesis.known_obs = self.known_obs.clone();
-                hypothesis
+                Self::new(order)
+                    .and_then(|hypothesis| hypothesis.with_p_correct(self.p_correct))
+                    .expect("a permutation and this instance's valid p_correct")
             })
             .collect()
     }

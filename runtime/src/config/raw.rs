@@ -102,7 +102,12 @@ pub(crate) struct RawPrior {
 impl Default for RawPrior {
     /// The learner's own defaults, so the two cannot drift apart.
     fn default() -> Self {
-        let t = PriorTraining::default();
+        Self::from(&PriorTraining::default())
+    }
+}
+
+impl From<&PriorTraining> for RawPrior {
+    fn from(t: &PriorTraining) -> Self {
         Self {
             epochs: t.epochs as u64,
             samples: t.samples as u64,

@@ -312,7 +312,6 @@ pub(crate) fn apply(overrides: &Overrides, raw: &mut RawConfig) -> Vec<&'static 
 pub(crate) fn unchecked(config: &Config) -> RawConfig {
     let ms = |d: Duration| u64::try_from(d.as_millis()).unwrap_or(u64::MAX);
     let s = &config.supervisor;
-    let prior = &config.learner.prior;
     RawConfig {
         run: RawRun {
             domain: config.run.domain.name().into(),
@@ -330,14 +329,7 @@ pub(crate) fn unchecked(config: &Config) -> RawConfig {
             particles: config.learner.particles as u64,
             attempts: config.learner.attempts_per_particle,
             prior_cache: config.learner.prior_cache.clone(),
-            prior: RawPrior {
-                epochs: prior.epochs as u64,
-                samples: prior.samples as u64,
-                lr: prior.learning_rate,
-                hidden: prior.hidden as u64,
-                dropout: prior.dropout,
-                seed: prior.seed,
-            },
+            prior: RawPrior::from(&config.learner.prior),
         },
         world: RawWorld {
             mode: config.world.mode.name().into(),

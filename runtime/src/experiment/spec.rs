@@ -172,12 +172,20 @@ impl World {
         }
     }
 
+    /// Probability that the basket is observed correctly (1 for STD, which has no noise).
+    pub fn p_correct(&self) -> f64 {
+        match self {
+            World::Otd(otd) => otd.p_correct(),
+            World::Std(_) => 1.0,
+        }
+    }
+
     /// Domain parameters a prior's training data depends on (recorded in its header).
     pub fn prior_params(&self) -> Vec<(String, String)> {
         match self {
             World::Otd(otd) => vec![
                 ("n_tools".into(), otd.n_tools().to_string()),
-                ("p_correct".into(), otd.p_correct().to_string()),
+                ("p_correct".into(), self.p_correct().to_string()),
             ],
             World::Std(_) => vec![(
                 "speeds".into(),
