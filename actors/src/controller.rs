@@ -118,7 +118,7 @@ impl Controller {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use robrl_domains::Otd;
+    use robrl_domains::{Otd, SimulatedDomain};
 
     #[test]
     fn commands_replay_the_macro_and_repeats_are_not_executed() {

@@ -9,6 +9,7 @@
 //! - [`agent`]: agents (POMCP on the true model, random) and the episode loop.
 //! - [`controller`]: macro-actions as primitive commands, idempotent by `(episode, step)`.
 //! - [`learner`]: the Bayesian learner (dropout networks, Bayes-adaptive model, belief, priors).
+//! - [`world`]: the simulated workspace in lockstep, driven by primitive commands.
 
 pub mod agent;
 pub mod clock;
@@ -17,3 +18,4 @@ pub mod filter;
 pub mod learner;
 pub mod planner;
 pub mod seed;
+pub mod world;

@@ -16,6 +16,7 @@ pub mod factored;
 pub mod features;
 pub mod otd;
 pub mod pomdp;
+pub mod simulated;
 pub mod speedy;
 pub mod workspace;
 
@@ -23,4 +24,5 @@ pub use factored::FactoredPomdp;
 pub use features::{FeatureSpec, FeatureVec, MAX_FEATURES};
 pub use otd::{DomainError, Otd, permutations};
 pub use pomdp::{Action, Pomdp, Transition, discounted_return};
+pub use simulated::SimulatedDomain;
 pub use speedy::Speedy;

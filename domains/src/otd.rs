@@ -10,9 +10,10 @@ use rand::Rng;
 use crate::factored::FactoredPomdp;
 use crate::features::{FeatureSpec, FeatureVec};
 use crate::pomdp::{Action, Pomdp, Transition};
+use crate::simulated::SimulatedDomain;
 use crate::workspace::{
-    HumanSpec, Layout, MAX_TOOLS, MacroAction, OTD_STAGE_DURATION, Spot, WorkspaceConfig,
-    WorldState, macro_duration,
+    HumanSpec, Layout, MAX_TOOLS, MacroAction, MacroOutcome, OTD_STAGE_DURATION, Spot,
+    WorkspaceConfig, WorldState, macro_duration,
 };
 
 /// Reward for a delivery that advanced the human's stage.
@@ -139,11 +140,6 @@ impl Otd {
         &self.workspace.humans[0].order
     }
 
-    /// The physical workspace of this instance.
-    pub fn workspace(&self) -> &WorkspaceConfig {
-        &self.workspace
-    }
-
     fn stage_index(&self) -> usize {
         3 + self.n_tools()
     }
@@ -217,24 +213,7 @@ impl Pomdp for Otd {
             .expect("action index in range");
         let mut next = *state;
         let outcome = self.workspace.execute(&mut next, macro_action);
-        let stage_advanced = next.humans[0].stage > state.humans[0].stage;
-        let mut reward = -f64::from(outcome.duration);
-        if matches!(macro_action, MacroAction::Deliver(_)) && stage_advanced {
-            reward += DELIVERY_REWARD;
-        }
-        let next_features = self.features(&next);
-        let mut obs = self.exact_observation(&next_features);
-        if self.p_correct < 1.0 && !rng.random_bool(self.p_correct) {
-            for i in 0..self.n_tools() {
-                obs.set(1 + i, 0);
-            }
-        }
-        Transition {
-            state: next,
-            obs,
-            reward,
-            terminal: usize::from(next.humans[0].stage) >= self.n_tools(),
-        }
+        self.conclude(state, macro_action, &next, &outcome, rng)
     }
 
     fn action_name(&self, action: Action) -> String {
@@ -242,6 +221,40 @@ impl Pomdp for Otd {
             Some(MacroAction::GetTool(i)) => format!("Get{i}"),
             Some(MacroAction::Deliver(_)) => "Deliver".to_string(),
             None => format!("a{action}"),
+        }
+    }
+}
+
+impl SimulatedDomain for Otd {
+    fn workspace(&self) -> &WorkspaceConfig {
+        &self.workspace
+    }
+
+    fn conclude<R: Rng + ?Sized>(
+        &self,
+        before: &WorldState,
+        action: MacroAction,
+        after: &WorldState,
+        outcome: &MacroOutcome,
+        rng: &mut R,
+    ) -> Transition<WorldState, FeatureVec> {
+        let stage_advanced = after.humans[0].stage > before.humans[0].stage;
+        let mut reward = -f64::from(outcome.duration);
+        if matches!(action, MacroAction::Deliver(_)) && stage_advanced {
+            reward += DELIVERY_REWARD;
+        }
+        let next_features = self.features(after);
+        let mut obs = self.exact_observation(&next_features);
+        if self.p_correct < 1.0 && !rng.random_bool(self.p_correct) {
+            for i in 0..self.n_tools() {
+                obs.set(1 + i, 0);
+            }
+        }
+        Transition {
+            state: *after,
+            obs,
+            reward,
+            terminal: usize::from(after.humans[0].stage) >= self.n_tools(),
         }
     }
 }

@@ -15,7 +15,8 @@ use crate::otd::{
     DELIVERY_REWARD, DomainError, GAMMA, HORIZON, TIME_CARDINALITY, known_robot_transition,
 };
 use crate::pomdp::{Action, Pomdp, Transition};
-use crate::workspace::{HumanSpec, Layout, MacroAction, WorkspaceConfig, WorldState};
+use crate::simulated::SimulatedDomain;
+use crate::workspace::{HumanSpec, Layout, MacroAction, MacroOutcome, WorkspaceConfig, WorldState};
 
 /// The speed set `S` (stage durations in primitive steps).
 pub const SPEEDS: [u32; 3] = [10, 20, 30];
@@ -100,11 +101,6 @@ impl Speedy {
         self.speeds
     }
 
-    /// The physical workspace of this instance.
-    pub fn workspace(&self) -> &WorkspaceConfig {
-        &self.workspace
-    }
-
     fn observation(next: &FeatureVec) -> FeatureVec {
         let mut obs = FeatureVec::zeros(9);
         let room = next.get(2);
@@ -157,7 +153,7 @@ impl Pomdp for Speedy {
         &self,
         state: &WorldState,
         action: Action,
-        _rng: &mut R,
+        rng: &mut R,
     ) -> Transition<WorldState, FeatureVec> {
         let macro_action = self
             .workspace
@@ -165,6 +161,32 @@ impl Pomdp for Speedy {
             .expect("action index in range");
         let mut next = *state;
         let outcome = self.workspace.execute(&mut next, macro_action);
+        self.conclude(state, macro_action, &next, &outcome, rng)
+    }
+
+    fn action_name(&self, action: Action) -> String {
+        match self.workspace.macro_action(action) {
+            Some(MacroAction::GetTool(i)) => format!("Get{i}"),
+            Some(MacroAction::Deliver(j)) => format!("Del{j}"),
+            None => format!("a{action}"),
+        }
+    }
+}
+
+impl SimulatedDomain for Speedy {
+    fn workspace(&self) -> &WorkspaceConfig {
+        &self.workspace
+    }
+
+    /// STD has no observation noise: `rng` is not drawn from.
+    fn conclude<R: Rng + ?Sized>(
+        &self,
+        _before: &WorldState,
+        _action: MacroAction,
+        after: &WorldState,
+        outcome: &MacroOutcome,
+        _rng: &mut R,
+    ) -> Transition<WorldState, FeatureVec> {
         let b_speed = u16::from(self.speeds[0] < self.speeds[1]);
         let mut reward = -f64::from(outcome.duration);
         for (j, &served) in outcome.served.iter().enumerate() {
@@ -174,20 +196,12 @@ impl Pomdp for Speedy {
                 -Self::penalty(b_speed, j)
             };
         }
-        let features = self.features(&next);
+        let features = self.features(after);
         Transition {
-            state: next,
+            state: *after,
             obs: Self::observation(&features),
             reward,
             terminal: self.is_terminal(&features),
-        }
-    }
-
-    fn action_name(&self, action: Action) -> String {
-        match self.workspace.macro_action(action) {
-            Some(MacroAction::GetTool(i)) => format!("Get{i}"),
-            Some(MacroAction::Deliver(j)) => format!("Del{j}"),
-            None => format!("a{action}"),
         }
     }
 }

@@ -30,6 +30,92 @@ pub enum Command {
     Bench(BenchArgs),
     /// Prints a markdown table of results.json files (one column per file).
     Report(ReportArgs),
+    /// Runs the on-robot runtime: every actor as a process under a supervisor (the embedded
+    /// default config unless --config is given).
+    Up(UpArgs),
+    /// Runs one actor process (started by `robrl up`).
+    Actor(ActorArgs),
+}
+
+/// Arguments of `robrl up`; each flag overrides its config key.
+#[derive(Debug, Args, Clone)]
+pub struct UpArgs {
+    /// Config file (TOML); default: the embedded deploy/robrl.toml.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// run.domain: otd or std.
+    #[arg(long)]
+    pub domain: Option<String>,
+    /// run.truth: a tool order (otd) or two speeds (std), comma-separated.
+    #[arg(long)]
+    pub truth: Option<String>,
+    /// run.episodes.
+    #[arg(long)]
+    pub episodes: Option<u64>,
+    /// run.seed.
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// run.out: results, journal, resolved config.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// planner.sims: simulations per step (deterministic runs).
+    #[arg(long)]
+    pub sims: Option<u64>,
+    /// planner.deadline_ms.
+    #[arg(long)]
+    pub deadline_ms: Option<u64>,
+    /// planner.exploration.
+    #[arg(long, allow_negative_numbers = true)]
+    pub exploration: Option<f64>,
+    /// learner.particles.
+    #[arg(long)]
+    pub particles: Option<u64>,
+    /// learner.prior_cache.
+    #[arg(long)]
+    pub prior_cache: Option<PathBuf>,
+    /// world.mode: lockstep or realtime.
+    #[arg(long)]
+    pub mode: Option<String>,
+    /// No progress bar while a prior trains.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+impl UpArgs {
+    /// The config overrides these flags make.
+    pub fn overrides(&self) -> Result<crate::config::Overrides, UsageError> {
+        Ok(crate::config::Overrides {
+            domain: self.domain.clone(),
+            truth: self
+                .truth
+                .as_deref()
+                .map(|t| parse_list("truth", t))
+                .transpose()?,
+            episodes: self.episodes,
+            seed: self.seed,
+            out: self.out.clone(),
+            sims: self.sims,
+            deadline_ms: self.deadline_ms,
+            exploration: self.exploration,
+            particles: self.particles,
+            prior_cache: self.prior_cache.clone(),
+            mode: self.mode.clone(),
+            ..Default::default()
+        })
+    }
+}
+
+/// Arguments of `robrl actor`.
+#[derive(Debug, Args, Clone)]
+pub struct ActorArgs {
+    /// world, controller, planner or learner.
+    pub name: String,
+    /// The run's resolved config (written by `robrl up`).
+    #[arg(long)]
+    pub config: PathBuf,
+    /// The run's service namespace.
+    #[arg(long)]
+    pub prefix: String,
 }
 
 /// Arguments of `robrl experiment`.

@@ -3,6 +3,7 @@
 //! How robrl's actor cores live and are driven: the `robrl` command line, experiments,
 //! results files, tables, plots and benchmarks.
 
+pub mod actors;
 pub mod bench;
 pub mod cli;
 pub mod config;
@@ -13,4 +14,5 @@ pub mod report;
 pub mod results;
 pub mod supervisor;
 pub mod transport;
+pub mod up;
 pub mod wire;

@@ -9,7 +9,9 @@ use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
 use robrl_actors::learner::Variant;
 use robrl_actors::learner::prior::train_ensemble;
 use robrl_runtime::bench;
-use robrl_runtime::cli::{BenchArgs, Cli, Command, ExperimentArgs, PriorCommandArgs, ReportArgs};
+use robrl_runtime::cli::{
+    ActorArgs, BenchArgs, Cli, Command, ExperimentArgs, PriorCommandArgs, ReportArgs, UpArgs,
+};
 use robrl_runtime::experiment::output::{prepare_out_dir, write_outputs};
 use robrl_runtime::experiment::{AgentKind, Progress, UsageError, World, run_experiment};
 use robrl_runtime::prior_store::{Provenance, write_prior};
@@ -257,6 +259,86 @@ fn bench_command(args: &BenchArgs) -> anyhow::Result<()> {
     }
 }
 
+/// Prior training progress of `robrl up`.
+struct UpBars(Bars);
+
+impl robrl_runtime::up::PriorProgress for UpBars {
+    fn started(&self, epochs: u64) {
+        self.0.prior_started(Variant::Factored, epochs);
+    }
+    fn epoch(&self) {
+        self.0.prior_epoch();
+    }
+    fn ready(&self, path: &Path, provenance: Provenance) {
+        self.0.prior_ready(path, provenance);
+    }
+}
+
+fn init_logs() {
+    let filter = tracing_subscriber::EnvFilter::try_from_env("RUST_LOG")
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn"));
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .try_init();
+}
+
+fn up(args: &UpArgs) -> anyhow::Result<()> {
+    init_logs();
+    let overrides = args.overrides()?;
+    let config = robrl_runtime::config::Config::load(args.config.as_deref(), &overrides)
+        .map_err(|e| UsageError::new("config", e.to_string()))?;
+    let bars = UpBars(Bars::new(0, args.quiet));
+    say(&format!(
+        "robrl up: {} truth {:?}, {} episode(s), seed {}, actors {}\n",
+        config.run.domain.name(),
+        config.run.truth,
+        config.run.episodes,
+        config.run.seed,
+        config
+            .actors
+            .start
+            .iter()
+            .map(|a| a.name())
+            .collect::<Vec<_>>()
+            .join(",")
+    ));
+    let report = robrl_runtime::up::up(&config, &bars)?;
+    match report.outcome {
+        robrl_runtime::supervisor::Outcome::Completed { .. } => {
+            say(&format!("results: {}\n", report.results.display()));
+            Ok(())
+        }
+        robrl_runtime::supervisor::Outcome::Stopped => {
+            say("stopped\n");
+            Ok(())
+        }
+        robrl_runtime::supervisor::Outcome::Failed(reason) => {
+            anyhow::bail!("the run failed: {reason}")
+        }
+    }
+}
+
+fn actor(args: &ActorArgs) -> anyhow::Result<()> {
+    init_logs();
+    let actor = robrl_runtime::config::Actor::parse(&args.name).ok_or_else(|| {
+        UsageError::new(
+            "name",
+            format!(
+                "unknown actor '{}' (world, controller, planner, learner)",
+                args.name
+            ),
+        )
+    })?;
+    let config = robrl_runtime::config::Config::load(Some(&args.config), &Default::default())
+        .map_err(|e| UsageError::new("config", e.to_string()))?;
+    let prefix = robrl_runtime::wire::RunPrefix::new(&args.prefix)
+        .map_err(|e| UsageError::new("prefix", e.to_string()))?;
+    let setup = robrl_runtime::actors::RunSetup::new(config, prefix)?;
+    robrl_runtime::actors::run_actor(actor, setup)?;
+    Ok(())
+}
+
 /// Parses the command line; a bad argument gets one line naming it and exit code 2.
 fn parse_cli() -> Result<Cli, ExitCode> {
     Cli::try_parse().map_err(|error| {
@@ -288,6 +370,8 @@ fn main() -> ExitCode {
         Command::Prior(args) => prior(args),
         Command::Bench(args) => bench_command(args),
         Command::Report(args) => report(args),
+        Command::Up(args) => up(args),
+        Command::Actor(args) => actor(args),
     };
     match outcome {
         Ok(()) => ExitCode::SUCCESS,

@@ -17,8 +17,9 @@ use robrl_runtime::transport::inproc::InprocTransport;
 use robrl_runtime::transport::{BeliefSample, Transport};
 use robrl_runtime::wire::services::{remove_run_files, run_files};
 use robrl_runtime::wire::{
-    ActionMsg, ArenaInput, DepthFrame, Frame, Heartbeat, Message, Observation, PlanRequest,
-    RejectReason, RgbFrame, RunPrefix, Status, StepOutcome, Stream, WIRE_VERSION, encode,
+    ActionMsg, ArenaInput, DepthFrame, Frame, Heartbeat, Message, Observation, ObservationSource,
+    PlanRequest, RejectReason, RgbFrame, RunPrefix, Status, StepOutcome, Stream, WIRE_VERSION,
+    encode,
 };
 
 /// How long to wait for something that should happen before failing the test.
@@ -176,6 +177,7 @@ fn request(step: u32) -> PlanRequest {
         episode: 1,
         step,
         steps_left: 20 - step,
+        belief_sent_ns: 0,
     }
 }
 
@@ -253,6 +255,11 @@ fn control_messages_round_trip<F: Fixture>() {
             episode: 1,
             step: 3,
             action: 2,
+            simulations: 64,
+            planning_us: 1500,
+            hit_deadline: false,
+            belief_digest: 0xdead_beef,
+            handoff_ns: 0,
         };
         let outcome = StepOutcome {
             run: 11,
@@ -268,6 +275,7 @@ fn control_messages_round_trip<F: Fixture>() {
             obs: vec![1, 0, 0, 0, 2],
             reward: -13.5,
             terminal: true,
+            source: ObservationSource::WorldStandIn,
         };
         let beat = Heartbeat {
             actor: "planner".into(),
@@ -554,6 +562,7 @@ fn a_second_party_talks<F: Fixture>() {
         assert_eq!(report[0].text, format!("verified {digest:08x}"));
         me.send(&PlanRequest {
             steps_left: 0,
+            belief_sent_ns: 0,
             ..request(7)
         })
         .expect("sends");
@@ -581,6 +590,11 @@ fn second_party<F: Fixture>(fx: &F) {
         episode: ask[0].episode,
         step: ask[0].step,
         action: (view.sets() * 1000 + view.particles()) as u32,
+        simulations: 64,
+        planning_us: 1500,
+        hit_deadline: false,
+        belief_digest: 0xdead_beef,
+        handoff_ns: 0,
     })
     .expect("sends");
     me.send(&Status {

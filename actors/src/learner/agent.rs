@@ -6,40 +6,32 @@ use robrl_domains::{Action, FactoredPomdp, FeatureVec};
 use super::belief::{Belief, BeliefSettings, Evidence, UpdateStats};
 use super::model::BaModel;
 use super::prior::PriorEnsemble;
+use super::sets::{BeliefSets, plan_on};
 use super::variant::{NetSpec, Variant};
-use crate::agent::{Agent, StepContext, plan_step};
+use crate::agent::{Agent, StepContext};
 use crate::clock::Clock;
 use crate::filter::FilterStats;
 use crate::planner::{Pomcp, PomcpConfig, SearchStats};
 use crate::seed::{Purpose, rng_for};
 
-/// A learning agent of one variant.
+/// The belief side of a learning agent: the model, the belief and its updates (what the
+/// runtime's learner actor runs; the planner side is [`plan_on`] over the belief's sets).
 #[derive(Debug)]
-pub struct BaAgent<D: FactoredPomdp> {
+pub struct BeliefTracker<D: FactoredPomdp> {
     model: BaModel<D>,
     belief: Option<Belief>,
     settings: BeliefSettings,
-    planner: PomcpConfig,
-    tree: Pomcp<FeatureVec>,
     last_update: Option<UpdateStats>,
 }
 
-impl<D: FactoredPomdp> BaAgent<D> {
-    /// An agent of `prior`'s variant on `domain` (its structure only: the agent never reads
-    /// the domain's truth).
-    pub fn new(
-        domain: D,
-        prior: &PriorEnsemble,
-        planner: PomcpConfig,
-        settings: BeliefSettings,
-    ) -> Self {
+impl<D: FactoredPomdp> BeliefTracker<D> {
+    /// A tracker of `prior`'s variant on `domain` (its structure only: the truth is never read).
+    pub fn new(domain: D, prior: &PriorEnsemble, settings: BeliefSettings) -> Self {
         let spec = NetSpec::new(&domain, prior.header.variant);
         Self {
             model: BaModel::new(domain, spec, prior.particles()),
             belief: None,
             settings,
-            planner,
-            tree: Pomcp::new(),
             last_update: None,
         }
     }
@@ -59,18 +51,14 @@ impl<D: FactoredPomdp> BaAgent<D> {
         self.last_update.as_ref()
     }
 
-    /// The model planned on.
+    /// The model.
     pub fn model(&self) -> &BaModel<D> {
         &self.model
     }
-}
 
-impl<D: FactoredPomdp> Agent for BaAgent<D> {
-    fn name(&self) -> &str {
-        self.variant().name()
-    }
-
-    fn begin_episode(&mut self, run_seed: u64, episode: u64) {
+    /// An episode starts: the first draws the initial belief from the prior (seeded by
+    /// `(run, episode, 0, EpisodeStart)`), later ones reset the particle states to `s0`.
+    pub fn begin_episode(&mut self, run_seed: u64, episode: u64) -> &Belief {
         match &mut self.belief {
             Some(belief) => belief.reset_states(),
             None => {
@@ -82,19 +70,98 @@ impl<D: FactoredPomdp> Agent for BaAgent<D> {
                 ));
             }
         }
+        self.belief.as_ref().expect("set above")
+    }
+
+    /// The rejection-sampling update after the real step `(action, obs, reward)` of `ctx`,
+    /// seeded by `(run, episode, step, Belief)`.
+    ///
+    /// # Panics
+    /// Before the first [`Self::begin_episode`].
+    pub fn observe(
+        &mut self,
+        ctx: &StepContext,
+        action: Action,
+        obs: &FeatureVec,
+        reward: f64,
+    ) -> &UpdateStats {
+        let belief = self.belief.as_mut().expect("begin_episode ran first");
+        let mut rng = rng_for(ctx.run_seed, ctx.episode, ctx.step, Purpose::Belief);
+        let evidence = Evidence {
+            obs,
+            reward: self.settings.reward_evidence.then_some(reward),
+        };
+        let stats = belief.update(&self.model, action, evidence, &self.settings, &mut rng);
+        self.last_update.insert(stats)
+    }
+}
+
+/// A learning agent of one variant: a [`BeliefTracker`] and POMCP over its belief.
+#[derive(Debug)]
+pub struct BaAgent<D: FactoredPomdp> {
+    tracker: BeliefTracker<D>,
+    planner: PomcpConfig,
+    tree: Pomcp<FeatureVec>,
+}
+
+impl<D: FactoredPomdp> BaAgent<D> {
+    /// An agent of `prior`'s variant on `domain` (its structure only: the agent never reads
+    /// the domain's truth).
+    pub fn new(
+        domain: D,
+        prior: &PriorEnsemble,
+        planner: PomcpConfig,
+        settings: BeliefSettings,
+    ) -> Self {
+        Self {
+            tracker: BeliefTracker::new(domain, prior, settings),
+            planner,
+            tree: Pomcp::new(),
+        }
+    }
+
+    /// The variant.
+    pub fn variant(&self) -> Variant {
+        self.tracker.variant()
+    }
+
+    /// The current belief, once the first episode started.
+    pub fn belief(&self) -> Option<&Belief> {
+        self.tracker.belief()
+    }
+
+    /// Statistics of the last belief update.
+    pub fn last_update(&self) -> Option<&UpdateStats> {
+        self.tracker.last_update()
+    }
+
+    /// The model planned on.
+    pub fn model(&self) -> &BaModel<D> {
+        self.tracker.model()
+    }
+}
+
+impl<D: FactoredPomdp> Agent for BaAgent<D> {
+    fn name(&self) -> &str {
+        self.variant().name()
+    }
+
+    fn begin_episode(&mut self, run_seed: u64, episode: u64) {
+        self.tracker.begin_episode(run_seed, episode);
     }
 
     fn act(&mut self, ctx: &StepContext, clock: &dyn Clock) -> (Action, Option<SearchStats>) {
-        let belief = self.belief.as_ref().expect("begin_episode ran first");
-        let sample = |rng: &mut rand_pcg::Pcg64Mcg| belief.sample(rng);
-        plan_step(
+        let belief = self.tracker.belief().expect("begin_episode ran first");
+        let sets = BeliefSets::of(belief);
+        let (action, stats) = plan_on(
             &mut self.tree,
-            &self.model,
-            sample,
+            self.tracker.model(),
+            &sets,
             ctx,
             &self.planner,
             clock,
-        )
+        );
+        (action, Some(stats))
     }
 
     fn observe(
@@ -104,19 +171,11 @@ impl<D: FactoredPomdp> Agent for BaAgent<D> {
         obs: &FeatureVec,
         reward: f64,
     ) -> Option<FilterStats> {
-        let belief = self.belief.as_mut().expect("begin_episode ran first");
-        let mut rng = rng_for(ctx.run_seed, ctx.episode, ctx.step, Purpose::Belief);
-        let evidence = Evidence {
-            obs,
-            reward: self.settings.reward_evidence.then_some(reward),
-        };
-        let stats = belief.update(&self.model, action, evidence, &self.settings, &mut rng);
-        let report = FilterStats {
+        let stats = self.tracker.observe(ctx, action, obs, reward);
+        Some(FilterStats {
             attempts: stats.attempts,
             accepted: stats.accepted,
             fallback: stats.fallback_resampled || stats.fallback_unmatched,
-        };
-        self.last_update = Some(stats);
-        Some(report)
+        })
     }
 }

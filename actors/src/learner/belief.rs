@@ -236,7 +236,7 @@ impl Belief {
             let index = rng.random_range(0..self.particles.len());
             let particle = &self.particles[index];
             let s = &particle.state.features;
-            let nets = &particle.state.nets;
+            let nets = particle.state.nets.view();
             let next = model.sample_next(s, action, nets, &mut scratch, rng);
             let mut candidate = model.known_observation(&next);
             let reward_differs = evidence

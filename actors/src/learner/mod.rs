@@ -6,8 +6,10 @@ pub mod belief;
 pub mod mlp;
 pub mod model;
 pub mod prior;
+pub mod sets;
 pub mod variant;
 
 pub use belief::{Belief, BeliefSettings, Evidence, UpdateStats};
-pub use model::{BaModel, BaState, ParticleNets};
+pub use model::{BaModel, BaState, NetsRef, ParticleNets};
+pub use sets::{BeliefSets, BeliefView, SetModel, SetState, plan_on};
 pub use variant::{NetSpec, Variant};

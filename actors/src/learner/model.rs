@@ -14,7 +14,7 @@ use rand::Rng;
 use robrl_domains::{Action, FactoredPomdp, FeatureVec, Pomdp, Transition};
 use serde::{Deserialize, Serialize};
 
-use super::mlp::{Mlp, Scratch};
+use super::mlp::{Mlp, MlpRef, Scratch};
 use super::variant::{NetSpec, TransitionTarget};
 
 /// The learned dynamics of one particle: its transition and observation networks.
@@ -31,6 +31,25 @@ impl ParticleNets {
     pub fn num_params(&self) -> usize {
         self.transition.params().len() + self.observation.params().len()
     }
+
+    /// Both nets, borrowed.
+    pub fn view(&self) -> NetsRef<'_> {
+        NetsRef {
+            transition: self.transition.as_ref(),
+            observation: self.observation.as_ref(),
+        }
+    }
+}
+
+/// One particle's two networks, borrowed: from the learner's own [`ParticleNets`], or in place
+/// from a shared-memory weight arena (the runtime's planner). The model samples through this
+/// view only, so both give the same draws.
+#[derive(Clone, Copy, Debug)]
+pub struct NetsRef<'a> {
+    /// `T_h` (or the whole transition).
+    pub transition: MlpRef<'a>,
+    /// `O_h` (or the whole observation).
+    pub observation: MlpRef<'a>,
 }
 
 /// A particle: the agent's state features and the networks it believes in.
@@ -99,7 +118,7 @@ impl<D: FactoredPomdp> BaModel<D> {
         &self,
         state: &FeatureVec,
         action: Action,
-        nets: &ParticleNets,
+        nets: NetsRef<'_>,
         scratch: &mut ModelScratch,
         rng: &mut R,
     ) -> FeatureVec {
@@ -149,7 +168,7 @@ impl<D: FactoredPomdp> BaModel<D> {
         state: &FeatureVec,
         action: Action,
         next: &FeatureVec,
-        nets: &ParticleNets,
+        nets: NetsRef<'_>,
         obs: &mut FeatureVec,
         scratch: &mut ModelScratch,
         rng: &mut R,
@@ -161,6 +180,29 @@ impl<D: FactoredPomdp> BaModel<D> {
             .sample(&scratch.input, rng, &mut scratch.net, &mut scratch.classes);
         for (&(i, _), &class) in self.spec.observation.iter().zip(&scratch.classes) {
             obs.set(i, u16::from(class));
+        }
+    }
+}
+
+impl<D: FactoredPomdp> BaModel<D> {
+    /// One simulated step from `state` under the particle networks `nets` (frozen): the known
+    /// parts exact, the learned parts sampled. Every planning path goes through here.
+    pub fn step_features<R: Rng + ?Sized>(
+        &self,
+        state: &FeatureVec,
+        action: Action,
+        nets: NetsRef<'_>,
+        rng: &mut R,
+    ) -> Transition<FeatureVec, FeatureVec> {
+        let mut scratch = self.scratch.borrow_mut();
+        let next = self.sample_next(state, action, nets, &mut scratch, rng);
+        let mut obs = self.known_observation(&next);
+        self.sample_observation(state, action, &next, nets, &mut obs, &mut scratch, rng);
+        Transition {
+            reward: self.domain.reward(state, action, &next),
+            terminal: self.domain.is_terminal(&next),
+            state: next,
+            obs,
         }
     }
 }
@@ -192,26 +234,15 @@ impl<D: FactoredPomdp> Pomdp for BaModel<D> {
         action: Action,
         rng: &mut R,
     ) -> Transition<BaState, FeatureVec> {
-        let mut scratch = self.scratch.borrow_mut();
-        let next = self.sample_next(&state.features, action, &state.nets, &mut scratch, rng);
-        let mut obs = self.known_observation(&next);
-        self.sample_observation(
-            &state.features,
-            action,
-            &next,
-            &state.nets,
-            &mut obs,
-            &mut scratch,
-            rng,
-        );
+        let step = self.step_features(&state.features, action, state.nets.view(), rng);
         Transition {
-            reward: self.domain.reward(&state.features, action, &next),
-            terminal: self.domain.is_terminal(&next),
             state: BaState {
-                features: next,
+                features: step.state,
                 nets: Arc::clone(&state.nets),
             },
-            obs,
+            obs: step.obs,
+            reward: step.reward,
+            terminal: step.terminal,
         }
     }
 

@@ -19,6 +19,10 @@ pub struct EpisodeStatus {
     pub steps: u64,
     /// The discounted return.
     pub ret: f64,
+    /// Planner simulations over the episode.
+    pub simulations: u64,
+    /// Planning steps that stopped at the deadline.
+    pub deadline_misses: u32,
 }
 
 /// One thing the supervisor did or saw.
@@ -112,10 +116,12 @@ pub trait Observer: Send {
 /// The status line of a finished episode.
 pub fn status_line(status: &EpisodeStatus, episodes: u64, restarts: u32) -> String {
     format!(
-        "episode {}/{episodes}: return {:.2}, {} steps, {restarts} restart(s)",
+        "episode {}/{episodes}: return {:.2}, {} steps, {} planner simulations, {} deadline miss(es), {restarts} restart(s)",
         status.episode + 1,
         status.ret,
-        status.steps
+        status.steps,
+        status.simulations,
+        status.deadline_misses
     )
 }
 
@@ -173,10 +179,12 @@ mod tests {
             episode: 2,
             steps: 14,
             ret: -12.5,
+            simulations: 14336,
+            deadline_misses: 0,
         };
         assert_eq!(
             status_line(&status, 5, 1),
-            "episode 3/5: return -12.50, 14 steps, 1 restart(s)"
+            "episode 3/5: return -12.50, 14 steps, 14336 planner simulations, 0 deadline miss(es), 1 restart(s)"
         );
     }
 }

@@ -44,11 +44,12 @@ impl<F: Fn(Actor) -> Command + Send> CommandBuilder for F {
     }
 }
 
-/// `<exe> actor <name> --config <config>`: the production command.
+/// `<exe> actor <name> --config <config> [--prefix <prefix>]`: the production command.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct ActorCommand {
     exe: PathBuf,
     config: PathBuf,
+    prefix: Option<String>,
 }
 
 impl ActorCommand {
@@ -57,7 +58,14 @@ impl ActorCommand {
         Self {
             exe: exe.into(),
             config: config.into(),
+            prefix: None,
         }
+    }
+
+    /// Actors also get `--prefix prefix` (the run's service namespace).
+    pub fn with_prefix(mut self, prefix: &str) -> Self {
+        self.prefix = Some(prefix.to_owned());
+        self
     }
 
     /// Actors run as this very binary, reading `config`.
@@ -74,6 +82,9 @@ impl CommandBuilder for ActorCommand {
             .arg(actor.name())
             .arg("--config")
             .arg(&self.config);
+        if let Some(prefix) = &self.prefix {
+            command.arg("--prefix").arg(prefix);
+        }
         command
     }
 }

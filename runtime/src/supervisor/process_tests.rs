@@ -388,6 +388,8 @@ async fn a_missed_heartbeat_kills_and_restarts_and_episodes_are_reported() {
             episode,
             steps: 10,
             ret: -1.0,
+            simulations: 1024,
+            deadline_misses: 0,
         })
     };
     wait_file(&ready(dir.path(), "0")).await;

@@ -110,6 +110,12 @@ pub trait BeliefSample {
     fn view(&self) -> Result<ArenaView<'_>, ArenaError> {
         crate::wire::arena::read_arena(self.header(), self.payload())
     }
+
+    /// Validates the arena's structure (not the digest, see
+    /// [`crate::wire::arena::read_arena_structure`]) and borrows it.
+    fn view_structure(&self) -> Result<ArenaView<'_>, ArenaError> {
+        crate::wire::arena::read_arena_structure(self.header(), self.payload())
+    }
 }
 
 /// One actor's endpoint. Publishing on a stream creates its publisher on first use; receiving

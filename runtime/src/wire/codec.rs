@@ -204,7 +204,7 @@ pub fn decode<M: Message>(bytes: &[u8]) -> Result<M, WireError> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::wire::{ActionMsg, Observation, PlanRequest};
+    use crate::wire::{ActionMsg, Observation, ObservationSource, PlanRequest};
 
     fn request() -> PlanRequest {
         PlanRequest {
@@ -212,6 +212,7 @@ mod tests {
             episode: 2,
             step: 3,
             steps_left: 17,
+            belief_sent_ns: 0,
         }
     }
 
@@ -237,6 +238,11 @@ mod tests {
             episode: 2,
             step: 3,
             action: 1,
+            simulations: 64,
+            planning_us: 1500,
+            hit_deadline: false,
+            belief_digest: 0xdead_beef,
+            handoff_ns: 0,
         };
         let bytes = encode(&action).expect("encodes");
         let err = decode::<PlanRequest>(&bytes).expect_err("rejected");
@@ -280,6 +286,7 @@ mod tests {
             obs: vec![1, 0, 0, 0, 2],
             reward: 92.0,
             terminal: false,
+            source: ObservationSource::WorldStandIn,
         };
         let bytes = encode(&obs).expect("encodes");
         for cut in 0..bytes.len() {

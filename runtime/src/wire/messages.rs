@@ -24,6 +24,9 @@ pub mod learner_to_planner {
         pub step: u32,
         /// Macro steps left in the episode including this one (the planning horizon).
         pub steps_left: u32,
+        /// Wall-clock nanoseconds since the Unix epoch when the belief of this step was sent
+        /// (same machine, for measuring the hand-off only; nothing depends on it).
+        pub belief_sent_ns: u64,
     }
 
     impl Message for PlanRequest {
@@ -48,6 +51,16 @@ pub mod planner_to_controller {
         pub step: u32,
         /// The domain's action index.
         pub action: u32,
+        /// Simulations the search ran.
+        pub simulations: u64,
+        /// Time the search took, in microseconds.
+        pub planning_us: u64,
+        /// The search stopped at its deadline rather than its simulation budget.
+        pub hit_deadline: bool,
+        /// Digest of the belief arena planned on.
+        pub belief_digest: u32,
+        /// Nanoseconds from the belief's send until the planner could plan on it.
+        pub handoff_ns: u64,
     }
 
     impl Message for ActionMsg {
@@ -87,6 +100,16 @@ pub mod perception_to_learner {
 
     use crate::wire::{Message, Stream};
 
+    /// Who assembled an observation.
+    #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+    pub enum ObservationSource {
+        /// The simulated world read it off its own state: a stand-in for perception, used
+        /// until the perception actor assembles observations from camera frames.
+        WorldStandIn,
+        /// The perception actor, from camera frames and the robot's coordinates.
+        Perception,
+    }
+
     /// The observation `o` of `(episode, step)`: the robot part from the step outcome and the
     /// latest perception state, with the step's reward and whether the episode ended.
     #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -103,10 +126,85 @@ pub mod perception_to_learner {
         pub reward: f64,
         /// The episode ended with this step.
         pub terminal: bool,
+        /// Who assembled it.
+        pub source: ObservationSource,
     }
 
     impl Message for Observation {
         const STREAM: Stream = Stream::Observation;
+    }
+}
+
+/// Controller to world: one primitive motion command.
+pub mod controller_to_world {
+    use serde::{Deserialize, Serialize};
+
+    use crate::wire::{Message, Stream};
+
+    /// A primitive of a macro-action: its action index and whether it is the final step that
+    /// arrives and acts (the hand-over, the delivery).
+    #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+    pub struct WirePrimitive {
+        /// The domain's action index of the macro-action.
+        pub action: u32,
+        /// The final step (arrive and act) rather than a step of driving or waiting.
+        pub arrive: bool,
+    }
+
+    /// Command `seq` (from 0) of the macro-action of `(episode, step)`.
+    #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+    pub struct WorldCommand {
+        /// Run id.
+        pub run: u64,
+        /// Episode.
+        pub episode: u32,
+        /// Macro step.
+        pub step: u32,
+        /// Primitive command within the macro step, from 0.
+        pub seq: u32,
+        /// What to do.
+        pub primitive: WirePrimitive,
+    }
+
+    impl Message for WorldCommand {
+        const STREAM: Stream = Stream::WorldCommand;
+    }
+}
+
+/// World to controller: a primitive command was carried out.
+pub mod world_to_controller {
+    use serde::{Deserialize, Serialize};
+
+    use crate::wire::{Message, Stream};
+
+    /// Command `seq` of `(episode, step)` is done (or was refused: `refused` names why, and the
+    /// world did not move).
+    #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+    pub struct WorldReply {
+        /// Run id.
+        pub run: u64,
+        /// Episode.
+        pub episode: u32,
+        /// Macro step.
+        pub step: u32,
+        /// The command's sequence number.
+        pub seq: u32,
+        /// Primitive steps taken (1, or 0 when refused).
+        pub duration: u16,
+        /// Fetch put a tool into the basket.
+        pub handed_over: bool,
+        /// Per human, whether it received its tool.
+        pub served: Vec<bool>,
+        /// The robot's spot afterwards (index of `Spot`).
+        pub spot: u16,
+        /// Primitive steps since the episode start, afterwards.
+        pub t: u16,
+        /// Why the world refused the command, if it did.
+        pub refused: Option<String>,
+    }
+
+    impl Message for WorldReply {
+        const STREAM: Stream = Stream::WorldReply;
     }
 }
 
@@ -142,5 +240,28 @@ pub mod actor_to_supervisor {
 
     impl Message for Status {
         const STREAM: Stream = Stream::Status;
+    }
+
+    /// The learner finished an episode.
+    #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+    pub struct EpisodeDone {
+        /// Run id.
+        pub run: u64,
+        /// Episode, from 0.
+        pub episode: u32,
+        /// Macro steps taken.
+        pub steps: u32,
+        /// Discounted return.
+        pub ret: f64,
+        /// Planner simulations over the episode.
+        pub simulations: u64,
+        /// Planning steps that stopped at the deadline.
+        pub deadline_misses: u32,
+        /// The run is complete with this episode.
+        pub last: bool,
+    }
+
+    impl Message for EpisodeDone {
+        const STREAM: Stream = Stream::EpisodeDone;
     }
 }

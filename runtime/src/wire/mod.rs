@@ -10,7 +10,10 @@
 //! | `belief` | weight arena: [`BeliefHeader`] + `[f32]` | learner | planner | [`arena`] |
 //! | `action` | [`ActionMsg`] (bytes) | planner | controller, learner | [`messages::planner_to_controller`] |
 //! | `step_outcome` | [`StepOutcome`] (bytes) | controller | perception | [`messages::controller_to_perception`] |
-//! | `observation` | [`Observation`] (bytes) | perception | learner | [`messages::perception_to_learner`] |
+//! | `observation` | [`Observation`] (bytes) | perception (until issue 5: the world, marked [`ObservationSource::WorldStandIn`]) | learner | [`messages::perception_to_learner`] |
+//! | `world_command` | [`WorldCommand`] (bytes) | controller | world | [`messages::controller_to_world`] |
+//! | `world_reply` | [`WorldReply`] (bytes) | world | controller | [`messages::world_to_controller`] |
+//! | `episode_done` | [`EpisodeDone`] (bytes) | learner | supervisor | [`messages::actor_to_supervisor`] |
 //! | `heartbeat` | [`Heartbeat`] (bytes) | every actor | supervisor | [`messages::actor_to_supervisor`] |
 //! | `status` | [`Status`] (bytes) | every actor | supervisor | [`messages::actor_to_supervisor`] |
 //! | `depth_frame` | [`DepthFrame`] (fixed size) | camera / world | perception | [`frames`] |
@@ -39,15 +42,17 @@ use std::fmt;
 pub use arena::{ArenaError, ArenaInput, ArenaShape, ArenaView, BeliefHeader};
 pub use codec::{Message, RejectReason, Rejections, WireError, decode, encode, encode_into};
 pub use frames::{DepthFrame, Frame, FrameHeader, RgbFrame};
-pub use messages::actor_to_supervisor::{Heartbeat, Status};
+pub use messages::actor_to_supervisor::{EpisodeDone, Heartbeat, Status};
 pub use messages::controller_to_perception::StepOutcome;
+pub use messages::controller_to_world::{WirePrimitive, WorldCommand};
 pub use messages::learner_to_planner::PlanRequest;
-pub use messages::perception_to_learner::Observation;
+pub use messages::perception_to_learner::{Observation, ObservationSource};
 pub use messages::planner_to_controller::ActionMsg;
+pub use messages::world_to_controller::WorldReply;
 pub use services::{Qos, RunPrefix, ServiceError};
 
 /// Version of everything on the wire (control framing, message fields, payload layouts, QoS).
-pub const WIRE_VERSION: u16 = 1;
+pub const WIRE_VERSION: u16 = 2;
 
 /// What a stream carries.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -82,11 +87,17 @@ pub enum Stream {
     RgbFrame = 7,
     /// The learner's belief as a weight arena.
     Belief = 8,
+    /// Controller's primitive motion command to the (simulated) robot.
+    WorldCommand = 9,
+    /// The world's confirmation of a primitive command.
+    WorldReply = 10,
+    /// The learner's summary of a finished episode.
+    EpisodeDone = 11,
 }
 
 impl Stream {
     /// Number of streams.
-    pub const COUNT: usize = 9;
+    pub const COUNT: usize = 12;
 
     /// Every stream, in discriminant order.
     pub const ALL: [Stream; Stream::COUNT] = [
@@ -99,6 +110,9 @@ impl Stream {
         Stream::DepthFrame,
         Stream::RgbFrame,
         Stream::Belief,
+        Stream::WorldCommand,
+        Stream::WorldReply,
+        Stream::EpisodeDone,
     ];
 
     /// Dense index (the discriminant), for per-stream tables.
@@ -123,6 +137,9 @@ impl Stream {
             Stream::DepthFrame => "depth_frame",
             Stream::RgbFrame => "rgb_frame",
             Stream::Belief => "belief",
+            Stream::WorldCommand => "world_command",
+            Stream::WorldReply => "world_reply",
+            Stream::EpisodeDone => "episode_done",
         }
     }
 

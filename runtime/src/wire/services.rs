@@ -236,6 +236,35 @@ pub fn remove_run_files(prefix: &RunPrefix) -> std::io::Result<usize> {
     Ok(removed)
 }
 
+/// Removes the files of every run of `tag` (prefixes made by [`RunPrefix::unique`]) whose
+/// process is gone: what a killed `robrl up` leaves behind. Files of live runs (their pid has
+/// a `/proc` entry) are kept. Returns how many files were removed.
+pub fn remove_stale_runs(tag: &str) -> std::io::Result<usize> {
+    let start = format!("rb_{tag}-");
+    let mut removed = 0;
+    for dir in run_dirs() {
+        for path in files_under(&dir)? {
+            let Some(name) = path.file_name().map(|n| n.to_string_lossy().into_owned()) else {
+                continue;
+            };
+            let Some(rest) = name.strip_prefix(&start) else {
+                continue;
+            };
+            let pid = rest.split('-').next().and_then(|p| p.parse::<u32>().ok());
+            let alive =
+                pid.is_some_and(|pid| std::path::Path::new(&format!("/proc/{pid}")).exists());
+            if pid.is_some() && !alive {
+                match std::fs::remove_file(&path) {
+                    Ok(()) => removed += 1,
+                    Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+                    Err(e) => return Err(e),
+                }
+            }
+        }
+    }
+    Ok(removed)
+}
+
 /// Files of the run `prefix` that exist now (see [`remove_run_files`]).
 pub fn run_files(prefix: &RunPrefix) -> std::io::Result<Vec<std::path::PathBuf>> {
     let file_prefix = prefix.file_prefix();
@@ -308,7 +337,7 @@ impl Qos {
 ///
 /// | Stream | history | buffer | borrowed | loans | publishers | subscribers |
 /// |---|---|---|---|---|---|---|
-/// | control (plan_request, action, step_outcome, observation) | 1 | 4 | 2 | 1 | 2 | 4 |
+/// | control (plan_request, action, step_outcome, observation, world_command, world_reply, episode_done) | 1 | 4 | 2 | 1 | 2 | 4 |
 /// | heartbeat, status | 1 | 16 | 2 | 1 | 12 | 2 |
 /// | depth_frame, rgb_frame | 1 | 2 | 2 | 1 | 2 | 2 |
 /// | belief | 1 | 1 | 2 | 1 | 2 | 2 |
@@ -327,7 +356,13 @@ pub const fn qos(stream: Stream) -> Qos {
         max_nodes: 16,
     };
     match stream {
-        Stream::PlanRequest | Stream::Action | Stream::StepOutcome | Stream::Observation => base,
+        Stream::PlanRequest
+        | Stream::Action
+        | Stream::StepOutcome
+        | Stream::Observation
+        | Stream::WorldCommand
+        | Stream::WorldReply
+        | Stream::EpisodeDone => base,
         Stream::Heartbeat | Stream::Status => Qos {
             subscriber_buffer: 16,
             max_publishers: 12,

@@ -27,7 +27,7 @@ mod write;
 
 pub use error::ArenaError;
 pub use layout::{ArenaInput, ArenaLayout, ArenaShape};
-pub use read::{ArenaView, read_arena};
+pub use read::{ArenaView, read_arena, read_arena_structure};
 pub use write::write_arena;
 
 use super::Stream;

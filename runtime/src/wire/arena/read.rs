@@ -16,6 +16,25 @@ pub fn read_arena<'a>(
     header: &BeliefHeader,
     payload: &'a [f32],
 ) -> Result<ArenaView<'a>, ArenaError> {
+    check(header, payload, true)
+}
+
+/// [`read_arena`] without the digest: every structural check that makes the view safe to
+/// index (header, layout, particle sets, state values), in time linear in the particles rather
+/// than the weights. For a sample iceoryx2 delivered, which a publisher can no longer write:
+/// the planner's hot path. The digest is still in the header, to compare and to log.
+pub fn read_arena_structure<'a>(
+    header: &BeliefHeader,
+    payload: &'a [f32],
+) -> Result<ArenaView<'a>, ArenaError> {
+    check(header, payload, false)
+}
+
+fn check<'a>(
+    header: &BeliefHeader,
+    payload: &'a [f32],
+    verify_digest: bool,
+) -> Result<ArenaView<'a>, ArenaError> {
     let shape = header.shape()?;
     let layout = shape.layout()?;
     let expect = |field, found: u64, expected: usize| {
@@ -54,7 +73,11 @@ pub fn read_arena<'a>(
         need: layout.len,
         have: payload.len(),
     })?;
-    let found = digest(header, payload);
+    let found = if verify_digest {
+        digest(header, payload)
+    } else {
+        header.digest
+    };
     if found != header.digest {
         return Err(ArenaError::Digest {
             expected: header.digest,

@@ -255,3 +255,19 @@ fn shapes_that_overflow_are_rejected() {
         Err(ArenaError::NetsPerSet { nets: 5 })
     ));
 }
+
+#[test]
+fn the_structural_read_skips_only_the_digest() {
+    let (header, mut payload) = Fixture::new().write();
+    payload[1] = f32::from_bits(payload[1].to_bits() ^ 1);
+    let view = read_arena_structure(&header, &payload).expect("structure is intact");
+    assert_eq!(view.particles(), 3);
+    // Structure is still checked: a particle pointing past the sets is refused.
+    let (header, mut payload) = Fixture::new().write();
+    let at = (header.particle_sets_offset / 4) as usize;
+    payload[at] = f32::from_bits(7);
+    assert!(matches!(
+        read_arena_structure(&header, &payload),
+        Err(ArenaError::ParticleSet { .. })
+    ));
+}

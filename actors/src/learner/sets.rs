@@ -1,0 +1,195 @@
+//! Planning on a belief whose networks live somewhere else: as `P` particles that each point
+//! at one of the belief's distinct network sets.
+//!
+//! The learner's belief shares networks between particles until an update gives one its own
+//! copy; [`BeliefSets`] is that structure made explicit (distinct sets, a set index per
+//! particle, the particle states), which is exactly what the runtime lays out in its
+//! shared-memory weight arena. A [`BeliefView`] is anything that can hand out a particle's state
+//! and borrow its set's networks in place: [`BeliefSets`] in one process, the arena in the
+//! runtime's planner. [`plan_on`] is the one planning step both use, so an in-process run and a
+//! multi-process run make the same draws and choose the same actions.
+//!
+//! Guarantees: planning never copies a network; a simulation keeps its root particle's set for
+//! its whole trajectory (the networks are frozen per simulation); root particles are drawn
+//! uniformly by index with the planner's generator, the same draw as [`Belief::sample`].
+
+use std::collections::HashMap;
+use std::sync::Arc;
+
+use rand::Rng;
+use robrl_domains::{Action, FactoredPomdp, FeatureVec, Pomdp, Transition};
+
+use super::belief::Belief;
+use super::model::{BaModel, NetsRef, ParticleNets};
+use crate::agent::StepContext;
+use crate::clock::Clock;
+use crate::planner::{Pomcp, PomcpConfig, SearchStats};
+use crate::seed::{Purpose, rng_for};
+
+/// A belief as particles over network sets, readable in place.
+pub trait BeliefView {
+    /// Particles.
+    fn particles(&self) -> usize;
+    /// The state features of `particle` (`< particles()`).
+    fn state(&self, particle: usize) -> FeatureVec;
+    /// The set index of `particle` (`< particles()`).
+    fn set_of(&self, particle: usize) -> u32;
+    /// The networks of `set`, borrowed in place (`set` as returned by [`Self::set_of`]).
+    fn nets(&self, set: u32) -> NetsRef<'_>;
+}
+
+/// A planning state: the particle's features and the set of networks it simulates with.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct SetState {
+    /// State features.
+    pub features: FeatureVec,
+    /// Index of its network set in the [`BeliefView`].
+    pub set: u32,
+}
+
+/// The Bayes-adaptive model over a [`BeliefView`]'s sets, as a POMDP for the planner.
+#[derive(Debug)]
+pub struct SetModel<'a, D: FactoredPomdp, V: BeliefView> {
+    model: &'a BaModel<D>,
+    view: &'a V,
+}
+
+impl<'a, D: FactoredPomdp, V: BeliefView> SetModel<'a, D, V> {
+    /// `model` simulating with the networks of `view`.
+    pub fn new(model: &'a BaModel<D>, view: &'a V) -> Self {
+        Self { model, view }
+    }
+
+    /// A uniformly drawn particle of the view.
+    pub fn sample_root<R: Rng + ?Sized>(&self, rng: &mut R) -> SetState {
+        let particle = rng.random_range(0..self.view.particles());
+        SetState {
+            features: self.view.state(particle),
+            set: self.view.set_of(particle),
+        }
+    }
+}
+
+impl<D: FactoredPomdp, V: BeliefView> Pomdp for SetModel<'_, D, V> {
+    type State = SetState;
+    type Obs = FeatureVec;
+
+    fn num_actions(&self) -> usize {
+        self.model.num_actions()
+    }
+
+    fn discount(&self) -> f64 {
+        self.model.discount()
+    }
+
+    fn horizon(&self) -> usize {
+        self.model.horizon()
+    }
+
+    /// A prior draw is never needed by the planner (roots come from the view); this draws a
+    /// particle of the view so the model is still a complete POMDP.
+    fn sample_initial_state<R: Rng + ?Sized>(&self, rng: &mut R) -> SetState {
+        self.sample_root(rng)
+    }
+
+    fn step<R: Rng + ?Sized>(
+        &self,
+        state: &SetState,
+        action: Action,
+        rng: &mut R,
+    ) -> Transition<SetState, FeatureVec> {
+        let step =
+            self.model
+                .step_features(&state.features, action, self.view.nets(state.set), rng);
+        Transition {
+            state: SetState {
+                features: step.state,
+                set: state.set,
+            },
+            obs: step.obs,
+            reward: step.reward,
+            terminal: step.terminal,
+        }
+    }
+
+    fn action_name(&self, action: Action) -> String {
+        self.model.action_name(action)
+    }
+}
+
+/// One planning step on `view`: a search seeded by `(run, episode, step, Plan)` with the steps
+/// left of `ctx` as the horizon.
+pub fn plan_on<D: FactoredPomdp, V: BeliefView>(
+    tree: &mut Pomcp<FeatureVec>,
+    model: &BaModel<D>,
+    view: &V,
+    ctx: &StepContext,
+    config: &PomcpConfig,
+    clock: &dyn Clock,
+) -> (Action, SearchStats) {
+    let model = SetModel::new(model, view);
+    let mut rng = rng_for(ctx.run_seed, ctx.episode, ctx.step, Purpose::Plan);
+    let plan = tree.search(
+        &model,
+        |rng: &mut rand_pcg::Pcg64Mcg| model.sample_root(rng),
+        ctx.steps_left,
+        config,
+        clock,
+        &mut rng,
+    );
+    (plan.action, plan.stats)
+}
+
+/// A belief as distinct network sets (each once, in first-use order) and, per particle, its set
+/// and state: what the runtime's arena holds.
+#[derive(Clone, Debug)]
+pub struct BeliefSets {
+    /// The distinct sets.
+    pub sets: Vec<Arc<ParticleNets>>,
+    /// Per particle, the index of its set in `sets`.
+    pub particle_sets: Vec<u32>,
+    /// Per particle, its state features.
+    pub states: Vec<FeatureVec>,
+}
+
+impl BeliefSets {
+    /// The sets of `belief` (particles sharing networks share a set).
+    pub fn of(belief: &Belief) -> Self {
+        let mut index: HashMap<*const ParticleNets, u32> = HashMap::new();
+        let mut sets = Vec::new();
+        let mut particle_sets = Vec::with_capacity(belief.len());
+        let mut states = Vec::with_capacity(belief.len());
+        for particle in belief.particles() {
+            let nets = &particle.state.nets;
+            let set = *index.entry(Arc::as_ptr(nets)).or_insert_with(|| {
+                sets.push(Arc::clone(nets));
+                (sets.len() - 1) as u32
+            });
+            particle_sets.push(set);
+            states.push(particle.state.features);
+        }
+        Self {
+            sets,
+            particle_sets,
+            states,
+        }
+    }
+}
+
+impl BeliefView for BeliefSets {
+    fn particles(&self) -> usize {
+        self.states.len()
+    }
+
+    fn state(&self, particle: usize) -> FeatureVec {
+        self.states[particle]
+    }
+
+    fn set_of(&self, particle: usize) -> u32 {
+        self.particle_sets[particle]
+    }
+
+    fn nets(&self, set: u32) -> NetsRef<'_> {
+        self.sets[set as usize].view()
+    }
+}

@@ -1,0 +1,145 @@
+//! The world actor: the simulated workspace in lockstep ([`WorldCore`]) behind the wire.
+//!
+//! It answers every `world_command` with a `world_reply` (a refused command is answered with
+//! the reason and moves nothing) and, when a macro-action's last primitive lands, publishes the
+//! step's observation itself, marked [`ObservationSource::WorldStandIn`]: a stand-in for the
+//! perception actor, which will assemble observations from camera frames instead.
+//!
+//! In realtime mode every primitive step takes `1 / time_scale` wall seconds before its reply;
+//! lockstep mode (the default) replies at once, so the run does not depend on machine speed.
+
+use std::time::Duration;
+
+use robrl_actors::controller::StepKey;
+use robrl_actors::world::WorldCore;
+use robrl_domains::SimulatedDomain;
+use robrl_domains::workspace::Primitive;
+
+use super::setup::RunSetup;
+use super::shell::{ActorCore, ActorError, Flow};
+use crate::config::{Actor, WorldMode};
+use crate::transport::{Transport, Wake};
+use crate::wire::{Observation, ObservationSource, Stream, WorldCommand, WorldReply};
+
+/// The world actor.
+#[derive(Debug)]
+pub struct WorldActor<D: SimulatedDomain> {
+    core: WorldCore<D>,
+    run: u64,
+    step_time: Option<Duration>,
+    foreign: u64,
+}
+
+impl<D: SimulatedDomain> WorldActor<D> {
+    /// The world of `setup`'s run, simulating `domain` (with its truth).
+    pub fn new(setup: &RunSetup, domain: D) -> Self {
+        let step_time = match setup.config.world.mode {
+            WorldMode::Lockstep => None,
+            WorldMode::Realtime => {
+                Some(Duration::from_secs_f64(1.0 / setup.config.world.time_scale))
+            }
+        };
+        Self {
+            core: WorldCore::new(domain, setup.config.run.seed),
+            run: setup.run,
+            step_time,
+            foreign: 0,
+        }
+    }
+
+    fn answer<T: Transport>(&mut self, t: &mut T, cmd: &WorldCommand) -> Result<(), ActorError> {
+        let key = StepKey {
+            episode: u64::from(cmd.episode),
+            step: u64::from(cmd.step),
+        };
+        let ws = self.core.domain().workspace();
+        let primitive = ws.macro_action(cmd.primitive.action as usize).map(|a| {
+            if cmd.primitive.arrive {
+                Primitive::Arrive(a)
+            } else {
+                Primitive::Proceed(a)
+            }
+        });
+        let result = match primitive {
+            Some(p) => self
+                .core
+                .command(key, cmd.seq, p)
+                .map_err(|e| e.to_string()),
+            None => Err(format!("action {} out of range", cmd.primitive.action)),
+        };
+        let state = *self.core.state();
+        let mut reply = WorldReply {
+            run: self.run,
+            episode: cmd.episode,
+            step: cmd.step,
+            seq: cmd.seq,
+            duration: 0,
+            handed_over: false,
+            served: Vec::new(),
+            spot: state.spot.index(),
+            t: state.t,
+            refused: None,
+        };
+        match result {
+            Ok(done) => {
+                if let Some(step_time) = self.step_time {
+                    std::thread::sleep(step_time);
+                }
+                reply.duration = done.done.duration;
+                reply.handed_over = done.done.handed_over;
+                reply.served = done.done.served.to_vec();
+                t.send(&reply)?;
+                if let Some(transition) = done.concluded {
+                    t.send(&Observation {
+                        run: self.run,
+                        episode: cmd.episode,
+                        step: cmd.step,
+                        obs: transition.obs.as_slice().to_vec(),
+                        reward: transition.reward,
+                        terminal: transition.terminal,
+                        source: ObservationSource::WorldStandIn,
+                    })?;
+                }
+            }
+            Err(why) => {
+                tracing::warn!(episode = cmd.episode, step = cmd.step, seq = cmd.seq, %why, "refused a command");
+                reply.refused = Some(why);
+                t.send(&reply)?;
+            }
+        }
+        Ok(())
+    }
+}
+
+impl<D: SimulatedDomain, T: Transport> ActorCore<T> for WorldActor<D> {
+    fn actor(&self) -> Actor {
+        Actor::World
+    }
+
+    fn subscriptions(&self) -> &'static [Stream] {
+        &[Stream::WorldCommand]
+    }
+
+    fn start(&mut self, _: &mut T) -> Result<Flow, ActorError> {
+        tracing::info!("observations come from the world itself (stand-in for perception)");
+        Ok(Flow::Continue)
+    }
+
+    fn on_wake(&mut self, t: &mut T, _: Wake) -> Result<Flow, ActorError> {
+        let mut commands = Vec::new();
+        t.receive(|cmd: WorldCommand| commands.push(cmd))?;
+        for cmd in commands {
+            if cmd.run != self.run {
+                self.foreign += 1;
+                tracing::warn!(
+                    run = cmd.run,
+                    dropped = self.foreign,
+                    "command of another run"
+                );
+                continue;
+            }
+            self.answer(t, &cmd)?;
+        }
+        Ok(Flow::Continue)
+    }
+}
