@@ -38,7 +38,7 @@
 //! | `supervisor.stable_s` | `30` | an actor up this long has its backoff reset | 1..=86400 |
 //! | `supervisor.heartbeat_timeout_ms` | `5000` | silence after which an actor counts as hung and is killed | > `planner.deadline_ms`, <= 600000 |
 //! | `supervisor.grace_ms` | `3000` | SIGTERM-to-SIGKILL delay per actor at stop | 1..=5000 (the unit's `TimeoutStopSec=30` covers 5 actors) |
-//! | `actors.start` | `["world", "perception", "controller", "planner", "learner"]` | actors to run, in start order (stopped in reverse) | non-empty, distinct, of `world`, `controller`, `learner`, `planner`, `perception` |
+//! | `actors.start` | `["world", "controller", "planner", "learner"]` (perception joins once it assembles observations; until then the world publishes them) | actors to run, in start order (stopped in reverse) | non-empty, distinct, of `world`, `controller`, `learner`, `planner`, `perception` |
 
 mod error;
 mod raw;

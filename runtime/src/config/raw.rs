@@ -173,7 +173,7 @@ pub(crate) struct RawActors {
 impl Default for RawActors {
     fn default() -> Self {
         Self {
-            start: ["world", "perception", "controller", "planner", "learner"]
+            start: ["world", "controller", "planner", "learner"]
                 .map(String::from)
                 .to_vec(),
         }

@@ -1,0 +1,283 @@
+//! `robrl up` end to end: the actors as processes over iceoryx2 under the supervisor, against
+//! `robrl experiment` in one process (same seed, same simulation budget, same prior).
+//!
+//! Small networks and a small prior keep these runs to seconds; the figures of the README come
+//! from the full-size commands it lists.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+use std::time::{Duration, Instant};
+
+fn robrl() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_robrl"))
+}
+
+/// A small but learning configuration: hidden 16, a 400-sample prior of 150 epochs.
+struct Setup {
+    dir: tempfile::TempDir,
+}
+
+impl Setup {
+    fn new() -> Self {
+        Self {
+            dir: tempfile::tempdir().expect("a temp dir"),
+        }
+    }
+
+    fn cache(&self) -> PathBuf {
+        self.dir.path().join("priors")
+    }
+
+    fn config(&self, name: &str, episodes: u64, sims: u64) -> (PathBuf, PathBuf) {
+        let out = self.dir.path().join(name);
+        let path = self.dir.path().join(format!("{name}.toml"));
+        let text = format!(
+            r#"
+[run]
+domain = "otd"
+truth = [0, 2, 1]
+episodes = {episodes}
+seed = 3
+out = "{out}"
+
+[planner]
+sims = {sims}
+deadline_ms = 4000
+exploration = 300.0
+
+[supervisor]
+heartbeat_timeout_ms = 8000
+
+[learner]
+particles = 48
+attempts = 32
+prior_cache = "{cache}"
+
+[learner.prior]
+epochs = 150
+samples = 400
+lr = 0.1
+hidden = 16
+dropout = 0.1
+seed = 0
+"#,
+            out = out.display(),
+            cache = self.cache().display()
+        );
+        std::fs::write(&path, text).expect("config written");
+        (path, out)
+    }
+
+    fn experiment(&self, episodes: u64, sims: u64) -> Vec<f64> {
+        let out = self.dir.path().join("experiment");
+        let sims = sims.to_string();
+        let episodes = episodes.to_string();
+        let cache = self.cache();
+        let output = robrl()
+            .args(["experiment", "--domain", "otd", "--truth", "0,2,1"])
+            .args(["--agent", "factored", "--runs", "1", "--seed", "3"])
+            .args([
+                "--episodes",
+                &episodes,
+                "--sims",
+                &sims,
+                "--particles",
+                "48",
+            ])
+            .args(["--attempts", "32", "--exploration", "300"])
+            .args(["--prior-epochs", "150", "--prior-samples", "400"])
+            .args([
+                "--prior-lr",
+                "0.1",
+                "--prior-hidden",
+                "16",
+                "--prior-seed",
+                "0",
+            ])
+            .arg("--prior-cache")
+            .arg(&cache)
+            .arg("--out")
+            .arg(&out)
+            .arg("--quiet")
+            .output()
+            .expect("robrl experiment runs");
+        assert_success(&output, "robrl experiment");
+        returns(&out.join("results.json"))
+    }
+}
+
+fn assert_success(output: &Output, what: &str) {
+    assert!(
+        output.status.success(),
+        "{what} failed ({:?}):\n{}\n{}",
+        output.status,
+        String::from_utf8_lossy(&output.stdout),
+        String::from_utf8_lossy(&output.stderr)
+    );
+}
+
+fn returns(results: &Path) -> Vec<f64> {
+    let text = std::fs::read_to_string(results).expect("results.json written");
+    let json: serde_json::Value = serde_json::from_str(&text).expect("results.json is JSON");
+    json["runs"][0]["returns"]
+        .as_array()
+        .expect("returns")
+        .iter()
+        .map(|v| v.as_f64().expect("a number"))
+        .collect()
+}
+
+fn up(config: &Path) -> Output {
+    robrl()
+        .args(["up", "--quiet", "--config"])
+        .arg(config)
+        .output()
+        .expect("robrl up runs")
+}
+
+#[test]
+fn up_and_experiment_give_identical_returns() {
+    let setup = Setup::new();
+    let expected = setup.experiment(3, 64);
+    let (config, out) = setup.config("up", 3, 64);
+    let output = up(&config);
+    assert_success(&output, "robrl up");
+    assert_eq!(returns(&out.join("results.json")), expected);
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    let status: Vec<&str> = stdout
+        .lines()
+        .filter(|l| l.starts_with("episode "))
+        .collect();
+    assert_eq!(status.len(), 3, "one status line per episode:\n{stdout}");
+    assert!(status[0].contains("planner simulations") && status[0].contains("deadline miss"));
+    // Every step's timing was recorded.
+    let timings: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(out.join("timings.json")).expect("timings.json written"),
+    )
+    .expect("JSON");
+    let steps = timings.as_array().expect("an array");
+    assert!(steps.iter().all(|s| s["simulations"] == 64));
+}
+
+/// The pids of the processes whose command line contains every one of `needles`.
+fn pids_with(needles: &[&str]) -> Vec<u32> {
+    let mut pids = Vec::new();
+    for entry in std::fs::read_dir("/proc").expect("/proc").flatten() {
+        let Some(pid) = entry.file_name().to_str().and_then(|p| p.parse().ok()) else {
+            continue;
+        };
+        let Ok(cmdline) = std::fs::read(entry.path().join("cmdline")) else {
+            continue;
+        };
+        let cmdline = String::from_utf8_lossy(&cmdline).replace('\0', " ");
+        if needles.iter().all(|n| cmdline.contains(n)) {
+            pids.push(pid);
+        }
+    }
+    pids
+}
+
+fn journal_records(out: &Path) -> usize {
+    // Header 20 bytes, then length-prefixed records: count them.
+    let Ok(bytes) = std::fs::read(out.join("journal.bin")) else {
+        return 0;
+    };
+    let mut at = 20;
+    let mut n = 0;
+    while let Some(len) = bytes.get(at..at + 4) {
+        let len = u32::from_le_bytes(len.try_into().expect("4 bytes")) as usize;
+        if bytes.len() < at + 8 + len {
+            break;
+        }
+        at += 8 + len;
+        n += 1;
+    }
+    n
+}
+
+#[test]
+fn killing_the_learner_or_the_planner_mid_run_changes_no_return() {
+    let setup = Setup::new();
+    let expected = setup.experiment(4, 1500);
+    for victim in ["learner", "planner"] {
+        let (config, out) = setup.config(victim, 4, 1500);
+        // The supervisor hands its actors the resolved config it writes into the output dir.
+        let config_arg = out.join("config.toml").display().to_string();
+        let mut child = robrl()
+            .args(["up", "--quiet", "--config"])
+            .arg(&config)
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .expect("robrl up starts");
+        let started = Instant::now();
+        let mut killed = false;
+        while started.elapsed() < Duration::from_secs(120) {
+            if child.try_wait().expect("waitable").is_some() {
+                break;
+            }
+            if journal_records(&out) >= 5 {
+                let pids = pids_with(&["actor", victim, &config_arg]);
+                if let Some(&pid) = pids.first() {
+                    let status = Command::new("kill")
+                        .args(["-KILL", &pid.to_string()])
+                        .status()
+                        .expect("kill runs");
+                    killed = status.success();
+                    break;
+                }
+            }
+            std::thread::sleep(Duration::from_millis(2));
+        }
+        let output = child.wait_with_output().expect("robrl up ends");
+        assert!(killed, "the {victim} was found and killed mid-run");
+        assert_success(&output, "robrl up with a killed actor");
+        let stdout = String::from_utf8_lossy(&output.stdout);
+        assert!(
+            stdout.contains("1 restart(s)"),
+            "the restart shows in the status lines:\n{stdout}"
+        );
+        assert_eq!(
+            returns(&out.join("results.json")),
+            expected,
+            "killing the {victim} changed the returns"
+        );
+    }
+}
+
+#[test]
+fn stale_shared_memory_of_a_killed_run_never_blocks_up() {
+    let setup = Setup::new();
+    // What a SIGKILLed run leaves: files of a prefix whose process is gone.
+    let stale = PathBuf::from("/dev/shm/rb_up-4199999-0-0badf00d_belief.data");
+    std::fs::write(&stale, b"left over").expect("/dev/shm is writable");
+    let (config, out) = setup.config("after-stale", 1, 16);
+    let output = up(&config);
+    assert_success(&output, "robrl up after a killed run");
+    assert!(!stale.exists(), "stale files are removed");
+    assert_eq!(returns(&out.join("results.json")).len(), 1);
+}
+
+#[test]
+fn bad_configs_exit_2_with_one_line_naming_the_key() {
+    let dir = tempfile::tempdir().expect("a temp dir");
+    let cases = [
+        ("[planner]\nsimz = 3\n", "simz"),
+        ("[learner]\nparticles = 0\n", "particles"),
+        ("[run]\ndomain = \"chess\"\n", "domain"),
+    ];
+    for (i, (text, key)) in cases.iter().enumerate() {
+        let path = dir.path().join(format!("bad{i}.toml"));
+        std::fs::write(&path, text).expect("written");
+        let output = up(&path);
+        assert_eq!(output.status.code(), Some(2), "{text}");
+        let stderr = String::from_utf8_lossy(&output.stderr);
+        assert_eq!(stderr.trim().lines().count(), 1, "one line: {stderr}");
+        assert!(stderr.contains(key), "{stderr} names {key}");
+    }
+    let output = up(&dir.path().join("missing.toml"));
+    assert_eq!(output.status.code(), Some(2));
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert_eq!(stderr.trim().lines().count(), 1, "one line: {stderr}");
+    assert!(stderr.contains("missing.toml"));
+}
