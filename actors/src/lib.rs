@@ -10,12 +10,16 @@
 //! - [`controller`]: macro-actions as primitive commands, idempotent by `(episode, step)`.
 //! - [`learner`]: the Bayesian learner (dropout networks, Bayes-adaptive model, belief, priors).
 //! - [`world`]: the simulated workspace in lockstep, driven by primitive commands.
+//! - [`camera`]: synthetic depth and table-camera frames with seeded nuisances.
+//! - [`perception`]: depth-threshold step counting, table tool detection, observation assembly.
 
 pub mod agent;
+pub mod camera;
 pub mod clock;
 pub mod controller;
 pub mod filter;
 pub mod learner;
+pub mod perception;
 pub mod planner;
 pub mod seed;
 pub mod world;

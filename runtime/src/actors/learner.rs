@@ -406,8 +406,8 @@ impl<D: FactoredPomdp, T: Transport> ActorCore<T> for LearnerActor<D> {
         t.receive(|a: ActionMsg| actions.push(a))?;
         if let Some(a) = actions
             .into_iter()
-            .filter(|a| a.run == run && (u64::from(a.episode), u64::from(a.step)) == at)
-            .last()
+            .rev()
+            .find(|a| a.run == run && (u64::from(a.episode), u64::from(a.step)) == at)
         {
             self.action = Some(a);
         }

@@ -223,7 +223,7 @@ impl<D: FactoredPomdp, T: Transport> PlannerActor<D, T> {
             episode: request.episode,
             step: request.step,
             action: action as u32,
-            simulations: stats.simulations as u64,
+            simulations: stats.simulations,
             planning_us,
             hit_deadline: stats.hit_deadline,
             belief_digest: header.digest,

@@ -56,10 +56,8 @@ pub trait Frame:
     fn boxed_zeroed() -> Box<Self>;
 }
 
-/// Depth camera width.
-pub const DEPTH_WIDTH: usize = 160;
-/// Depth camera height.
-pub const DEPTH_HEIGHT: usize = 120;
+// The camera geometry has one source: the pure cores that render and read the frames.
+pub use robrl_actors::camera::{DEPTH_HEIGHT, DEPTH_WIDTH, RGB_CHANNELS, RGB_HEIGHT, RGB_WIDTH};
 
 /// A depth frame: 160x120 distances in millimetres, 0 for an invalid pixel.
 #[derive(Clone, PartialEq, Eq, ZeroCopySend)]
@@ -112,10 +110,7 @@ impl Frame for DepthFrame {
     }
 }
 
-/// RGB camera width.
-pub const RGB_WIDTH: usize = 320;
-/// RGB camera height.
-pub const RGB_HEIGHT: usize = 240;
+const _: () = assert!(RGB_CHANNELS == 3, "RgbFrame interleaves 3 bytes per pixel");
 
 /// An RGB frame: 320x240 pixels, 3 interleaved bytes (R, G, B) each.
 #[derive(Clone, PartialEq, Eq, ZeroCopySend)]
