@@ -306,6 +306,9 @@ fn up(args: &UpArgs) -> anyhow::Result<()> {
     let report = robrl_runtime::up::up(&config, &bars)?;
     match report.outcome {
         robrl_runtime::supervisor::Outcome::Completed { .. } => {
+            if let Some(timing) = &report.timing {
+                say(&format!("timing: {timing}\n"));
+            }
             say(&format!("results: {}\n", report.results.display()));
             Ok(())
         }

@@ -57,6 +57,8 @@ pub struct UpReport {
     pub results: PathBuf,
     /// Stale files of earlier runs removed at start.
     pub stale_removed: usize,
+    /// The learner's timing summary (when the run completed).
+    pub timing: Option<crate::actors::learner::TimingSummary>,
 }
 
 /// Runs `config` to its end (or a stop signal).
@@ -112,10 +114,15 @@ pub fn up(config: &Config, progress: &dyn PriorProgress) -> Result<UpReport> {
     if let Err(e) = remove_run_files(&prefix) {
         tracing::warn!(error = %e, "could not remove this run's shared memory files");
     }
+    let timing = std::fs::read(out.join("timings.json"))
+        .ok()
+        .and_then(|bytes| serde_json::from_slice::<serde_json::Value>(&bytes).ok())
+        .and_then(|json| serde_json::from_value(json["summary"].clone()).ok());
     Ok(UpReport {
         outcome,
         results: out.join("results.json"),
         stale_removed,
+        timing,
     })
 }
 

@@ -258,6 +258,7 @@ fn control_messages_round_trip<F: Fixture>() {
             simulations: 64,
             planning_us: 1500,
             hit_deadline: false,
+            missed_deadline: false,
             belief_digest: 0xdead_beef,
             handoff_ns: 0,
         };
@@ -593,6 +594,7 @@ fn second_party<F: Fixture>(fx: &F) {
         simulations: 64,
         planning_us: 1500,
         hit_deadline: false,
+        missed_deadline: false,
         belief_digest: 0xdead_beef,
         handoff_ns: 0,
     })

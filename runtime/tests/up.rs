@@ -155,8 +155,13 @@ fn up_and_experiment_give_identical_returns() {
         &std::fs::read_to_string(out.join("timings.json")).expect("timings.json written"),
     )
     .expect("JSON");
-    let steps = timings.as_array().expect("an array");
-    assert!(steps.iter().all(|s| s["simulations"] == 64));
+    let steps = timings["steps"].as_array().expect("an array of steps");
+    assert!(!steps.is_empty() && steps.iter().all(|s| s["simulations"] == 64));
+    assert_eq!(timings["summary"]["steps"], steps.len());
+    assert!(
+        stdout.contains("timing: "),
+        "the timing summary is printed:\n{stdout}"
+    );
 }
 
 /// The pids of the processes whose command line contains every one of `needles`.

@@ -44,6 +44,8 @@ pub struct StepRecord {
     pub simulations: u64,
     /// The planner stopped at its deadline.
     pub hit_deadline: bool,
+    /// The action came after the deadline.
+    pub missed_deadline: bool,
     /// Digest of the belief the action was planned on.
     pub belief_digest: u32,
 }
@@ -230,6 +232,7 @@ mod tests {
             terminal: false,
             simulations: 1024,
             hit_deadline: false,
+            missed_deadline: false,
             belief_digest: 0xabcd,
         }
     }

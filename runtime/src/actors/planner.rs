@@ -11,7 +11,7 @@
 //! - A belief whose structure does not fit this run's networks is refused with a logged error;
 //!   the request then waits for a belief that does.
 
-use std::time::{Instant, SystemTime, UNIX_EPOCH};
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 use robrl_actors::agent::StepContext;
 use robrl_actors::clock::MonotonicClock;
@@ -25,6 +25,15 @@ use super::shell::{ActorCore, ActorError, Flow};
 use crate::config::Actor;
 use crate::transport::{BeliefSample, Transport, Wake};
 use crate::wire::{ActionMsg, ArenaView, PlanRequest, Stream};
+
+/// The search stops this much before the step's deadline, so that one last simulation and
+/// publishing the action still land inside it.
+pub const DEADLINE_MARGIN: Duration = Duration::from_millis(20);
+
+/// The search deadline for a step deadline (a margin before it, at least half of it).
+pub fn search_deadline(deadline: Duration) -> Duration {
+    deadline.saturating_sub(DEADLINE_MARGIN).max(deadline / 2)
+}
 
 /// Nanoseconds since the Unix epoch on the wall clock (for cross-process hand-off figures).
 pub fn wall_ns() -> u64 {
@@ -110,7 +119,7 @@ impl BeliefView for ArenaBelief<'_> {
 pub struct DeadlineStats {
     /// Steps planned.
     pub planned: u64,
-    /// Steps that stopped at the deadline.
+    /// Steps whose action came after the deadline.
     pub misses: u64,
     /// Longest planning time, microseconds.
     pub max_us: u64,
@@ -122,6 +131,7 @@ pub struct PlannerActor<D: FactoredPomdp, T: Transport> {
     shapes: [MlpShape; 2],
     state_len: usize,
     config: PomcpConfig,
+    deadline: Duration,
     run: u64,
     seed: u64,
     tree: Pomcp<FeatureVec>,
@@ -158,8 +168,9 @@ impl<D: FactoredPomdp, T: Transport> PlannerActor<D, T> {
             config: PomcpConfig {
                 exploration: planner.exploration,
                 max_simulations: planner.sims,
-                deadline: Some(planner.deadline),
+                deadline: Some(search_deadline(planner.deadline)),
             },
+            deadline: planner.deadline,
             run: setup.run,
             seed: setup.config.run.seed,
             tree: Pomcp::new(),
@@ -216,7 +227,15 @@ impl<D: FactoredPomdp, T: Transport> PlannerActor<D, T> {
         );
         let planning_us = started.elapsed().as_micros() as u64;
         self.stats.planned += 1;
-        self.stats.misses += u64::from(stats.hit_deadline);
+        let missed_deadline = started.elapsed() > self.deadline;
+        self.stats.misses += u64::from(missed_deadline);
+        if missed_deadline {
+            tracing::warn!(
+                planning_us,
+                misses = self.stats.misses,
+                "the action came after the deadline"
+            );
+        }
         self.stats.max_us = self.stats.max_us.max(planning_us);
         let msg = ActionMsg {
             run: self.run,
@@ -226,6 +245,7 @@ impl<D: FactoredPomdp, T: Transport> PlannerActor<D, T> {
             simulations: stats.simulations,
             planning_us,
             hit_deadline: stats.hit_deadline,
+            missed_deadline,
             belief_digest: header.digest,
             handoff_ns,
         };

@@ -21,7 +21,7 @@ pub struct EpisodeStatus {
     pub ret: f64,
     /// Planner simulations over the episode.
     pub simulations: u64,
-    /// Planning steps that stopped at the deadline.
+    /// Planning steps whose action came after the deadline.
     pub deadline_misses: u32,
 }
 

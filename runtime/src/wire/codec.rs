@@ -241,6 +241,7 @@ mod tests {
             simulations: 64,
             planning_us: 1500,
             hit_deadline: false,
+            missed_deadline: false,
             belief_digest: 0xdead_beef,
             handoff_ns: 0,
         };

@@ -55,8 +55,11 @@ pub mod planner_to_controller {
         pub simulations: u64,
         /// Time the search took, in microseconds.
         pub planning_us: u64,
-        /// The search stopped at its deadline rather than its simulation budget.
+        /// The search stopped at its deadline rather than its simulation budget (by design in
+        /// deadline mode).
         pub hit_deadline: bool,
+        /// The action came later than the deadline (a miss).
+        pub missed_deadline: bool,
         /// Digest of the belief arena planned on.
         pub belief_digest: u32,
         /// Nanoseconds from the belief's send until the planner could plan on it.
@@ -255,7 +258,7 @@ pub mod actor_to_supervisor {
         pub ret: f64,
         /// Planner simulations over the episode.
         pub simulations: u64,
-        /// Planning steps that stopped at the deadline.
+        /// Planning steps whose action came after the deadline.
         pub deadline_misses: u32,
         /// The run is complete with this episode.
         pub last: bool,
