@@ -37,7 +37,7 @@ pub enum Accepted {
     Busy,
 }
 
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 struct Running {
     key: StepKey,
     plan: Vec<Primitive>,
@@ -45,8 +45,9 @@ struct Running {
     outcome: MacroOutcome,
 }
 
-/// The controller's state: the macro-action in progress and the last one finished.
-#[derive(Clone, Debug, Default)]
+/// The controller's state: the macro-action in progress and the last one finished
+/// (serializable, so a restarted controller process continues where it stopped).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct Controller {
     running: Option<Running>,
     finished: Option<(StepKey, MacroOutcome)>,

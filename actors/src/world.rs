@@ -14,6 +14,8 @@
 use robrl_domains::workspace::{MAX_HUMANS, MacroAction, MacroOutcome, Primitive, WorldState};
 use robrl_domains::{FeatureVec, SimulatedDomain, Transition};
 
+use serde::{Deserialize, Serialize};
+
 use crate::controller::StepKey;
 use crate::seed::{Purpose, rng_for};
 
@@ -59,7 +61,7 @@ pub enum WorldError {
 }
 
 /// The world's answer to one primitive command.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Reply {
     /// The step the command belonged to.
     pub key: StepKey,
@@ -74,7 +76,7 @@ pub struct Reply {
     pub concluded: Option<Transition<WorldState, FeatureVec>>,
 }
 
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 struct Running {
     key: StepKey,
     action: MacroAction,
@@ -92,6 +94,19 @@ pub struct WorldCore<D: SimulatedDomain> {
     state: WorldState,
     running: Option<Running>,
     /// The last finished step of the current episode.
+    finished: Option<u64>,
+    last: Option<Reply>,
+}
+
+/// Everything a [`WorldCore`] holds besides its domain: saved after every command, so a
+/// restarted world actor continues where it stopped.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct WorldSnapshot {
+    /// The run's seed.
+    pub run_seed: u64,
+    episode: Option<u64>,
+    state: WorldState,
+    running: Option<Running>,
     finished: Option<u64>,
     last: Option<Reply>,
 }
@@ -114,6 +129,31 @@ impl<D: SimulatedDomain> WorldCore<D> {
             running: None,
             finished: None,
             last: None,
+        }
+    }
+
+    /// Its state, to save.
+    pub fn snapshot(&self) -> WorldSnapshot {
+        WorldSnapshot {
+            run_seed: self.run_seed,
+            episode: self.episode,
+            state: self.state,
+            running: self.running.clone(),
+            finished: self.finished,
+            last: self.last.clone(),
+        }
+    }
+
+    /// The world of `domain` as `snapshot` saved it.
+    pub fn restore(domain: D, snapshot: WorldSnapshot) -> Self {
+        Self {
+            domain,
+            run_seed: snapshot.run_seed,
+            episode: snapshot.episode,
+            state: snapshot.state,
+            running: snapshot.running,
+            finished: snapshot.finished,
+            last: snapshot.last,
         }
     }
 

@@ -8,11 +8,15 @@
 
 use std::fmt;
 
+use serde::{Deserialize, Serialize};
+
 /// Capacity of a [`FeatureVec`].
 pub const MAX_FEATURES: usize = 16;
 
-/// An inline vector of at most [`MAX_FEATURES`] small integer features.
-#[derive(Clone, Copy, PartialEq, Eq, Hash, Default)]
+/// An inline vector of at most [`MAX_FEATURES`] small integer features (serialized as the
+/// sequence of its values).
+#[derive(Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
+#[serde(into = "Vec<u16>", try_from = "Vec<u16>")]
 pub struct FeatureVec {
     len: u8,
     values: [u16; MAX_FEATURES],
@@ -68,6 +72,23 @@ impl FeatureVec {
     pub fn set(&mut self, i: usize, value: u16) {
         debug_assert!(i < self.len());
         self.values[i] = value;
+    }
+}
+
+impl From<FeatureVec> for Vec<u16> {
+    fn from(v: FeatureVec) -> Self {
+        v.as_slice().to_vec()
+    }
+}
+
+impl TryFrom<Vec<u16>> for FeatureVec {
+    type Error = String;
+
+    fn try_from(values: Vec<u16>) -> Result<Self, String> {
+        if values.len() > MAX_FEATURES {
+            return Err(format!("{} features, at most {MAX_FEATURES}", values.len()));
+        }
+        Ok(FeatureVec::from_slice(&values))
     }
 }
 

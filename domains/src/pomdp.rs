@@ -14,7 +14,7 @@ use rand::Rng;
 pub type Action = usize;
 
 /// What one call of [`Pomdp::step`] produced.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Transition<S, O> {
     /// The next state `s'`.
     pub state: S,

@@ -233,7 +233,7 @@ pub enum Primitive {
 }
 
 /// What one macro-action (or one primitive step of it) did.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub struct MacroOutcome {
     /// Primitive steps it took.
     pub duration: u16,

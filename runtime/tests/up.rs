@@ -201,10 +201,10 @@ fn journal_records(out: &Path) -> usize {
 }
 
 #[test]
-fn killing_the_learner_or_the_planner_mid_run_changes_no_return() {
+fn killing_any_actor_mid_run_changes_no_return() {
     let setup = Setup::new();
     let expected = setup.experiment(4, 1500);
-    for victim in ["learner", "planner"] {
+    for victim in ["learner", "planner", "world", "controller"] {
         let (config, out) = setup.config(victim, 4, 1500);
         // The supervisor hands its actors the resolved config it writes into the output dir.
         let config_arg = out.join("config.toml").display().to_string();

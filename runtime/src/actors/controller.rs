@@ -14,12 +14,13 @@ use robrl_domains::workspace::{MAX_HUMANS, MacroOutcome, Primitive, Spot, WorldS
 
 use super::setup::RunSetup;
 use super::shell::{ActorCore, ActorError, Flow};
+use super::state_file::StateFile;
 use crate::config::Actor;
 use crate::transport::{Transport, Wake};
 use crate::wire::{ActionMsg, StepOutcome, Stream, WirePrimitive, WorldCommand, WorldReply};
 
 /// The command in flight.
-#[derive(Clone, Copy, Debug)]
+#[derive(Clone, Copy, Debug, serde::Serialize, serde::Deserialize)]
 struct InFlight {
     key: StepKey,
     seq: u32,
@@ -27,35 +28,53 @@ struct InFlight {
     action: u32,
 }
 
-/// The controller actor.
-#[derive(Debug)]
-pub struct ControllerActor<D: SimulatedDomain> {
-    domain: D,
+/// What the controller keeps across a restart.
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
+struct ControllerState {
     core: Controller,
-    run: u64,
     /// The robot's pose: episode, spot, time.
     robot: (u64, WorldState),
     in_flight: Option<InFlight>,
 }
 
+/// The controller actor.
+#[derive(Debug)]
+pub struct ControllerActor<D: SimulatedDomain> {
+    domain: D,
+    run: u64,
+    s: ControllerState,
+    saved: StateFile,
+}
+
 impl<D: SimulatedDomain> ControllerActor<D> {
-    /// The controller of `setup`'s run on `domain` (its workspace only).
-    pub fn new(setup: &RunSetup, domain: D) -> Self {
-        let start = domain.workspace().initial_state();
-        Self {
+    /// The controller of `setup`'s run on `domain` (its workspace only), continuing from the
+    /// state a previous process of this run saved.
+    pub fn new(setup: &RunSetup, domain: D) -> Result<Self, ActorError> {
+        let saved = StateFile::for_run(setup, "controller");
+        let s = match saved.load()? {
+            Some(s) => {
+                tracing::info!("continuing from the saved controller state");
+                s
+            }
+            None => ControllerState {
+                core: Controller::new(),
+                robot: (0, domain.workspace().initial_state()),
+                in_flight: None,
+            },
+        };
+        Ok(Self {
             domain,
-            core: Controller::new(),
             run: setup.run,
-            robot: (0, start),
-            in_flight: None,
-        }
+            s,
+            saved,
+        })
     }
 
     fn pose_for(&mut self, episode: u64) -> WorldState {
-        if self.robot.0 != episode {
-            self.robot = (episode, self.domain.workspace().initial_state());
+        if self.s.robot.0 != episode {
+            self.s.robot = (episode, self.domain.workspace().initial_state());
         }
-        self.robot.1
+        self.s.robot.1
     }
 
     fn command<T: Transport>(&self, t: &mut T, f: &InFlight) -> Result<(), ActorError> {
@@ -78,7 +97,7 @@ impl<D: SimulatedDomain> ControllerActor<D> {
         key: StepKey,
         outcome: &MacroOutcome,
     ) -> Result<(), ActorError> {
-        let room = self.domain.workspace().layout.room(self.robot.1.spot);
+        let room = self.domain.workspace().layout.room(self.s.robot.1.spot);
         t.send(&StepOutcome {
             run: self.run,
             episode: key.episode as u32,
@@ -100,7 +119,7 @@ impl<D: SimulatedDomain> ControllerActor<D> {
         };
         let pose = self.pose_for(key.episode);
         let plan = self.domain.workspace().primitive_plan(&pose, action);
-        match self.core.request(key, action, plan) {
+        match self.s.core.request(key, action, plan) {
             Accepted::Started(primitive) => {
                 let f = InFlight {
                     key,
@@ -108,11 +127,12 @@ impl<D: SimulatedDomain> ControllerActor<D> {
                     primitive,
                     action: msg.action,
                 };
+                self.s.in_flight = Some(f);
+                self.saved.save(&self.s)?;
                 self.command(t, &f)?;
-                self.in_flight = Some(f);
             }
             Accepted::Running => {
-                if let Some(f) = self.in_flight {
+                if let Some(f) = self.s.in_flight {
                     self.command(t, &f)?;
                 }
             }
@@ -124,7 +144,7 @@ impl<D: SimulatedDomain> ControllerActor<D> {
     }
 
     fn on_reply<T: Transport>(&mut self, t: &mut T, reply: &WorldReply) -> Result<(), ActorError> {
-        let Some(f) = self.in_flight else {
+        let Some(f) = self.s.in_flight else {
             return Ok(());
         };
         let ours = u64::from(reply.episode) == f.key.episode
@@ -141,8 +161,8 @@ impl<D: SimulatedDomain> ControllerActor<D> {
         }
         let spot = Spot::from_index(reply.spot)
             .ok_or_else(|| ActorError::core(format!("world reply with spot {}", reply.spot)))?;
-        self.robot.1.spot = spot;
-        self.robot.1.t = reply.t;
+        self.s.robot.1.spot = spot;
+        self.s.robot.1.t = reply.t;
         let mut served = [false; MAX_HUMANS];
         for (dst, &s) in served.iter_mut().zip(&reply.served) {
             *dst = s;
@@ -152,19 +172,21 @@ impl<D: SimulatedDomain> ControllerActor<D> {
             handed_over: reply.handed_over,
             served,
         };
-        match self.core.confirmed(done) {
+        match self.s.core.confirmed(done) {
             Some(primitive) => {
                 let next = InFlight {
                     seq: f.seq + 1,
                     primitive,
                     ..f
                 };
+                self.s.in_flight = Some(next);
+                self.saved.save(&self.s)?;
                 self.command(t, &next)?;
-                self.in_flight = Some(next);
             }
             None => {
-                self.in_flight = None;
-                if let Some((key, outcome)) = self.core.last_finished() {
+                self.s.in_flight = None;
+                self.saved.save(&self.s)?;
+                if let Some((key, outcome)) = self.s.core.last_finished() {
                     self.outcome(t, key, &outcome)?;
                 }
             }
@@ -182,7 +204,12 @@ impl<D: SimulatedDomain, T: Transport> ActorCore<T> for ControllerActor<D> {
         &[Stream::Action, Stream::WorldReply]
     }
 
-    fn start(&mut self, _: &mut T) -> Result<Flow, ActorError> {
+    /// A restarted controller sends its command in flight again (the world answers a repeat
+    /// from its record).
+    fn start(&mut self, t: &mut T) -> Result<Flow, ActorError> {
+        if let Some(f) = self.s.in_flight {
+            self.command(t, &f)?;
+        }
         Ok(Flow::Continue)
     }
 

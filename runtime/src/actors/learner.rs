@@ -329,6 +329,8 @@ impl<D: FactoredPomdp> LearnerActor<D> {
         let header = t.publish_belief(&input)?;
         self.timing.publish_us = started.elapsed().as_micros() as u64;
         self.last_digest = header.digest;
+        // Stamped before the send: once it is out, the planner may take this core at once.
+        self.request_sent = Some(Instant::now());
         t.send(&PlanRequest {
             run: self.run,
             episode: self.at.episode as u32,
@@ -336,7 +338,6 @@ impl<D: FactoredPomdp> LearnerActor<D> {
             steps_left: (self.horizon - self.at.step as usize) as u32,
             belief_sent_ns: wall_ns(),
         })?;
-        self.request_sent = Some(Instant::now());
         Ok(())
     }
 

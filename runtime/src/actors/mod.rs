@@ -21,6 +21,7 @@ pub mod learner;
 pub mod planner;
 pub mod setup;
 pub mod shell;
+pub mod state_file;
 pub mod world;
 
 pub use setup::{RunSetup, run_actor};

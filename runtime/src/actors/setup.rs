@@ -131,13 +131,13 @@ fn run_on<D: SimulatedDomain + Sync + 'static>(
     match actor {
         Actor::World => drive(
             &mut transport,
-            super::world::WorldActor::new(&setup, domain),
+            super::world::WorldActor::new(&setup, domain)?,
             stop,
             settings,
         ),
         Actor::Controller => drive(
             &mut transport,
-            super::controller::ControllerActor::new(&setup, domain),
+            super::controller::ControllerActor::new(&setup, domain)?,
             stop,
             settings,
         ),

@@ -17,6 +17,7 @@ use robrl_domains::workspace::Primitive;
 
 use super::setup::RunSetup;
 use super::shell::{ActorCore, ActorError, Flow};
+use super::state_file::StateFile;
 use crate::config::{Actor, WorldMode};
 use crate::transport::{Transport, Wake};
 use crate::wire::{Observation, ObservationSource, Stream, WorldCommand, WorldReply};
@@ -28,23 +29,34 @@ pub struct WorldActor<D: SimulatedDomain> {
     run: u64,
     step_time: Option<Duration>,
     foreign: u64,
+    saved: StateFile,
 }
 
 impl<D: SimulatedDomain> WorldActor<D> {
-    /// The world of `setup`'s run, simulating `domain` (with its truth).
-    pub fn new(setup: &RunSetup, domain: D) -> Self {
+    /// The world of `setup`'s run, simulating `domain` (with its truth), continuing from the
+    /// state a previous process of this run saved.
+    pub fn new(setup: &RunSetup, domain: D) -> Result<Self, ActorError> {
         let step_time = match setup.config.world.mode {
             WorldMode::Lockstep => None,
             WorldMode::Realtime => {
                 Some(Duration::from_secs_f64(1.0 / setup.config.world.time_scale))
             }
         };
-        Self {
-            core: WorldCore::new(domain, setup.config.run.seed),
+        let saved = StateFile::for_run(setup, "world");
+        let core = match saved.load()? {
+            Some(snapshot) => {
+                tracing::info!("continuing from the saved world state");
+                WorldCore::restore(domain, snapshot)
+            }
+            None => WorldCore::new(domain, setup.config.run.seed),
+        };
+        Ok(Self {
+            core,
             run: setup.run,
             step_time,
             foreign: 0,
-        }
+            saved,
+        })
     }
 
     fn answer<T: Transport>(&mut self, t: &mut T, cmd: &WorldCommand) -> Result<(), ActorError> {
@@ -82,6 +94,8 @@ impl<D: SimulatedDomain> WorldActor<D> {
         };
         match result {
             Ok(done) => {
+                // Saved before anyone hears of the step, so a restart never redoes or loses it.
+                self.saved.save(&self.core.snapshot())?;
                 if let Some(step_time) = self.step_time {
                     std::thread::sleep(step_time);
                 }
