@@ -38,3 +38,9 @@ for sims in 1024 4096 16384; do
   done
 done
 $R experiment $Q --domain otd --agent random --runs 1 --episodes 500 --out $OUT/random-otd
+
+# Issue 4: the multi-process runtime against the in-process run, and in deadline mode.
+$R up --quiet --domain otd --truth 0,2,1 --episodes 10 --sims 1024 --out $OUT/runtime/up-sims1024
+$R experiment $Q --domain otd --agent factored --truth 0,2,1 --runs 1 --episodes 10 --sims 1024 --seed 0 \
+  --out $OUT/runtime/experiment-sims1024
+$R up --quiet --domain otd --truth 0,2,1 --episodes 10 --out $OUT/runtime/up-deadline
