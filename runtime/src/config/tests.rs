@@ -36,13 +36,7 @@ fn defaults_are_the_documented_ones() {
     assert_eq!(c.supervisor.grace, Duration::from_millis(3000));
     assert_eq!(
         c.actors.start,
-        vec![
-            Actor::World,
-            Actor::Perception,
-            Actor::Controller,
-            Actor::Planner,
-            Actor::Learner
-        ]
+        vec![Actor::World, Actor::Controller, Actor::Planner, Actor::Learner]
     );
 }
 
