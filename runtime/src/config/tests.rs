@@ -36,7 +36,12 @@ fn defaults_are_the_documented_ones() {
     assert_eq!(c.supervisor.grace, Duration::from_millis(3000));
     assert_eq!(
         c.actors.start,
-        vec![Actor::World, Actor::Controller, Actor::Planner, Actor::Learner]
+        vec![
+            Actor::World,
+            Actor::Controller,
+            Actor::Planner,
+            Actor::Learner
+        ]
     );
 }
 
