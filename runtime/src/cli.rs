@@ -191,9 +191,9 @@ pub struct PriorArgs {
     /// Full-batch epochs per prior member.
     #[arg(long, default_value_t = 2000)]
     pub prior_epochs: usize,
-    /// Random-policy transitions per prior member.
-    #[arg(long, default_value_t = 3000)]
-    pub prior_samples: usize,
+    /// Random-policy transitions per prior member (default: 3000 for otd, 10000 for std).
+    #[arg(long)]
+    pub prior_samples: Option<usize>,
     /// Learning rate of prior training.
     #[arg(long, default_value_t = 0.1)]
     pub prior_lr: f32,
@@ -206,10 +206,13 @@ pub struct PriorArgs {
 }
 
 impl PriorArgs {
-    /// Checks the settings.
-    pub fn validate(&self) -> Result<PriorTraining, UsageError> {
+    /// Checks the settings for a prior of `domain`.
+    pub fn validate(&self, domain: DomainKind) -> Result<PriorTraining, UsageError> {
         let epochs = positive("prior-epochs", self.prior_epochs as u64)? as usize;
-        let samples = positive("prior-samples", self.prior_samples as u64)? as usize;
+        let samples = self
+            .prior_samples
+            .unwrap_or_else(|| domain.default_prior_samples());
+        let samples = positive("prior-samples", samples as u64)? as usize;
         if !(self.prior_lr.is_finite() && self.prior_lr > 0.0) {
             return Err(UsageError::new(
                 "prior-lr",
@@ -365,7 +368,7 @@ impl ExperimentArgs {
             jobs,
             out: self.out.clone(),
             prior_world,
-            prior: self.prior.validate()?,
+            prior: self.prior.validate(domain)?,
             prior_cache: self.prior_cache.clone(),
             prior_file,
             reward_evidence: self.reward_evidence,
@@ -432,7 +435,7 @@ impl PriorCommandArgs {
         Ok(PriorCommand {
             world,
             variant,
-            training: self.prior.validate()?,
+            training: self.prior.validate(domain)?,
             out: self.out.clone(),
             jobs: jobs_or_cores(self.jobs)?,
         })

@@ -224,7 +224,9 @@ fn bench_command(args: &BenchArgs) -> anyhow::Result<()> {
             Ok(())
         }
         "learner" => {
-            let training = args.prior.validate()?;
+            let training = args
+                .prior
+                .validate(robrl_runtime::experiment::DomainKind::Otd)?;
             if args.particles == 0 {
                 return Err(UsageError::new("particles", "must be at least 1").into());
             }

@@ -16,7 +16,7 @@
 //! | p-correct | 1 | probability the basket is observed correctly (otd) | [0, 1] |
 //! | prior-p-correct | p-correct | the same, in the prior's training data | [0, 1] |
 //! | prior-epochs | 2000 | full-batch epochs per prior member | >= 1 |
-//! | prior-samples | 3000 | random-policy transitions per prior member | >= 1 |
+//! | prior-samples | 3000 (otd), 10000 (std) | random-policy transitions per prior member | >= 1 |
 //! | prior-lr | 0.1 | prior training learning rate | > 0 |
 //! | prior-seed | 0 | seed of the prior ensemble | |
 //! | prior-hidden | 128 | hidden width of the networks | 1..=4096 |
@@ -87,6 +87,15 @@ impl DomainKind {
         match self {
             Self::Otd => vec![0, 1, 2],
             Self::Std => vec![10, 20],
+        }
+    }
+
+    /// Random-policy transitions per prior member: STD's later stages are rare under a random
+    /// policy, and with 3000 the nets invent deliveries there (README, "Prior data size").
+    pub fn default_prior_samples(self) -> usize {
+        match self {
+            Self::Otd => 3000,
+            Self::Std => 10_000,
         }
     }
 
