@@ -22,6 +22,8 @@ pub enum Purpose {
     RandomPolicy = 5,
     /// Prior ensemble data and training.
     Prior = 6,
+    /// The simulated cameras' noise.
+    Camera = 7,
 }
 
 fn splitmix64(mut z: u64) -> u64 {

@@ -268,6 +268,7 @@ fn control_messages_round_trip<F: Fixture>() {
             step: 3,
             duration: 13,
             robot_obs: vec![0, 1, 0, 0],
+            position_m: (6.0, 3.0),
         };
         let obs = Observation {
             run: 11,

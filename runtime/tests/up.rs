@@ -15,12 +15,21 @@ fn robrl() -> Command {
 /// A small but learning configuration: hidden 16, a 400-sample prior of 150 epochs.
 struct Setup {
     dir: tempfile::TempDir,
+    domain: &'static str,
+    truth: &'static str,
 }
 
 impl Setup {
     fn new() -> Self {
+        Self::of("otd", "0,2,1")
+    }
+
+    /// A setup of `domain` with `truth` (comma-separated).
+    fn of(domain: &'static str, truth: &'static str) -> Self {
         Self {
             dir: tempfile::tempdir().expect("a temp dir"),
+            domain,
+            truth,
         }
     }
 
@@ -29,13 +38,18 @@ impl Setup {
     }
 
     fn config(&self, name: &str, episodes: u64, sims: u64) -> (PathBuf, PathBuf) {
+        self.config_with(name, episodes, sims, "")
+    }
+
+    /// [`Setup::config`] with `extra` TOML tables appended.
+    fn config_with(&self, name: &str, episodes: u64, sims: u64, extra: &str) -> (PathBuf, PathBuf) {
         let out = self.dir.path().join(name);
         let path = self.dir.path().join(format!("{name}.toml"));
         let text = format!(
             r#"
 [run]
-domain = "otd"
-truth = [0, 2, 1]
+domain = "{domain}"
+truth = [{truth}]
 episodes = {episodes}
 seed = 3
 out = "{out}"
@@ -60,9 +74,11 @@ lr = 0.1
 hidden = 16
 dropout = 0.1
 seed = 0
-"#,
+{extra}"#,
             out = out.display(),
-            cache = self.cache().display()
+            cache = self.cache().display(),
+            domain = self.domain,
+            truth = self.truth,
         );
         std::fs::write(&path, text).expect("config written");
         (path, out)
@@ -74,7 +90,7 @@ seed = 0
         let episodes = episodes.to_string();
         let cache = self.cache();
         let output = robrl()
-            .args(["experiment", "--domain", "otd", "--truth", "0,2,1"])
+            .args(["experiment", "--domain", self.domain, "--truth", self.truth])
             .args(["--agent", "factored", "--runs", "1", "--seed", "3"])
             .args([
                 "--episodes",
@@ -163,6 +179,31 @@ fn up_and_experiment_give_identical_returns() {
         "the timing summary is printed:\n{stdout}"
     );
 }
+
+#[test]
+fn observations_from_perception_give_the_returns_of_the_stand_in() {
+    for setup in [Setup::new(), Setup::of("std", "10,20")] {
+        let expected = setup.experiment(3, 64);
+        let (config, out) = setup.config_with("perceived", 3, 64, PERCEPTION);
+        let output = up(&config);
+        assert_success(&output, "robrl up with observations from perception");
+        assert_eq!(
+            returns(&out.join("results.json")),
+            expected,
+            "{}: perception changed the returns",
+            setup.domain
+        );
+    }
+}
+
+/// Observations assembled by the perception actor from the world's camera frames.
+const PERCEPTION: &str = r#"
+[world]
+observations = "perception"
+
+[actors]
+start = ["world", "perception", "controller", "planner", "learner"]
+"#;
 
 /// The pids of the processes whose command line contains every one of `needles`.
 fn pids_with(needles: &[&str]) -> Vec<u32> {

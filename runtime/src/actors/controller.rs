@@ -104,6 +104,7 @@ impl<D: SimulatedDomain> ControllerActor<D> {
             step: key.step as u32,
             duration: outcome.duration,
             robot_obs: vec![room],
+            position_m: self.s.robot.1.spot.position(),
         })?;
         Ok(())
     }

@@ -7,7 +7,8 @@
 //!
 //! | Actor | Receives | Publishes |
 //! |---|---|---|
-//! | [`world`] | `world_command` | `world_reply`, `observation` (stand-in for perception) |
+//! | [`world`] | `world_command` | `world_reply`, `observation` (stand-in for perception) or, with `world.observations = "perception"`, `depth_frame`, `rgb_frame`, `sim_score` |
+//! | [`perception`] | `step_outcome`, `sim_score`, `depth_frame`, `rgb_frame` | `observation` |
 //! | [`controller`] | `action`, `world_reply` | `world_command`, `step_outcome` |
 //! | [`planner`] | `plan_request`, `belief` | `action` |
 //! | [`learner`] | `action`, `observation` | `belief`, `plan_request`, `episode_done` |
@@ -18,9 +19,11 @@
 pub mod controller;
 pub mod journal;
 pub mod learner;
+pub mod perception;
 pub mod planner;
 pub mod setup;
 pub mod shell;
+pub mod sim_camera;
 pub mod state_file;
 pub mod world;
 

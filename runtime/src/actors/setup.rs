@@ -153,9 +153,11 @@ fn run_on<D: SimulatedDomain + Sync + 'static>(
             stop,
             settings,
         ),
-        Actor::Perception => anyhow::bail!(
-            "the perception actor is not part of this build yet: the world publishes observations \
-             (remove \"perception\" from actors.start)"
+        Actor::Perception => drive(
+            &mut transport,
+            super::perception::PerceptionActor::new(&setup, &domain)?,
+            stop,
+            settings,
         ),
     }
 }

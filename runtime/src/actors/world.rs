@@ -5,6 +5,11 @@
 //! step's observation itself, marked [`ObservationSource::WorldStandIn`]: a stand-in for the
 //! perception actor, which will assemble observations from camera frames instead.
 //!
+//! With `world.observations = "perception"` it publishes no observation: it films the step with
+//! its simulated cameras ([`super::sim_camera`]) and publishes a [`SimScore`] (the reward and
+//! terminal flag only a simulation knows, the capture times of the step's frames, and the tool
+//! each human took, a simulated basket sensor); the perception actor assembles the observation.
+//!
 //! In realtime mode every primitive step takes `1 / time_scale` wall seconds before its reply;
 //! lockstep mode (the default) replies at once, so the run does not depend on machine speed.
 
@@ -17,10 +22,11 @@ use robrl_domains::workspace::Primitive;
 
 use super::setup::RunSetup;
 use super::shell::{ActorCore, ActorError, Flow};
+use super::sim_camera::SimCameras;
 use super::state_file::StateFile;
-use crate::config::{Actor, WorldMode};
+use crate::config::{Actor, ObservationMode, WorldMode};
 use crate::transport::{Transport, Wake};
-use crate::wire::{Observation, ObservationSource, Stream, WorldCommand, WorldReply};
+use crate::wire::{Observation, ObservationSource, SimScore, Stream, WorldCommand, WorldReply};
 
 /// The world actor.
 #[derive(Debug)]
@@ -30,6 +36,7 @@ pub struct WorldActor<D: SimulatedDomain> {
     step_time: Option<Duration>,
     foreign: u64,
     saved: StateFile,
+    cameras: Option<SimCameras>,
 }
 
 impl<D: SimulatedDomain> WorldActor<D> {
@@ -50,7 +57,18 @@ impl<D: SimulatedDomain> WorldActor<D> {
             }
             None => WorldCore::new(domain, setup.config.run.seed),
         };
+        let cameras = match setup.config.world.observations {
+            ObservationMode::World => None,
+            ObservationMode::Perception => {
+                let ws = core.domain().workspace();
+                Some(
+                    SimCameras::new(setup.config.run.seed, ws.n_tools, ws.copies)
+                        .map_err(|e| ActorError::core(format!("simulated cameras: {e}")))?,
+                )
+            }
+        };
         Ok(Self {
+            cameras,
             core,
             run: setup.run,
             step_time,
@@ -72,6 +90,7 @@ impl<D: SimulatedDomain> WorldActor<D> {
                 Primitive::Proceed(a)
             }
         });
+        let before = *self.core.state();
         let result = match primitive {
             Some(p) => self
                 .core
@@ -104,6 +123,37 @@ impl<D: SimulatedDomain> WorldActor<D> {
                 reply.served = done.done.served.to_vec();
                 t.send(&reply)?;
                 if let Some(transition) = done.concluded {
+                    if let Some(cameras) = &mut self.cameras {
+                        let served = &done.done.served[..ws_humans(&self.core)];
+                        let facing = match state.spot {
+                            robrl_domains::workspace::Spot::Delivery(j) => Some(usize::from(j)),
+                            _ => None,
+                        };
+                        let approach = facing.is_some_and(|j| served.get(j) == Some(&true));
+                        let burst = cameras.film(t, key.episode, key.step, &state, approach)?;
+                        let taken = served
+                            .iter()
+                            .map(|&s| {
+                                s.then(|| {
+                                    (0..before.basket.len())
+                                        .find(|&i| state.basket[i] < before.basket[i])
+                                        .map(|i| i as u8)
+                                })
+                                .flatten()
+                            })
+                            .collect();
+                        t.send(&SimScore {
+                            run: self.run,
+                            episode: cmd.episode,
+                            step: cmd.step,
+                            reward: transition.reward,
+                            terminal: transition.terminal,
+                            frames_from_ns: burst.from_ns,
+                            frames_through_ns: burst.through_ns,
+                            taken_tools: taken,
+                        })?;
+                        return Ok(());
+                    }
                     t.send(&Observation {
                         run: self.run,
                         episode: cmd.episode,
@@ -135,7 +185,13 @@ impl<D: SimulatedDomain, T: Transport> ActorCore<T> for WorldActor<D> {
     }
 
     fn start(&mut self, _: &mut T) -> Result<Flow, ActorError> {
-        tracing::info!("observations come from the world itself (stand-in for perception)");
+        if self.cameras.is_some() {
+            tracing::info!(
+                "the world films every step; the perception actor assembles observations"
+            );
+        } else {
+            tracing::info!("observations come from the world itself (stand-in for perception)");
+        }
         Ok(Flow::Continue)
     }
 
@@ -156,4 +212,8 @@ impl<D: SimulatedDomain, T: Transport> ActorCore<T> for WorldActor<D> {
         }
         Ok(Flow::Continue)
     }
+}
+
+fn ws_humans<D: SimulatedDomain>(core: &WorldCore<D>) -> usize {
+    core.domain().workspace().humans.len()
 }

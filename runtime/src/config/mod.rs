@@ -31,6 +31,7 @@
 //! | `learner.prior.seed` | `0` | seed of the prior ensemble | any u64 |
 //! | `world.mode` | `lockstep` | `lockstep`: time advances only on commands; `realtime`: with the wall clock | `lockstep`, `realtime` |
 //! | `world.time_scale` | `1.0` | simulated seconds per wall second (realtime) | (0, 1000] |
+//! | `world.observations` | `world` | `world`: the world publishes each step's observation itself (a stand-in); `perception`: the world renders camera frames and the perception actor assembles the observation from them (then `actors.start` must list `perception`) | `world`, `perception` |
 //! | `supervisor.max_restarts` | `5` | restarts of one actor allowed within `window_s`; one more escalates | 0..=100 |
 //! | `supervisor.window_s` | `60` | restart-intensity window | 1..=86400 |
 //! | `supervisor.backoff_initial_ms` | `100` | delay before the first restart; doubles per quick crash | 1..=60000 |
@@ -38,7 +39,7 @@
 //! | `supervisor.stable_s` | `30` | an actor up this long has its backoff reset | 1..=86400 |
 //! | `supervisor.heartbeat_timeout_ms` | `5000` | silence after which an actor counts as hung and is killed | > `planner.deadline_ms`, <= 600000 |
 //! | `supervisor.grace_ms` | `3000` | SIGTERM-to-SIGKILL delay per actor at stop | 1..=5000 (the unit's `TimeoutStopSec=30` covers 5 actors) |
-//! | `actors.start` | `["world", "controller", "planner", "learner"]` (perception joins once it assembles observations; until then the world publishes them) | actors to run, in start order (stopped in reverse) | non-empty, distinct, of `world`, `controller`, `learner`, `planner`, `perception` |
+//! | `actors.start` | `["world", "controller", "planner", "learner"]` (add `perception`, after `world`, with `world.observations = "perception"`) | actors to run, in start order (stopped in reverse) | non-empty, distinct, of `world`, `controller`, `learner`, `planner`, `perception` |
 
 mod error;
 mod raw;
@@ -129,6 +130,25 @@ impl WorldMode {
     }
 }
 
+/// Who assembles each step's observation.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ObservationMode {
+    /// The simulated world reads it off its own state (a stand-in for perception).
+    World,
+    /// The perception actor, from the camera frames the world renders.
+    Perception,
+}
+
+impl ObservationMode {
+    /// The name used in the config.
+    pub fn name(self) -> &'static str {
+        match self {
+            ObservationMode::World => "world",
+            ObservationMode::Perception => "perception",
+        }
+    }
+}
+
 /// `[run]`, checked.
 #[derive(Clone, Debug, PartialEq)]
 pub struct RunSettings {
@@ -175,6 +195,8 @@ pub struct WorldSettings {
     pub mode: WorldMode,
     /// Simulated seconds per wall second (realtime).
     pub time_scale: f64,
+    /// Who assembles the observations.
+    pub observations: ObservationMode,
 }
 
 /// `[supervisor]`, checked.

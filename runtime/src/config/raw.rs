@@ -125,6 +125,7 @@ impl From<&PriorTraining> for RawPrior {
 pub(crate) struct RawWorld {
     pub mode: String,
     pub time_scale: f64,
+    pub observations: String,
 }
 
 impl Default for RawWorld {
@@ -132,6 +133,7 @@ impl Default for RawWorld {
         Self {
             mode: "lockstep".into(),
             time_scale: 1.0,
+            observations: "world".into(),
         }
     }
 }

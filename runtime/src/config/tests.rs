@@ -125,6 +125,18 @@ fn bad_values_name_file_line_and_key() {
             "robrl.toml:2: world.mode: unknown mode 'fast' (expected lockstep or realtime)",
         ),
         (
+            "[world]\nobservations = \"camera\"\n",
+            "robrl.toml:2: world.observations: unknown source 'camera' (expected world or perception)",
+        ),
+        (
+            "[world]\nobservations = \"perception\"\n",
+            "robrl.toml: actors.start: must include 'perception' when world.observations = \"perception\"",
+        ),
+        (
+            "[actors]\nstart = [\"world\", \"perception\"]\n",
+            "robrl.toml:2: actors.start: 'perception' needs world.observations = \"perception\"",
+        ),
+        (
             "[learner.prior]\ndropout = 1.0\n",
             "robrl.toml:2: learner.prior.dropout: must be in [0, 1) (got 1)",
         ),
@@ -142,6 +154,19 @@ fn bad_values_name_file_line_and_key() {
         );
         assert_eq!(got.lines().count(), 1, "one line: {got}");
     }
+}
+
+#[test]
+fn perception_observations_need_the_perception_actor() {
+    let c = parse(
+        "[world]\nobservations = \"perception\"\n[actors]\nstart = [\"world\", \"perception\", \"learner\"]\n",
+    )
+    .expect("valid");
+    assert_eq!(c.world.observations, ObservationMode::Perception);
+    assert_eq!(
+        parse("").expect("valid").world.observations,
+        ObservationMode::World
+    );
 }
 
 #[test]
@@ -279,7 +304,7 @@ fn the_doc_table_has_a_row_for_every_key() {
     let table: toml::Table = config.to_toml().expect("toml").parse().expect("parses");
     let mut all = Vec::new();
     keys("", &table, &mut all);
-    assert_eq!(all.len(), 27, "{all:?}");
+    assert_eq!(all.len(), 28, "{all:?}");
     let doc = include_str!("mod.rs");
     for key in all {
         assert!(

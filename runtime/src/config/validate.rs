@@ -10,8 +10,8 @@ use super::raw::{
     RawActors, RawConfig, RawLearner, RawPlanner, RawPrior, RawRun, RawSupervisor, RawWorld,
 };
 use super::{
-    Actor, ActorSettings, Config, LearnerSettings, Overrides, PlannerSettings, RunSettings,
-    SupervisorSettings, WorldMode, WorldSettings,
+    Actor, ActorSettings, Config, LearnerSettings, ObservationMode, Overrides, PlannerSettings,
+    RunSettings, SupervisorSettings, WorldMode, WorldSettings,
 };
 use crate::experiment::{DomainKind, World};
 
@@ -65,10 +65,23 @@ pub(crate) fn check(raw: &RawConfig) -> Result<Config, Bad> {
     let run = check_run(&raw.run)?;
     let planner = check_planner(&raw.planner, run.domain)?;
     let supervisor = check_supervisor(&raw.supervisor, planner.deadline)?;
+    let world = check_world(&raw.world)?;
+    let actors = check_actors(&raw.actors)?;
+    let perceiving = world.observations == ObservationMode::Perception;
+    if perceiving != actors.start.contains(&Actor::Perception) {
+        return Err(bad(
+            "actors.start",
+            if perceiving {
+                "must include 'perception' when world.observations = \"perception\""
+            } else {
+                "'perception' needs world.observations = \"perception\""
+            },
+        ));
+    }
     Ok(Config {
         learner: check_learner(&raw.learner)?,
-        world: check_world(&raw.world)?,
-        actors: check_actors(&raw.actors)?,
+        world,
+        actors,
         run,
         planner,
         supervisor,
@@ -171,7 +184,21 @@ fn check_world(raw: &RawWorld) -> Result<WorldSettings, Bad> {
             format!("must be <= 1000 (got {time_scale})"),
         ));
     }
-    Ok(WorldSettings { mode, time_scale })
+    let observations = match raw.observations.as_str() {
+        "world" => ObservationMode::World,
+        "perception" => ObservationMode::Perception,
+        other => {
+            return Err(bad(
+                "world.observations",
+                format!("unknown source '{other}' (expected world or perception)"),
+            ));
+        }
+    };
+    Ok(WorldSettings {
+        mode,
+        time_scale,
+        observations,
+    })
 }
 
 fn check_supervisor(raw: &RawSupervisor, deadline: Duration) -> Result<SupervisorSettings, Bad> {
@@ -334,6 +361,7 @@ pub(crate) fn unchecked(config: &Config) -> RawConfig {
         world: RawWorld {
             mode: config.world.mode.name().into(),
             time_scale: config.world.time_scale,
+            observations: config.world.observations.name().into(),
         },
         supervisor: RawSupervisor {
             max_restarts: u64::from(s.max_restarts),

@@ -78,7 +78,7 @@ pub mod controller_to_perception {
     use crate::wire::{Message, Stream};
 
     /// The macro-action of `(episode, step)` completed.
-    #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+    #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
     pub struct StepOutcome {
         /// Run id.
         pub run: u64,
@@ -90,6 +90,8 @@ pub mod controller_to_perception {
         pub duration: u16,
         /// The robot part of the observation (room, basket, ...), in the domain's feature order.
         pub robot_obs: Vec<u16>,
+        /// The robot's coordinates in metres at the end of the step (odometry).
+        pub position_m: (f64, f64),
     }
 
     impl Message for StepOutcome {
@@ -106,8 +108,8 @@ pub mod perception_to_learner {
     /// Who assembled an observation.
     #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
     pub enum ObservationSource {
-        /// The simulated world read it off its own state: a stand-in for perception, used
-        /// until the perception actor assembles observations from camera frames.
+        /// The simulated world read it off its own state: a stand-in for perception
+        /// (`world.observations = "world"`, the default).
         WorldStandIn,
         /// The perception actor, from camera frames and the robot's coordinates.
         Perception,
@@ -208,6 +210,40 @@ pub mod world_to_controller {
 
     impl Message for WorldReply {
         const STREAM: Stream = Stream::WorldReply;
+    }
+}
+
+/// World to perception: what only a simulation knows of a step.
+pub mod world_to_perception {
+    use serde::{Deserialize, Serialize};
+
+    use crate::wire::{Message, Stream};
+
+    /// The simulated task's score of `(episode, step)` and where its camera frames end. A real
+    /// robot's reward comes from its task score; in simulation the world supplies it, and the
+    /// tool each human took (a simulated basket sensor: it resolves an ambiguous basket in OTD).
+    #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+    pub struct SimScore {
+        /// Run id.
+        pub run: u64,
+        /// Episode.
+        pub episode: u32,
+        /// Macro step.
+        pub step: u32,
+        /// Reward of the step.
+        pub reward: f64,
+        /// The episode ended with this step.
+        pub terminal: bool,
+        /// Capture time of the step's first camera frame.
+        pub frames_from_ns: u64,
+        /// Capture time of the step's last camera frame (depth and RGB).
+        pub frames_through_ns: u64,
+        /// Per human, the tool it took during the step (the simulated basket sensor).
+        pub taken_tools: Vec<Option<u8>>,
+    }
+
+    impl Message for SimScore {
+        const STREAM: Stream = Stream::SimScore;
     }
 }
 

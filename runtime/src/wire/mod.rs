@@ -10,9 +10,10 @@
 //! | `belief` | weight arena: [`BeliefHeader`] + `[f32]` | learner | planner | [`arena`] |
 //! | `action` | [`ActionMsg`] (bytes) | planner | controller, learner | [`messages::planner_to_controller`] |
 //! | `step_outcome` | [`StepOutcome`] (bytes) | controller | perception | [`messages::controller_to_perception`] |
-//! | `observation` | [`Observation`] (bytes) | perception (until issue 5: the world, marked [`ObservationSource::WorldStandIn`]) | learner | [`messages::perception_to_learner`] |
+//! | `observation` | [`Observation`] (bytes) | perception (`world.observations = "perception"`), else the world, marked [`ObservationSource::WorldStandIn`] | learner | [`messages::perception_to_learner`] |
 //! | `world_command` | [`WorldCommand`] (bytes) | controller | world | [`messages::controller_to_world`] |
 //! | `world_reply` | [`WorldReply`] (bytes) | world | controller | [`messages::world_to_controller`] |
+//! | `sim_score` | [`SimScore`] (bytes) | world (`world.observations = "perception"`) | perception | [`messages::world_to_perception`] |
 //! | `episode_done` | [`EpisodeDone`] (bytes) | learner | supervisor | [`messages::actor_to_supervisor`] |
 //! | `heartbeat` | [`Heartbeat`] (bytes) | every actor | supervisor | [`messages::actor_to_supervisor`] |
 //! | `status` | [`Status`] (bytes) | every actor | supervisor | [`messages::actor_to_supervisor`] |
@@ -49,10 +50,11 @@ pub use messages::learner_to_planner::PlanRequest;
 pub use messages::perception_to_learner::{Observation, ObservationSource};
 pub use messages::planner_to_controller::ActionMsg;
 pub use messages::world_to_controller::WorldReply;
+pub use messages::world_to_perception::SimScore;
 pub use services::{Qos, RunPrefix, ServiceError};
 
 /// Version of everything on the wire (control framing, message fields, payload layouts, QoS).
-pub const WIRE_VERSION: u16 = 2;
+pub const WIRE_VERSION: u16 = 3;
 
 /// What a stream carries.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -93,11 +95,13 @@ pub enum Stream {
     WorldReply = 10,
     /// The learner's summary of a finished episode.
     EpisodeDone = 11,
+    /// The simulated world's score of a step (reward, terminal) for the perception actor.
+    SimScore = 12,
 }
 
 impl Stream {
     /// Number of streams.
-    pub const COUNT: usize = 12;
+    pub const COUNT: usize = 13;
 
     /// Every stream, in discriminant order.
     pub const ALL: [Stream; Stream::COUNT] = [
@@ -113,6 +117,7 @@ impl Stream {
         Stream::WorldCommand,
         Stream::WorldReply,
         Stream::EpisodeDone,
+        Stream::SimScore,
     ];
 
     /// Dense index (the discriminant), for per-stream tables.
@@ -140,6 +145,7 @@ impl Stream {
             Stream::WorldCommand => "world_command",
             Stream::WorldReply => "world_reply",
             Stream::EpisodeDone => "episode_done",
+            Stream::SimScore => "sim_score",
         }
     }
 

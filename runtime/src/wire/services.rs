@@ -337,9 +337,9 @@ impl Qos {
 ///
 /// | Stream | history | buffer | borrowed | loans | publishers | subscribers |
 /// |---|---|---|---|---|---|---|
-/// | control (plan_request, action, step_outcome, observation, world_command, world_reply, episode_done) | 1 | 4 | 2 | 1 | 2 | 4 |
+/// | control (plan_request, action, step_outcome, observation, world_command, world_reply, episode_done, sim_score) | 1 | 4 | 2 | 1 | 2 | 4 |
 /// | heartbeat, status | 1 | 16 | 2 | 1 | 12 | 2 |
-/// | depth_frame, rgb_frame | 1 | 2 | 2 | 1 | 2 | 2 |
+/// | depth_frame, rgb_frame | 1 | 8 | 2 | 1 | 2 | 2 |
 /// | belief | 1 | 1 | 2 | 1 | 2 | 2 |
 ///
 /// The belief is the big one (megabytes per sample): one buffered sample and two borrowed (the
@@ -362,7 +362,8 @@ pub const fn qos(stream: Stream) -> Qos {
         | Stream::Observation
         | Stream::WorldCommand
         | Stream::WorldReply
-        | Stream::EpisodeDone => base,
+        | Stream::EpisodeDone
+        | Stream::SimScore => base,
         Stream::Heartbeat | Stream::Status => Qos {
             subscriber_buffer: 16,
             max_publishers: 12,
@@ -370,7 +371,7 @@ pub const fn qos(stream: Stream) -> Qos {
             ..base
         },
         Stream::DepthFrame | Stream::RgbFrame => Qos {
-            subscriber_buffer: 2,
+            subscriber_buffer: 8,
             max_subscribers: 2,
             ..base
         },

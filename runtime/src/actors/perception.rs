@@ -1,0 +1,299 @@
+//! The perception actor: camera frames and the controller's step outcome in, the learner's
+//! observation out (`world.observations = "perception"`).
+//!
+//! It runs the pure cores of [`robrl_actors::perception`] on the frames in place: the
+//! [`StepCounter`] counts each human's working step on the depth frames, the [`TableDetector`]
+//! reads the table, and the [`ObservationAssembler`] builds the domain's observation from both,
+//! the robot's coordinates of the [`StepOutcome`] and the tracked basket. The reward and the
+//! terminal flag come from the world's [`SimScore`] (in simulation the world scores the task),
+//! which also gives the capture time of the step's last frame and the simulated basket sensor's
+//! `taken_tools` (so an OTD basket holding several tool types is never ambiguous).
+//!
+//! Streams arrive in any order: frames are copied into a small queue and processed, in capture
+//! order, only once the step they belong to has its outcome and its score (the outcome says
+//! which human the depth camera faces). Guarantees: a step's observation is published at most
+//! once, after every frame up to its last capture time was read; a perception failure (a
+//! compromised count, no table reading, a physically impossible observation) publishes nothing
+//! for that step, logs it and reports it on `status`: never a wrong observation. A restarted
+//! perception actor starts its basket tracking afresh (left for later: it should replay).
+
+use std::collections::{BTreeMap, VecDeque};
+
+use robrl_actors::camera::{DEPTH_HEIGHT, DEPTH_WIDTH, RGB_HEIGHT, RGB_WIDTH, TableLayout};
+use robrl_actors::perception::{
+    FrameMeta, HumanOrder, ObservationAssembler, ObservationLayout, StepCountError, StepCounter,
+    StepCounterConfig, StepPerception, TableDetector, TableDetectorConfig, TableError,
+};
+use robrl_domains::SimulatedDomain;
+use robrl_domains::workspace::{MAX_TOOLS, Spot};
+
+use super::setup::RunSetup;
+use super::shell::{ActorCore, ActorError, Flow};
+use crate::config::Actor;
+use crate::experiment::DomainKind;
+use crate::transport::{Transport, Wake};
+use crate::wire::{
+    DepthFrame, Frame, Observation, ObservationSource, RgbFrame, SimScore, Status, StepOutcome,
+    Stream,
+};
+
+/// Frames kept per camera while their step is not yet known (the world films a step as a
+/// burst of at most 8 frames per camera).
+const MAX_QUEUED: usize = 32;
+
+type Key = (u32, u32);
+
+/// The perception actor.
+#[derive(Debug)]
+pub struct PerceptionActor {
+    run: u64,
+    humans: usize,
+    n_tools: usize,
+    delivery: Vec<(f64, f64)>,
+    counter: StepCounter,
+    table: TableDetector,
+    assembler: ObservationAssembler,
+    outcomes: BTreeMap<Key, StepOutcome>,
+    scores: BTreeMap<Key, SimScore>,
+    depth: VecDeque<Box<DepthFrame>>,
+    rgb: VecDeque<Box<RgbFrame>>,
+    episode: Option<u32>,
+    last: Option<Key>,
+}
+
+/// Why a step cannot be assembled yet or at all.
+#[derive(Debug)]
+enum Pending {
+    /// Frames up to the step's end have not arrived yet.
+    Waiting,
+    /// Perception failed for the step.
+    Failed(String),
+}
+
+impl PerceptionActor {
+    /// The perception of `setup`'s run, for the structure of `domain` (its truth is not read).
+    pub fn new<D: SimulatedDomain>(setup: &RunSetup, domain: &D) -> Result<Self, ActorError> {
+        let ws = domain.workspace();
+        let humans = ws.humans.len();
+        let (kind, orders) = match setup.config.run.domain {
+            DomainKind::Otd => (ObservationLayout::Otd, vec![HumanOrder::Unknown; humans]),
+            DomainKind::Std => (
+                ObservationLayout::Std,
+                ws.humans
+                    .iter()
+                    .map(|h| HumanOrder::Known(h.order.clone()))
+                    .collect(),
+            ),
+        };
+        let core = |e: &dyn std::fmt::Display| ActorError::core(format!("perception: {e}"));
+        let layout = TableLayout::new(ws.n_tools, usize::from(ws.copies)).map_err(|e| core(&e))?;
+        Ok(Self {
+            run: setup.run,
+            humans,
+            n_tools: ws.n_tools,
+            delivery: (0..humans)
+                .map(|j| Spot::Delivery(j as u8).position())
+                .collect(),
+            counter: StepCounter::new(StepCounterConfig::default(), humans)
+                .map_err(|e| core(&e))?,
+            table: TableDetector::new(TableDetectorConfig::default(), layout)
+                .map_err(|e| core(&e))?,
+            assembler: ObservationAssembler::new(kind, ws, orders).map_err(|e| core(&e))?,
+            outcomes: BTreeMap::new(),
+            scores: BTreeMap::new(),
+            depth: VecDeque::new(),
+            rgb: VecDeque::new(),
+            episode: None,
+            last: None,
+        })
+    }
+
+    fn receive<T: Transport>(&mut self, t: &mut T) -> Result<(), ActorError> {
+        let run = self.run;
+        let done = self.last;
+        let fresh = |k: Key| done.is_none_or(|d| k > d);
+        let (outcomes, scores) = (&mut self.outcomes, &mut self.scores);
+        t.receive(|m: StepOutcome| {
+            if m.run == run && fresh((m.episode, m.step)) {
+                outcomes.insert((m.episode, m.step), m);
+            }
+        })?;
+        t.receive(|m: SimScore| {
+            if m.run == run && fresh((m.episode, m.step)) {
+                scores.insert((m.episode, m.step), m);
+            }
+        })?;
+        let depth = &mut self.depth;
+        t.receive_frames(|f: &DepthFrame| {
+            let mut copy = DepthFrame::boxed_zeroed();
+            copy.header = f.header;
+            copy.depth_mm.copy_from_slice(&f.depth_mm);
+            if depth.len() == MAX_QUEUED {
+                depth.pop_front();
+            }
+            depth.push_back(copy);
+        })?;
+        let rgb = &mut self.rgb;
+        t.receive_frames(|f: &RgbFrame| {
+            let mut copy = RgbFrame::boxed_zeroed();
+            copy.header = f.header;
+            copy.rgb.copy_from_slice(&f.rgb);
+            if rgb.len() == MAX_QUEUED {
+                rgb.pop_front();
+            }
+            rgb.push_back(copy);
+        })?;
+        Ok(())
+    }
+
+    /// The human whose delivery spot the robot stands at.
+    fn facing(&self, (x, y): (f64, f64)) -> Option<usize> {
+        self.delivery
+            .iter()
+            .position(|&(dx, dy)| (dx - x).hypot(dy - y) <= 0.3)
+    }
+
+    /// Reads the queued frames of the step ending at `through_ns`.
+    fn read_frames(&mut self, through_ns: u64) {
+        while let Some(f) = self
+            .depth
+            .front()
+            .filter(|f| f.header.timestamp_ns <= through_ns)
+        {
+            let meta = FrameMeta {
+                seq: f.header.seq,
+                timestamp_ns: f.header.timestamp_ns,
+            };
+            let verdict = self
+                .counter
+                .process(meta, DEPTH_WIDTH, DEPTH_HEIGHT, &f.depth_mm);
+            tracing::trace!(?verdict, "depth frame");
+            self.depth.pop_front();
+        }
+        while let Some(f) = self
+            .rgb
+            .front()
+            .filter(|f| f.header.timestamp_ns <= through_ns)
+        {
+            let meta = FrameMeta {
+                seq: f.header.seq,
+                timestamp_ns: f.header.timestamp_ns,
+            };
+            let verdict = self.table.process(meta, RGB_WIDTH, RGB_HEIGHT, &f.rgb);
+            tracing::trace!(?verdict, "rgb frame");
+            self.rgb.pop_front();
+        }
+    }
+
+    /// Tries to assemble the observation of `key`.
+    fn assemble(&mut self, key: Key) -> Result<Observation, Pending> {
+        let (Some(outcome), Some(score)) = (self.outcomes.get(&key), self.scores.get(&key)) else {
+            return Err(Pending::Waiting);
+        };
+        let (position, through, from) = (
+            outcome.position_m,
+            score.frames_through_ns,
+            score.frames_from_ns,
+        );
+        if self.episode != Some(key.0) {
+            self.counter.reset_episode();
+            self.table.reset_episode();
+            self.assembler.reset_episode();
+            self.episode = Some(key.0);
+        }
+        let facing = self.facing(position);
+        self.counter
+            .watch(facing, from)
+            .map_err(|e| Pending::Failed(e.to_string()))?;
+        self.read_frames(through);
+        // Frames still missing may yet come, unless a later frame of that camera already did.
+        let (depth_done, rgb_done) = (!self.depth.is_empty(), !self.rgb.is_empty());
+        let w_step = match self.counter.counts_through(through) {
+            Ok(c) => c.to_vec(),
+            Err(StepCountError::NotCaughtUp { .. }) if !depth_done => return Err(Pending::Waiting),
+            Err(e) => return Err(Pending::Failed(e.to_string())),
+        };
+        let mut on_table = [0u8; MAX_TOOLS];
+        match self.table.stable_through(through) {
+            Ok(reading) => reading.counts_into(&mut on_table[..self.n_tools]),
+            Err(TableError::Stale { .. } | TableError::NoReading) if !rgb_done => {
+                return Err(Pending::Waiting);
+            }
+            Err(e) => return Err(Pending::Failed(e.to_string())),
+        }
+        let Some(score) = self.scores.get(&key) else {
+            return Err(Pending::Waiting);
+        };
+        if score.taken_tools.len() != self.humans {
+            return Err(Pending::Failed(format!(
+                "basket sensor reports {} humans, the domain has {}",
+                score.taken_tools.len(),
+                self.humans
+            )));
+        }
+        let obs = self
+            .assembler
+            .assemble(&StepPerception {
+                robot_position_m: position,
+                w_step: &w_step,
+                on_table: &on_table[..self.n_tools],
+                taken_tools: &score.taken_tools,
+            })
+            .map_err(|e| Pending::Failed(e.to_string()))?;
+        Ok(Observation {
+            run: self.run,
+            episode: key.0,
+            step: key.1,
+            obs: obs.as_slice().to_vec(),
+            reward: score.reward,
+            terminal: score.terminal,
+            source: ObservationSource::Perception,
+        })
+    }
+
+    fn publish_ready<T: Transport>(&mut self, t: &mut T) -> Result<(), ActorError> {
+        while let Some(&key) = self.outcomes.keys().next() {
+            match self.assemble(key) {
+                Ok(obs) => t.send(&obs)?,
+                Err(Pending::Waiting) => return Ok(()),
+                Err(Pending::Failed(why)) => {
+                    tracing::error!(episode = key.0, step = key.1, %why, "perception failed: no observation for the step");
+                    t.send(&Status {
+                        actor: Actor::Perception.name().into(),
+                        text: format!("episode {} step {}: perception failed: {why}", key.0, key.1),
+                    })?;
+                }
+            }
+            self.outcomes.remove(&key);
+            self.scores.remove(&key);
+            self.last = Some(key);
+        }
+        Ok(())
+    }
+}
+
+impl<T: Transport> ActorCore<T> for PerceptionActor {
+    fn actor(&self) -> Actor {
+        Actor::Perception
+    }
+
+    fn subscriptions(&self) -> &'static [Stream] {
+        &[
+            Stream::StepOutcome,
+            Stream::SimScore,
+            Stream::DepthFrame,
+            Stream::RgbFrame,
+        ]
+    }
+
+    fn start(&mut self, _: &mut T) -> Result<Flow, ActorError> {
+        tracing::info!("assembling observations from camera frames");
+        Ok(Flow::Continue)
+    }
+
+    fn on_wake(&mut self, t: &mut T, _: Wake) -> Result<Flow, ActorError> {
+        self.receive(t)?;
+        self.publish_ready(t)?;
+        Ok(Flow::Continue)
+    }
+}

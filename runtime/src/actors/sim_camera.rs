@@ -1,0 +1,142 @@
+//! The simulated cameras of the world actor (`world.observations = "perception"`): what the
+//! Turtlebot's depth camera and Fetch's table camera see at the end of each macro step.
+//!
+//! Each concluded step is filmed as a burst of [`DEPTH_PER_STEP`] depth frames and
+//! [`RGB_PER_STEP`] table frames, [`FRAME_PERIOD_NS`] apart, on a simulated clock that never
+//! goes back within a run (episode and step are part of the capture time). The depth burst is
+//! clear, near, near, clear when the human the robot faces took a tool during the step (an
+//! approach entering and leaving the view), all clear otherwise; the table frames show the
+//! copies still on the table. The last depth and the last RGB frame share one capture time, so
+//! the perception actor knows when a step's frames are complete.
+//!
+//! Guarantees: the pixels are a pure function of the run seed, `(episode, step)` and the world
+//! state ([`robrl_actors::seed::rng_for`] with [`Purpose::Camera`]), so a restarted world
+//! re-renders the same frames with the same capture times (the detectors then ignore them as
+//! stale). The sensor noise floor is on (a real camera is never bit-identical twice).
+
+use robrl_actors::camera::{
+    DepthScene, Illumination, NuisanceConfig, PersonInView, SlotContent, TableLayout,
+    TableRenderer, render_depth,
+};
+use robrl_actors::seed::{Purpose, rng_for};
+use robrl_domains::workspace::{Spot, WorldState};
+
+use crate::transport::{Transport, TransportError};
+use crate::wire::{DepthFrame, RgbFrame};
+
+/// Depth frames per step.
+pub const DEPTH_PER_STEP: u64 = 4;
+/// RGB frames per step (the table detector confirms a reading over 3 agreeing frames).
+pub const RGB_PER_STEP: u64 = 3;
+/// Simulated time between frames (30 Hz).
+pub const FRAME_PERIOD_NS: u64 = 33_333_333;
+/// Frame slots reserved per macro step on the simulated clock.
+const SLOTS_PER_STEP: u64 = 8;
+/// Macro steps reserved per episode on the simulated clock.
+const STEPS_PER_EPISODE: u64 = 4096;
+
+/// A step's burst of frames.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Burst {
+    /// Capture time of its first frame.
+    pub from_ns: u64,
+    /// Capture time of its last depth and last RGB frame.
+    pub through_ns: u64,
+}
+
+/// The cameras (their renderer caches the last table drawn).
+#[derive(Debug)]
+pub struct SimCameras {
+    seed: u64,
+    layout: TableLayout,
+    renderer: TableRenderer,
+    nuisance: NuisanceConfig,
+}
+
+impl SimCameras {
+    /// Cameras of a run with `seed` over a table of `n_tools` tools with `copies` each.
+    pub fn new(seed: u64, n_tools: usize, copies: u8) -> Result<Self, String> {
+        let layout = TableLayout::new(n_tools, usize::from(copies)).map_err(|e| e.to_string())?;
+        Ok(Self {
+            seed,
+            layout,
+            renderer: TableRenderer::new(layout),
+            nuisance: NuisanceConfig::clean(),
+        })
+    }
+
+    /// Films step `(episode, step)` ending in `state`; `approach`: the human the robot faces
+    /// took a tool during it. Publishes the frames and returns their times.
+    pub fn film<T: Transport>(
+        &mut self,
+        t: &mut T,
+        episode: u64,
+        step: u64,
+        state: &WorldState,
+        approach: bool,
+    ) -> Result<Burst, TransportError> {
+        let slot0 = (episode * STEPS_PER_EPISODE + step) * SLOTS_PER_STEP + 1;
+        let at = |i: u64| (slot0 + i) * FRAME_PERIOD_NS;
+        let mut rng = rng_for(self.seed, episode, step, Purpose::Camera);
+        let facing = matches!(state.spot, Spot::Delivery(_));
+        for i in 0..DEPTH_PER_STEP {
+            let near = facing && approach && (1..DEPTH_PER_STEP - 1).contains(&i);
+            let scene = DepthScene {
+                person: near.then_some(PersonInView {
+                    center_x: 80.0,
+                    depth_mm: 500,
+                }),
+                ..DepthScene::EMPTY
+            };
+            let mut failed = None;
+            t.publish_frame(|f: &mut DepthFrame| {
+                f.header.seq = slot0 + i;
+                f.header.timestamp_ns = at(i);
+                if let Err(e) =
+                    render_depth(&scene, &self.nuisance.depth, &mut rng, &mut f.depth_mm)
+                {
+                    failed = Some(e);
+                }
+            })?;
+            if let Some(e) = failed {
+                tracing::error!(%e, "depth frame not rendered");
+            }
+        }
+        let mut scene = self.layout.full_table();
+        let mut left = [0u8; robrl_domains::workspace::MAX_TOOLS];
+        for (slot, content) in scene
+            .slots
+            .iter_mut()
+            .enumerate()
+            .take(self.layout.n_slots())
+        {
+            let tool = usize::from(self.layout.tool_of_slot(slot));
+            let copies = self.layout.copies() as u8;
+            let on_table = copies - state.handed[tool].min(copies);
+            if left[tool] < on_table {
+                left[tool] += 1;
+            } else {
+                *content = SlotContent::Empty;
+            }
+        }
+        let light = Illumination::default();
+        for i in DEPTH_PER_STEP - RGB_PER_STEP..DEPTH_PER_STEP {
+            let (renderer, noise) = (&mut self.renderer, &self.nuisance.rgb);
+            let mut failed = None;
+            t.publish_frame(|f: &mut RgbFrame| {
+                f.header.seq = slot0 + i;
+                f.header.timestamp_ns = at(i);
+                if let Err(e) = renderer.render(&scene, &light, noise, &mut rng, &mut f.rgb) {
+                    failed = Some(e);
+                }
+            })?;
+            if let Some(e) = failed {
+                tracing::error!(%e, "table frame not rendered");
+            }
+        }
+        Ok(Burst {
+            from_ns: at(0),
+            through_ns: at(DEPTH_PER_STEP - 1),
+        })
+    }
+}
