@@ -24,7 +24,7 @@
 //! | `learner.attempts` | `32` | belief-update attempt cap, per particle | >= 1 |
 //! | `learner.prior_cache` | `out/priors` | directory of cached prior ensembles | non-empty path |
 //! | `learner.prior.epochs` | `2000` | full-batch epochs per prior member | >= 1 |
-//! | `learner.prior.samples` | `3000` | random-policy transitions per prior member | >= 1 |
+//! | `learner.prior.samples` | `3000` (otd), `10000` (std) | random-policy transitions per prior member | >= 1 |
 //! | `learner.prior.lr` | `0.1` | prior training learning rate | > 0, finite |
 //! | `learner.prior.hidden` | `128` | hidden width of the networks | 1..=4096 |
 //! | `learner.prior.dropout` | `0.1` | dropout rate | [0, 1) |

@@ -92,7 +92,8 @@ impl Default for RawLearner {
 #[serde(deny_unknown_fields, default, expecting = "a [learner.prior] table")]
 pub(crate) struct RawPrior {
     pub epochs: u64,
-    pub samples: u64,
+    /// Unset: the domain's default (3000 for otd, 10000 for std).
+    pub samples: Option<u64>,
     pub lr: f32,
     pub hidden: u64,
     pub dropout: f32,
@@ -100,9 +101,13 @@ pub(crate) struct RawPrior {
 }
 
 impl Default for RawPrior {
-    /// The learner's own defaults, so the two cannot drift apart.
+    /// The learner's own defaults, so the two cannot drift apart; the data size depends on
+    /// the domain and is left unset.
     fn default() -> Self {
-        Self::from(&PriorTraining::default())
+        Self {
+            samples: None,
+            ..Self::from(&PriorTraining::default())
+        }
     }
 }
 
@@ -110,7 +115,7 @@ impl From<&PriorTraining> for RawPrior {
     fn from(t: &PriorTraining) -> Self {
         Self {
             epochs: t.epochs as u64,
-            samples: t.samples as u64,
+            samples: Some(t.samples as u64),
             lr: t.learning_rate,
             hidden: t.hidden as u64,
             dropout: t.dropout,

@@ -23,6 +23,20 @@ fn embedded_default_parses_and_equals_the_defaults() {
 }
 
 #[test]
+fn the_prior_data_size_defaults_per_domain() {
+    let std = Overrides {
+        domain: Some("std".into()),
+        ..Overrides::default()
+    };
+    let c = Config::parse("", &Origin::Embedded, &std).expect("valid");
+    assert_eq!(c.learner.prior.samples, 10_000);
+    let c =
+        Config::parse("[learner.prior]\nsamples = 500\n", &Origin::Embedded, &std).expect("valid");
+    assert_eq!(c.learner.prior.samples, 500);
+    assert_eq!(Config::default().learner.prior.samples, 3000);
+}
+
+#[test]
 fn defaults_are_the_documented_ones() {
     let c = Config::default();
     assert_eq!(c.run.domain, DomainKind::Otd);

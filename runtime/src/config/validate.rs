@@ -79,7 +79,7 @@ pub(crate) fn check(raw: &RawConfig) -> Result<Config, Bad> {
         ));
     }
     Ok(Config {
-        learner: check_learner(&raw.learner)?,
+        learner: check_learner(&raw.learner, run.domain)?,
         world,
         actors,
         run,
@@ -129,7 +129,7 @@ fn check_planner(raw: &RawPlanner, domain: DomainKind) -> Result<PlannerSettings
     })
 }
 
-fn check_learner(raw: &RawLearner) -> Result<LearnerSettings, Bad> {
+fn check_learner(raw: &RawLearner, domain: DomainKind) -> Result<LearnerSettings, Bad> {
     let count = |key, value| -> Result<usize, Bad> {
         let value = at_least_one(key, value)?;
         usize::try_from(value).map_err(|_| bad(key, format!("too large (got {value})")))
@@ -156,7 +156,12 @@ fn check_learner(raw: &RawLearner) -> Result<LearnerSettings, Bad> {
         attempts_per_particle: at_least_one("learner.attempts", raw.attempts)?,
         prior_cache: raw.prior_cache.clone(),
         prior: PriorTraining {
-            samples: count("learner.prior.samples", prior.samples)?,
+            samples: count(
+                "learner.prior.samples",
+                prior
+                    .samples
+                    .unwrap_or(domain.default_prior_samples() as u64),
+            )?,
             epochs: count("learner.prior.epochs", prior.epochs)?,
             learning_rate: lr,
             hidden: within("learner.prior.hidden", prior.hidden, 1, 4096)? as usize,
