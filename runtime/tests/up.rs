@@ -263,8 +263,9 @@ fn killing_any_actor_mid_run_changes_no_return() {
                 break;
             }
             if journal_records(&out) >= 5 {
-                let pids = pids_with(&["actor", victim, &config_arg]);
-                if let Some(&pid) = pids.first() {
+                let needle = format!("actor {victim} --config");
+                let pids = pids_with(&[&needle, &config_arg]);
+                if let [pid] = pids[..] {
                     let status = Command::new("kill")
                         .args(["-KILL", &pid.to_string()])
                         .status()
@@ -282,6 +283,13 @@ fn killing_any_actor_mid_run_changes_no_return() {
         assert!(
             stdout.contains("1 restart(s)"),
             "the restart shows in the status lines:\n{stdout}"
+        );
+        let stderr = String::from_utf8_lossy(&output.stderr);
+        assert!(
+            stderr
+                .lines()
+                .any(|l| l.contains("restarting") && l.contains(&format!("actor={victim}"))),
+            "the supervisor restarted the {victim}:\n{stderr}"
         );
         assert_eq!(
             returns(&out.join("results.json")),
