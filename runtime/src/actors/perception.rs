@@ -18,6 +18,7 @@
 //! perception actor starts its basket tracking afresh (left for later: it should replay).
 
 use std::collections::{BTreeMap, VecDeque};
+use std::time::{Duration, Instant};
 
 use robrl_actors::camera::{DEPTH_HEIGHT, DEPTH_WIDTH, RGB_HEIGHT, RGB_WIDTH, TableLayout};
 use robrl_actors::perception::{
@@ -36,6 +37,10 @@ use crate::wire::{
     DepthFrame, Frame, Observation, ObservationSource, RgbFrame, SimScore, Status, StepOutcome,
     Stream,
 };
+
+/// How long a step with its outcome and score may wait for its frames before the wait is
+/// reported (logged and on `status`); the step is still published if they come later.
+pub const FRAME_TIMEOUT: Duration = Duration::from_secs(2);
 
 /// Frames kept per camera while their step is not yet known (the world films a step as a
 /// burst of at most 8 frames per camera).
@@ -59,6 +64,8 @@ pub struct PerceptionActor {
     rgb: VecDeque<Box<RgbFrame>>,
     episode: Option<u32>,
     last: Option<Key>,
+    /// The step waiting for its frames, since when, and whether the wait was reported.
+    waiting: Option<(Key, Instant, bool)>,
 }
 
 /// Why a step cannot be assembled yet or at all.
@@ -105,6 +112,7 @@ impl PerceptionActor {
             rgb: VecDeque::new(),
             episode: None,
             last: None,
+            waiting: None,
         })
     }
 
@@ -255,7 +263,13 @@ impl PerceptionActor {
         while let Some(&key) = self.outcomes.keys().next() {
             match self.assemble(key) {
                 Ok(obs) => t.send(&obs)?,
-                Err(Pending::Waiting) => return Ok(()),
+                Err(Pending::Waiting) => {
+                    let complete = self.scores.contains_key(&key);
+                    if complete && self.waiting.is_none_or(|(k, _, _)| k != key) {
+                        self.waiting = Some((key, Instant::now(), false));
+                    }
+                    return Ok(());
+                }
                 Err(Pending::Failed(why)) => {
                     tracing::error!(episode = key.0, step = key.1, %why, "perception failed: no observation for the step");
                     t.send(&Status {
@@ -267,6 +281,9 @@ impl PerceptionActor {
             self.outcomes.remove(&key);
             self.scores.remove(&key);
             self.last = Some(key);
+            if self.waiting.is_some_and(|(k, _, _)| k == key) {
+                self.waiting = None;
+            }
         }
         Ok(())
     }
@@ -295,5 +312,99 @@ impl<T: Transport> ActorCore<T> for PerceptionActor {
         self.receive(t)?;
         self.publish_ready(t)?;
         Ok(Flow::Continue)
+    }
+
+    /// A step that has its outcome and score but not its frames after [`FRAME_TIMEOUT`] is
+    /// reported once: the camera is silent, and nothing is published for the step meanwhile.
+    fn on_tick(&mut self, t: &mut T, now: Instant) -> Result<Flow, ActorError> {
+        if let Some((key, since, reported)) = &mut self.waiting
+            && !*reported
+            && now.saturating_duration_since(*since) >= FRAME_TIMEOUT
+        {
+            *reported = true;
+            let waited = now.saturating_duration_since(*since).as_secs_f64();
+            tracing::error!(
+                episode = key.0,
+                step = key.1,
+                waited,
+                "no camera frames for the step"
+            );
+            t.send(&Status {
+                actor: Actor::Perception.name().into(),
+                text: format!(
+                    "episode {} step {}: no camera frames for {waited:.1} s; no observation published",
+                    key.0, key.1
+                ),
+            })?;
+        }
+        Ok(Flow::Continue)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::Config;
+    use crate::transport::inproc::InprocTransport;
+    use crate::wire::RunPrefix;
+
+    #[test]
+    fn a_step_without_frames_is_reported_once_and_publishes_nothing() {
+        let prefix = RunPrefix::unique("perc").expect("valid");
+        let setup = RunSetup::new(Config::default(), prefix.clone()).expect("valid");
+        let domain = robrl_domains::Otd::with_order([0, 1, 2]);
+        let mut actor = PerceptionActor::new(&setup, &domain).expect("builds");
+        let mut me = InprocTransport::open(&prefix).expect("opens");
+        let mut world = InprocTransport::open(&prefix).expect("opens");
+        for stream in <PerceptionActor as ActorCore<InprocTransport>>::subscriptions(&actor) {
+            me.subscribe(*stream).expect("subscribes");
+        }
+        world.subscribe(Stream::Status).expect("subscribes");
+        world.subscribe(Stream::Observation).expect("subscribes");
+        world
+            .send(&StepOutcome {
+                run: setup.run,
+                episode: 0,
+                step: 0,
+                duration: 5,
+                robot_obs: vec![0],
+                position_m: Spot::ToolReception.position(),
+            })
+            .expect("sends");
+        world
+            .send(&SimScore {
+                run: setup.run,
+                episode: 0,
+                step: 0,
+                reward: -5.0,
+                terminal: false,
+                frames_from_ns: 1_000,
+                frames_through_ns: 2_000,
+                taken_tools: vec![None],
+            })
+            .expect("sends");
+        actor.on_wake(&mut me, Wake::default()).expect("handles");
+        let start = Instant::now();
+        actor.on_tick(&mut me, start).expect("ticks");
+        let mut statuses = Vec::new();
+        world
+            .receive(|s: Status| statuses.push(s))
+            .expect("receives");
+        assert!(statuses.is_empty(), "no report before the timeout");
+        for late in [FRAME_TIMEOUT, FRAME_TIMEOUT * 2] {
+            actor
+                .on_tick(&mut me, start + late + Duration::from_millis(10))
+                .expect("ticks");
+        }
+        world
+            .receive(|s: Status| statuses.push(s))
+            .expect("receives");
+        assert_eq!(statuses.len(), 1, "reported once: {statuses:?}");
+        assert!(statuses[0].text.contains("no camera frames"));
+        let mut observations = 0;
+        world
+            .receive(|_: Observation| observations += 1)
+            .expect("receives");
+        assert_eq!(observations, 0, "never an observation without frames");
     }
 }

@@ -57,6 +57,11 @@ pub trait ActorCore<T: Transport> {
     fn start(&mut self, transport: &mut T) -> Result<Flow, ActorError>;
     /// Called when a subscribed stream has pending samples (`wake` says which).
     fn on_wake(&mut self, transport: &mut T, wake: Wake) -> Result<Flow, ActorError>;
+    /// Called after every wait, at most [`ShellSettings::stop_check`] apart, with the time:
+    /// for timeouts of the core's own (a step whose data never came).
+    fn on_tick(&mut self, _transport: &mut T, _now: Instant) -> Result<Flow, ActorError> {
+        Ok(Flow::Continue)
+    }
 }
 
 /// How the shell paces itself.
@@ -137,6 +142,10 @@ pub fn run<T: Transport, C: ActorCore<T>>(
             next_beat = beat(transport)?;
         }
         if !wake.is_timeout() && core.on_wake(transport, wake)? == Flow::Done {
+            tracing::info!("done");
+            return Ok(Ended::Done);
+        }
+        if core.on_tick(transport, Instant::now())? == Flow::Done {
             tracing::info!("done");
             return Ok(Ended::Done);
         }
