@@ -19,6 +19,7 @@ use std::time::Instant;
 
 use robrl_actors::agent::StepContext;
 use robrl_actors::learner::agent::BeliefTracker;
+use robrl_actors::learner::prior::PriorEnsemble;
 use robrl_actors::learner::{BeliefSets, BeliefSettings};
 use robrl_domains::{FactoredPomdp, FeatureVec, discounted_return};
 use serde::Serialize;
@@ -140,6 +141,17 @@ impl std::fmt::Display for TimingSummary {
     }
 }
 
+/// What applying one step did.
+#[derive(Debug)]
+struct Applied {
+    /// The episode it ended, if it ended one.
+    done: Option<EpisodeDone>,
+    /// The run is complete.
+    complete: bool,
+    /// Belief update time, microseconds (0 when the step ended the episode).
+    update_us: u64,
+}
+
 /// Where the loop is: the step whose action and observation are awaited.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 struct Cursor {
@@ -167,7 +179,6 @@ pub struct LearnerActor<D: FactoredPomdp> {
     episode_misses: u32,
     returns: Vec<f64>,
     request_sent: Option<Instant>,
-    timing: StepTiming,
     timings: Vec<StepTiming>,
     rejected: u64,
     last_digest: u32,
@@ -178,8 +189,7 @@ pub struct LearnerActor<D: FactoredPomdp> {
 impl<D: FactoredPomdp> LearnerActor<D> {
     /// The learner of `setup`'s run on `domain`'s structure (its truth is never read); opens
     /// the run's journal, whose records are replayed at start.
-    pub fn new(setup: &RunSetup, domain: D) -> anyhow::Result<Self> {
-        let prior = setup.load_prior(&domain)?;
+    pub fn new(setup: &RunSetup, domain: D, prior: &PriorEnsemble) -> anyhow::Result<Self> {
         let cfg = &setup.config;
         let settings = BeliefSettings {
             particles: cfg.learner.particles,
@@ -213,7 +223,7 @@ impl<D: FactoredPomdp> LearnerActor<D> {
             horizon: domain.horizon(),
             discount: domain.discount(),
             obs_limits: domain.obs_schema().iter().map(|f| f.cardinality).collect(),
-            tracker: BeliefTracker::new(domain, &prior, settings),
+            tracker: BeliefTracker::new(domain, prior, settings),
             run: setup.run,
             seed: cfg.run.seed,
             episodes: cfg.run.episodes,
@@ -230,7 +240,6 @@ impl<D: FactoredPomdp> LearnerActor<D> {
             episode_misses: 0,
             returns: Vec::new(),
             request_sent: None,
-            timing: StepTiming::default(),
             timings: Vec::new(),
             rejected: 0,
             last_digest: 0,
@@ -239,9 +248,8 @@ impl<D: FactoredPomdp> LearnerActor<D> {
         })
     }
 
-    /// Applies one journaled step; `Some(ended episode)` when it ended one, and whether the run
-    /// is complete.
-    fn apply(&mut self, record: &StepRecord) -> (Option<EpisodeDone>, bool) {
+    /// Applies one journaled step.
+    fn apply(&mut self, record: &StepRecord) -> Applied {
         self.rewards.push(record.reward);
         self.episode_sims += record.simulations;
         self.episode_misses += u32::from(record.missed_deadline);
@@ -269,8 +277,11 @@ impl<D: FactoredPomdp> LearnerActor<D> {
                 };
                 self.tracker.begin_episode(self.seed, self.at.episode);
             }
-            self.timing.update_us = 0;
-            return (Some(done), complete);
+            return Applied {
+                done: Some(done),
+                complete,
+                update_us: 0,
+            };
         }
         let ctx = StepContext {
             run_seed: self.seed,
@@ -283,7 +294,7 @@ impl<D: FactoredPomdp> LearnerActor<D> {
         let stats = self
             .tracker
             .observe(&ctx, record.action as usize, &obs, record.reward);
-        self.timing.update_us = started.elapsed().as_micros() as u64;
+        let update_us = started.elapsed().as_micros() as u64;
         if stats.fallback_resampled || stats.fallback_unmatched {
             tracing::warn!(
                 episode = record.episode,
@@ -294,11 +305,16 @@ impl<D: FactoredPomdp> LearnerActor<D> {
             );
         }
         self.at.step += 1;
-        (None, false)
+        Applied {
+            done: None,
+            complete: false,
+            update_us,
+        }
     }
 
-    /// Publishes the belief of the current step and asks the planner for its action.
-    fn request<T: Transport>(&mut self, t: &mut T) -> Result<(), ActorError> {
+    /// Publishes the belief of the current step and asks the planner for its action; returns
+    /// the microseconds the arena took to lay out and publish.
+    fn request<T: Transport>(&mut self, t: &mut T) -> Result<u64, ActorError> {
         let belief = self
             .tracker
             .belief()
@@ -327,7 +343,7 @@ impl<D: FactoredPomdp> LearnerActor<D> {
         };
         let started = Instant::now();
         let header = t.publish_belief(&input)?;
-        self.timing.publish_us = started.elapsed().as_micros() as u64;
+        let publish_us = started.elapsed().as_micros() as u64;
         self.last_digest = header.digest;
         // Stamped before the send: once it is out, the planner may take this core at once.
         self.request_sent = Some(Instant::now());
@@ -338,7 +354,7 @@ impl<D: FactoredPomdp> LearnerActor<D> {
             steps_left: (self.horizon - self.at.step as usize) as u32,
             belief_sent_ns: wall_ns(),
         })?;
-        Ok(())
+        Ok(publish_us)
     }
 
     fn valid(&self, obs: &Observation) -> Result<(), String> {
@@ -387,8 +403,8 @@ impl<D: FactoredPomdp> LearnerActor<D> {
             .append(&record)
             .map_err(|e| ActorError::core(e.to_string()))?;
         let journal_us = journaled.elapsed().as_micros() as u64;
-        let (done, complete) = self.apply(&record);
-        let timing = StepTiming {
+        let applied = self.apply(&record);
+        let mut timing = StepTiming {
             episode: record.episode,
             step: record.step,
             simulations: action.simulations,
@@ -399,21 +415,19 @@ impl<D: FactoredPomdp> LearnerActor<D> {
             loop_us,
             overhead_us: loop_us.saturating_sub(action.planning_us),
             journal_us,
-            ..self.timing.clone()
+            update_us: applied.update_us,
+            publish_us: 0,
         };
-        if let Some(done) = done {
+        if let Some(done) = applied.done {
             t.send(&done)?;
         }
-        if complete {
+        if applied.complete {
             self.timings.push(timing);
             self.write_results()?;
             return Ok(Flow::Done);
         }
-        self.request(t)?;
-        self.timings.push(StepTiming {
-            publish_us: self.timing.publish_us,
-            ..timing
-        });
+        timing.publish_us = self.request(t)?;
+        self.timings.push(timing);
         Ok(Flow::Continue)
     }
 
@@ -473,7 +487,7 @@ impl<D: FactoredPomdp, T: Transport> ActorCore<T> for LearnerActor<D> {
                     record.episode, record.step, self.at.episode, self.at.step
                 )));
             }
-            if self.apply(record).1 {
+            if self.apply(record).complete {
                 tracing::info!("the journal holds the complete run");
                 self.write_results()?;
                 return Ok(Flow::Done);

@@ -16,6 +16,7 @@ use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 use robrl_actors::agent::StepContext;
 use robrl_actors::clock::MonotonicClock;
 use robrl_actors::learner::mlp::{MlpRef, MlpShape};
+use robrl_actors::learner::prior::PriorEnsemble;
 use robrl_actors::learner::{BaModel, BeliefView, NetSpec, NetsRef, Variant, plan_on};
 use robrl_actors::planner::{Pomcp, PomcpConfig};
 use robrl_domains::{FactoredPomdp, FeatureVec};
@@ -88,13 +89,15 @@ impl BeliefView for ArenaBelief<'_> {
         self.view.particles()
     }
 
+    /// Called once per simulation (the root sample): fills the features in place, no allocation.
     fn state(&self, particle: usize) -> FeatureVec {
-        let values: Vec<u16> = self
-            .view
-            .particle_state(particle)
-            .map(Iterator::collect)
-            .unwrap_or_default();
-        FeatureVec::from_slice(&values)
+        let mut features = FeatureVec::zeros(self.view.shape().state_len);
+        if let Some(values) = self.view.particle_state(particle) {
+            for (i, v) in values.enumerate() {
+                features.set(i, v);
+            }
+        }
+        features
     }
 
     fn set_of(&self, particle: usize) -> u32 {
@@ -114,17 +117,6 @@ impl BeliefView for ArenaBelief<'_> {
     }
 }
 
-/// Deadline statistics of a planner process.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
-pub struct DeadlineStats {
-    /// Steps planned.
-    pub planned: u64,
-    /// Steps whose action came after the deadline.
-    pub misses: u64,
-    /// Longest planning time, microseconds.
-    pub max_us: u64,
-}
-
 /// The planner actor.
 pub struct PlannerActor<D: FactoredPomdp, T: Transport> {
     model: BaModel<D>,
@@ -138,22 +130,23 @@ pub struct PlannerActor<D: FactoredPomdp, T: Transport> {
     belief: Option<T::Belief>,
     pending: Option<PlanRequest>,
     answered: Option<ActionMsg>,
-    stats: DeadlineStats,
+    /// Actions that came after their deadline, since this process started.
+    misses: u64,
 }
 
 impl<D: FactoredPomdp, T: Transport> std::fmt::Debug for PlannerActor<D, T> {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("PlannerActor")
             .field("run", &self.run)
-            .field("stats", &self.stats)
+            .field("misses", &self.misses)
             .finish_non_exhaustive()
     }
 }
 
 impl<D: FactoredPomdp, T: Transport> PlannerActor<D, T> {
-    /// The planner of `setup`'s run on `domain`'s structure (its truth is never read).
-    pub fn new(setup: &RunSetup, domain: D) -> anyhow::Result<Self> {
-        let prior = setup.load_prior(&domain)?;
+    /// The planner of `setup`'s run on `domain`'s structure (its truth is never read), with
+    /// the run's `prior` (for the network shapes and the model).
+    pub fn new(setup: &RunSetup, domain: D, prior: &PriorEnsemble) -> Self {
         let shapes = [
             prior.header.transition_shape.clone(),
             prior.header.observation_shape.clone(),
@@ -161,7 +154,7 @@ impl<D: FactoredPomdp, T: Transport> PlannerActor<D, T> {
         let state_len = domain.state_schema().len();
         let spec = NetSpec::new(&domain, Variant::Factored);
         let planner = &setup.config.planner;
-        Ok(Self {
+        Self {
             model: BaModel::new(domain, spec, prior.particles()),
             shapes,
             state_len,
@@ -177,8 +170,8 @@ impl<D: FactoredPomdp, T: Transport> PlannerActor<D, T> {
             belief: None,
             pending: None,
             answered: None,
-            stats: DeadlineStats::default(),
-        })
+            misses: 0,
+        }
     }
 
     fn try_plan(&mut self, t: &mut T) -> Result<(), ActorError> {
@@ -226,17 +219,15 @@ impl<D: FactoredPomdp, T: Transport> PlannerActor<D, T> {
             &clock,
         );
         let planning_us = started.elapsed().as_micros() as u64;
-        self.stats.planned += 1;
         let missed_deadline = started.elapsed() > self.deadline;
-        self.stats.misses += u64::from(missed_deadline);
+        self.misses += u64::from(missed_deadline);
         if missed_deadline {
             tracing::warn!(
                 planning_us,
-                misses = self.stats.misses,
+                misses = self.misses,
                 "the action came after the deadline"
             );
         }
-        self.stats.max_us = self.stats.max_us.max(planning_us);
         let msg = ActionMsg {
             run: self.run,
             episode: request.episode,

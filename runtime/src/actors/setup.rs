@@ -7,7 +7,7 @@ use std::sync::atomic::AtomicBool;
 
 use anyhow::{Context, Result};
 use robrl_actors::learner::Variant;
-use robrl_actors::learner::prior::{PriorEnsemble, expected_header};
+use robrl_actors::learner::prior::{PriorEnsemble, PriorHeader, expected_header};
 use robrl_domains::{FactoredPomdp, SimulatedDomain};
 
 use super::shell::{self, ActorCore, Ended, ShellSettings};
@@ -44,29 +44,25 @@ impl RunSetup {
         })
     }
 
-    /// Where the prior of `domain` for this run is cached.
-    pub fn prior_path<D: FactoredPomdp>(&self, domain: &D) -> PathBuf {
-        cache_path(
-            &self.config.learner.prior_cache,
-            &expected_header(
-                domain,
-                Variant::Factored,
-                &self.config.learner.prior,
-                self.world.prior_params(),
-            ),
-        )
-    }
-
-    /// Reads this run's prior (the supervisor trained it before starting the actors).
-    pub fn load_prior<D: FactoredPomdp>(&self, domain: &D) -> Result<PriorEnsemble> {
-        let expected = expected_header(
+    /// The header this run's prior of `domain` must have.
+    fn prior_header<D: FactoredPomdp>(&self, domain: &D) -> PriorHeader {
+        expected_header(
             domain,
             Variant::Factored,
             &self.config.learner.prior,
             self.world.prior_params(),
-        );
-        let path = self.prior_path(domain);
-        read_prior(&path, &expected).map_err(|e| anyhow::anyhow!("{e}"))
+        )
+    }
+
+    /// Where the prior of `domain` for this run is cached.
+    pub fn prior_path<D: FactoredPomdp>(&self, domain: &D) -> PathBuf {
+        cache_path(&self.config.learner.prior_cache, &self.prior_header(domain))
+    }
+
+    /// Reads this run's prior (the supervisor trained it before starting the actors).
+    pub fn load_prior<D: FactoredPomdp>(&self, domain: &D) -> Result<PriorEnsemble> {
+        read_prior(&self.prior_path(domain), &self.prior_header(domain))
+            .map_err(|e| anyhow::anyhow!("{e}"))
     }
 
     /// The output directory.
@@ -113,48 +109,46 @@ fn run_on<D: SimulatedDomain + Sync + 'static>(
     stop: &Arc<AtomicBool>,
 ) -> Result<Ended> {
     let settings = ShellSettings::default();
-    let options = match actor {
-        Actor::Learner => {
-            let prior = setup.load_prior(&domain)?;
-            Iceoryx2Options {
-                belief_initial_floats: max_arena_floats(
-                    &prior,
-                    setup.config.learner.particles,
-                    domain.state_schema().len(),
-                )?,
-            }
-        }
-        _ => Iceoryx2Options::default(),
+    let open = |options| {
+        Iceoryx2Transport::open_with(&setup.prefix, actor.name(), options)
+            .with_context(|| format!("opening the {actor} endpoint"))
     };
-    let mut transport = Iceoryx2Transport::open_with(&setup.prefix, actor.name(), options)
-        .with_context(|| format!("opening the {actor} endpoint"))?;
     match actor {
         Actor::World => drive(
-            &mut transport,
+            &mut open(Iceoryx2Options::default())?,
             super::world::WorldActor::new(&setup, domain)?,
             stop,
             settings,
         ),
         Actor::Controller => drive(
-            &mut transport,
+            &mut open(Iceoryx2Options::default())?,
             super::controller::ControllerActor::new(&setup, domain)?,
             stop,
             settings,
         ),
-        Actor::Planner => drive(
-            &mut transport,
-            super::planner::PlannerActor::new(&setup, domain)?,
-            stop,
-            settings,
-        ),
-        Actor::Learner => drive(
-            &mut transport,
-            super::learner::LearnerActor::new(&setup, domain)?,
-            stop,
-            settings,
-        ),
+        Actor::Planner => {
+            let prior = setup.load_prior(&domain)?;
+            drive(
+                &mut open(Iceoryx2Options::default())?,
+                super::planner::PlannerActor::new(&setup, domain, &prior),
+                stop,
+                settings,
+            )
+        }
+        Actor::Learner => {
+            let prior = setup.load_prior(&domain)?;
+            let options = Iceoryx2Options {
+                belief_initial_floats: max_arena_floats(
+                    &prior,
+                    setup.config.learner.particles,
+                    domain.state_schema().len(),
+                )?,
+            };
+            let learner = super::learner::LearnerActor::new(&setup, domain, &prior)?;
+            drive(&mut open(options)?, learner, stop, settings)
+        }
         Actor::Perception => drive(
-            &mut transport,
+            &mut open(Iceoryx2Options::default())?,
             super::perception::PerceptionActor::new(&setup, &domain)?,
             stop,
             settings,
