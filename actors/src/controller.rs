@@ -10,7 +10,7 @@
 //! - A request for an older step than the last one finished is refused, never executed; so is
 //!   a request for another step while one runs (the robot is mid-motion).
 
-use robrl_domains::workspace::{MAX_HUMANS, MacroAction, MacroOutcome, Primitive};
+use robrl_domains::workspace::{MacroAction, MacroOutcome, Primitive};
 use serde::{Deserialize, Serialize};
 
 /// Identifies one macro step of a run.
@@ -83,11 +83,7 @@ impl Controller {
             key,
             plan,
             next: 1,
-            outcome: MacroOutcome {
-                duration: 0,
-                handed_over: false,
-                served: [false; MAX_HUMANS],
-            },
+            outcome: MacroOutcome::NONE,
         });
         Accepted::Started(first)
     }
@@ -96,11 +92,7 @@ impl Controller {
     /// once the macro-action finished (then [`Controller::last_finished`] has its outcome).
     pub fn confirmed(&mut self, done: MacroOutcome) -> Option<Primitive> {
         let running = self.running.as_mut()?;
-        running.outcome.duration += done.duration;
-        running.outcome.handed_over |= done.handed_over;
-        for (all, now) in running.outcome.served.iter_mut().zip(done.served) {
-            *all |= now;
-        }
+        running.outcome.absorb(done);
         if let Some(&next) = running.plan.get(running.next) {
             running.next += 1;
             return Some(next);

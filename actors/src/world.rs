@@ -11,7 +11,7 @@
 //! - A command for an older episode or step, or out of sequence, is refused with a typed
 //!   [`WorldError`]; the world does not move.
 
-use robrl_domains::workspace::{MAX_HUMANS, MacroAction, MacroOutcome, Primitive, WorldState};
+use robrl_domains::workspace::{MacroAction, MacroOutcome, Primitive, WorldState};
 use robrl_domains::{FeatureVec, SimulatedDomain, Transition};
 
 use serde::{Deserialize, Serialize};
@@ -206,11 +206,7 @@ impl<D: SimulatedDomain> WorldCore<D> {
                 action,
                 before: self.state,
                 next_seq: 0,
-                total: MacroOutcome {
-                    duration: 0,
-                    handed_over: false,
-                    served: [false; MAX_HUMANS],
-                },
+                total: MacroOutcome::NONE,
             },
         };
         if seq != running.next_seq {
@@ -236,11 +232,7 @@ impl<D: SimulatedDomain> WorldCore<D> {
             .domain
             .workspace()
             .primitive_step(&mut self.state, primitive);
-        running.total.duration += done.duration;
-        running.total.handed_over |= done.handed_over;
-        for (all, now) in running.total.served.iter_mut().zip(done.served) {
-            *all |= now;
-        }
+        running.total.absorb(done);
         running.next_seq += 1;
         let concluded = if matches!(primitive, Primitive::Arrive(_)) {
             let mut rng = rng_for(self.run_seed, key.episode, key.step + 1, Purpose::World);

@@ -37,7 +37,6 @@ mod tests {
     use rand_pcg::Pcg64Mcg;
 
     use super::*;
-    use crate::workspace::Primitive;
     use crate::{Otd, Speedy};
 
     fn primitive_path_equals_step<D: SimulatedDomain>(domain: &D, actions: &[usize]) {
@@ -46,22 +45,9 @@ mod tests {
             let one_call = domain.step(&state, a, &mut Pcg64Mcg::seed_from_u64(k as u64));
             let action = domain.workspace().macro_action(a).expect("in range");
             let mut after = state;
-            let mut total = MacroOutcome {
-                duration: 0,
-                handed_over: false,
-                served: [false; crate::workspace::MAX_HUMANS],
-            };
+            let mut total = MacroOutcome::NONE;
             for primitive in domain.workspace().primitive_plan(&state, action) {
-                let done = domain.workspace().primitive_step(&mut after, primitive);
-                total.duration += done.duration;
-                total.handed_over |= done.handed_over;
-                for (all, now) in total.served.iter_mut().zip(done.served) {
-                    *all |= now;
-                }
-                assert!(matches!(
-                    primitive,
-                    Primitive::Proceed(_) | Primitive::Arrive(_)
-                ));
+                total.absorb(domain.workspace().primitive_step(&mut after, primitive));
             }
             let concluded = domain.conclude(
                 &state,

@@ -243,6 +243,24 @@ pub struct MacroOutcome {
     pub served: [bool; MAX_HUMANS],
 }
 
+impl MacroOutcome {
+    /// Nothing done yet: no time, no hand-over, nobody served.
+    pub const NONE: MacroOutcome = MacroOutcome {
+        duration: 0,
+        handed_over: false,
+        served: [false; MAX_HUMANS],
+    };
+
+    /// Adds the primitive step `step` to this running total.
+    pub fn absorb(&mut self, step: MacroOutcome) {
+        self.duration += step.duration;
+        self.handed_over |= step.handed_over;
+        for (all, now) in self.served.iter_mut().zip(step.served) {
+            *all |= now;
+        }
+    }
+}
+
 impl WorkspaceConfig {
     /// The state at an episode start: robot at the start, empty basket, full table, fresh humans.
     pub fn initial_state(&self) -> WorldState {
@@ -311,8 +329,7 @@ impl WorkspaceConfig {
     pub fn primitive_step(&self, state: &mut WorldState, primitive: Primitive) -> MacroOutcome {
         let mut outcome = MacroOutcome {
             duration: 1,
-            handed_over: false,
-            served: [false; MAX_HUMANS],
+            ..MacroOutcome::NONE
         };
         if let Primitive::Arrive(action) = primitive {
             state.spot = action.goal();
