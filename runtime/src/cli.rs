@@ -76,6 +76,10 @@ pub struct UpArgs {
     /// world.mode: lockstep or realtime.
     #[arg(long)]
     pub mode: Option<String>,
+    /// world.observations: perception (the default) or ground-truth (a test path that bypasses
+    /// the cameras and the perception actor).
+    #[arg(long)]
+    pub observations: Option<String>,
     /// No progress bar while a prior trains.
     #[arg(long)]
     pub quiet: bool,
@@ -100,6 +104,7 @@ impl UpArgs {
             particles: self.particles,
             prior_cache: self.prior_cache.clone(),
             mode: self.mode.clone(),
+            observations: self.observations.clone(),
             ..Default::default()
         })
     }

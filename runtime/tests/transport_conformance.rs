@@ -15,7 +15,7 @@ use std::time::{Duration, Instant};
 use robrl_runtime::transport::iceoryx2::Iceoryx2Transport;
 use robrl_runtime::transport::inproc::InprocTransport;
 use robrl_runtime::transport::{BeliefSample, Transport};
-use robrl_runtime::wire::services::{remove_run_files, run_files};
+use robrl_runtime::wire::services::{qos, remove_run_files, run_files};
 use robrl_runtime::wire::{
     ActionMsg, ArenaInput, DepthFrame, Frame, Heartbeat, Message, Observation, ObservationSource,
     PlanRequest, RejectReason, RgbFrame, RunPrefix, Status, StepOutcome, Stream, WIRE_VERSION,
@@ -362,6 +362,50 @@ fn late_subscriber_gets_the_last_sample<F: Fixture>() {
     fx.assert_clean();
 }
 
+/// A restarted perception actor reads the step in progress: a late subscriber to a frame stream
+/// gets the stream's last `history` frames (a step's burst), oldest first.
+fn late_frame_subscriber_gets_the_last_burst<F: Fixture>() {
+    let fx = fixture::<F>("burst");
+    let depth = qos(Stream::DepthFrame).history as u64;
+    let stop = AtomicBool::new(false);
+    let (published, ready) = mpsc::channel();
+    thread::scope(|scope| {
+        let publisher = scope.spawn(|| {
+            let mut camera = fx.open("camera");
+            for seq in 1..=depth + 3 {
+                camera
+                    .publish_frame::<DepthFrame>(|f| f.header.seq = seq)
+                    .expect("publishes");
+            }
+            published.send(()).expect("main is listening");
+            while !stop.load(Ordering::Relaxed) {
+                camera.wait(Duration::from_millis(20)).expect("waits");
+            }
+        });
+        let stopper = SetOnDrop(&stop);
+        ready.recv().expect("the camera published");
+        {
+            let mut late = fx.open("restarted");
+            late.subscribe(Stream::DepthFrame).expect("subscribes");
+            let mut seqs = Vec::new();
+            let deadline = Instant::now() + PATIENCE;
+            while (seqs.len() as u64) < depth {
+                assert!(
+                    Instant::now() < deadline,
+                    "history did not arrive: {seqs:?}"
+                );
+                late.wait(Duration::from_millis(50)).expect("waits");
+                late.receive_frames::<DepthFrame>(|f| seqs.push(f.header().seq))
+                    .expect("receives");
+            }
+            assert_eq!(seqs, (4..=depth + 3).collect::<Vec<_>>());
+        }
+        drop(stopper);
+        publisher.join().expect("the camera thread succeeds");
+    });
+    fx.assert_clean();
+}
+
 fn wait_times_out_without_a_message<F: Fixture>() {
     let fx = fixture::<F>("timeout");
     {
@@ -633,6 +677,7 @@ conformance!(
     control_messages_round_trip,
     bad_frames_are_rejected_and_counted,
     late_subscriber_gets_the_last_sample,
+    late_frame_subscriber_gets_the_last_burst,
     wait_times_out_without_a_message,
     wait_wakes_on_a_notification,
     buffers_drop_the_oldest_on_overflow,

@@ -144,11 +144,44 @@ fn returns(results: &Path) -> Vec<f64> {
 }
 
 fn up(config: &Path) -> Output {
-    robrl()
+    let child = robrl()
         .args(["up", "--quiet", "--config"])
         .arg(config)
-        .output()
-        .expect("robrl up runs")
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("robrl up starts");
+    finish(child)
+}
+
+/// Longest a test run of `robrl up` may take: a stalled run fails its test instead of hanging.
+const RUN_LIMIT: Duration = Duration::from_secs(120);
+
+/// Waits for `child` at most [`RUN_LIMIT`]; a run still going then is stopped (SIGTERM: the
+/// supervisor stops its actors) and the test fails with its output.
+fn finish(child: std::process::Child) -> Output {
+    let pid = child.id().to_string();
+    let (done, finished) = std::sync::mpsc::channel::<()>();
+    let watchdog = std::thread::spawn(move || {
+        let stalled = matches!(
+            finished.recv_timeout(RUN_LIMIT),
+            Err(std::sync::mpsc::RecvTimeoutError::Timeout)
+        );
+        if stalled {
+            let _ = Command::new("kill").args(["-TERM", &pid]).status();
+        }
+        stalled
+    });
+    let output = child.wait_with_output().expect("robrl up ends");
+    drop(done);
+    let stalled = watchdog.join().expect("the watchdog ends");
+    assert!(
+        !stalled,
+        "robrl up stalled for {RUN_LIMIT:?}:\n{}\n{}",
+        String::from_utf8_lossy(&output.stdout),
+        String::from_utf8_lossy(&output.stderr)
+    );
+    output
 }
 
 #[test]
@@ -180,29 +213,32 @@ fn up_and_experiment_give_identical_returns() {
     );
 }
 
+/// The default runs observe through the cameras; the ground-truth test path must agree with it
+/// and with the in-process experiment, on both domains.
 #[test]
-fn observations_from_perception_give_the_returns_of_the_stand_in() {
+fn perception_and_the_ground_truth_path_give_the_same_returns() {
     for setup in [Setup::new(), Setup::of("std", "10,20")] {
         let expected = setup.experiment(3, 64);
-        let (config, out) = setup.config_with("perceived", 3, 64, PERCEPTION);
-        let output = up(&config);
-        assert_success(&output, "robrl up with observations from perception");
-        assert_eq!(
-            returns(&out.join("results.json")),
-            expected,
-            "{}: perception changed the returns",
-            setup.domain
-        );
+        for (name, extra) in [("perceived", ""), ("ground-truth", GROUND_TRUTH)] {
+            let (config, out) = setup.config_with(name, 3, 64, extra);
+            let output = up(&config);
+            assert_success(&output, name);
+            assert_eq!(
+                returns(&out.join("results.json")),
+                expected,
+                "{}: the {name} run changed the returns",
+                setup.domain
+            );
+            let stderr = String::from_utf8_lossy(&output.stderr);
+            assert!(!stderr.contains("perception failed"), "{stderr}");
+        }
     }
 }
 
-/// Observations assembled by the perception actor from the world's camera frames.
-const PERCEPTION: &str = r#"
+/// The test path: the world reads each observation off its own state.
+const GROUND_TRUTH: &str = r#"
 [world]
-observations = "perception"
-
-[actors]
-start = ["world", "perception", "controller", "planner", "learner"]
+observations = "ground-truth"
 "#;
 
 /// The pids of the processes whose command line contains every one of `needles`.
@@ -241,12 +277,25 @@ fn journal_records(out: &Path) -> usize {
     n
 }
 
+/// Journaled steps before the kill: episode 4, step 6, when the basket, the table and the
+/// human's stage all carry state from earlier steps.
+const KILL_AFTER_STEPS: usize = 66;
+
 #[test]
 fn killing_any_actor_mid_run_changes_no_return() {
     let setup = Setup::new();
-    let expected = setup.experiment(4, 1500);
-    for victim in ["learner", "planner", "world", "controller"] {
-        let (config, out) = setup.config(victim, 4, 1500);
+    // 200 simulations: with these small networks every episode's return differs (-49.03,
+    // -23.83, 28.15, 92.93), so a trajectory changed by the restart shows (at 1500 the agent
+    // is stuck at -23.83 every episode, which could hide a change).
+    let expected = setup.experiment(4, 200);
+    let distinct: std::collections::BTreeSet<u64> = expected.iter().map(|r| r.to_bits()).collect();
+    assert_eq!(
+        distinct.len(),
+        expected.len(),
+        "returns differ by episode: {expected:?}"
+    );
+    for victim in ["learner", "planner", "world", "controller", "perception"] {
+        let (config, out) = setup.config(victim, 4, 200);
         // The supervisor hands its actors the resolved config it writes into the output dir.
         let config_arg = out.join("config.toml").display().to_string();
         let mut child = robrl()
@@ -262,7 +311,7 @@ fn killing_any_actor_mid_run_changes_no_return() {
             if child.try_wait().expect("waitable").is_some() {
                 break;
             }
-            if journal_records(&out) >= 5 {
+            if journal_records(&out) >= KILL_AFTER_STEPS {
                 let needle = format!("actor {victim} --config");
                 let pids = pids_with(&[&needle, &config_arg]);
                 if let [pid] = pids[..] {
@@ -276,7 +325,7 @@ fn killing_any_actor_mid_run_changes_no_return() {
             }
             std::thread::sleep(Duration::from_millis(2));
         }
-        let output = child.wait_with_output().expect("robrl up ends");
+        let output = finish(child);
         assert!(killed, "the {victim} was found and killed mid-run");
         assert_success(&output, "robrl up with a killed actor");
         let stdout = String::from_utf8_lossy(&output.stdout);

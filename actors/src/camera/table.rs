@@ -142,7 +142,9 @@ impl ToolKind {
 }
 
 /// What one slot holds.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Default)]
+#[derive(
+    Clone, Copy, Debug, PartialEq, Eq, Hash, Default, serde::Serialize, serde::Deserialize,
+)]
 pub enum SlotContent {
     /// Nothing: the table shows.
     #[default]
@@ -152,7 +154,7 @@ pub enum SlotContent {
 }
 
 /// Where the slots are in the image.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct TableLayout {
     n_tools: u8,
     copies: u8,

@@ -27,7 +27,7 @@ use super::{ConfigError, require};
 pub const AT_SPOT_TOLERANCE_M: f64 = 0.3;
 
 /// Which observation vector the domain has.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub enum ObservationLayout {
     /// `[room, basket bit per tool, stage of the human in the work room]`.
     Otd,
@@ -37,7 +37,7 @@ pub enum ObservationLayout {
 }
 
 /// What the robot knows about a human's tool order.
-#[derive(Clone, Debug, PartialEq, Eq)]
+#[derive(Clone, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub enum HumanOrder {
     /// The tools it takes, stage by stage.
     Known(Vec<u8>),
@@ -157,8 +157,9 @@ pub struct StepPerception<'a> {
     pub taken_tools: &'a [Option<u8>],
 }
 
-/// Assembles observations and tracks the basket over an episode.
-#[derive(Clone, Debug)]
+/// Assembles observations and tracks the basket over an episode. Serde: its working state, for
+/// an actor that must continue after a restart.
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct ObservationAssembler {
     kind: ObservationLayout,
     rooms: Layout,

@@ -119,7 +119,7 @@ pub enum DepthVerdict {
     },
 }
 
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 enum Presence {
     Unknown,
     Clear,
@@ -132,8 +132,10 @@ struct FrameStats {
     below_exit: u32,
 }
 
-/// Counts approaches per human (see the module guarantees).
-#[derive(Clone, Debug)]
+/// Counts approaches per human (see the module guarantees). Serde: its working state, for an
+/// actor that must continue after a restart (the stream's last frame is not kept, see
+/// [`StreamMonitor`]).
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct StepCounter {
     config: StepCounterConfig,
     counts: Vec<u32>,
@@ -165,10 +167,13 @@ impl StepCounter {
         &self.config
     }
 
-    /// Starts an episode: every count back to 0, faults cleared.
+    /// Starts an episode: every count back to 0, faults cleared, facing nobody (the robot starts
+    /// at its start spot), so the time between episodes is no blind span.
     pub fn reset_episode(&mut self) {
         self.counts.fill(0);
         self.faults.fill(None);
+        self.watching = None;
+        self.presence = Presence::Unknown;
     }
 
     /// The robot now faces `human`'s delivery spot (`None`: nobody), from `now_ns` on.
@@ -445,6 +450,77 @@ mod tests {
                 self.show(Some(d));
             }
         }
+    }
+
+    #[test]
+    fn the_pause_between_episodes_is_no_blind_span() {
+        let mut rig = Rig::new();
+        rig.show(None);
+        rig.walk(&[2000, 600, 2000]);
+        rig.show(None);
+        assert_eq!(rig.counter.count(0), Ok(1));
+        // The next episode starts much later, and its first step delivers to the same human.
+        rig.counter.reset_episode();
+        rig.seq += 1000;
+        let start = (rig.seq + 1) * PERIOD;
+        rig.counter.watch(Some(0), start).expect("human 0");
+        rig.show(None);
+        rig.walk(&[2000, 600, 2000]);
+        assert_eq!(
+            rig.counter.count(0),
+            Ok(1),
+            "a count, not a blind-span error"
+        );
+    }
+
+    #[test]
+    fn a_saved_counter_continues_where_the_original_would() {
+        let mut rig = Rig::new();
+        rig.show(None);
+        // Saved in the middle of an approach, as a killed actor's last state may be.
+        rig.walk(&[2000, 900, 600, 450]);
+        let saved = serde_json::to_string(&rig.counter).expect("serializes");
+        assert!(
+            saved.len() < 4096,
+            "no frame in the state: {} bytes",
+            saved.len()
+        );
+        let mut restored: StepCounter = serde_json::from_str(&saved).expect("deserializes");
+        let mut original = rig.counter.clone();
+        let frames: Vec<Vec<u16>> = [Some(450), Some(900), Some(2500), None, Some(600), None]
+            .iter()
+            .map(|&d| {
+                rig.show(d);
+                rig.frame.clone()
+            })
+            .collect();
+        for (i, frame) in frames.iter().enumerate() {
+            let meta = FrameMeta {
+                seq: 10 + i as u64,
+                timestamp_ns: (10 + i as u64) * PERIOD,
+            };
+            assert_eq!(
+                restored.process(meta, DEPTH_WIDTH, DEPTH_HEIGHT, frame),
+                original.process(meta, DEPTH_WIDTH, DEPTH_HEIGHT, frame),
+                "frame {i}"
+            );
+        }
+        assert_eq!(
+            restored.count(0),
+            Ok(2),
+            "the approach in progress counted once"
+        );
+        assert_eq!(restored.count(0), original.count(0));
+        // A frame already seen before the save stays stale after it.
+        let old = FrameMeta {
+            seq: 3,
+            timestamp_ns: 3 * PERIOD,
+        };
+        let mut fresh: StepCounter = serde_json::from_str(&saved).expect("deserializes");
+        assert_eq!(
+            fresh.process(old, DEPTH_WIDTH, DEPTH_HEIGHT, &frames[0]),
+            DepthVerdict::Stale
+        );
     }
 
     #[test]

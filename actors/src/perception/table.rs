@@ -71,7 +71,7 @@ pub enum TableError {
 }
 
 /// The contents of every slot at one time.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub struct TableReading {
     /// Content of each slot (slots past `n_slots` are empty).
     pub slots: [SlotContent; MAX_SLOTS],
@@ -116,8 +116,9 @@ pub enum TableVerdict {
     },
 }
 
-/// Reads the table (see the module guarantees).
-#[derive(Clone, Debug)]
+/// Reads the table (see the module guarantees). Serde: its working state, for an actor that
+/// must continue after a restart (the stream's last frame is not kept, see [`StreamMonitor`]).
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct TableDetector {
     config: TableDetectorConfig,
     layout: TableLayout,

@@ -7,7 +7,7 @@
 //!
 //! | Actor | Receives | Publishes |
 //! |---|---|---|
-//! | [`world`] | `world_command` | `world_reply`, `observation` (stand-in for perception) or, with `world.observations = "perception"`, `depth_frame`, `rgb_frame`, `sim_score` |
+//! | [`world`] | `world_command` | `world_reply`, `depth_frame`, `rgb_frame`, `sim_score` (with `world.observations = "ground-truth"`, a test path: `observation` instead) |
 //! | [`perception`] | `step_outcome`, `sim_score`, `depth_frame`, `rgb_frame` | `observation` |
 //! | [`controller`] | `action`, `world_reply` | `world_command`, `step_outcome` |
 //! | [`planner`] | `plan_request`, `belief` | `action` |

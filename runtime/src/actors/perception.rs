@@ -1,5 +1,5 @@
 //! The perception actor: camera frames and the controller's step outcome in, the learner's
-//! observation out (`world.observations = "perception"`).
+//! observation out (the default `world.observations = "perception"`).
 //!
 //! It runs the pure cores of [`robrl_actors::perception`] on the frames in place: the
 //! [`StepCounter`] counts each human's working step on the depth frames, the [`TableDetector`]
@@ -14,8 +14,15 @@
 //! which human the depth camera faces). Guarantees: a step's observation is published at most
 //! once, after every frame up to its last capture time was read; a perception failure (a
 //! compromised count, no table reading, a physically impossible observation) publishes nothing
-//! for that step, logs it and reports it on `status`: never a wrong observation. A restarted
-//! perception actor starts its basket tracking afresh (left for later: it should replay).
+//! for that step, logs it and reports it on `status`: never a wrong observation.
+//!
+//! Recovery: after each step it saves its working state (the counts, the table reading, the
+//! tracked basket, the last step done; [`PerceptionState`]) in its state file, after the
+//! publication. A restarted actor continues from it; the frame streams keep a whole step's
+//! burst as history ([`crate::wire::services::qos`]), so the step in progress when it died is
+//! assembled from the same frames (frames of earlier steps are stale to the restored
+//! detectors). A step published just before the kill and not yet saved is published again,
+//! identical, and the learner takes each step once.
 
 use std::collections::{BTreeMap, VecDeque};
 use std::time::{Duration, Instant};
@@ -30,6 +37,7 @@ use robrl_domains::workspace::{MAX_TOOLS, Spot};
 
 use super::setup::RunSetup;
 use super::shell::{ActorCore, ActorError, Flow};
+use super::state_file::StateFile;
 use crate::config::Actor;
 use crate::experiment::DomainKind;
 use crate::transport::{Transport, Wake};
@@ -48,6 +56,18 @@ const MAX_QUEUED: usize = 32;
 
 type Key = (u32, u32);
 
+/// What perception carries from step to step: saved after every step, restored on restart.
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
+pub struct PerceptionState {
+    counter: StepCounter,
+    table: TableDetector,
+    assembler: ObservationAssembler,
+    /// The episode the detectors were last reset for.
+    episode: Option<u32>,
+    /// The last step done (published, or failed and reported).
+    last: Option<Key>,
+}
+
 /// The perception actor.
 #[derive(Debug)]
 pub struct PerceptionActor {
@@ -55,15 +75,12 @@ pub struct PerceptionActor {
     humans: usize,
     n_tools: usize,
     delivery: Vec<(f64, f64)>,
-    counter: StepCounter,
-    table: TableDetector,
-    assembler: ObservationAssembler,
+    state: PerceptionState,
+    saved: StateFile,
     outcomes: BTreeMap<Key, StepOutcome>,
     scores: BTreeMap<Key, SimScore>,
     depth: VecDeque<Box<DepthFrame>>,
     rgb: VecDeque<Box<RgbFrame>>,
-    episode: Option<u32>,
-    last: Option<Key>,
     /// The step waiting for its frames, since when, and whether the wait was reported.
     waiting: Option<(Key, Instant, bool)>,
 }
@@ -94,6 +111,22 @@ impl PerceptionActor {
         };
         let core = |e: &dyn std::fmt::Display| ActorError::core(format!("perception: {e}"));
         let layout = TableLayout::new(ws.n_tools, usize::from(ws.copies)).map_err(|e| core(&e))?;
+        let saved = StateFile::for_run(setup, "perception");
+        let state = match saved.load::<PerceptionState>()? {
+            Some(state) => {
+                tracing::info!(last = ?state.last, "continuing from the saved perception state");
+                state
+            }
+            None => PerceptionState {
+                counter: StepCounter::new(StepCounterConfig::default(), humans)
+                    .map_err(|e| core(&e))?,
+                table: TableDetector::new(TableDetectorConfig::default(), layout)
+                    .map_err(|e| core(&e))?,
+                assembler: ObservationAssembler::new(kind, ws, orders).map_err(|e| core(&e))?,
+                episode: None,
+                last: None,
+            },
+        };
         Ok(Self {
             run: setup.run,
             humans,
@@ -101,24 +134,19 @@ impl PerceptionActor {
             delivery: (0..humans)
                 .map(|j| Spot::Delivery(j as u8).position())
                 .collect(),
-            counter: StepCounter::new(StepCounterConfig::default(), humans)
-                .map_err(|e| core(&e))?,
-            table: TableDetector::new(TableDetectorConfig::default(), layout)
-                .map_err(|e| core(&e))?,
-            assembler: ObservationAssembler::new(kind, ws, orders).map_err(|e| core(&e))?,
+            state,
+            saved,
             outcomes: BTreeMap::new(),
             scores: BTreeMap::new(),
             depth: VecDeque::new(),
             rgb: VecDeque::new(),
-            episode: None,
-            last: None,
             waiting: None,
         })
     }
 
     fn receive<T: Transport>(&mut self, t: &mut T) -> Result<(), ActorError> {
         let run = self.run;
-        let done = self.last;
+        let done = self.state.last;
         let fresh = |k: Key| done.is_none_or(|d| k > d);
         let (outcomes, scores) = (&mut self.outcomes, &mut self.scores);
         t.receive(|m: StepOutcome| {
@@ -173,6 +201,7 @@ impl PerceptionActor {
                 timestamp_ns: f.header.timestamp_ns,
             };
             let verdict = self
+                .state
                 .counter
                 .process(meta, DEPTH_WIDTH, DEPTH_HEIGHT, &f.depth_mm);
             tracing::trace!(?verdict, "depth frame");
@@ -187,7 +216,10 @@ impl PerceptionActor {
                 seq: f.header.seq,
                 timestamp_ns: f.header.timestamp_ns,
             };
-            let verdict = self.table.process(meta, RGB_WIDTH, RGB_HEIGHT, &f.rgb);
+            let verdict = self
+                .state
+                .table
+                .process(meta, RGB_WIDTH, RGB_HEIGHT, &f.rgb);
             tracing::trace!(?verdict, "rgb frame");
             self.rgb.pop_front();
         }
@@ -203,26 +235,27 @@ impl PerceptionActor {
             score.frames_through_ns,
             score.frames_from_ns,
         );
-        if self.episode != Some(key.0) {
-            self.counter.reset_episode();
-            self.table.reset_episode();
-            self.assembler.reset_episode();
-            self.episode = Some(key.0);
+        if self.state.episode != Some(key.0) {
+            self.state.counter.reset_episode();
+            self.state.table.reset_episode();
+            self.state.assembler.reset_episode();
+            self.state.episode = Some(key.0);
         }
         let facing = self.facing(position);
-        self.counter
+        self.state
+            .counter
             .watch(facing, from)
             .map_err(|e| Pending::Failed(e.to_string()))?;
         self.read_frames(through);
         // Frames still missing may yet come, unless a later frame of that camera already did.
         let (depth_done, rgb_done) = (!self.depth.is_empty(), !self.rgb.is_empty());
-        let w_step = match self.counter.counts_through(through) {
+        let w_step = match self.state.counter.counts_through(through) {
             Ok(c) => c.to_vec(),
             Err(StepCountError::NotCaughtUp { .. }) if !depth_done => return Err(Pending::Waiting),
             Err(e) => return Err(Pending::Failed(e.to_string())),
         };
         let mut on_table = [0u8; MAX_TOOLS];
-        match self.table.stable_through(through) {
+        match self.state.table.stable_through(through) {
             Ok(reading) => reading.counts_into(&mut on_table[..self.n_tools]),
             Err(TableError::Stale { .. } | TableError::NoReading) if !rgb_done => {
                 return Err(Pending::Waiting);
@@ -240,6 +273,7 @@ impl PerceptionActor {
             )));
         }
         let obs = self
+            .state
             .assembler
             .assemble(&StepPerception {
                 robot_position_m: position,
@@ -280,7 +314,9 @@ impl PerceptionActor {
             }
             self.outcomes.remove(&key);
             self.scores.remove(&key);
-            self.last = Some(key);
+            self.state.last = Some(key);
+            // After the publication: a kill in between publishes the step again, never loses it.
+            self.saved.save(&self.state)?;
             if self.waiting.is_some_and(|(k, _, _)| k == key) {
                 self.waiting = None;
             }
@@ -347,6 +383,163 @@ mod tests {
     use crate::config::Config;
     use crate::transport::inproc::InprocTransport;
     use crate::wire::RunPrefix;
+
+    use crate::actors::sim_camera::{SimCameras, taken_tools};
+    use robrl_domains::workspace::{MacroAction, WorldState};
+
+    /// Plays OTD (order 0, 1, 2) as the world and the controller would: films each step,
+    /// publishes its outcome and score.
+    struct Stage {
+        setup: RunSetup,
+        domain: robrl_domains::Otd,
+        cameras: SimCameras,
+        state: WorldState,
+        world: InprocTransport,
+    }
+
+    impl Stage {
+        fn new(name: &str) -> Self {
+            let prefix = RunPrefix::unique(name).expect("valid");
+            let setup = RunSetup::new(Config::default(), prefix.clone()).expect("valid");
+            let domain = robrl_domains::Otd::with_order([0, 1, 2]);
+            let state = domain.workspace().initial_state();
+            let mut world = InprocTransport::open(&prefix).expect("opens");
+            world.subscribe(Stream::Observation).expect("subscribes");
+            world.subscribe(Stream::Status).expect("subscribes");
+            Self {
+                cameras: SimCameras::new(setup.config.run.seed, 3, 1).expect("cameras"),
+                setup,
+                domain,
+                state,
+                world,
+            }
+        }
+
+        fn actor(&self) -> (PerceptionActor, InprocTransport) {
+            let actor = PerceptionActor::new(&self.setup, &self.domain).expect("builds");
+            let mut t = InprocTransport::open(&self.setup.prefix).expect("opens");
+            for stream in <PerceptionActor as ActorCore<InprocTransport>>::subscriptions(&actor) {
+                t.subscribe(*stream).expect("subscribes");
+            }
+            (actor, t)
+        }
+
+        /// Runs `action` as step `step`; returns the score (sent last, by `send_score`).
+        fn step(&mut self, step: u32, action: MacroAction) -> SimScore {
+            let ws = self.domain.workspace().clone();
+            let before = self.state;
+            let done = ws.execute(&mut self.state, action);
+            let approach = done.served[0] && matches!(self.state.spot, Spot::Delivery(0));
+            let burst = self
+                .cameras
+                .film(&mut self.world, 0, u64::from(step), &self.state, approach)
+                .expect("films");
+            self.world
+                .send(&StepOutcome {
+                    run: self.setup.run,
+                    episode: 0,
+                    step,
+                    duration: done.duration,
+                    robot_obs: vec![ws.layout.room(self.state.spot)],
+                    position_m: self.state.spot.position(),
+                })
+                .expect("sends");
+            SimScore {
+                run: self.setup.run,
+                episode: 0,
+                step,
+                reward: 0.0,
+                terminal: false,
+                frames_from_ns: burst.from_ns,
+                frames_through_ns: burst.through_ns,
+                taken_tools: taken_tools(&before, &self.state, &done.served[..1]),
+            }
+        }
+
+        fn observations(&mut self) -> Vec<(u32, Vec<u16>)> {
+            let mut got = Vec::new();
+            self.world
+                .receive(|o: Observation| got.push((o.step, o.obs)))
+                .expect("receives");
+            got
+        }
+    }
+
+    impl Drop for Stage {
+        fn drop(&mut self) {
+            let _ = crate::wire::services::remove_run_files(&self.setup.prefix);
+        }
+    }
+
+    /// Get tool 0, deliver it, get tool 1: the observations of SPEC 2's test vector.
+    const STEPS: [(MacroAction, [u16; 5]); 3] = [
+        (MacroAction::GetTool(0), [0, 1, 0, 0, 0]),
+        (MacroAction::Deliver(0), [1, 0, 0, 0, 1]),
+        (MacroAction::GetTool(1), [0, 0, 1, 0, 0]),
+    ];
+
+    #[test]
+    fn a_perception_actor_killed_mid_step_publishes_every_step_once_and_right() {
+        let mut stage = Stage::new("perc-kill");
+        let (mut first, mut t1) = stage.actor();
+        let score = stage.step(0, STEPS[0].0);
+        stage.world.send(&score).expect("sends");
+        first.on_wake(&mut t1, Wake::default()).expect("handles");
+        // Step 1: the killed actor has seen the outcome and the frames, not yet the score.
+        let score = stage.step(1, STEPS[1].0);
+        first.on_wake(&mut t1, Wake::default()).expect("handles");
+        drop((first, t1));
+        stage.world.send(&score).expect("sends");
+        // The restarted actor: the saved state of step 0, the burst of step 1 from history.
+        let (mut second, mut t2) = stage.actor();
+        second.on_wake(&mut t2, Wake::default()).expect("handles");
+        let score = stage.step(2, STEPS[2].0);
+        stage.world.send(&score).expect("sends");
+        second.on_wake(&mut t2, Wake::default()).expect("handles");
+        let expected: Vec<(u32, Vec<u16>)> = STEPS
+            .iter()
+            .enumerate()
+            .map(|(i, (_, obs))| (i as u32, obs.to_vec()))
+            .collect();
+        assert_eq!(stage.observations(), expected);
+        let mut statuses = Vec::new();
+        stage
+            .world
+            .receive(|s: Status| statuses.push(s.text))
+            .expect("receives");
+        assert!(statuses.is_empty(), "no failure: {statuses:?}");
+    }
+
+    #[test]
+    fn a_step_published_but_not_saved_is_published_again_identical() {
+        let mut stage = Stage::new("perc-resend");
+        let (mut first, mut t1) = stage.actor();
+        let score = stage.step(0, STEPS[0].0);
+        stage.world.send(&score).expect("sends");
+        first.on_wake(&mut t1, Wake::default()).expect("handles");
+        let score = stage.step(1, STEPS[1].0);
+        stage.world.send(&score).expect("sends");
+        // Killed after publishing step 1, before its state was saved: the file holds step 0.
+        let saved = StateFile::for_run(&stage.setup, "perception");
+        let after_step_0 = saved.load::<PerceptionState>().expect("loads");
+        first.on_wake(&mut t1, Wake::default()).expect("handles");
+        drop((first, t1));
+        saved
+            .save(&after_step_0.expect("saved after step 0"))
+            .expect("saves");
+        let (mut second, mut t2) = stage.actor();
+        second.on_wake(&mut t2, Wake::default()).expect("handles");
+        let got = stage.observations();
+        assert_eq!(
+            got,
+            vec![
+                (0, STEPS[0].1.to_vec()),
+                (1, STEPS[1].1.to_vec()),
+                (1, STEPS[1].1.to_vec())
+            ],
+            "step 1 again, identical (the learner takes it once)"
+        );
+    }
 
     #[test]
     fn a_step_without_frames_is_reported_once_and_publishes_nothing() {

@@ -1,5 +1,5 @@
-//! The simulated cameras of the world actor (`world.observations = "perception"`): what the
-//! Turtlebot's depth camera and Fetch's table camera see at the end of each macro step.
+//! The simulated cameras of the world actor (unless `world.observations = "ground-truth"`):
+//! what the Turtlebot's depth camera and Fetch's table camera see at the end of each macro step.
 //!
 //! Each concluded step is filmed as a burst of [`DEPTH_PER_STEP`] depth frames and
 //! [`RGB_PER_STEP`] table frames, [`FRAME_PERIOD_NS`] apart, on a simulated clock that never
@@ -139,4 +139,20 @@ impl SimCameras {
             through_ns: at(DEPTH_PER_STEP - 1),
         })
     }
+}
+
+/// What the simulated basket sensor reports for a step from `before` to `after`: per human
+/// `served` during it, the tool that left the basket (`None`: the human took nothing).
+pub fn taken_tools(before: &WorldState, after: &WorldState, served: &[bool]) -> Vec<Option<u8>> {
+    served
+        .iter()
+        .map(|&s| {
+            s.then(|| {
+                (0..before.basket.len())
+                    .find(|&i| after.basket[i] < before.basket[i])
+                    .map(|i| i as u8)
+            })
+            .flatten()
+        })
+        .collect()
 }

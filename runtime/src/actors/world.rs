@@ -1,14 +1,13 @@
 //! The world actor: the simulated workspace in lockstep ([`WorldCore`]) behind the wire.
 //!
 //! It answers every `world_command` with a `world_reply` (a refused command is answered with
-//! the reason and moves nothing) and, when a macro-action's last primitive lands, publishes the
-//! step's observation itself, marked [`ObservationSource::WorldStandIn`]: a stand-in for the
-//! perception actor, which will assemble observations from camera frames instead.
-//!
-//! With `world.observations = "perception"` it publishes no observation: it films the step with
-//! its simulated cameras ([`super::sim_camera`]) and publishes a [`SimScore`] (the reward and
-//! terminal flag only a simulation knows, the capture times of the step's frames, and the tool
-//! each human took, a simulated basket sensor); the perception actor assembles the observation.
+//! the reason and moves nothing). When a macro-action's last primitive lands it films the step
+//! with its simulated cameras ([`super::sim_camera`]) and publishes a [`SimScore`] (the reward
+//! and terminal flag only a simulation knows, the capture times of the step's frames, and the
+//! tool each human took, a simulated basket sensor); the perception actor assembles the
+//! observation. With `world.observations = "ground-truth"` (a test path) it publishes the
+//! step's observation itself instead, read off its state and marked
+//! [`ObservationSource::WorldStandIn`].
 //!
 //! In realtime mode every primitive step takes `1 / time_scale` wall seconds before its reply;
 //! lockstep mode (the default) replies at once, so the run does not depend on machine speed.
@@ -22,7 +21,7 @@ use robrl_domains::workspace::Primitive;
 
 use super::setup::RunSetup;
 use super::shell::{ActorCore, ActorError, Flow};
-use super::sim_camera::SimCameras;
+use super::sim_camera::{SimCameras, taken_tools};
 use super::state_file::StateFile;
 use crate::config::{Actor, ObservationMode, WorldMode};
 use crate::transport::{Transport, Wake};
@@ -58,7 +57,7 @@ impl<D: SimulatedDomain> WorldActor<D> {
             None => WorldCore::new(domain, setup.config.run.seed),
         };
         let cameras = match setup.config.world.observations {
-            ObservationMode::World => None,
+            ObservationMode::GroundTruth => None,
             ObservationMode::Perception => {
                 let ws = core.domain().workspace();
                 Some(
@@ -131,17 +130,7 @@ impl<D: SimulatedDomain> WorldActor<D> {
                         };
                         let approach = facing.is_some_and(|j| served.get(j) == Some(&true));
                         let burst = cameras.film(t, key.episode, key.step, &state, approach)?;
-                        let taken = served
-                            .iter()
-                            .map(|&s| {
-                                s.then(|| {
-                                    (0..before.basket.len())
-                                        .find(|&i| state.basket[i] < before.basket[i])
-                                        .map(|i| i as u8)
-                                })
-                                .flatten()
-                            })
-                            .collect();
+                        let taken = taken_tools(&before, &state, served);
                         t.send(&SimScore {
                             run: self.run,
                             episode: cmd.episode,
@@ -190,7 +179,9 @@ impl<D: SimulatedDomain, T: Transport> ActorCore<T> for WorldActor<D> {
                 "the world films every step; the perception actor assembles observations"
             );
         } else {
-            tracing::info!("observations come from the world itself (stand-in for perception)");
+            tracing::info!(
+                "observations read off the world state (ground-truth test path, no cameras)"
+            );
         }
         Ok(Flow::Continue)
     }

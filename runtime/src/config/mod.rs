@@ -31,7 +31,7 @@
 //! | `learner.prior.seed` | `0` | seed of the prior ensemble | any u64 |
 //! | `world.mode` | `lockstep` | `lockstep`: time advances only on commands; `realtime`: with the wall clock | `lockstep`, `realtime` |
 //! | `world.time_scale` | `1.0` | simulated seconds per wall second (realtime) | (0, 1000] |
-//! | `world.observations` | `world` | `world`: the world publishes each step's observation itself (a stand-in); `perception`: the world renders camera frames and the perception actor assembles the observation from them (then `actors.start` must list `perception`) | `world`, `perception` |
+//! | `world.observations` | `perception` | `perception`: the world renders camera frames and the perception actor assembles each step's observation from them; `ground-truth` (a test path): the world publishes the observation read off its own state, no cameras, no perception actor | `perception`, `ground-truth` |
 //! | `supervisor.max_restarts` | `5` | restarts of one actor allowed within `window_s`; one more escalates | 0..=100 |
 //! | `supervisor.window_s` | `60` | restart-intensity window | 1..=86400 |
 //! | `supervisor.backoff_initial_ms` | `100` | delay before the first restart; doubles per quick crash | 1..=60000 |
@@ -39,7 +39,7 @@
 //! | `supervisor.stable_s` | `30` | an actor up this long has its backoff reset | 1..=86400 |
 //! | `supervisor.heartbeat_timeout_ms` | `5000` | silence after which an actor counts as hung and is killed | > `planner.deadline_ms`, <= 600000 |
 //! | `supervisor.grace_ms` | `3000` | SIGTERM-to-SIGKILL delay per actor at stop | 1..=5000 (the unit's `TimeoutStopSec=30` covers 5 actors) |
-//! | `actors.start` | `["world", "controller", "planner", "learner"]` (add `perception`, after `world`, with `world.observations = "perception"`) | actors to run, in start order (stopped in reverse) | non-empty, distinct, of `world`, `controller`, `learner`, `planner`, `perception` |
+//! | `actors.start` | `["world", "perception", "controller", "planner", "learner"]` (without `perception` when `world.observations = "ground-truth"`) | actors to run, in start order (stopped in reverse) | non-empty, distinct, of `world`, `controller`, `learner`, `planner`, `perception`; `perception` exactly when `world.observations = "perception"` |
 
 mod error;
 mod raw;
@@ -133,18 +133,19 @@ impl WorldMode {
 /// Who assembles each step's observation.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum ObservationMode {
-    /// The simulated world reads it off its own state (a stand-in for perception).
-    World,
-    /// The perception actor, from the camera frames the world renders.
+    /// The perception actor, from the camera frames the world renders (the default).
     Perception,
+    /// Test path: the simulated world reads it off its own state, bypassing cameras and
+    /// perception (marked [`crate::wire::ObservationSource::WorldStandIn`] on the wire).
+    GroundTruth,
 }
 
 impl ObservationMode {
     /// The name used in the config.
     pub fn name(self) -> &'static str {
         match self {
-            ObservationMode::World => "world",
             ObservationMode::Perception => "perception",
+            ObservationMode::GroundTruth => "ground-truth",
         }
     }
 }
@@ -225,6 +226,21 @@ pub struct ActorSettings {
     pub start: Vec<Actor>,
 }
 
+impl ActorSettings {
+    /// The actors a run of `observations` needs, in start order (perception right after the
+    /// world, whose frames it reads).
+    pub fn default_start(observations: ObservationMode) -> Vec<Actor> {
+        let perception = match observations {
+            ObservationMode::Perception => Some(Actor::Perception),
+            ObservationMode::GroundTruth => None,
+        };
+        std::iter::once(Actor::World)
+            .chain(perception)
+            .chain([Actor::Controller, Actor::Planner, Actor::Learner])
+            .collect()
+    }
+}
+
 /// A checked config.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Config {
@@ -275,6 +291,8 @@ pub struct Overrides {
     pub mode: Option<String>,
     /// `world.time_scale`.
     pub time_scale: Option<f64>,
+    /// `world.observations`.
+    pub observations: Option<String>,
     /// `actors.start`.
     pub actors: Option<Vec<String>>,
 }

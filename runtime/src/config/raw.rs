@@ -138,7 +138,7 @@ impl Default for RawWorld {
         Self {
             mode: "lockstep".into(),
             time_scale: 1.0,
-            observations: "world".into(),
+            observations: "perception".into(),
         }
     }
 }
@@ -171,18 +171,9 @@ impl Default for RawSupervisor {
 }
 
 /// `[actors]`.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default, expecting = "an [actors] table")]
 pub(crate) struct RawActors {
-    pub start: Vec<String>,
-}
-
-impl Default for RawActors {
-    fn default() -> Self {
-        Self {
-            start: ["world", "controller", "planner", "learner"]
-                .map(String::from)
-                .to_vec(),
-        }
-    }
+    /// Unset: [`crate::config::ActorSettings::default_start`] of the observation source.
+    pub start: Option<Vec<String>>,
 }

@@ -52,11 +52,13 @@ fn defaults_are_the_documented_ones() {
         c.actors.start,
         vec![
             Actor::World,
+            Actor::Perception,
             Actor::Controller,
             Actor::Planner,
             Actor::Learner
         ]
     );
+    assert_eq!(c.world.observations, ObservationMode::Perception);
 }
 
 #[test]
@@ -140,15 +142,15 @@ fn bad_values_name_file_line_and_key() {
         ),
         (
             "[world]\nobservations = \"camera\"\n",
-            "robrl.toml:2: world.observations: unknown source 'camera' (expected world or perception)",
+            "robrl.toml:2: world.observations: unknown source 'camera' (expected perception or ground-truth)",
         ),
         (
-            "[world]\nobservations = \"perception\"\n",
-            "robrl.toml: actors.start: must include 'perception' when world.observations = \"perception\"",
+            "[actors]\nstart = [\"world\", \"controller\"]\n",
+            "robrl.toml:2: actors.start: must include 'perception' when world.observations = \"perception\"",
         ),
         (
-            "[actors]\nstart = [\"world\", \"perception\"]\n",
-            "robrl.toml:2: actors.start: 'perception' needs world.observations = \"perception\"",
+            "[world]\nobservations = \"ground-truth\"\n[actors]\nstart = [\"world\", \"perception\"]\n",
+            "robrl.toml:4: actors.start: 'perception' needs world.observations = \"perception\" (it is \"ground-truth\")",
         ),
         (
             "[learner.prior]\ndropout = 1.0\n",
@@ -171,16 +173,27 @@ fn bad_values_name_file_line_and_key() {
 }
 
 #[test]
-fn perception_observations_need_the_perception_actor() {
+fn perception_is_the_default_and_ground_truth_an_explicit_choice() {
+    let c = parse("").expect("valid");
+    assert_eq!(c.world.observations, ObservationMode::Perception);
+    assert_eq!(
+        c.actors.start,
+        [
+            Actor::World,
+            Actor::Perception,
+            Actor::Controller,
+            Actor::Planner,
+            Actor::Learner
+        ]
+    );
+    let c = parse("[world]\nobservations = \"ground-truth\"\n").expect("valid");
+    assert_eq!(c.world.observations, ObservationMode::GroundTruth);
+    assert!(!c.actors.start.contains(&Actor::Perception));
     let c = parse(
         "[world]\nobservations = \"perception\"\n[actors]\nstart = [\"world\", \"perception\", \"learner\"]\n",
     )
     .expect("valid");
-    assert_eq!(c.world.observations, ObservationMode::Perception);
-    assert_eq!(
-        parse("").expect("valid").world.observations,
-        ObservationMode::World
-    );
+    assert_eq!(c.actors.start.len(), 3);
 }
 
 #[test]
@@ -226,6 +239,7 @@ fn overrides_apply_on_top_and_are_checked_as_command_line() {
         domain: Some("std".into()),
         episodes: Some(3),
         sims: Some(64),
+        observations: Some("ground-truth".into()),
         actors: Some(vec!["world".into(), "learner".into()]),
         ..Overrides::default()
     };
@@ -236,6 +250,7 @@ fn overrides_apply_on_top_and_are_checked_as_command_line() {
     assert_eq!(c.run.seed, 4);
     assert_eq!(c.planner.sims, Some(64));
     assert_eq!(c.actors.start, vec![Actor::World, Actor::Learner]);
+    assert_eq!(c.world.observations, ObservationMode::GroundTruth);
 
     let bad = Overrides {
         deadline_ms: Some(0),

@@ -66,7 +66,7 @@ pub(crate) fn check(raw: &RawConfig) -> Result<Config, Bad> {
     let planner = check_planner(&raw.planner, run.domain)?;
     let supervisor = check_supervisor(&raw.supervisor, planner.deadline)?;
     let world = check_world(&raw.world)?;
-    let actors = check_actors(&raw.actors)?;
+    let actors = check_actors(&raw.actors, world.observations)?;
     let perceiving = world.observations == ObservationMode::Perception;
     if perceiving != actors.start.contains(&Actor::Perception) {
         return Err(bad(
@@ -74,7 +74,7 @@ pub(crate) fn check(raw: &RawConfig) -> Result<Config, Bad> {
             if perceiving {
                 "must include 'perception' when world.observations = \"perception\""
             } else {
-                "'perception' needs world.observations = \"perception\""
+                "'perception' needs world.observations = \"perception\" (it is \"ground-truth\")"
             },
         ));
     }
@@ -190,12 +190,12 @@ fn check_world(raw: &RawWorld) -> Result<WorldSettings, Bad> {
         ));
     }
     let observations = match raw.observations.as_str() {
-        "world" => ObservationMode::World,
         "perception" => ObservationMode::Perception,
+        "ground-truth" => ObservationMode::GroundTruth,
         other => {
             return Err(bad(
                 "world.observations",
-                format!("unknown source '{other}' (expected world or perception)"),
+                format!("unknown source '{other}' (expected perception or ground-truth)"),
             ));
         }
     };
@@ -253,13 +253,18 @@ fn check_supervisor(raw: &RawSupervisor, deadline: Duration) -> Result<Superviso
     })
 }
 
-fn check_actors(raw: &RawActors) -> Result<ActorSettings, Bad> {
+fn check_actors(raw: &RawActors, observations: ObservationMode) -> Result<ActorSettings, Bad> {
     const KEY: &str = "actors.start";
-    if raw.start.is_empty() {
+    let Some(names) = &raw.start else {
+        return Ok(ActorSettings {
+            start: ActorSettings::default_start(observations),
+        });
+    };
+    if names.is_empty() {
         return Err(bad(KEY, "must name at least one actor"));
     }
-    let mut start = Vec::with_capacity(raw.start.len());
-    for name in &raw.start {
+    let mut start = Vec::with_capacity(names.len());
+    for name in names {
         let actor = Actor::parse(name).ok_or_else(|| {
             bad(
                 KEY,
@@ -297,6 +302,7 @@ pub(crate) fn apply(overrides: &Overrides, raw: &mut RawConfig) -> Vec<&'static 
     put("learner.prior_cache", o.prior_cache.is_some());
     put("world.mode", o.mode.is_some());
     put("world.time_scale", o.time_scale.is_some());
+    put("world.observations", o.observations.is_some());
     put("actors.start", o.actors.is_some());
     if let Some(v) = &o.domain {
         raw.run.domain.clone_from(v);
@@ -334,8 +340,11 @@ pub(crate) fn apply(overrides: &Overrides, raw: &mut RawConfig) -> Vec<&'static 
     if let Some(v) = o.time_scale {
         raw.world.time_scale = v;
     }
+    if let Some(v) = &o.observations {
+        raw.world.observations.clone_from(v);
+    }
     if let Some(v) = &o.actors {
-        raw.actors.start.clone_from(v);
+        raw.actors.start = Some(v.clone());
     }
     set
 }
@@ -378,12 +387,14 @@ pub(crate) fn unchecked(config: &Config) -> RawConfig {
             grace_ms: ms(s.grace),
         },
         actors: RawActors {
-            start: config
-                .actors
-                .start
-                .iter()
-                .map(|a| a.name().to_owned())
-                .collect(),
+            start: Some(
+                config
+                    .actors
+                    .start
+                    .iter()
+                    .map(|a| a.name().to_owned())
+                    .collect(),
+            ),
         },
     }
 }

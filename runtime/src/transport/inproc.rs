@@ -2,7 +2,7 @@
 //!
 //! Guarantees (the same as [`super::iceoryx2`], checked by the conformance suite): endpoints
 //! opened with the same [`RunPrefix`] share one bus, others never meet; every stream keeps its
-//! last sample and hands it to a late subscriber at once; each subscriber's queue is bounded by
+//! last [`qos`] `history` samples and hands them to a late subscriber at once; each subscriber's queue is bounded by
 //! the stream's [`qos`] buffer and drops the oldest sample on overflow; publishing never blocks
 //! on a subscriber; [`Transport::wait`] blocks on a condition variable, never polls.
 //!
@@ -81,7 +81,8 @@ struct Endpoint {
 
 #[derive(Default)]
 struct StreamState {
-    last: Option<Sample>,
+    /// The newest samples, at most the stream's history depth.
+    history: VecDeque<Sample>,
     subscribers: Vec<Weak<Endpoint>>,
 }
 
@@ -142,7 +143,10 @@ impl InprocTransport {
             lock(&endpoint.inbox)?.push(stream, sample.clone());
             endpoint.arrived.notify_all();
         }
-        state.last = Some(sample);
+        if state.history.len() == qos(stream).history {
+            state.history.pop_front();
+        }
+        state.history.push_back(sample);
         Ok(())
     }
 
@@ -171,8 +175,8 @@ impl Transport for InprocTransport {
         inbox.subscribed.insert(stream);
         let state = &mut streams[stream.index()];
         state.subscribers.push(Arc::downgrade(&self.me));
-        if let Some(last) = &state.last {
-            inbox.push(stream, last.clone());
+        for sample in &state.history {
+            inbox.push(stream, sample.clone());
         }
         Ok(())
     }

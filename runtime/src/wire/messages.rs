@@ -108,8 +108,8 @@ pub mod perception_to_learner {
     /// Who assembled an observation.
     #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
     pub enum ObservationSource {
-        /// The simulated world read it off its own state: a stand-in for perception
-        /// (`world.observations = "world"`, the default).
+        /// The simulated world read it off its own state, bypassing the cameras
+        /// (`world.observations = "ground-truth"`, a test path).
         WorldStandIn,
         /// The perception actor, from camera frames and the robot's coordinates.
         Perception,

@@ -10,10 +10,10 @@
 //! | `belief` | weight arena: [`BeliefHeader`] + `[f32]` | learner | planner | [`arena`] |
 //! | `action` | [`ActionMsg`] (bytes) | planner | controller, learner | [`messages::planner_to_controller`] |
 //! | `step_outcome` | [`StepOutcome`] (bytes) | controller | perception | [`messages::controller_to_perception`] |
-//! | `observation` | [`Observation`] (bytes) | perception (`world.observations = "perception"`), else the world, marked [`ObservationSource::WorldStandIn`] | learner | [`messages::perception_to_learner`] |
+//! | `observation` | [`Observation`] (bytes) | perception (with `world.observations = "ground-truth"`, a test path: the world, marked [`ObservationSource::WorldStandIn`]) | learner | [`messages::perception_to_learner`] |
 //! | `world_command` | [`WorldCommand`] (bytes) | controller | world | [`messages::controller_to_world`] |
 //! | `world_reply` | [`WorldReply`] (bytes) | world | controller | [`messages::world_to_controller`] |
-//! | `sim_score` | [`SimScore`] (bytes) | world (`world.observations = "perception"`) | perception | [`messages::world_to_perception`] |
+//! | `sim_score` | [`SimScore`] (bytes) | world (not with `ground-truth` observations) | perception | [`messages::world_to_perception`] |
 //! | `episode_done` | [`EpisodeDone`] (bytes) | learner | supervisor | [`messages::actor_to_supervisor`] |
 //! | `heartbeat` | [`Heartbeat`] (bytes) | every actor | supervisor | [`messages::actor_to_supervisor`] |
 //! | `status` | [`Status`] (bytes) | every actor | supervisor | [`messages::actor_to_supervisor`] |
@@ -26,8 +26,9 @@
 //!   [`WireError`] (and counted by the transports), never a panic.
 //! - Sensor frames and the belief header are `#[repr(C)]` plain-integer types with a versioned
 //!   `#[type_name]`, so a process built from other sources cannot open the service by accident.
-//! - Every stream keeps a history of one sample for late subscribers and bounded subscriber
-//!   buffers that drop the oldest sample on overflow ([`services::qos`]).
+//! - Every stream keeps a history for late subscribers (one sample; a step's burst of frames on
+//!   the frame streams) and bounded subscriber buffers that drop the oldest sample on overflow
+//!   ([`services::qos`]).
 //!
 //! Any change to a payload layout, a field of a control message or a QoS value that another
 //! process must agree on bumps [`WIRE_VERSION`] (and the `.vN` suffix of the type names).

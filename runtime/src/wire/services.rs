@@ -339,8 +339,11 @@ impl Qos {
 /// |---|---|---|---|---|---|---|
 /// | control (plan_request, action, step_outcome, observation, world_command, world_reply, episode_done, sim_score) | 1 | 4 | 2 | 1 | 2 | 4 |
 /// | heartbeat, status | 1 | 16 | 2 | 1 | 12 | 2 |
-/// | depth_frame, rgb_frame | 1 | 8 | 2 | 1 | 2 | 2 |
+/// | depth_frame, rgb_frame | 8 | 8 | 2 | 1 | 2 | 2 |
 /// | belief | 1 | 1 | 2 | 1 | 2 | 2 |
+///
+/// Frame streams keep a whole step's burst (at most 8 frames per camera) as history, so a
+/// restarted perception actor reads the step in progress from the same frames.
 ///
 /// The belief is the big one (megabytes per sample): one buffered sample and two borrowed (the
 /// planner keeps the current belief while the next lands), two subscribers (the planner and a
@@ -371,6 +374,7 @@ pub const fn qos(stream: Stream) -> Qos {
             ..base
         },
         Stream::DepthFrame | Stream::RgbFrame => Qos {
+            history: 8,
             subscriber_buffer: 8,
             max_subscribers: 2,
             ..base
@@ -538,7 +542,8 @@ mod tests {
     fn every_stream_keeps_history_and_bounded_buffers() {
         for s in Stream::ALL {
             let q = qos(s);
-            assert_eq!(q.history, 1, "{s}");
+            let burst = matches!(s, Stream::DepthFrame | Stream::RgbFrame);
+            assert_eq!(q.history, if burst { 8 } else { 1 }, "{s}");
             assert!(q.subscriber_buffer >= q.history, "{s}");
             assert!(q.max_publishers >= 2 && q.max_subscribers >= 2, "{s}");
         }
