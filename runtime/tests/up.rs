@@ -213,13 +213,17 @@ fn up_and_experiment_give_identical_returns() {
     );
 }
 
-/// The default runs observe through the cameras; the ground-truth test path must agree with it
-/// and with the in-process experiment, on both domains.
+/// The default runs observe through the cameras, clean or noisy; the ground-truth test path must
+/// agree with them and with the in-process experiment, on both domains.
 #[test]
 fn perception_and_the_ground_truth_path_give_the_same_returns() {
     for setup in [Setup::new(), Setup::of("std", "10,20")] {
         let expected = setup.experiment(3, 64);
-        for (name, extra) in [("perceived", ""), ("ground-truth", GROUND_TRUTH)] {
+        for (name, extra) in [
+            ("perceived", ""),
+            ("noisy-cameras", NOISY_CAMERAS),
+            ("ground-truth", GROUND_TRUTH),
+        ] {
             let (config, out) = setup.config_with(name, 3, 64, extra);
             let output = up(&config);
             assert_success(&output, name);
@@ -234,6 +238,12 @@ fn perception_and_the_ground_truth_path_give_the_same_returns() {
         }
     }
 }
+
+/// Strong sensor noise, invalid regions, a new table lighting every step, passers-by.
+const NOISY_CAMERAS: &str = r#"
+[world]
+cameras = "noisy"
+"#;
 
 /// The test path: the world reads each observation off its own state.
 const GROUND_TRUTH: &str = r#"

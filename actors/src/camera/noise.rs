@@ -8,6 +8,9 @@
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 
+use super::depth::PixelRect;
+use super::{DEPTH_HEIGHT, DEPTH_WIDTH};
+
 /// Mean of the sum of four uniform bytes.
 const IRWIN_HALL_MEAN: f32 = 510.0;
 /// Standard deviation of the sum of four uniform bytes, `sqrt(4 * (256^2 - 1) / 12)`.
@@ -155,6 +158,45 @@ impl NuisanceConfig {
             passer_by_probability: 0.004,
             garbage_probability: 0.005,
         }
+    }
+}
+
+impl NuisanceConfig {
+    /// A new lighting of the table: back to nominal one time in four, else a random gain, colour
+    /// cast, offset and gradient within the configured ranges.
+    pub fn draw_illumination<R: Rng + ?Sized>(&self, rng: &mut R) -> Illumination {
+        if rng.random_bool(0.25) {
+            return Illumination::NOMINAL;
+        }
+        let uniform = |rng: &mut R, [lo, hi]: [f32; 2]| {
+            if hi > lo {
+                rng.random_range(lo..hi)
+            } else {
+                lo
+            }
+        };
+        let gain = uniform(rng, self.gain_range);
+        let cast = self.max_colour_cast;
+        Illumination {
+            gain: std::array::from_fn(|_| gain * (1.0 + uniform(rng, [-cast, cast]))),
+            offset: std::array::from_fn(|_| uniform(rng, self.offset_range)),
+            gradient: uniform(rng, [-self.max_gradient, self.max_gradient]),
+        }
+    }
+
+    /// With probability `invalid_blob_probability`, a region of invalid depth pixels (a
+    /// reflective or black surface) for one frame.
+    pub fn draw_invalid_blob<R: Rng + ?Sized>(&self, rng: &mut R) -> Option<PixelRect> {
+        (rng.random::<f32>() < self.invalid_blob_probability).then(|| {
+            let x0 = rng.random_range(0..DEPTH_WIDTH as u16 - 40);
+            let y0 = rng.random_range(0..DEPTH_HEIGHT as u16 - 30);
+            PixelRect {
+                x0,
+                y0,
+                x1: x0 + rng.random_range(10..40),
+                y1: y0 + rng.random_range(10..30),
+            }
+        })
     }
 }
 

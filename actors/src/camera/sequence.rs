@@ -223,16 +223,7 @@ impl Sequence {
                 )
             }
         };
-        let invalid_blob = (rng.random::<f32>() < nuisance.invalid_blob_probability).then(|| {
-            let x0 = rng.random_range(0..DEPTH_WIDTH as u16 - 40);
-            let y0 = rng.random_range(0..DEPTH_HEIGHT as u16 - 30);
-            PixelRect {
-                x0,
-                y0,
-                x1: x0 + rng.random_range(10..40),
-                y1: y0 + rng.random_range(10..30),
-            }
-        });
+        let invalid_blob = nuisance.draw_invalid_blob(rng);
         let depth_scene = DepthScene {
             wall_mm,
             person,
@@ -443,24 +434,7 @@ impl Sequence {
         if rng.random::<f32>() >= nuisance.illumination_change_probability {
             return;
         }
-        if rng.random_bool(0.25) {
-            self.light = Illumination::NOMINAL;
-            return;
-        }
-        let uniform = |rng: &mut R, [lo, hi]: [f32; 2]| {
-            if hi > lo {
-                rng.random_range(lo..hi)
-            } else {
-                lo
-            }
-        };
-        let gain = uniform(rng, nuisance.gain_range);
-        let cast = nuisance.max_colour_cast;
-        self.light = Illumination {
-            gain: std::array::from_fn(|_| gain * (1.0 + uniform(rng, [-cast, cast]))),
-            offset: std::array::from_fn(|_| uniform(rng, nuisance.offset_range)),
-            gradient: uniform(rng, [-nuisance.max_gradient, nuisance.max_gradient]),
-        };
+        self.light = nuisance.draw_illumination(rng);
     }
 }
 

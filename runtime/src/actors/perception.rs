@@ -407,7 +407,13 @@ mod tests {
             world.subscribe(Stream::Observation).expect("subscribes");
             world.subscribe(Stream::Status).expect("subscribes");
             Self {
-                cameras: SimCameras::new(setup.config.run.seed, 3, 1).expect("cameras"),
+                cameras: SimCameras::new(
+                    setup.config.run.seed,
+                    3,
+                    1,
+                    crate::config::CameraConditions::Noisy,
+                )
+                .expect("cameras"),
                 setup,
                 domain,
                 state,

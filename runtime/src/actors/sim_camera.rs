@@ -12,15 +12,24 @@
 //! Guarantees: the pixels are a pure function of the run seed, `(episode, step)` and the world
 //! state ([`robrl_actors::seed::rng_for`] with [`Purpose::Camera`]), so a restarted world
 //! re-renders the same frames with the same capture times (the detectors then ignore them as
-//! stale). The sensor noise floor is on (a real camera is never bit-identical twice).
+//! stale). The sensor noise floor is always on (a real camera is never bit-identical twice);
+//! `world.cameras = "noisy"` adds the pixel-level nuisances of
+//! [`NuisanceConfig::harsh`] (strong depth noise, invalid and flying pixels, invalid regions,
+//! strong RGB noise), a new random lighting of the table every step and, in one step of five, a
+//! passer-by at the edge of the depth image. Dropped and repeated frames are not simulated here:
+//! a step's approach lasts two frames of the burst, shorter than the blind span the counter
+//! tolerates, so a dropped near frame would hide it (on a robot an approach lasts seconds); the
+//! detectors' handling of drops and repeats is tested on the core's frame sequences.
 
+use rand::Rng;
 use robrl_actors::camera::{
-    DepthScene, Illumination, NuisanceConfig, PersonInView, SlotContent, TableLayout,
-    TableRenderer, render_depth,
+    DepthScene, Edge, Illumination, NuisanceConfig, PasserBy, PersonInView, SlotContent,
+    TableLayout, TableRenderer, render_depth,
 };
 use robrl_actors::seed::{Purpose, rng_for};
 use robrl_domains::workspace::{Spot, WorldState};
 
+use crate::config::CameraConditions;
 use crate::transport::{Transport, TransportError};
 use crate::wire::{DepthFrame, RgbFrame};
 
@@ -44,24 +53,37 @@ pub struct Burst {
     pub through_ns: u64,
 }
 
+/// Steps, out of one, with a passer-by at the edge of the depth image (noisy cameras).
+const PASSER_BY_PER_STEP: f64 = 0.2;
+
 /// The cameras (their renderer caches the last table drawn).
 #[derive(Debug)]
 pub struct SimCameras {
     seed: u64,
     layout: TableLayout,
     renderer: TableRenderer,
+    conditions: CameraConditions,
     nuisance: NuisanceConfig,
 }
 
 impl SimCameras {
     /// Cameras of a run with `seed` over a table of `n_tools` tools with `copies` each.
-    pub fn new(seed: u64, n_tools: usize, copies: u8) -> Result<Self, String> {
+    pub fn new(
+        seed: u64,
+        n_tools: usize,
+        copies: u8,
+        conditions: CameraConditions,
+    ) -> Result<Self, String> {
         let layout = TableLayout::new(n_tools, usize::from(copies)).map_err(|e| e.to_string())?;
         Ok(Self {
             seed,
             layout,
             renderer: TableRenderer::new(layout),
-            nuisance: NuisanceConfig::clean(),
+            conditions,
+            nuisance: match conditions {
+                CameraConditions::Clean => NuisanceConfig::clean(),
+                CameraConditions::Noisy => NuisanceConfig::harsh(),
+            },
         })
     }
 
@@ -79,6 +101,21 @@ impl SimCameras {
         let at = |i: u64| (slot0 + i) * FRAME_PERIOD_NS;
         let mut rng = rng_for(self.seed, episode, step, Purpose::Camera);
         let facing = matches!(state.spot, Spot::Delivery(_));
+        let noisy = self.conditions == CameraConditions::Noisy;
+        let light = if noisy {
+            self.nuisance.draw_illumination(&mut rng)
+        } else {
+            Illumination::default()
+        };
+        let passer_by = (noisy && rng.random_bool(PASSER_BY_PER_STEP)).then(|| PasserBy {
+            edge: if rng.random_bool(0.5) {
+                Edge::Left
+            } else {
+                Edge::Right
+            },
+            visible_columns: rng.random_range(4..=16),
+            depth_mm: rng.random_range(500..1500),
+        });
         for i in 0..DEPTH_PER_STEP {
             let near = facing && approach && (1..DEPTH_PER_STEP - 1).contains(&i);
             let scene = DepthScene {
@@ -86,6 +123,8 @@ impl SimCameras {
                     center_x: 80.0,
                     depth_mm: 500,
                 }),
+                passer_by,
+                invalid_blob: self.nuisance.draw_invalid_blob(&mut rng),
                 ..DepthScene::EMPTY
             };
             let mut failed = None;
@@ -119,7 +158,6 @@ impl SimCameras {
                 *content = SlotContent::Empty;
             }
         }
-        let light = Illumination::default();
         for i in DEPTH_PER_STEP - RGB_PER_STEP..DEPTH_PER_STEP {
             let (renderer, noise) = (&mut self.renderer, &self.nuisance.rgb);
             let mut failed = None;

@@ -61,8 +61,13 @@ impl<D: SimulatedDomain> WorldActor<D> {
             ObservationMode::Perception => {
                 let ws = core.domain().workspace();
                 Some(
-                    SimCameras::new(setup.config.run.seed, ws.n_tools, ws.copies)
-                        .map_err(|e| ActorError::core(format!("simulated cameras: {e}")))?,
+                    SimCameras::new(
+                        setup.config.run.seed,
+                        ws.n_tools,
+                        ws.copies,
+                        setup.config.world.cameras,
+                    )
+                    .map_err(|e| ActorError::core(format!("simulated cameras: {e}")))?,
                 )
             }
         };

@@ -39,6 +39,7 @@
 //! | `supervisor.stable_s` | `30` | an actor up this long has its backoff reset | 1..=86400 |
 //! | `supervisor.heartbeat_timeout_ms` | `5000` | silence after which an actor counts as hung and is killed | > `planner.deadline_ms`, <= 600000 |
 //! | `supervisor.grace_ms` | `3000` | SIGTERM-to-SIGKILL delay per actor at stop | 1..=5000 (the unit's `TimeoutStopSec=30` covers 5 actors) |
+//! | `world.cameras` | `clean` | what the simulated cameras suffer: `clean` (the sensors' noise floor) or `noisy` (strong depth and RGB noise, invalid and flying pixels, invalid regions, a new random table lighting every step, passers-by at the image edge) | `clean`, `noisy` |
 //! | `actors.start` | `["world", "perception", "controller", "planner", "learner"]` (without `perception` when `world.observations = "ground-truth"`) | actors to run, in start order (stopped in reverse) | non-empty, distinct, of `world`, `controller`, `learner`, `planner`, `perception`; `perception` exactly when `world.observations = "perception"` |
 
 mod error;
@@ -150,6 +151,26 @@ impl ObservationMode {
     }
 }
 
+/// What the world's simulated cameras suffer.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum CameraConditions {
+    /// The sensors' noise floor only.
+    Clean,
+    /// Strong depth noise, invalid pixels and flying pixels, invalid regions, strong RGB
+    /// noise, a new random lighting of the table every step, passers-by at the image edge.
+    Noisy,
+}
+
+impl CameraConditions {
+    /// The name used in the config.
+    pub fn name(self) -> &'static str {
+        match self {
+            CameraConditions::Clean => "clean",
+            CameraConditions::Noisy => "noisy",
+        }
+    }
+}
+
 /// `[run]`, checked.
 #[derive(Clone, Debug, PartialEq)]
 pub struct RunSettings {
@@ -198,6 +219,8 @@ pub struct WorldSettings {
     pub time_scale: f64,
     /// Who assembles the observations.
     pub observations: ObservationMode,
+    /// What the simulated cameras suffer.
+    pub cameras: CameraConditions,
 }
 
 /// `[supervisor]`, checked.

@@ -131,6 +131,7 @@ pub(crate) struct RawWorld {
     pub mode: String,
     pub time_scale: f64,
     pub observations: String,
+    pub cameras: String,
 }
 
 impl Default for RawWorld {
@@ -139,6 +140,7 @@ impl Default for RawWorld {
             mode: "lockstep".into(),
             time_scale: 1.0,
             observations: "perception".into(),
+            cameras: "clean".into(),
         }
     }
 }

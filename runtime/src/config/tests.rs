@@ -153,6 +153,10 @@ fn bad_values_name_file_line_and_key() {
             "robrl.toml:4: actors.start: 'perception' needs world.observations = \"perception\" (it is \"ground-truth\")",
         ),
         (
+            "[world]\ncameras = \"foggy\"\n",
+            "robrl.toml:2: world.cameras: unknown conditions 'foggy' (expected clean or noisy)",
+        ),
+        (
             "[learner.prior]\ndropout = 1.0\n",
             "robrl.toml:2: learner.prior.dropout: must be in [0, 1) (got 1)",
         ),
@@ -333,7 +337,7 @@ fn the_doc_table_has_a_row_for_every_key() {
     let table: toml::Table = config.to_toml().expect("toml").parse().expect("parses");
     let mut all = Vec::new();
     keys("", &table, &mut all);
-    assert_eq!(all.len(), 28, "{all:?}");
+    assert_eq!(all.len(), 29, "{all:?}");
     let doc = include_str!("mod.rs");
     for key in all {
         assert!(

@@ -10,8 +10,8 @@ use super::raw::{
     RawActors, RawConfig, RawLearner, RawPlanner, RawPrior, RawRun, RawSupervisor, RawWorld,
 };
 use super::{
-    Actor, ActorSettings, Config, LearnerSettings, ObservationMode, Overrides, PlannerSettings,
-    RunSettings, SupervisorSettings, WorldMode, WorldSettings,
+    Actor, ActorSettings, CameraConditions, Config, LearnerSettings, ObservationMode, Overrides,
+    PlannerSettings, RunSettings, SupervisorSettings, WorldMode, WorldSettings,
 };
 use crate::experiment::{DomainKind, World};
 
@@ -199,10 +199,21 @@ fn check_world(raw: &RawWorld) -> Result<WorldSettings, Bad> {
             ));
         }
     };
+    let cameras = match raw.cameras.as_str() {
+        "clean" => CameraConditions::Clean,
+        "noisy" => CameraConditions::Noisy,
+        other => {
+            return Err(bad(
+                "world.cameras",
+                format!("unknown conditions '{other}' (expected clean or noisy)"),
+            ));
+        }
+    };
     Ok(WorldSettings {
         mode,
         time_scale,
         observations,
+        cameras,
     })
 }
 
@@ -376,6 +387,7 @@ pub(crate) fn unchecked(config: &Config) -> RawConfig {
             mode: config.world.mode.name().into(),
             time_scale: config.world.time_scale,
             observations: config.world.observations.name().into(),
+            cameras: config.world.cameras.name().into(),
         },
         supervisor: RawSupervisor {
             max_restarts: u64::from(s.max_restarts),
