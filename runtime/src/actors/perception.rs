@@ -30,7 +30,7 @@ use std::time::{Duration, Instant};
 use robrl_actors::camera::{DEPTH_HEIGHT, DEPTH_WIDTH, RGB_HEIGHT, RGB_WIDTH, TableLayout};
 use robrl_actors::perception::{
     FrameMeta, HumanOrder, ObservationAssembler, ObservationLayout, StepCountError, StepCounter,
-    StepCounterConfig, StepPerception, TableDetector, TableDetectorConfig, TableError,
+    StepPerception, TableDetector, TableError,
 };
 use robrl_domains::SimulatedDomain;
 use robrl_domains::workspace::{MAX_TOOLS, Spot};
@@ -118,9 +118,9 @@ impl PerceptionActor {
                 state
             }
             None => PerceptionState {
-                counter: StepCounter::new(StepCounterConfig::default(), humans)
+                counter: StepCounter::new(setup.config.perception.depth, humans)
                     .map_err(|e| core(&e))?,
-                table: TableDetector::new(TableDetectorConfig::default(), layout)
+                table: TableDetector::new(setup.config.perception.table.clone(), layout)
                     .map_err(|e| core(&e))?,
                 assembler: ObservationAssembler::new(kind, ws, orders).map_err(|e| core(&e))?,
                 episode: None,
@@ -412,6 +412,7 @@ mod tests {
                     3,
                     1,
                     crate::config::CameraConditions::Noisy,
+                    30,
                 )
                 .expect("cameras"),
                 setup,

@@ -2,7 +2,7 @@
 //! what the Turtlebot's depth camera and Fetch's table camera see at the end of each macro step.
 //!
 //! Each concluded step is filmed as a burst of [`DEPTH_PER_STEP`] depth frames and
-//! [`RGB_PER_STEP`] table frames, [`FRAME_PERIOD_NS`] apart, on a simulated clock that never
+//! [`RGB_PER_STEP`] table frames, `1 / world.camera_fps` apart, on a simulated clock that never
 //! goes back within a run (episode and step are part of the capture time). The depth burst is
 //! clear, near, near, clear when the human the robot faces took a tool during the step (an
 //! approach entering and leaving the view), all clear otherwise; the table frames show the
@@ -37,10 +37,19 @@ use crate::wire::{DepthFrame, RgbFrame};
 pub const DEPTH_PER_STEP: u64 = 4;
 /// RGB frames per step (the table detector confirms a reading over 3 agreeing frames).
 pub const RGB_PER_STEP: u64 = 3;
-/// Simulated time between frames (30 Hz).
-pub const FRAME_PERIOD_NS: u64 = 33_333_333;
 /// Frame slots reserved per macro step on the simulated clock.
 const SLOTS_PER_STEP: u64 = 8;
+
+/// Simulated time between frames at `fps` frames per second.
+pub fn frame_period_ns(fps: u32) -> u64 {
+    1_000_000_000 / u64::from(fps.max(1))
+}
+
+/// Simulated time from a step's last frame to the next step's first: the longest a camera
+/// facing a human stays without frames in lockstep mode.
+pub fn pause_between_steps_ns(fps: u32) -> u64 {
+    (SLOTS_PER_STEP - DEPTH_PER_STEP + 1) * frame_period_ns(fps)
+}
 /// Macro steps reserved per episode on the simulated clock.
 const STEPS_PER_EPISODE: u64 = 4096;
 
@@ -64,15 +73,18 @@ pub struct SimCameras {
     renderer: TableRenderer,
     conditions: CameraConditions,
     nuisance: NuisanceConfig,
+    period_ns: u64,
 }
 
 impl SimCameras {
-    /// Cameras of a run with `seed` over a table of `n_tools` tools with `copies` each.
+    /// Cameras of a run with `seed` over a table of `n_tools` tools with `copies` each, filming
+    /// at `fps` frames per second.
     pub fn new(
         seed: u64,
         n_tools: usize,
         copies: u8,
         conditions: CameraConditions,
+        fps: u32,
     ) -> Result<Self, String> {
         let layout = TableLayout::new(n_tools, usize::from(copies)).map_err(|e| e.to_string())?;
         Ok(Self {
@@ -80,6 +92,7 @@ impl SimCameras {
             layout,
             renderer: TableRenderer::new(layout),
             conditions,
+            period_ns: frame_period_ns(fps),
             nuisance: match conditions {
                 CameraConditions::Clean => NuisanceConfig::clean(),
                 CameraConditions::Noisy => NuisanceConfig::harsh(),
@@ -98,7 +111,7 @@ impl SimCameras {
         approach: bool,
     ) -> Result<Burst, TransportError> {
         let slot0 = (episode * STEPS_PER_EPISODE + step) * SLOTS_PER_STEP + 1;
-        let at = |i: u64| (slot0 + i) * FRAME_PERIOD_NS;
+        let at = |i: u64| (slot0 + i) * self.period_ns;
         let mut rng = rng_for(self.seed, episode, step, Purpose::Camera);
         let facing = matches!(state.spot, Spot::Delivery(_));
         let noisy = self.conditions == CameraConditions::Noisy;

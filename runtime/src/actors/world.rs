@@ -66,6 +66,7 @@ impl<D: SimulatedDomain> WorldActor<D> {
                         ws.n_tools,
                         ws.copies,
                         setup.config.world.cameras,
+                        setup.config.world.camera_fps,
                     )
                     .map_err(|e| ActorError::core(format!("simulated cameras: {e}")))?,
                 )

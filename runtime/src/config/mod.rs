@@ -32,6 +32,7 @@
 //! | `world.mode` | `lockstep` | `lockstep`: time advances only on commands; `realtime`: with the wall clock | `lockstep`, `realtime` |
 //! | `world.time_scale` | `1.0` | simulated seconds per wall second (realtime) | (0, 1000] |
 //! | `world.observations` | `perception` | `perception`: the world renders camera frames and the perception actor assembles each step's observation from them; `ground-truth` (a test path): the world publishes the observation read off its own state, no cameras, no perception actor | `perception`, `ground-truth` |
+//! | `world.camera_fps` | `30` | frame rate of the simulated cameras (a step is filmed as a burst of 4 depth and 3 RGB frames at this rate) | 21..=240, and 5 frame periods < `perception.depth.stream.max_blind_ns` |
 //! | `supervisor.max_restarts` | `5` | restarts of one actor allowed within `window_s`; one more escalates | 0..=100 |
 //! | `supervisor.window_s` | `60` | restart-intensity window | 1..=86400 |
 //! | `supervisor.backoff_initial_ms` | `100` | delay before the first restart; doubles per quick crash | 1..=60000 |
@@ -40,6 +41,28 @@
 //! | `supervisor.heartbeat_timeout_ms` | `5000` | silence after which an actor counts as hung and is killed | > `planner.deadline_ms`, <= 600000 |
 //! | `supervisor.grace_ms` | `3000` | SIGTERM-to-SIGKILL delay per actor at stop | 1..=5000 (the unit's `TimeoutStopSec=30` covers 5 actors) |
 //! | `world.cameras` | `clean` | what the simulated cameras suffer: `clean` (the sensors' noise floor) or `noisy` (strong depth and RGB noise, invalid and flying pixels, invalid regions, a new random table lighting every step, passers-by at the image edge) | `clean`, `noisy` |
+//! | `perception.depth.width` | `160` | depth image width (pixels) | > 0 |
+//! | `perception.depth.height` | `120` | depth image height (pixels) | > 0 |
+//! | `perception.depth.enter_mm` | `700` | a human is near when `min_near_pixels` valid pixels are nearer (mm) | > 0 |
+//! | `perception.depth.exit_mm` | `1000` | a near human is gone when fewer are nearer (hysteresis, mm) | > `enter_mm` |
+//! | `perception.depth.min_near_pixels` | `60` | pixels making a near frame (a robust minimum depth) | 1..=counting region |
+//! | `perception.depth.edge_margin_px` | `20` | columns ignored at each edge (passers-by) | leaves >= 2 columns |
+//! | `perception.depth.max_range_mm` | `8000` | farther non-zero pixels are out of range | > `exit_mm` |
+//! | `perception.depth.max_invalid_fraction` | `0.5` | more invalid (0) pixels: a garbage frame | [0, 1] |
+//! | `perception.depth.max_out_of_range_fraction` | `0.05` | more out-of-range pixels: a garbage frame | [0, 1] |
+//! | `perception.depth.max_mean_roughness_mm` | `400` | larger mean neighbour step: a garbage frame | > 0 |
+//! | `perception.depth.stream.max_blind_ns` | `250000000` | longest span without a trusted depth frame that cannot hide an approach | > 0 |
+//! | `perception.depth.stream.frozen_after_frames` | `5` | identical frames after which the depth camera is reported frozen | >= 1 |
+//! | `perception.table.empty_reflectance` | calibrated | mean reflectance (per channel) of an empty slot | finite |
+//! | `perception.table.tool_reflectance` | calibrated, 5 tools | mean reflectance of a slot holding tool `i` | one per tool of the domain, at least |
+//! | `perception.table.max_distance` | `0.07` | farthest a slot may be from its nearest reference | > 0 |
+//! | `perception.table.min_margin` | `0.02` | lead of the nearest reference over the next | >= 0 |
+//! | `perception.table.min_card_contrast` | `40` | white minus black level of the calibration card, per channel | > 0 |
+//! | `perception.table.max_patch_sd` | `15` | level deviation allowed inside a card patch | > 0 |
+//! | `perception.table.max_white_level` | `250` | above it the card's white patch saturates | [0, 255] |
+//! | `perception.table.confirm_frames` | `3` | agreeing frames before the stable table reading changes | >= 1 |
+//! | `perception.table.stream.max_blind_ns` | `250000000` | longest span without a trusted table frame | > 0 |
+//! | `perception.table.stream.frozen_after_frames` | `5` | identical frames after which the table camera is reported frozen | >= 1 |
 //! | `actors.start` | `["world", "perception", "controller", "planner", "learner"]` (without `perception` when `world.observations = "ground-truth"`) | actors to run, in start order (stopped in reverse) | non-empty, distinct, of `world`, `controller`, `learner`, `planner`, `perception`; `perception` exactly when `world.observations = "perception"` |
 
 mod error;
@@ -221,6 +244,8 @@ pub struct WorldSettings {
     pub observations: ObservationMode,
     /// What the simulated cameras suffer.
     pub cameras: CameraConditions,
+    /// Frames per second of the simulated cameras.
+    pub camera_fps: u32,
 }
 
 /// `[supervisor]`, checked.
@@ -277,8 +302,19 @@ pub struct Config {
     pub world: WorldSettings,
     /// `[supervisor]`.
     pub supervisor: SupervisorSettings,
+    /// `[perception]`.
+    pub perception: PerceptionSettings,
     /// `[actors]`.
     pub actors: ActorSettings,
+}
+
+/// `[perception]`, checked by the cores' own validation.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PerceptionSettings {
+    /// `[perception.depth]`: the step counter.
+    pub depth: robrl_actors::perception::StepCounterConfig,
+    /// `[perception.table]`: the table detector.
+    pub table: robrl_actors::perception::TableDetectorConfig,
 }
 
 impl Default for Config {

@@ -18,7 +18,17 @@ pub(crate) struct RawConfig {
     pub learner: RawLearner,
     pub world: RawWorld,
     pub supervisor: RawSupervisor,
+    pub perception: RawPerception,
     pub actors: RawActors,
+}
+
+/// `[perception]`: the cores' own settings tables (validated by them, see
+/// [`robrl_actors::perception::config`]).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default, expecting = "a [perception] table")]
+pub(crate) struct RawPerception {
+    pub depth: robrl_actors::perception::StepCounterConfig,
+    pub table: robrl_actors::perception::TableDetectorConfig,
 }
 
 /// `[run]`.
@@ -132,6 +142,7 @@ pub(crate) struct RawWorld {
     pub time_scale: f64,
     pub observations: String,
     pub cameras: String,
+    pub camera_fps: u32,
 }
 
 impl Default for RawWorld {
@@ -141,6 +152,7 @@ impl Default for RawWorld {
             time_scale: 1.0,
             observations: "perception".into(),
             cameras: "clean".into(),
+            camera_fps: 30,
         }
     }
 }

@@ -89,7 +89,7 @@ fn bad_values_name_file_line_and_key() {
         ),
         (
             "[plannr]\nsims = 1\n",
-            "robrl.toml:1: unknown key 'plannr' in the top level (expected one of run, planner, learner, world, supervisor, actors)",
+            "robrl.toml:1: unknown key 'plannr' in the top level (expected one of run, planner, learner, world, supervisor, perception, actors)",
         ),
         (
             "[learner.prior]\nepochs = 1.5\n",
@@ -151,6 +151,26 @@ fn bad_values_name_file_line_and_key() {
         (
             "[world]\nobservations = \"ground-truth\"\n[actors]\nstart = [\"world\", \"perception\"]\n",
             "robrl.toml:4: actors.start: 'perception' needs world.observations = \"perception\" (it is \"ground-truth\")",
+        ),
+        (
+            "[world]\ncamera_fps = 10\n",
+            "robrl.toml:2: world.camera_fps: must be >= 21 (got 10)",
+        ),
+        (
+            "[perception.depth]\nexit_mm = 500\n",
+            "robrl.toml:1: perception.depth: perception config: exit_mm = 500 is invalid",
+        ),
+        (
+            "[perception.depth.stream]\nmax_blind_ns = 100000000\n",
+            "robrl.toml:1: perception.depth: stream.max_blind_ns = 100000000 must exceed the 166666665 ns between two steps' frames at world.camera_fps = 30",
+        ),
+        (
+            "[perception.table]\nconfirm_frames = 0\n",
+            "robrl.toml:1: perception.table: perception config: confirm_frames = 0 is invalid",
+        ),
+        (
+            "[perception.depth]\nenter = 5\n",
+            "robrl.toml:2: unknown key 'enter' in [perception.depth] (expected one of width, height, enter_mm,",
         ),
         (
             "[world]\ncameras = \"foggy\"\n",
@@ -337,7 +357,7 @@ fn the_doc_table_has_a_row_for_every_key() {
     let table: toml::Table = config.to_toml().expect("toml").parse().expect("parses");
     let mut all = Vec::new();
     keys("", &table, &mut all);
-    assert_eq!(all.len(), 29, "{all:?}");
+    assert_eq!(all.len(), 52, "{all:?}");
     let doc = include_str!("mod.rs");
     for key in all {
         assert!(

@@ -7,11 +7,12 @@ use std::time::Duration;
 use robrl_actors::learner::prior::PriorTraining;
 
 use super::raw::{
-    RawActors, RawConfig, RawLearner, RawPlanner, RawPrior, RawRun, RawSupervisor, RawWorld,
+    RawActors, RawConfig, RawLearner, RawPerception, RawPlanner, RawPrior, RawRun, RawSupervisor,
+    RawWorld,
 };
 use super::{
     Actor, ActorSettings, CameraConditions, Config, LearnerSettings, ObservationMode, Overrides,
-    PlannerSettings, RunSettings, SupervisorSettings, WorldMode, WorldSettings,
+    PerceptionSettings, PlannerSettings, RunSettings, SupervisorSettings, WorldMode, WorldSettings,
 };
 use crate::experiment::{DomainKind, World};
 
@@ -78,8 +79,10 @@ pub(crate) fn check(raw: &RawConfig) -> Result<Config, Bad> {
             },
         ));
     }
+    let perception = check_perception(&raw.perception, &run, &world)?;
     Ok(Config {
         learner: check_learner(&raw.learner, run.domain)?,
+        perception,
         world,
         actors,
         run,
@@ -199,6 +202,7 @@ fn check_world(raw: &RawWorld) -> Result<WorldSettings, Bad> {
             ));
         }
     };
+    let camera_fps = within("world.camera_fps", u64::from(raw.camera_fps), 21, 240)? as u32;
     let cameras = match raw.cameras.as_str() {
         "clean" => CameraConditions::Clean,
         "noisy" => CameraConditions::Noisy,
@@ -214,6 +218,7 @@ fn check_world(raw: &RawWorld) -> Result<WorldSettings, Bad> {
         time_scale,
         observations,
         cameras,
+        camera_fps,
     })
 }
 
@@ -261,6 +266,42 @@ fn check_supervisor(raw: &RawSupervisor, deadline: Duration) -> Result<Superviso
         stable: Duration::from_secs(stable_s),
         heartbeat_timeout: Duration::from_millis(heartbeat),
         grace: Duration::from_millis(grace),
+    })
+}
+
+/// The cores validate their own tables; the depth stream must also tolerate the pause between
+/// two steps' bursts of frames at `world.camera_fps`.
+fn check_perception(
+    raw: &RawPerception,
+    run: &RunSettings,
+    world: &WorldSettings,
+) -> Result<PerceptionSettings, Bad> {
+    raw.depth
+        .validate()
+        .map_err(|e| bad("perception.depth", e.to_string()))?;
+    use robrl_domains::SimulatedDomain;
+    let n_tools = match World::build(run.domain, &run.truth) {
+        Ok(World::Otd(otd)) => otd.workspace().n_tools,
+        Ok(World::Std(std)) => std.workspace().n_tools,
+        Err(e) => return Err(bad("run.truth", e.reason)),
+    };
+    raw.table
+        .validate(n_tools)
+        .map_err(|e| bad("perception.table", e.to_string()))?;
+    let pause_ns = crate::actors::sim_camera::pause_between_steps_ns(world.camera_fps);
+    if pause_ns >= raw.depth.stream.max_blind_ns {
+        return Err(bad(
+            "perception.depth",
+            format!(
+                "stream.max_blind_ns = {} must exceed the {pause_ns} ns between two steps' frames \
+                 at world.camera_fps = {}",
+                raw.depth.stream.max_blind_ns, world.camera_fps
+            ),
+        ));
+    }
+    Ok(PerceptionSettings {
+        depth: raw.depth,
+        table: raw.table.clone(),
     })
 }
 
@@ -388,6 +429,7 @@ pub(crate) fn unchecked(config: &Config) -> RawConfig {
             time_scale: config.world.time_scale,
             observations: config.world.observations.name().into(),
             cameras: config.world.cameras.name().into(),
+            camera_fps: config.world.camera_fps,
         },
         supervisor: RawSupervisor {
             max_restarts: u64::from(s.max_restarts),
@@ -397,6 +439,10 @@ pub(crate) fn unchecked(config: &Config) -> RawConfig {
             stable_s: s.stable.as_secs(),
             heartbeat_timeout_ms: ms(s.heartbeat_timeout),
             grace_ms: ms(s.grace),
+        },
+        perception: RawPerception {
+            depth: config.perception.depth,
+            table: config.perception.table.clone(),
         },
         actors: RawActors {
             start: Some(
