@@ -152,10 +152,16 @@ pub enum Admission {
 /// Serde saves everything but that copy (a restarted actor saves its state once per step, and a
 /// frame is hundreds of kilobytes): a restored monitor treats its first frame as new, so a
 /// camera that froze exactly across the restart is noticed one frame later.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(
+    deny_unknown_fields,
+    bound(serialize = "", deserialize = "T: Default + Clone")
+)]
 pub struct StreamMonitor<T> {
     config: StreamConfig,
+    #[serde(rename = "pixels", with = "frame_len")]
     previous: Vec<T>,
+    #[serde(skip)]
     has_previous: bool,
     last_new: Option<FrameMeta>,
     last_trusted_ns: Option<u64>,
@@ -166,65 +172,31 @@ pub struct StreamMonitor<T> {
     stats: StreamStats,
 }
 
-/// The saved form of a [`StreamMonitor`]: its state without the last frame's pixels.
-#[derive(Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-struct SavedMonitor {
-    config: StreamConfig,
-    pixels: usize,
-    last_new: Option<FrameMeta>,
-    last_trusted_ns: Option<u64>,
-    identical_run: u32,
-    blind_identical: u32,
-    blind_garbage: u32,
-    latest_ns: u64,
-    stats: StreamStats,
-}
+/// Serde of the last frame's copy as its length only: saved as a pixel count, restored as a
+/// zeroed buffer of that size (and `has_previous` false, so it is never compared).
+mod frame_len {
+    use serde::{Deserialize, Deserializer, Serializer};
 
-impl<T> Serialize for StreamMonitor<T> {
-    fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
-        SavedMonitor {
-            config: self.config,
-            pixels: self.previous.len(),
-            last_new: self.last_new,
-            last_trusted_ns: self.last_trusted_ns,
-            identical_run: self.identical_run,
-            blind_identical: self.blind_identical,
-            blind_garbage: self.blind_garbage,
-            latest_ns: self.latest_ns,
-            stats: self.stats,
-        }
-        .serialize(serializer)
+    /// Largest frame a saved monitor may ask to allocate (a corrupt file must not allocate
+    /// gigabytes): 16 megapixels.
+    const MAX_PIXELS: usize = 1 << 24;
+
+    pub fn serialize<T, S: Serializer>(frame: &[T], serializer: S) -> Result<S::Ok, S::Error> {
+        serializer.serialize_u64(frame.len() as u64)
     }
-}
 
-impl<'de, T: Copy + Default> Deserialize<'de> for StreamMonitor<T> {
-    fn deserialize<D: serde::Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
-        let s = SavedMonitor::deserialize(deserializer)?;
-        if s.pixels > MAX_SAVED_PIXELS {
+    pub fn deserialize<'de, T: Default + Clone, D: Deserializer<'de>>(
+        deserializer: D,
+    ) -> Result<Vec<T>, D::Error> {
+        let pixels = usize::deserialize(deserializer)?;
+        if pixels > MAX_PIXELS {
             return Err(serde::de::Error::custom(format!(
-                "a stream of {} pixels per frame (at most {MAX_SAVED_PIXELS})",
-                s.pixels
+                "a stream of {pixels} pixels per frame (at most {MAX_PIXELS})"
             )));
         }
-        Ok(Self {
-            config: s.config,
-            previous: vec![T::default(); s.pixels],
-            has_previous: false,
-            last_new: s.last_new,
-            last_trusted_ns: s.last_trusted_ns,
-            identical_run: s.identical_run,
-            blind_identical: s.blind_identical,
-            blind_garbage: s.blind_garbage,
-            latest_ns: s.latest_ns,
-            stats: s.stats,
-        })
+        Ok(vec![T::default(); pixels])
     }
 }
-
-/// Largest frame a saved monitor may ask to allocate (a corrupt file must not allocate
-/// gigabytes): 16 megapixels.
-const MAX_SAVED_PIXELS: usize = 1 << 24;
 
 impl<T: Copy + PartialEq + Default> StreamMonitor<T> {
     /// A monitor for frames of `pixels` values.

@@ -463,6 +463,15 @@ mod tests {
             }
         }
 
+        /// A perception actor that has seen step 0 through (and published it).
+        fn after_first_step(&mut self) -> (PerceptionActor, InprocTransport) {
+            let (mut actor, mut t) = self.actor();
+            let score = self.step(0, STEPS[0].0);
+            self.world.send(&score).expect("sends");
+            actor.on_wake(&mut t, Wake::default()).expect("handles");
+            (actor, t)
+        }
+
         fn observations(&mut self) -> Vec<(u32, Vec<u16>)> {
             let mut got = Vec::new();
             self.world
@@ -488,10 +497,7 @@ mod tests {
     #[test]
     fn a_perception_actor_killed_mid_step_publishes_every_step_once_and_right() {
         let mut stage = Stage::new("perc-kill");
-        let (mut first, mut t1) = stage.actor();
-        let score = stage.step(0, STEPS[0].0);
-        stage.world.send(&score).expect("sends");
-        first.on_wake(&mut t1, Wake::default()).expect("handles");
+        let (mut first, mut t1) = stage.after_first_step();
         // Step 1: the killed actor has seen the outcome and the frames, not yet the score.
         let score = stage.step(1, STEPS[1].0);
         first.on_wake(&mut t1, Wake::default()).expect("handles");
@@ -520,10 +526,7 @@ mod tests {
     #[test]
     fn a_step_published_but_not_saved_is_published_again_identical() {
         let mut stage = Stage::new("perc-resend");
-        let (mut first, mut t1) = stage.actor();
-        let score = stage.step(0, STEPS[0].0);
-        stage.world.send(&score).expect("sends");
-        first.on_wake(&mut t1, Wake::default()).expect("handles");
+        let (mut first, mut t1) = stage.after_first_step();
         let score = stage.step(1, STEPS[1].0);
         stage.world.send(&score).expect("sends");
         // Killed after publishing step 1, before its state was saved: the file holds step 0.
