@@ -188,6 +188,10 @@ pub struct ExperimentArgs {
     /// real one (not the paper's method; see the README on STD).
     #[arg(long)]
     pub reward_evidence: bool,
+    /// Online learning rate: the SGD step per accepted particle (SPEC: 0.001; 0 keeps every
+    /// particle's networks as the prior made them, a diagnostic).
+    #[arg(long, default_value_t = 0.001)]
+    pub online_lr: f32,
 }
 
 /// How prior ensembles are trained.
@@ -377,6 +381,14 @@ impl ExperimentArgs {
             prior_cache: self.prior_cache.clone(),
             prior_file,
             reward_evidence: self.reward_evidence,
+            online_lr: if self.online_lr.is_finite() && self.online_lr >= 0.0 {
+                self.online_lr
+            } else {
+                return Err(UsageError::new(
+                    "online-lr",
+                    format!("must be >= 0 and finite (got {})", self.online_lr),
+                ));
+            },
             attempts_per_particle,
         })
     }

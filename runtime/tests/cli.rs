@@ -35,6 +35,11 @@ fn bad_arguments_exit_2_with_one_line_and_write_nothing() {
         &out,
     );
     assert_usage_error(
+        &["experiment", "--online-lr=-0.5", "--out", o],
+        "--online-lr",
+        &out,
+    );
+    assert_usage_error(
         &["experiment", "--truth", "0,1,5", "--out", o],
         "--truth",
         &out,

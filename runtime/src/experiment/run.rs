@@ -107,7 +107,7 @@ pub fn config_json(
         "prior_training": learner.then_some(&spec.prior),
         "attempts_per_particle": learner.then_some(spec.attempts_per_particle),
         "reward_evidence": learner.then_some(spec.reward_evidence),
-        "learning_rate": learner.then_some(0.001),
+        "learning_rate": learner.then_some(spec.online_lr),
         "p_correct": spec.world.p_correct(),
         "prior_p_correct": spec.prior_world.p_correct(),
         "runs": spec.runs,
@@ -148,7 +148,7 @@ fn build_agent<D: FactoredPomdp + 'static>(
                 particles: spec.particles,
                 attempts_per_particle: spec.attempts_per_particle,
                 reward_evidence: spec.reward_evidence,
-                ..BeliefSettings::default()
+                learning_rate: spec.online_lr,
             };
             Box::new(BaAgent::new(prior_domain.clone(), prior, planner, settings))
         }

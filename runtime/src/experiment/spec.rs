@@ -244,6 +244,8 @@ pub struct ExperimentSpec {
     pub prior_file: Option<PathBuf>,
     /// Rewards count as evidence in the belief update (`--reward-evidence`, experimental).
     pub reward_evidence: bool,
+    /// SGD learning rate per accepted particle (`--online-lr`; SPEC: 0.001).
+    pub online_lr: f32,
     /// Belief update attempt cap, per particle.
     pub attempts_per_particle: u64,
 }
