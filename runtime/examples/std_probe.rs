@@ -17,7 +17,7 @@ use std::sync::Arc;
 use rand::SeedableRng;
 use rand_pcg::Pcg64Mcg;
 use robrl_actors::clock::MonotonicClock;
-use robrl_actors::learner::prior::PriorEnsemble;
+use robrl_actors::learner::prior::{PriorEnsemble, PriorMember};
 use robrl_actors::learner::{BaModel, BaState, Belief, BeliefSettings, NetSpec};
 use robrl_actors::planner::{Pomcp, PomcpConfig};
 use robrl_actors::seed::{Purpose, rng_for};
@@ -83,14 +83,7 @@ fn nets(prior: &PriorEnsemble, world: &Speedy, actions: &str) {
             s_m.set(11, member.initial[11]);
             let mut want = next;
             want.set(11, member.initial[11]);
-            let model = BaModel::new(
-                world.clone(),
-                spec.clone(),
-                vec![BaState {
-                    features: s_m,
-                    nets: Arc::new(member.nets.clone()),
-                }],
-            );
+            let model = single_particle(world, &spec, s_m, member);
             let mut scratch = Default::default();
             let n = 1000;
             let hits = (0..n)
@@ -160,14 +153,7 @@ fn state(prior: &PriorEnsemble, world: &Speedy, features: &[u32], action: usize)
     for member in &prior.members {
         let mut s_m = s;
         s_m.set(11, member.initial[11]);
-        let model = BaModel::new(
-            world.clone(),
-            spec.clone(),
-            vec![BaState {
-                features: s_m,
-                nets: Arc::new(member.nets.clone()),
-            }],
-        );
+        let model = single_particle(world, &spec, s_m, member);
         let mut scratch = Default::default();
         let mut counts: std::collections::BTreeMap<Vec<u16>, u32> = Default::default();
         for _ in 0..1000 {
@@ -183,6 +169,23 @@ fn state(prior: &PriorEnsemble, world: &Speedy, features: &[u32], action: usize)
             .collect();
         println!("{:?} {}", member.truth, shown.join("  "));
     }
+}
+
+/// A Bayes-adaptive model of one particle: state `features` with `member`'s networks.
+fn single_particle(
+    world: &Speedy,
+    spec: &NetSpec,
+    features: FeatureVec,
+    member: &PriorMember,
+) -> BaModel<Speedy> {
+    BaModel::new(
+        world.clone(),
+        spec.clone(),
+        vec![BaState {
+            features,
+            nets: Arc::new(member.nets.clone()),
+        }],
+    )
 }
 
 fn trace(prior: &PriorEnsemble, world: &Speedy, args: &[String]) {

@@ -159,26 +159,8 @@ impl PerceptionActor {
                 scores.insert((m.episode, m.step), m);
             }
         })?;
-        let depth = &mut self.depth;
-        t.receive_frames(|f: &DepthFrame| {
-            let mut copy = DepthFrame::boxed_zeroed();
-            copy.header = f.header;
-            copy.depth_mm.copy_from_slice(&f.depth_mm);
-            if depth.len() == MAX_QUEUED {
-                depth.pop_front();
-            }
-            depth.push_back(copy);
-        })?;
-        let rgb = &mut self.rgb;
-        t.receive_frames(|f: &RgbFrame| {
-            let mut copy = RgbFrame::boxed_zeroed();
-            copy.header = f.header;
-            copy.rgb.copy_from_slice(&f.rgb);
-            if rgb.len() == MAX_QUEUED {
-                rgb.pop_front();
-            }
-            rgb.push_back(copy);
-        })?;
+        t.receive_frames(|f: &DepthFrame| enqueue(&mut self.depth, f))?;
+        t.receive_frames(|f: &RgbFrame| enqueue(&mut self.rgb, f))?;
         Ok(())
     }
 
@@ -191,38 +173,16 @@ impl PerceptionActor {
 
     /// Reads the queued frames of the step ending at `through_ns`.
     fn read_frames(&mut self, through_ns: u64) {
-        while let Some(f) = self
-            .depth
-            .front()
-            .filter(|f| f.header.timestamp_ns <= through_ns)
-        {
-            let meta = FrameMeta {
-                seq: f.header.seq,
-                timestamp_ns: f.header.timestamp_ns,
-            };
-            let verdict = self
-                .state
-                .counter
-                .process(meta, DEPTH_WIDTH, DEPTH_HEIGHT, &f.depth_mm);
+        let counter = &mut self.state.counter;
+        drain_through(&mut self.depth, through_ns, |meta, f| {
+            let verdict = counter.process(meta, DEPTH_WIDTH, DEPTH_HEIGHT, &f.depth_mm);
             tracing::trace!(?verdict, "depth frame");
-            self.depth.pop_front();
-        }
-        while let Some(f) = self
-            .rgb
-            .front()
-            .filter(|f| f.header.timestamp_ns <= through_ns)
-        {
-            let meta = FrameMeta {
-                seq: f.header.seq,
-                timestamp_ns: f.header.timestamp_ns,
-            };
-            let verdict = self
-                .state
-                .table
-                .process(meta, RGB_WIDTH, RGB_HEIGHT, &f.rgb);
+        });
+        let table = &mut self.state.table;
+        drain_through(&mut self.rgb, through_ns, |meta, f| {
+            let verdict = table.process(meta, RGB_WIDTH, RGB_HEIGHT, &f.rgb);
             tracing::trace!(?verdict, "rgb frame");
-            self.rgb.pop_front();
-        }
+        });
     }
 
     /// Tries to assemble the observation of `key`.
@@ -322,6 +282,35 @@ impl PerceptionActor {
             }
         }
         Ok(())
+    }
+}
+
+/// Keeps a copy of `frame` (the sample goes back to the camera), dropping the oldest beyond
+/// [`MAX_QUEUED`].
+fn enqueue<F: Frame + Clone>(queue: &mut VecDeque<Box<F>>, frame: &F) {
+    if queue.len() == MAX_QUEUED {
+        queue.pop_front();
+    }
+    queue.push_back(Box::new(frame.clone()));
+}
+
+/// Hands the queued frames captured up to `through_ns` to `read`, oldest first, and drops them.
+fn drain_through<F: Frame>(
+    queue: &mut VecDeque<Box<F>>,
+    through_ns: u64,
+    mut read: impl FnMut(FrameMeta, &F),
+) {
+    while let Some(f) = queue
+        .front()
+        .filter(|f| f.header().timestamp_ns <= through_ns)
+    {
+        let header = f.header();
+        let meta = FrameMeta {
+            seq: header.seq,
+            timestamp_ns: header.timestamp_ns,
+        };
+        read(meta, f);
+        queue.pop_front();
     }
 }
 
@@ -436,10 +425,15 @@ mod tests {
             let ws = self.domain.workspace().clone();
             let before = self.state;
             let done = ws.execute(&mut self.state, action);
-            let approach = done.served[0] && matches!(self.state.spot, Spot::Delivery(0));
             let burst = self
                 .cameras
-                .film(&mut self.world, 0, u64::from(step), &self.state, approach)
+                .film(
+                    &mut self.world,
+                    0,
+                    u64::from(step),
+                    &self.state,
+                    &done.served[..1],
+                )
                 .expect("films");
             self.world
                 .send(&StepOutcome {

@@ -100,20 +100,24 @@ impl SimCameras {
         })
     }
 
-    /// Films step `(episode, step)` ending in `state`; `approach`: the human the robot faces
-    /// took a tool during it. Publishes the frames and returns their times.
+    /// Films step `(episode, step)` ending in `state`; `served`: per human, whether it took a
+    /// tool during the step (the one the robot faces then walks in and out of view). Publishes
+    /// the frames and returns their times.
     pub fn film<T: Transport>(
         &mut self,
         t: &mut T,
         episode: u64,
         step: u64,
         state: &WorldState,
-        approach: bool,
+        served: &[bool],
     ) -> Result<Burst, TransportError> {
         let slot0 = (episode * STEPS_PER_EPISODE + step) * SLOTS_PER_STEP + 1;
         let at = |i: u64| (slot0 + i) * self.period_ns;
         let mut rng = rng_for(self.seed, episode, step, Purpose::Camera);
-        let facing = matches!(state.spot, Spot::Delivery(_));
+        let approach = match state.spot {
+            Spot::Delivery(j) => served.get(usize::from(j)) == Some(&true),
+            _ => false,
+        };
         let noisy = self.conditions == CameraConditions::Noisy;
         let light = if noisy {
             self.nuisance.draw_illumination(&mut rng)
@@ -130,7 +134,7 @@ impl SimCameras {
             depth_mm: rng.random_range(500..1500),
         });
         for i in 0..DEPTH_PER_STEP {
-            let near = facing && approach && (1..DEPTH_PER_STEP - 1).contains(&i);
+            let near = approach && (1..DEPTH_PER_STEP - 1).contains(&i);
             let scene = DepthScene {
                 person: near.then_some(PersonInView {
                     center_x: 80.0,

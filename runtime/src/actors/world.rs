@@ -130,12 +130,7 @@ impl<D: SimulatedDomain> WorldActor<D> {
                 if let Some(transition) = done.concluded {
                     if let Some(cameras) = &mut self.cameras {
                         let served = &done.done.served[..ws_humans(&self.core)];
-                        let facing = match state.spot {
-                            robrl_domains::workspace::Spot::Delivery(j) => Some(usize::from(j)),
-                            _ => None,
-                        };
-                        let approach = facing.is_some_and(|j| served.get(j) == Some(&true));
-                        let burst = cameras.film(t, key.episode, key.step, &state, approach)?;
+                        let burst = cameras.film(t, key.episode, key.step, &state, served)?;
                         let taken = taken_tools(&before, &state, served);
                         t.send(&SimScore {
                             run: self.run,
