@@ -295,3 +295,48 @@ fn reward_evidence_rejects_proposals_with_another_reward() {
     assert_eq!(wrong.rejected_known, 64);
     assert!(wrong.fallback_unmatched);
 }
+
+#[test]
+fn a_model_with_human_clocks_derives_them_from_its_own_samples() {
+    use robrl_domains::Speedy;
+    let speedy = Speedy::new(&[10, 20]).expect("valid").with_human_clocks();
+    let prior = train_ensemble(
+        &speedy,
+        Variant::Factored,
+        &tiny_training(),
+        vec![],
+        2,
+        &|| {},
+    )
+    .expect("training works");
+    let model = BaModel::new(
+        speedy.clone(),
+        NetSpec::new(&speedy, Variant::Factored),
+        prior.particles(),
+    );
+    let mut rng = Pcg64Mcg::seed_from_u64(3);
+    let mut state = model.sample_initial_state(&mut rng);
+    assert_eq!(state.features.len(), 14);
+    for action in [0, 0, 3, 4, 1, 1, 3, 4, 3, 3] {
+        let step = model.step(&state, action, &mut rng);
+        let (s, next) = (&state.features, &step.state.features);
+        let elapsed = next.get(1) - s.get(1);
+        for j in 0..2 {
+            let stage = next.get(9 + j);
+            let expected = if stage != s.get(9 + j) || stage == 3 {
+                0
+            } else {
+                (s.get(12 + j) + elapsed).min(robrl_domains::speedy::CLOCK_CAP)
+            };
+            assert_eq!(next.get(12 + j), expected, "clock of human {j}");
+        }
+        if step.terminal {
+            break;
+        }
+        state = step.state;
+    }
+    assert!(
+        state.features.get(12) + state.features.get(13) > 0,
+        "the clocks ran"
+    );
+}

@@ -54,6 +54,10 @@ pub trait FactoredPomdp: Pomdp<Obs = FeatureVec> + Clone + Sized {
     fn known_transition(&self, state: &FeatureVec, action: Action) -> FeatureVec;
     /// Indices of the observation features the known `O_r` computes.
     fn known_obs_features(&self) -> &[usize];
+    /// Writes the features of `next` that are a known function of `state` and the rest of
+    /// `next` (called after the learned parts are sampled). None by default; STD's optional
+    /// human clocks are derived here.
+    fn derive_features(&self, _state: &FeatureVec, _next: &mut FeatureVec) {}
     /// The known observation function `O_r`: writes the known features of the observation of
     /// `next` into `obs` (other features are left as they are).
     fn known_observation(&self, next: &FeatureVec, obs: &mut FeatureVec);

@@ -6,6 +6,16 @@
 //! = its stage, `b_speed` = 1 iff human 0 is faster). Observation features
 //! `[room, basket_0..2, gone_0..2 (seen in the tool room), stage_0 (seen in room 1),
 //! stage_1 (seen in room 2)]`.
+//!
+//! **Human clocks (a documented deviation from SPEC 3, off by default).** The SPEC's state has
+//! no human timer, so a network cannot know whether a human is ready: it can only learn how
+//! often a delivery succeeded under the random policy of its training data. With
+//! [`Speedy::with_human_clocks`] the state gains `clock_0, clock_1` (primitive steps since human
+//! `j`'s current stage began, capped at [`CLOCK_CAP`], 0 once it is done): the world computes
+//! them exactly (`duration - time_left`), and a model derives them from `s` and its own `s'`
+//! ([`FactoredPomdp::derive_features`]): a clock restarts when its stage advances (the advance
+//! happens in the primitive step of the delivery, the macro's last) and otherwise runs by
+//! `t' - t`. Nets read them as raw numbers like every other input; they never predict them.
 
 use rand::Rng;
 
@@ -30,6 +40,9 @@ const BASKET: usize = 3;
 const GONE: usize = 6;
 const NEXT: usize = 9;
 const B_SPEED: usize = 11;
+const CLOCK: usize = 12;
+/// Largest value of a human clock feature: past every speed's readiness (`duration - 1`).
+pub const CLOCK_CAP: u16 = 31;
 
 /// An STD instance: the two humans' speeds.
 #[derive(Clone, Debug, PartialEq)]
@@ -38,10 +51,12 @@ pub struct Speedy {
     speeds: [u32; 2],
     schema: Vec<FeatureSpec>,
     obs_schema: Vec<FeatureSpec>,
+    clocks: bool,
 }
 
 const HUMAN_FEATURES: [usize; 9] = [3, 4, 5, 6, 7, 8, 9, 10, 11];
 const NET_INPUTS: [usize; 10] = [2, 3, 4, 5, 6, 7, 8, 9, 10, 11];
+const NET_INPUTS_WITH_CLOCKS: [usize; 12] = [2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13];
 const KNOWN_OBS: [usize; 4] = [0, 1, 2, 3];
 
 impl Speedy {
@@ -93,7 +108,24 @@ impl Speedy {
             speeds: [speeds[0], speeds[1]],
             schema,
             obs_schema,
+            clocks: false,
         })
+    }
+
+    /// The same instance with the humans' clocks in the state (see the module doc: a
+    /// deviation from SPEC 3, for the experiments that measure what time-blindness costs).
+    pub fn with_human_clocks(mut self) -> Self {
+        if !self.clocks {
+            self.clocks = true;
+            self.schema
+                .extend([0, 1].map(|_| FeatureSpec::new("clock", CLOCK_CAP + 1)));
+        }
+        self
+    }
+
+    /// Whether the state carries the humans' clocks.
+    pub fn has_human_clocks(&self) -> bool {
+        self.clocks
     }
 
     /// The two speeds.
@@ -220,7 +252,12 @@ impl FactoredPomdp for Speedy {
         for &a in &SPEEDS {
             for &b in &SPEEDS {
                 if a != b {
-                    all.push(Self::new(&[a, b]).expect("valid speeds"));
+                    let hypothesis = Self::new(&[a, b]).expect("valid speeds");
+                    all.push(if self.clocks {
+                        hypothesis.with_human_clocks()
+                    } else {
+                        hypothesis
+                    });
                 }
             }
         }
@@ -236,7 +273,7 @@ impl FactoredPomdp for Speedy {
     }
 
     fn features(&self, state: &WorldState) -> FeatureVec {
-        let mut f = FeatureVec::zeros(12);
+        let mut f = FeatureVec::zeros(self.schema.len());
         f.set(0, state.spot.index());
         f.set(1, state.t);
         f.set(2, self.workspace.layout.room(state.spot));
@@ -250,6 +287,16 @@ impl FactoredPomdp for Speedy {
         f.set(NEXT, u16::from(state.humans[0].stage));
         f.set(NEXT + 1, u16::from(state.humans[1].stage));
         f.set(B_SPEED, u16::from(self.speeds[0] < self.speeds[1]));
+        if self.clocks {
+            for (j, (human, spec)) in state.humans.iter().zip(&self.workspace.humans).enumerate() {
+                let clock = if spec.request(human).is_some() {
+                    (spec.duration - human.time_left).clamp(0, CLOCK_CAP as i16) as u16
+                } else {
+                    0
+                };
+                f.set(CLOCK + j, clock);
+            }
+        }
         f
     }
 
@@ -278,7 +325,27 @@ impl FactoredPomdp for Speedy {
     }
 
     fn net_input_features(&self) -> &[usize] {
-        &NET_INPUTS
+        if self.clocks {
+            &NET_INPUTS_WITH_CLOCKS
+        } else {
+            &NET_INPUTS
+        }
+    }
+
+    fn derive_features(&self, state: &FeatureVec, next: &mut FeatureVec) {
+        if !self.clocks {
+            return;
+        }
+        let elapsed = next.get(1).saturating_sub(state.get(1));
+        for j in 0..2 {
+            let stage = next.get(NEXT + j);
+            let clock = if stage != state.get(NEXT + j) || stage >= 3 {
+                0
+            } else {
+                (state.get(CLOCK + j) + elapsed).min(CLOCK_CAP)
+            };
+            next.set(CLOCK + j, clock);
+        }
     }
 
     fn known_transition(&self, state: &FeatureVec, action: Action) -> FeatureVec {

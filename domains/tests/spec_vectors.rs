@@ -247,3 +247,54 @@ proptest! {
         }
     }
 }
+
+proptest! {
+    /// The optional human clocks a model derives from `(s, s')` are the world's own clocks,
+    /// step by step, for every speed pair and action sequence.
+    #[test]
+    fn derived_human_clocks_follow_the_world(
+        actions in prop::collection::vec(0usize..5, 1..20),
+        pair in 0usize..6,
+    ) {
+        let speedy = Speedy::new(&[10, 20]).expect("valid").with_human_clocks();
+        let world = speedy.prior_hypotheses().swap_remove(pair);
+        prop_assert!(world.has_human_clocks());
+        let mut rng = Pcg64Mcg::seed_from_u64(1);
+        let mut s = world.sample_initial_state(&mut rng);
+        for &a in &actions {
+            let step = world.step(&s, a, &mut rng);
+            let (before, exact) = (world.features(&s), world.features(&step.state));
+            let mut derived = exact;
+            derived.set(12, 99);
+            derived.set(13, 99);
+            world.derive_features(&before, &mut derived);
+            prop_assert_eq!(derived, exact);
+            if step.terminal { break; }
+            s = step.state;
+        }
+    }
+}
+
+#[test]
+fn human_clocks_are_opt_in_and_tell_readiness() {
+    let spec = Speedy::new(&[10, 20]).expect("valid");
+    assert_eq!(
+        spec.state_schema().len(),
+        12,
+        "SPEC 3's state has no clocks"
+    );
+    assert_eq!(spec.net_input_features().len(), 10);
+    let timed = spec.with_human_clocks();
+    assert_eq!(timed.state_schema().len(), 14);
+    assert_eq!(timed.net_input_features().len(), 12);
+    // Get0, Get0 (t = 18), Del0 (t = 26): human 0 (speed 10) is served, its clock restarts;
+    // human 1 (speed 20) has waited 26 steps.
+    let mut rng = Pcg64Mcg::seed_from_u64(0);
+    let mut s = timed.sample_initial_state(&mut rng);
+    for a in [0, 0, 3] {
+        s = timed.step(&s, a, &mut rng).state;
+    }
+    let f = timed.features(&s);
+    assert_eq!((f.get(9), f.get(10)), (1, 0), "stages");
+    assert_eq!((f.get(12), f.get(13)), (0, 26), "clocks");
+}

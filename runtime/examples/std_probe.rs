@@ -37,6 +37,17 @@ fn main() {
         .expect("valid prior");
     let truth = parse(&args[3]);
     let world = Speedy::new(&truth).expect("speeds");
+    // A prior trained with `--human-clocks` needs the state with the clocks.
+    let world = if prior
+        .header
+        .domain_params
+        .iter()
+        .any(|(k, _)| k == "human_clocks")
+    {
+        world.with_human_clocks()
+    } else {
+        world
+    };
     match args[1].as_str() {
         "nets" => nets(&prior, &world, args.get(4).map_or(OPTIMAL, String::as_str)),
         "trace" => trace(&prior, &world, &args[4..]),

@@ -192,6 +192,10 @@ pub struct ExperimentArgs {
     /// particle's networks as the prior made them, a diagnostic).
     #[arg(long, default_value_t = 0.001)]
     pub online_lr: f32,
+    /// Experimental (std only): the state carries each human's clock, steps since its stage
+    /// began, which the networks read (a deviation from SPEC 3; see the README on STD).
+    #[arg(long)]
+    pub human_clocks: bool,
 }
 
 /// How prior ensembles are trained.
@@ -258,6 +262,9 @@ pub struct PriorCommandArgs {
     /// Probability that the basket is observed correctly in the training data (otd).
     #[arg(long, default_value_t = 1.0)]
     pub p_correct: f64,
+    /// Experimental (std only): train on states that carry the humans' clocks.
+    #[arg(long)]
+    pub human_clocks: bool,
     /// Training settings.
     #[command(flatten)]
     pub prior: PriorArgs,
@@ -338,10 +345,13 @@ impl ExperimentArgs {
             None => None,
         };
         let jobs = jobs_or_cores(self.jobs)?;
-        let world = world.with_p_correct("p-correct", self.p_correct)?;
+        let world = world
+            .with_p_correct("p-correct", self.p_correct)?
+            .with_human_clocks("human-clocks", self.human_clocks)?;
         let prior_p = self.prior_p_correct.unwrap_or(self.p_correct);
         let prior_world = World::build(domain, &domain.default_truth())
-            .and_then(|w| w.with_p_correct("prior-p-correct", prior_p))?;
+            .and_then(|w| w.with_p_correct("prior-p-correct", prior_p))?
+            .with_human_clocks("human-clocks", self.human_clocks)?;
         let attempts_per_particle = positive("attempts", self.attempts)?;
         let learners = agents
             .iter()
@@ -442,7 +452,9 @@ impl PriorCommandArgs {
             }
             DomainKind::Std => domain.default_truth(),
         };
-        let world = World::build(domain, &truth)?.with_p_correct("p-correct", self.p_correct)?;
+        let world = World::build(domain, &truth)?
+            .with_p_correct("p-correct", self.p_correct)?
+            .with_human_clocks("human-clocks", self.human_clocks)?;
         if self.out.is_dir() {
             return Err(UsageError::new(
                 "out",

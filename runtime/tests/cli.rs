@@ -40,6 +40,23 @@ fn bad_arguments_exit_2_with_one_line_and_write_nothing() {
         &out,
     );
     assert_usage_error(
+        &[
+            "experiment",
+            "--domain",
+            "otd",
+            "--human-clocks",
+            "--out",
+            o,
+        ],
+        "--human-clocks",
+        &out,
+    );
+    assert_usage_error(
+        &["prior", "--domain", "otd", "--human-clocks", "--out", o],
+        "--human-clocks",
+        &out,
+    );
+    assert_usage_error(
         &["experiment", "--truth", "0,1,5", "--out", o],
         "--truth",
         &out,

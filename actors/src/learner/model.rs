@@ -113,7 +113,8 @@ impl<D: FactoredPomdp> BaModel<D> {
         &self.spec
     }
 
-    /// Samples `s'` from the known `T_r` (if given) and the particle's transition net.
+    /// Samples `s'` from the known `T_r` (if given) and the particle's transition net, then
+    /// derives the features that follow from both ([`FactoredPomdp::derive_features`]).
     pub fn sample_next<R: Rng + ?Sized>(
         &self,
         state: &FeatureVec,
@@ -139,6 +140,7 @@ impl<D: FactoredPomdp> BaModel<D> {
                 TransitionTarget::Duration => next.set(t, state.get(t) + u16::from(class)),
             }
         }
+        self.domain.derive_features(state, &mut next);
         next
     }
 

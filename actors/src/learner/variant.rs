@@ -240,4 +240,18 @@ mod tests {
         assert_eq!(spec.observation_input(), 25);
         assert_eq!(spec.observation.len(), 5, "gone bits and two stages");
     }
+
+    #[test]
+    fn std_human_clocks_are_read_never_predicted() {
+        let speedy = Speedy::new(&[10, 20]).expect("valid").with_human_clocks();
+        let spec = NetSpec::new(&speedy, Variant::Factored);
+        assert_eq!(spec.inputs, vec![2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13]);
+        assert!(
+            spec.transition
+                .iter()
+                .all(|&(t, _)| !matches!(t, TransitionTarget::Feature(12 | 13))),
+            "clocks are derived, not predicted"
+        );
+        assert_eq!(spec.transition.len(), 9, "as without clocks");
+    }
 }

@@ -181,6 +181,16 @@ impl World {
         }
     }
 
+    /// The same world with the humans' clocks in the state (`--human-clocks`; STD only, a
+    /// deviation from SPEC 3); `on = false` leaves it as it is.
+    pub fn with_human_clocks(self, arg: &'static str, on: bool) -> Result<Self, UsageError> {
+        match self {
+            _ if !on => Ok(self),
+            World::Std(speedy) => Ok(World::Std(speedy.with_human_clocks())),
+            World::Otd(_) => Err(UsageError::new(arg, "only the std domain has human clocks")),
+        }
+    }
+
     /// Probability that the basket is observed correctly (1 for STD, which has no noise).
     pub fn p_correct(&self) -> f64 {
         match self {
@@ -196,10 +206,16 @@ impl World {
                 ("n_tools".into(), otd.n_tools().to_string()),
                 ("p_correct".into(), self.p_correct().to_string()),
             ],
-            World::Std(_) => vec![(
-                "speeds".into(),
-                format!("{:?}", robrl_domains::speedy::SPEEDS),
-            )],
+            World::Std(speedy) => {
+                let mut params = vec![(
+                    "speeds".into(),
+                    format!("{:?}", robrl_domains::speedy::SPEEDS),
+                )];
+                if speedy.has_human_clocks() {
+                    params.push(("human_clocks".into(), "true".into()));
+                }
+                params
+            }
         }
     }
 }
