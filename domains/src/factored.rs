@@ -48,6 +48,11 @@ pub trait FactoredPomdp: Pomdp<Obs = FeatureVec> + Clone + Sized {
     fn max_duration(&self) -> u16;
     /// State features a network may read (never the position or the time).
     fn net_input_features(&self) -> &[usize];
+    /// The factor a network input is multiplied by: 1 (the raw number), except for features
+    /// whose range would saturate the first layer (STD's human clocks, 0..=31).
+    fn net_input_scale(&self, _feature: usize) -> f32 {
+        1.0
+    }
 
     /// The known robot dynamics `T_r`: `s` with its robot part advanced by `action`; the human
     /// part is copied from `s` (a learned model overwrites it).

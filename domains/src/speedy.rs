@@ -15,7 +15,7 @@
 //! them exactly (`duration - time_left`), and a model derives them from `s` and its own `s'`
 //! ([`FactoredPomdp::derive_features`]): a clock restarts when its stage advances (the advance
 //! happens in the primitive step of the delivery, the macro's last) and otherwise runs by
-//! `t' - t`. Nets read them as raw numbers like every other input; they never predict them.
+//! `t' - t`. Nets read them in tens of steps; they never predict them.
 
 use rand::Rng;
 
@@ -330,6 +330,12 @@ impl FactoredPomdp for Speedy {
         } else {
             &NET_INPUTS
         }
+    }
+
+    /// Clocks in tens of steps (0..=3.1, the range of the other inputs): as raw numbers up to
+    /// 31 they saturated the first layer and the prior training failed (loss 5.3 against 0.1).
+    fn net_input_scale(&self, feature: usize) -> f32 {
+        if feature >= CLOCK { 0.1 } else { 1.0 }
     }
 
     fn derive_features(&self, state: &FeatureVec, next: &mut FeatureVec) {

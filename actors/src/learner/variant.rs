@@ -8,7 +8,8 @@
 //! | `baddr` | no | no | spot, macro duration, room, `s_h` | the whole observation |
 //!
 //! Networks read the state features [`FactoredPomdp::net_input_features`] as raw numbers (never
-//! the position or the time) plus a one-hot action; the observation net also reads `s'`.
+//! the position or the time; STD's experimental human clocks in tens of steps) plus a one-hot
+//! action; the observation net also reads `s'`.
 
 use robrl_domains::{Action, FactoredPomdp, FeatureVec};
 use serde::{Deserialize, Serialize};
@@ -80,6 +81,9 @@ pub struct NetSpec {
     pub variant: Variant,
     /// State features fed to the networks.
     pub inputs: Vec<usize>,
+    /// The factor each input is multiplied by ([`FactoredPomdp::net_input_scale`]; 1 for
+    /// every SPEC feature).
+    pub input_scales: Vec<f32>,
     /// Number of actions (one-hot).
     pub actions: usize,
     /// Index of the time feature (for the duration target).
@@ -122,6 +126,11 @@ impl NetSpec {
         Self {
             variant,
             inputs: domain.net_input_features().to_vec(),
+            input_scales: domain
+                .net_input_features()
+                .iter()
+                .map(|&i| domain.net_input_scale(i))
+                .collect(),
             time_feature: domain.time_feature(),
             actions: domain.num_actions(),
             transition,
@@ -137,7 +146,7 @@ impl NetSpec {
         input: &mut Vec<f32>,
     ) {
         input.clear();
-        input.extend(self.inputs.iter().map(|&i| f32::from(state.get(i))));
+        self.extend_raw(state, input);
         input.extend((0..self.actions).map(|k| if k == action { 1.0 } else { 0.0 }));
     }
 
@@ -150,7 +159,13 @@ impl NetSpec {
         input: &mut Vec<f32>,
     ) {
         self.encode_transition_input(state, action, input);
-        input.extend(self.inputs.iter().map(|&i| f32::from(next.get(i))));
+        self.extend_raw(next, input);
+    }
+
+    /// Appends the input features of `features`, as numbers times their scales.
+    fn extend_raw(&self, features: &FeatureVec, input: &mut Vec<f32>) {
+        let scaled = self.inputs.iter().zip(&self.input_scales);
+        input.extend(scaled.map(|(&i, &scale)| f32::from(features.get(i)) * scale));
     }
 
     /// The transition net's targets for `(s, s')`.
@@ -253,5 +268,16 @@ mod tests {
             "clocks are derived, not predicted"
         );
         assert_eq!(spec.transition.len(), 9, "as without clocks");
+        assert_eq!(&spec.input_scales[..10], &[1.0; 10], "SPEC inputs stay raw");
+        assert_eq!(
+            &spec.input_scales[10..],
+            &[0.1, 0.1],
+            "clocks in tens of steps"
+        );
+        let mut input = Vec::new();
+        let mut s = FeatureVec::zeros(14);
+        s.set(12, 25);
+        spec.encode_transition_input(&s, 0, &mut input);
+        assert!((input[10] - 2.5).abs() < 1e-6, "{input:?}");
     }
 }
