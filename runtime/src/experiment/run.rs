@@ -108,6 +108,7 @@ pub fn config_json(
         "attempts_per_particle": learner.then_some(spec.attempts_per_particle),
         "reward_evidence": learner.then_some(spec.reward_evidence),
         "learning_rate": learner.then_some(spec.online_lr),
+        "human_clocks": spec.world.human_clocks(),
         "p_correct": spec.world.p_correct(),
         "prior_p_correct": spec.prior_world.p_correct(),
         "runs": spec.runs,

@@ -191,6 +191,11 @@ impl World {
         }
     }
 
+    /// Whether the state carries the humans' clocks (`--human-clocks`).
+    pub fn human_clocks(&self) -> bool {
+        matches!(self, World::Std(speedy) if speedy.has_human_clocks())
+    }
+
     /// Probability that the basket is observed correctly (1 for STD, which has no noise).
     pub fn p_correct(&self) -> f64 {
         match self {
