@@ -27,6 +27,12 @@ for speeds in 10,20 20,10; do
   $R experiment $Q --domain std --agent factored --truth $speeds --runs 3 --episodes 20 --reward-evidence \
     --jobs 1 --out $OUT/std-reward-$speeds
 done
+# Experimental (a deviation from SPEC 3): the humans' clocks in the state; 4096 simulations
+# (the clocks prior trains once, about 17 minutes on 2 cores; each truth about 17 minutes).
+for speeds in 10,20 20,10; do
+  $R experiment $Q --domain std --agent factored --truth $speeds --runs 5 --episodes 20 --human-clocks \
+    --sims 4096 --out $OUT/std-clocks-$speeds
+done
 
 # Issue 2: the upper bound and the sanity check.
 for order in 0,1,2 0,2,1 1,0,2 1,2,0 2,0,1 2,1,0; do

@@ -66,3 +66,28 @@ fn std_learner_runs_reproducibly_from_its_prior() {
         "a run is a pure function of seed and budget"
     );
 }
+
+#[test]
+fn std_with_human_clocks_has_its_own_prior_and_runs_reproducibly() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let base = "--agent factored --domain std --truth 10,20 --runs 1 --episodes 2 --sims 128 --particles 64 \
+                --prior-hidden 16 --prior-epochs 100 --prior-samples 500";
+    let clocked = format!("{base} --human-clocks");
+    let results = run(&clocked, dir.path());
+    assert_eq!(results[0].config["human_clocks"], true);
+    assert!(results[0].mean.iter().all(|r| r.is_finite()));
+    let blind = run(base, dir.path());
+    assert_eq!(blind[0].config["human_clocks"], false);
+    let cached = std::fs::read_dir(dir.path().join("priors"))
+        .expect("the prior cache")
+        .count();
+    assert_eq!(
+        cached, 2,
+        "a prior with clocks never stands in for one without"
+    );
+    let again = run(&clocked, dir.path());
+    assert_eq!(
+        again[0].runs, results[0].runs,
+        "same seed and budget, same run"
+    );
+}
