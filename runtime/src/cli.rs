@@ -80,6 +80,9 @@ pub struct UpArgs {
     /// the cameras and the perception actor).
     #[arg(long)]
     pub observations: Option<String>,
+    /// run.human_clocks (std only, experimental): the state carries the humans' clocks.
+    #[arg(long)]
+    pub human_clocks: bool,
     /// No progress bar while a prior trains.
     #[arg(long)]
     pub quiet: bool,
@@ -105,6 +108,7 @@ impl UpArgs {
             prior_cache: self.prior_cache.clone(),
             mode: self.mode.clone(),
             observations: self.observations.clone(),
+            human_clocks: self.human_clocks.then_some(true),
             ..Default::default()
         })
     }

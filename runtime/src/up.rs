@@ -73,8 +73,7 @@ pub fn up(config: &Config, progress: &dyn PriorProgress) -> Result<UpReport> {
             "removed shared memory of killed runs"
         );
     }
-    let world =
-        World::build(config.run.domain, &config.run.truth).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let world = config.run.world().map_err(|e| anyhow::anyhow!("{e}"))?;
     match &world {
         World::Otd(d) => prepare_prior(config, &world, d, progress)?,
         World::Std(d) => prepare_prior(config, &world, d, progress)?,

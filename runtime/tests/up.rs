@@ -85,6 +85,11 @@ seed = 0
     }
 
     fn experiment(&self, episodes: u64, sims: u64) -> Vec<f64> {
+        self.experiment_with(episodes, sims, &[])
+    }
+
+    /// [`Setup::experiment`] with `extra` arguments.
+    fn experiment_with(&self, episodes: u64, sims: u64, extra: &[&str]) -> Vec<f64> {
         let out = self.dir.path().join("experiment");
         let sims = sims.to_string();
         let episodes = episodes.to_string();
@@ -115,6 +120,7 @@ seed = 0
             .arg("--out")
             .arg(&out)
             .arg("--quiet")
+            .args(extra)
             .output()
             .expect("robrl experiment runs");
         assert_success(&output, "robrl experiment");
@@ -144,9 +150,15 @@ fn returns(results: &Path) -> Vec<f64> {
 }
 
 fn up(config: &Path) -> Output {
+    up_with(config, &[])
+}
+
+/// `robrl up --config CONFIG EXTRA..`, limited to [`RUN_LIMIT`].
+fn up_with(config: &Path, extra: &[&str]) -> Output {
     let child = robrl()
         .args(["up", "--quiet", "--config"])
         .arg(config)
+        .args(extra)
         .stdout(std::process::Stdio::piped())
         .stderr(std::process::Stdio::piped())
         .spawn()
@@ -237,6 +249,25 @@ fn perception_and_the_ground_truth_path_give_the_same_returns() {
             assert!(!stderr.contains("perception failed"), "{stderr}");
         }
     }
+}
+
+/// The experimental human clocks reach the learner and the planner processes: the run through
+/// the actors gives the in-process experiment's returns with the clocks.
+#[test]
+fn human_clocks_run_the_same_through_the_actors() {
+    let setup = Setup::of("std", "10,20");
+    let expected = setup.experiment_with(3, 64, &["--human-clocks"]);
+    let (config, out) = setup.config("clocks", 3, 64);
+    let output = up_with(&config, &["--human-clocks"]);
+    assert_success(&output, "robrl up --human-clocks");
+    assert_eq!(returns(&out.join("results.json")), expected);
+    let resolved = std::fs::read_to_string(out.join("config.toml")).expect("config.toml");
+    assert!(resolved.contains("human_clocks = true"), "{resolved}");
+    assert_ne!(
+        setup.experiment(3, 64),
+        expected,
+        "without the clocks the run differs (else this test could not fail)"
+    );
 }
 
 /// Strong sensor noise, invalid regions, a new table lighting every step, passers-by.

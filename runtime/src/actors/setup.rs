@@ -33,8 +33,7 @@ pub struct RunSetup {
 impl RunSetup {
     /// The run of `config` under `prefix`.
     pub fn new(config: Config, prefix: RunPrefix) -> Result<Self> {
-        let world = World::build(config.run.domain, &config.run.truth)
-            .map_err(|e| anyhow::anyhow!("{e}"))?;
+        let world = config.run.world().map_err(|e| anyhow::anyhow!("{e}"))?;
         let run = run_id(&prefix);
         Ok(Self {
             config,

@@ -17,6 +17,7 @@
 //! | `run.episodes` | `5` | episodes of the run | 1..=10000 |
 //! | `run.seed` | `0` | run seed (every random draw derives from it) | any u64 |
 //! | `run.out` | `out/run` | directory of journals, snapshots and results | non-empty path |
+//! | `run.human_clocks` | `false` | experimental, std only (not SPEC 3): the state carries each human's clock, steps since its stage began, which the networks read (README, "STD with the humans' clocks") | `true` with `run.domain = "std"` |
 //! | `planner.sims` | unset | POMCP simulations per step; unset: until the deadline | >= 1 |
 //! | `planner.deadline_ms` | `2500` | planning deadline per step | 1..=600000 |
 //! | `planner.exploration` | `300` (otd), `500` (std) | UCB1 exploration constant | > 0, finite |
@@ -207,6 +208,16 @@ pub struct RunSettings {
     pub seed: u64,
     /// Output directory.
     pub out: PathBuf,
+    /// Whether the STD state carries the humans' clocks (experimental, not SPEC 3).
+    pub human_clocks: bool,
+}
+
+impl RunSettings {
+    /// The true world of the run (checked when the config was).
+    pub fn world(&self) -> Result<crate::experiment::World, crate::experiment::UsageError> {
+        crate::experiment::World::build(self.domain, &self.truth)?
+            .with_human_clocks("run.human_clocks", self.human_clocks)
+    }
 }
 
 /// `[planner]`, checked.
@@ -336,6 +347,8 @@ pub struct Overrides {
     pub seed: Option<u64>,
     /// `run.out`.
     pub out: Option<PathBuf>,
+    /// `run.human_clocks`.
+    pub human_clocks: Option<bool>,
     /// `planner.sims`.
     pub sims: Option<u64>,
     /// `planner.deadline_ms`.

@@ -41,6 +41,7 @@ pub(crate) struct RawRun {
     pub episodes: u64,
     pub seed: u64,
     pub out: PathBuf,
+    pub human_clocks: bool,
 }
 
 impl Default for RawRun {
@@ -51,6 +52,7 @@ impl Default for RawRun {
             episodes: 5,
             seed: 0,
             out: "out/run".into(),
+            human_clocks: false,
         }
     }
 }

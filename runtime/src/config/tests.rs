@@ -81,7 +81,7 @@ fn bad_values_name_file_line_and_key() {
         ),
         (
             "[run]\nepochs = 3\n",
-            "robrl.toml:2: unknown key 'epochs' in [run] (expected one of domain, truth, episodes, seed, out)",
+            "robrl.toml:2: unknown key 'epochs' in [run] (expected one of domain, truth, episodes, seed, out, human_clocks)",
         ),
         (
             "[actors]\nplannr = 1\n",
@@ -155,6 +155,10 @@ fn bad_values_name_file_line_and_key() {
         (
             "[world]\ncamera_fps = 10\n",
             "robrl.toml:2: world.camera_fps: must be >= 21 (got 10)",
+        ),
+        (
+            "[run]\nhuman_clocks = true\n",
+            "robrl.toml:2: run.human_clocks: only the std domain has human clocks",
         ),
         (
             "[perception.depth]\nexit_mm = 500\n",
@@ -357,7 +361,7 @@ fn the_doc_table_has_a_row_for_every_key() {
     let table: toml::Table = config.to_toml().expect("toml").parse().expect("parses");
     let mut all = Vec::new();
     keys("", &table, &mut all);
-    assert_eq!(all.len(), 52, "{all:?}");
+    assert_eq!(all.len(), 53, "{all:?}");
     let doc = include_str!("mod.rs");
     for key in all {
         assert!(

@@ -103,7 +103,10 @@ fn check_run(raw: &RawRun) -> Result<RunSettings, Bad> {
         }
     };
     let truth = raw.truth.clone().unwrap_or_else(|| domain.default_truth());
-    World::build(domain, &truth).map_err(|e| bad("run.truth", e.reason))?;
+    let world = World::build(domain, &truth).map_err(|e| bad("run.truth", e.reason))?;
+    world
+        .with_human_clocks("run.human_clocks", raw.human_clocks)
+        .map_err(|e| bad("run.human_clocks", e.reason))?;
     non_empty("run.out", &raw.out)?;
     Ok(RunSettings {
         domain,
@@ -111,6 +114,7 @@ fn check_run(raw: &RawRun) -> Result<RunSettings, Bad> {
         episodes: within("run.episodes", raw.episodes, 1, 10_000)?,
         seed: raw.seed,
         out: raw.out.clone(),
+        human_clocks: raw.human_clocks,
     })
 }
 
@@ -347,6 +351,7 @@ pub(crate) fn apply(overrides: &Overrides, raw: &mut RawConfig) -> Vec<&'static 
     put("run.episodes", o.episodes.is_some());
     put("run.seed", o.seed.is_some());
     put("run.out", o.out.is_some());
+    put("run.human_clocks", o.human_clocks.is_some());
     put("planner.sims", o.sims.is_some());
     put("planner.deadline_ms", o.deadline_ms.is_some());
     put("planner.exploration", o.exploration.is_some());
@@ -370,6 +375,9 @@ pub(crate) fn apply(overrides: &Overrides, raw: &mut RawConfig) -> Vec<&'static 
     }
     if let Some(v) = &o.out {
         raw.run.out.clone_from(v);
+    }
+    if let Some(v) = o.human_clocks {
+        raw.run.human_clocks = v;
     }
     if let Some(v) = o.sims {
         raw.planner.sims = Some(v);
@@ -412,6 +420,7 @@ pub(crate) fn unchecked(config: &Config) -> RawConfig {
             episodes: config.run.episodes,
             seed: config.run.seed,
             out: config.run.out.clone(),
+            human_clocks: config.run.human_clocks,
         },
         planner: RawPlanner {
             sims: config.planner.sims,
