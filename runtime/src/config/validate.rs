@@ -283,12 +283,10 @@ fn check_perception(
     raw.depth
         .validate()
         .map_err(|e| bad("perception.depth", e.to_string()))?;
-    use robrl_domains::SimulatedDomain;
-    let n_tools = match World::build(run.domain, &run.truth) {
-        Ok(World::Otd(otd)) => otd.workspace().n_tools,
-        Ok(World::Std(std)) => std.workspace().n_tools,
-        Err(e) => return Err(bad("run.truth", e.reason)),
-    };
+    let n_tools = run
+        .world()
+        .map_err(|e| bad("run.truth", e.reason))?
+        .n_tools();
     raw.table
         .validate(n_tools)
         .map_err(|e| bad("perception.table", e.to_string()))?;

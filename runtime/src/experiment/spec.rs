@@ -146,6 +146,9 @@ impl AgentKind {
     }
 }
 
+/// The prior-header parameter that marks a prior trained with the humans' clocks.
+pub const HUMAN_CLOCKS_PARAM: &str = "human_clocks";
+
 /// The true domain instance of an experiment.
 #[derive(Clone, Debug, PartialEq)]
 pub enum World {
@@ -191,6 +194,15 @@ impl World {
         }
     }
 
+    /// Number of tool kinds of the domain.
+    pub fn n_tools(&self) -> usize {
+        use robrl_domains::SimulatedDomain;
+        match self {
+            World::Otd(otd) => otd.workspace().n_tools,
+            World::Std(std) => std.workspace().n_tools,
+        }
+    }
+
     /// Whether the state carries the humans' clocks (`--human-clocks`).
     pub fn human_clocks(&self) -> bool {
         matches!(self, World::Std(speedy) if speedy.has_human_clocks())
@@ -217,7 +229,7 @@ impl World {
                     format!("{:?}", robrl_domains::speedy::SPEEDS),
                 )];
                 if speedy.has_human_clocks() {
-                    params.push(("human_clocks".into(), "true".into()));
+                    params.push((HUMAN_CLOCKS_PARAM.into(), "true".into()));
                 }
                 params
             }
