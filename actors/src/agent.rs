@@ -5,10 +5,11 @@
 //! the run seed, the agent's state at the episode start and the simulation budget.
 
 use rand::Rng;
-use robrl_domains::{Action, FactoredPomdp, FeatureVec, discounted_return};
+use robrl_domains::{Action, FactoredPomdp, FeatureVec};
 use serde::{Deserialize, Serialize};
 
 use crate::clock::Clock;
+use crate::episode::{AfterStep, EpisodeBook, StepResult};
 use crate::filter::{FilterStats, rejection_update};
 use crate::planner::{Pomcp, PomcpConfig, SearchStats};
 use crate::seed::{Purpose, rng_for};
@@ -70,7 +71,8 @@ pub struct EpisodeRecord {
     pub terminal: bool,
 }
 
-/// Runs one episode of `agent` in the true `world`.
+/// Runs one episode of `agent` in the true `world`; the episode ends by the rule of
+/// [`EpisodeBook`] (a terminal step or the horizon's last, with no update after it).
 pub fn run_episode<D: FactoredPomdp>(
     world: &D,
     agent: &mut dyn Agent,
@@ -79,23 +81,26 @@ pub fn run_episode<D: FactoredPomdp>(
     clock: &dyn Clock,
 ) -> EpisodeRecord {
     agent.begin_episode(run_seed, episode);
+    let mut book = EpisodeBook::for_episode(run_seed, world.horizon(), world.discount(), episode);
     let mut state = world.sample_initial_state(&mut rng_for(run_seed, episode, 0, Purpose::World));
     let mut steps = Vec::new();
-    let mut terminal = false;
-    for k in 0..world.horizon() {
-        let ctx = StepContext {
-            run_seed,
-            episode,
-            step: k as u64,
-            steps_left: world.horizon() - k,
-        };
+    loop {
+        let ctx = book.context();
         let (action, search) = agent.act(&ctx, clock);
-        let mut rng = rng_for(run_seed, episode, k as u64 + 1, Purpose::World);
+        let mut rng = rng_for(run_seed, episode, ctx.step + 1, Purpose::World);
         let step = world.step(&state, action, &mut rng);
-        let filter = if step.terminal || k + 1 == world.horizon() {
-            None
-        } else {
-            agent.observe(&ctx, action, &step.obs, step.reward)
+        let result = StepResult {
+            reward: step.reward,
+            terminal: step.terminal,
+            simulations: search.as_ref().map_or(0, |s| s.simulations),
+            missed_deadline: false,
+        };
+        let after = book
+            .record(&result)
+            .expect("a book of one episode takes its steps until that episode ends");
+        let filter = match after {
+            AfterStep::Learn(ctx) => agent.observe(&ctx, action, &step.obs, step.reward),
+            AfterStep::Ended(_) => None,
         };
         steps.push(StepRecord {
             action,
@@ -105,16 +110,13 @@ pub fn run_episode<D: FactoredPomdp>(
             filter,
         });
         state = step.state;
-        if step.terminal {
-            terminal = true;
-            break;
+        if let AfterStep::Ended(end) = after {
+            return EpisodeRecord {
+                discounted_return: end.ret,
+                steps,
+                terminal: end.terminal,
+            };
         }
-    }
-    let rewards: Vec<f64> = steps.iter().map(|s| s.reward).collect();
-    EpisodeRecord {
-        discounted_return: discounted_return(&rewards, world.discount()),
-        steps,
-        terminal,
     }
 }
 

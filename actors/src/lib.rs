@@ -7,6 +7,8 @@
 //! - [`planner`]: POMCP, anytime under a simulation budget and/or a deadline.
 //! - [`filter`]: rejection-sampling particle filter over a known model.
 //! - [`agent`]: agents (POMCP on the true model, random) and the episode loop.
+//! - [`episode`]: the episodes' bookkeeping (end-of-episode rule, returns), shared by the
+//!   episode loop and the runtime's learner.
 //! - [`controller`]: macro-actions as primitive commands, idempotent by `(episode, step)`.
 //! - [`learner`]: the Bayesian learner (dropout networks, Bayes-adaptive model, belief, priors).
 //! - [`world`]: the simulated workspace in lockstep, driven by primitive commands.
@@ -17,6 +19,7 @@ pub mod agent;
 pub mod camera;
 pub mod clock;
 pub mod controller;
+pub mod episode;
 pub mod filter;
 pub mod learner;
 pub mod perception;

@@ -340,3 +340,59 @@ fn a_model_with_human_clocks_derives_them_from_its_own_samples() {
         "the clocks ran"
     );
 }
+
+#[test]
+fn the_online_learner_fed_an_episode_loops_steps_ends_in_the_same_belief_and_returns() {
+    use robrl_actors::agent::{Agent, run_episode};
+    use robrl_actors::clock::MonotonicClock;
+    use robrl_actors::episode::StepResult;
+    use robrl_actors::learner::LearnerCore;
+    use robrl_actors::learner::agent::BaAgent;
+    use robrl_actors::planner::PomcpConfig;
+
+    let prior = factored_prior();
+    let otd = Otd::with_order([0, 2, 1]);
+    let settings = BeliefSettings {
+        particles: 32,
+        ..BeliefSettings::default()
+    };
+    let planner = PomcpConfig::with_simulations(32, 300.0);
+    let (seed, episodes) = (11, 3);
+    let mut agent = BaAgent::new(otd.clone(), prior, planner, settings.clone());
+    let records: Vec<_> = (0..episodes)
+        .map(|e| run_episode(&otd, &mut agent, seed, e, &MonotonicClock::start()))
+        .collect();
+    let mut learner = LearnerCore::new(otd.clone(), prior, settings, seed, episodes);
+    let mut ended = Vec::new();
+    for (e, record) in records.iter().enumerate() {
+        for (k, step) in record.steps.iter().enumerate() {
+            assert_eq!(
+                (learner.cursor().episode, learner.cursor().step),
+                (e as u64, k as u64)
+            );
+            let result = StepResult {
+                reward: step.reward,
+                terminal: record.terminal && k + 1 == record.steps.len(),
+                simulations: step.search.as_ref().map_or(0, |s| s.simulations),
+                missed_deadline: false,
+            };
+            let report = learner
+                .step(step.action, &FeatureVec::from_slice(&step.obs), &result)
+                .expect("the run is not complete");
+            // Learned from exactly the steps the episode loop learned from.
+            assert_eq!(report.update.is_some(), step.filter.is_some(), "{e}/{k}");
+            ended.extend(report.ended);
+        }
+    }
+    assert!(learner.complete());
+    let loop_returns: Vec<f64> = records.iter().map(|r| r.discounted_return).collect();
+    assert_eq!(learner.returns(), loop_returns.as_slice());
+    assert_eq!(ended.len(), episodes as usize);
+    assert!(ended.last().is_some_and(|s| s.last));
+    let (ours, theirs) = (learner.belief(), agent.belief().expect("began"));
+    assert_eq!(ours.len(), theirs.len());
+    for (a, b) in ours.particles().iter().zip(theirs.particles()) {
+        assert_eq!(a.state.features, b.state.features);
+        assert_eq!(a.state.nets, b.state.nets);
+    }
+}

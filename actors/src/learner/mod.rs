@@ -1,15 +1,18 @@
 //! The Bayesian learner: dropout networks, the factored Bayes-adaptive model, the particle
-//! belief and its rejection-sampling update, prior ensembles, and the learning agent.
+//! belief and its rejection-sampling update, prior ensembles, the learning agent, and the online
+//! learner of a run ([`LearnerCore`], what the runtime's learner actor runs).
 
 pub mod agent;
 pub mod belief;
 pub mod mlp;
 pub mod model;
+pub mod online;
 pub mod prior;
 pub mod sets;
 pub mod variant;
 
 pub use belief::{Belief, BeliefSettings, Evidence, UpdateStats};
 pub use model::{BaModel, BaState, NetsRef, ParticleNets};
+pub use online::{LearnerCore, StepReport};
 pub use sets::{BeliefSets, BeliefView, SetModel, SetState, plan_on};
 pub use variant::{NetSpec, Variant};

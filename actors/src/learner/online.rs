@@ -1,0 +1,112 @@
+//! The online learner of one run: the belief ([`BeliefTracker`]) and the episodes'
+//! bookkeeping ([`EpisodeBook`]) driven by the real steps, as the runtime's learner actor runs
+//! it. The actor adds only the journal, the messages, the timings and the results file.
+//!
+//! Guarantees (the in-process loop [`crate::agent::run_episode`] with a [`super::BaAgent`]
+//! makes the same calls in the same order, so both end in the same belief and returns):
+//! - Episode 0's belief is drawn from the prior when the learner is made; a later episode
+//!   begins (particle states reset to `s0`) right after the step that ended the one before.
+//! - A step that ends its episode updates nothing; every other step is one rejection-sampling
+//!   update seeded by that step's `(run, episode, step, Belief)`.
+//! - Replaying the same steps into a fresh learner gives the same belief: the learner is a pure
+//!   function of the prior, the settings and the steps.
+
+use robrl_domains::{Action, FactoredPomdp, FeatureVec};
+
+use super::agent::BeliefTracker;
+use super::belief::{Belief, BeliefSettings, UpdateStats};
+use super::prior::PriorEnsemble;
+use crate::episode::{AfterStep, BookError, Cursor, EpisodeBook, EpisodeSummary, StepResult};
+
+/// What one real step did to the learner.
+#[derive(Clone, Debug, PartialEq)]
+pub struct StepReport {
+    /// The episode the step ended, if it ended one.
+    pub ended: Option<EpisodeSummary>,
+    /// The belief update's statistics, if the step was learned from.
+    pub update: Option<UpdateStats>,
+}
+
+/// The online learner of one run.
+#[derive(Debug)]
+pub struct LearnerCore<D: FactoredPomdp> {
+    tracker: BeliefTracker<D>,
+    book: EpisodeBook,
+    run_seed: u64,
+}
+
+impl<D: FactoredPomdp> LearnerCore<D> {
+    /// The learner of a run of `episodes` episodes seeded by `run_seed`, on `domain`'s structure
+    /// (its truth is never read) with `prior`; episode 0 has begun.
+    pub fn new(
+        domain: D,
+        prior: &PriorEnsemble,
+        settings: BeliefSettings,
+        run_seed: u64,
+        episodes: u64,
+    ) -> Self {
+        let book = EpisodeBook::new(run_seed, domain.horizon(), domain.discount(), episodes);
+        let mut tracker = BeliefTracker::new(domain, prior, settings);
+        tracker.begin_episode(run_seed, 0);
+        Self {
+            tracker,
+            book,
+            run_seed,
+        }
+    }
+
+    /// The step awaited.
+    pub fn cursor(&self) -> Cursor {
+        self.book.cursor()
+    }
+
+    /// The episodes' bookkeeping (the context of the step awaited, the returns).
+    pub fn book(&self) -> &EpisodeBook {
+        &self.book
+    }
+
+    /// The belief the step awaited is planned on.
+    pub fn belief(&self) -> &Belief {
+        self.tracker
+            .belief()
+            .expect("the tracker began episode 0 when the learner was made")
+    }
+
+    /// The returns of the episodes ended so far.
+    pub fn returns(&self) -> &[f64] {
+        self.book.returns()
+    }
+
+    /// Every episode of the run is done.
+    pub fn complete(&self) -> bool {
+        self.book.complete()
+    }
+
+    /// Takes in the real step awaited: `action`, then `obs` and `result`.
+    pub fn step(
+        &mut self,
+        action: Action,
+        obs: &FeatureVec,
+        result: &StepResult,
+    ) -> Result<StepReport, BookError> {
+        match self.book.record(result)? {
+            AfterStep::Learn(ctx) => {
+                let stats = self.tracker.observe(&ctx, action, obs, result.reward);
+                Ok(StepReport {
+                    ended: None,
+                    update: Some(stats.clone()),
+                })
+            }
+            AfterStep::Ended(summary) => {
+                if !summary.last {
+                    self.tracker
+                        .begin_episode(self.run_seed, self.book.cursor().episode);
+                }
+                Ok(StepReport {
+                    ended: Some(summary),
+                    update: None,
+                })
+            }
+        }
+    }
+}
