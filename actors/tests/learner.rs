@@ -343,7 +343,7 @@ fn a_model_with_human_clocks_derives_them_from_its_own_samples() {
 
 #[test]
 fn the_online_learner_fed_an_episode_loops_steps_ends_in_the_same_belief_and_returns() {
-    use robrl_actors::agent::{Agent, run_episode};
+    use robrl_actors::agent::run_episode;
     use robrl_actors::clock::MonotonicClock;
     use robrl_actors::episode::StepResult;
     use robrl_actors::learner::LearnerCore;
