@@ -27,7 +27,7 @@ for speeds in 10,20 20,10; do
   $R experiment $Q --domain std --agent factored --truth $speeds --runs 3 --episodes 20 --reward-evidence \
     --jobs 1 --out $OUT/std-reward-$speeds
 done
-# Experimental (a deviation from SPEC 3): the humans' clocks in the state; 4096 simulations
+# Experimental (a deviation from docs/spec.md section 3): the humans' clocks in the state; 4096 simulations
 # (the clocks prior trains once, about 17 minutes on 2 cores; each truth about 17 minutes).
 for speeds in 10,20 20,10; do
   $R experiment $Q --domain std --agent factored --truth $speeds --runs 5 --episodes 20 --human-clocks \
