@@ -1,7 +1,22 @@
 //! # robrl-runtime
 //!
 //! How robrl's actor cores live and are driven: the `robrl` command line, experiments,
-//! results files, tables, plots and benchmarks.
+//! results files, tables, plots and benchmarks, and `robrl up`, the actors as processes under
+//! a supervisor.
+//!
+//! | Module | What |
+//! |---|---|
+//! | [`actors`] | the actor adapters (cores from `robrl_actors` speaking the wire) and their shell |
+//! | [`bench`](mod@bench) | `robrl bench` |
+//! | [`cli`] | the command line's arguments |
+//! | [`config`] | the `robrl up` config, checked once |
+//! | [`experiment`] | in-process experiments (`robrl run`) and their output directory |
+//! | [`plot`], [`report`], [`results`] | learning-curve plots, tables, the results file |
+//! | [`store`] | everything on disk: atomic writes, the journal, state files, cached priors |
+//! | [`supervisor`] | starting, watching (heartbeats) and restarting the actor processes |
+//! | [`transport`] | publishing, receiving and waiting: iceoryx2 between processes, a twin in-process |
+//! | [`up`] | `robrl up`: the orchestration of one run |
+//! | [`wire`] | what actors exchange: streams, messages, frames, the belief arena, services |
 
 pub mod actors;
 pub mod bench;
@@ -9,9 +24,9 @@ pub mod cli;
 pub mod config;
 pub mod experiment;
 pub mod plot;
-pub mod prior_store;
 pub mod report;
 pub mod results;
+pub mod store;
 pub mod supervisor;
 pub mod transport;
 pub mod up;

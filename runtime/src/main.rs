@@ -14,8 +14,8 @@ use robrl_runtime::cli::{
 };
 use robrl_runtime::experiment::output::{prepare_out_dir, write_outputs};
 use robrl_runtime::experiment::{AgentKind, Progress, UsageError, World, run_experiment};
-use robrl_runtime::prior_store::{Provenance, write_prior};
 use robrl_runtime::report::episode_table;
+use robrl_runtime::store::prior::{Provenance, write_prior};
 
 /// Exit code of a usage error (bad argument, config or file given by the user).
 const USAGE: u8 = 2;
@@ -235,7 +235,7 @@ fn bench_command(args: &BenchArgs) -> anyhow::Result<()> {
             let bars = Bars::new(0, false);
             bars.prior_started(Variant::Factored, 12 * training.epochs as u64);
             let jobs = std::thread::available_parallelism().map_or(1, |n| n.get());
-            let (prior, path, provenance) = robrl_runtime::prior_store::load_or_train(
+            let (prior, path, provenance) = robrl_runtime::store::prior::load_or_train(
                 &otd,
                 Variant::Factored,
                 &training,
@@ -327,7 +327,7 @@ fn up(args: &UpArgs) -> anyhow::Result<()> {
 
 fn actor(args: &ActorArgs) -> anyhow::Result<()> {
     init_logs();
-    let actor = robrl_runtime::config::Actor::parse(&args.name).ok_or_else(|| {
+    let actor = robrl_runtime::wire::Actor::parse(&args.name).ok_or_else(|| {
         UsageError::new(
             "name",
             format!(
@@ -385,9 +385,9 @@ fn main() -> ExitCode {
             eprintln!("robrl: error: {error:#}");
             let is_usage = error.downcast_ref::<UsageError>().is_some()
                 || error
-                    .downcast_ref::<robrl_runtime::prior_store::StoreError>()
+                    .downcast_ref::<robrl_runtime::store::PriorStoreError>()
                     .is_some_and(|e| {
-                        matches!(e, robrl_runtime::prior_store::StoreError::Invalid { .. })
+                        matches!(e, robrl_runtime::store::PriorStoreError::Invalid { .. })
                     });
             if is_usage {
                 ExitCode::from(USAGE)

@@ -13,7 +13,8 @@ use std::sync::OnceLock;
 use plotters::prelude::*;
 use plotters::style::{FontStyle, register_font};
 
-use crate::results::{ExperimentResults, write_atomic};
+use crate::results::ExperimentResults;
+use crate::store::{WriteError, write_atomic};
 
 /// Image size in pixels.
 pub const PLOT_SIZE: (u32, u32) = (1000, 600);
@@ -180,7 +181,7 @@ pub fn learning_curves_png(
         }
         File::open(tmp)?.sync_all()
     })
-    .map_err(|(p, source)| match draw_error.take() {
+    .map_err(|WriteError { path: p, source }| match draw_error.take() {
         Some(message) => PlotError::Draw {
             path: path.to_path_buf(),
             message,

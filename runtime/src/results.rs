@@ -18,9 +18,10 @@ use std::fs::{self, File};
 use std::io::Write as _;
 use std::ops::RangeInclusive;
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicU64, Ordering};
 
 use serde::{Deserialize, Serialize};
+
+use crate::store::{WriteError, write_atomic};
 
 /// Errors building, writing or reading experiment results.
 #[derive(Debug, thiserror::Error)]
@@ -220,7 +221,7 @@ impl ExperimentResults {
             f.write_all(&bytes)?;
             f.sync_all()
         })
-        .map_err(|(path, source)| ResultsError::Io { path, source })
+        .map_err(|WriteError { path, source }| ResultsError::Io { path, source })
     }
 
     /// Reads and validates a results file written by [`Self::write_json`].
@@ -306,50 +307,6 @@ fn episode_stats(runs: &[RunResult]) -> Result<(Vec<f64>, Vec<f64>), ResultsErro
         stderr.push(s);
     }
     Ok((mean, stderr))
-}
-
-/// Writes `path` atomically: `write` fills a temporary sibling file (whose
-/// name ends in `.{ext}`, so extension-sniffing writers work), which is then
-/// renamed over `path`; the temporary is removed on failure. `write` must
-/// flush/fsync the file itself. On error returns the path involved.
-pub(crate) fn write_atomic(
-    path: &Path,
-    ext: &str,
-    write: impl FnOnce(&Path) -> std::io::Result<()>,
-) -> Result<(), (PathBuf, std::io::Error)> {
-    static COUNTER: AtomicU64 = AtomicU64::new(0);
-    let dir = match path.parent() {
-        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
-        _ => PathBuf::from("."),
-    };
-    let name = path
-        .file_name()
-        .ok_or_else(|| {
-            (
-                path.to_path_buf(),
-                std::io::Error::new(std::io::ErrorKind::InvalidInput, "path has no file name"),
-            )
-        })?
-        .to_string_lossy()
-        .into_owned();
-    fs::create_dir_all(&dir).map_err(|e| (dir.clone(), e))?;
-    let tmp = dir.join(format!(
-        ".{name}.tmp-{}-{}.{ext}",
-        std::process::id(),
-        COUNTER.fetch_add(1, Ordering::Relaxed)
-    ));
-    let result = write(&tmp)
-        .map_err(|e| (tmp.clone(), e))
-        .and_then(|()| fs::rename(&tmp, path).map_err(|e| (path.to_path_buf(), e)));
-    if result.is_err() {
-        let _ = fs::remove_file(&tmp);
-        return result;
-    }
-    // Make the rename durable; best effort (not supported everywhere).
-    if let Ok(d) = File::open(&dir) {
-        let _ = d.sync_all();
-    }
-    Ok(())
 }
 
 #[cfg(test)]

@@ -24,16 +24,16 @@ use robrl_domains::FactoredPomdp;
 use tokio::sync::mpsc;
 
 use crate::actors::setup::max_arena_floats;
-use crate::config::{Actor, Config};
+use crate::config::Config;
 use crate::experiment::World;
-use crate::prior_store::{Provenance, load_or_train};
+use crate::store::prior::{Provenance, load_or_train};
 use crate::supervisor::{
     ActorCommand, BeforeRespawn, EpisodeStatus, HookError, Input, Outcome, Supervisor, stop_signals,
 };
 use crate::transport::Transport;
 use crate::transport::iceoryx2::Iceoryx2Transport;
 use crate::wire::services::{qos, remove_run_files, remove_stale_runs};
-use crate::wire::{EpisodeDone, Heartbeat, RunPrefix, Stream};
+use crate::wire::{Actor, EpisodeDone, Heartbeat, RunPrefix, Stream};
 
 /// The tag of `robrl up` run prefixes.
 pub const RUN_TAG: &str = "up";
@@ -80,10 +80,9 @@ pub fn up(config: &Config, progress: &dyn PriorProgress) -> Result<UpReport> {
     }
     let prefix = RunPrefix::unique(RUN_TAG)?;
     let resolved = out.join("config.toml");
-    crate::results::write_atomic(&resolved, "toml", |tmp| {
+    crate::store::write_atomic(&resolved, "toml", |tmp| {
         std::fs::write(tmp, config.to_toml().unwrap_or_default())
-    })
-    .map_err(|(path, e)| anyhow::anyhow!("{}: {e}", path.display()))?;
+    })?;
     let commands = ActorCommand::current_exe(&resolved)
         .context("locating the robrl binary")?
         .with_prefix(prefix.as_str());
@@ -230,9 +229,7 @@ fn monitor(
         let mut beats = Vec::new();
         t.receive(|h: Heartbeat| beats.push(h))?;
         for beat in beats {
-            if let Some(actor) = Actor::parse(&beat.actor) {
-                last_beat.insert(actor, Instant::now());
-            }
+            last_beat.insert(beat.actor, Instant::now());
         }
         let mut done = Vec::new();
         t.receive(|e: EpisodeDone| done.push(e))?;

@@ -17,9 +17,9 @@ use robrl_runtime::transport::inproc::InprocTransport;
 use robrl_runtime::transport::{BeliefSample, Transport};
 use robrl_runtime::wire::services::{qos, remove_run_files, run_files};
 use robrl_runtime::wire::{
-    ActionMsg, ArenaInput, DepthFrame, Frame, Heartbeat, Message, Observation, ObservationSource,
-    PlanRequest, RejectReason, RgbFrame, RunPrefix, Status, StepOutcome, Stream, WIRE_VERSION,
-    encode,
+    ActionMsg, Actor, ArenaInput, DepthFrame, Frame, Heartbeat, Message, Observation,
+    ObservationSource, PlanRequest, RejectReason, RgbFrame, RunPrefix, Status, StepOutcome, Stream,
+    WIRE_VERSION, encode,
 };
 
 /// How long to wait for something that should happen before failing the test.
@@ -280,12 +280,12 @@ fn control_messages_round_trip<F: Fixture>() {
             source: ObservationSource::WorldStandIn,
         };
         let beat = Heartbeat {
-            actor: "planner".into(),
+            actor: Actor::Planner,
             pid: 4242,
             seq: u64::MAX,
         };
         let status = Status {
-            actor: "learner".into(),
+            actor: Actor::Learner,
             text: "journal replayed: 17 records, ünïcode".into(),
         };
         a.send(&request(3)).expect("sends");
@@ -623,7 +623,7 @@ fn second_party<F: Fixture>(fx: &F) {
     me.subscribe(Stream::PlanRequest).expect("subscribes");
     me.subscribe(Stream::Belief).expect("subscribes");
     me.send(&Status {
-        actor: "second".into(),
+        actor: Actor::Planner,
         text: "ready".into(),
     })
     .expect("sends");
@@ -645,7 +645,7 @@ fn second_party<F: Fixture>(fx: &F) {
     })
     .expect("sends");
     me.send(&Status {
-        actor: "second".into(),
+        actor: Actor::Planner,
         text: format!("verified {:08x}", view.header().digest),
     })
     .expect("sends");

@@ -14,9 +14,9 @@ use robrl_domains::workspace::{MAX_HUMANS, MacroOutcome, Primitive, Spot, WorldS
 
 use super::setup::RunSetup;
 use super::shell::{ActorCore, ActorError, Flow};
-use super::state_file::StateFile;
-use crate::config::Actor;
+use crate::store::StateFile;
 use crate::transport::{Transport, Wake};
+use crate::wire::Actor;
 use crate::wire::{ActionMsg, StepOutcome, Stream, WirePrimitive, WorldCommand, WorldReply};
 
 /// The command in flight.
@@ -50,7 +50,7 @@ impl<D: SimulatedDomain> ControllerActor<D> {
     /// The controller of `setup`'s run on `domain` (its workspace only), continuing from the
     /// state a previous process of this run saved.
     pub fn new(setup: &RunSetup, domain: D) -> Result<Self, ActorError> {
-        let saved = StateFile::for_run(setup, "controller");
+        let saved = StateFile::for_run(&setup.prefix, setup.run, "controller");
         let s = match saved.load()? {
             Some(s) => {
                 tracing::info!("continuing from the saved controller state");

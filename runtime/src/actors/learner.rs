@@ -6,7 +6,7 @@
 //! - The episode loop is the one of `robrl experiment` ([`robrl_actors::agent::run_episode`]):
 //!   same seeds, same update rule, same end of episode (terminal or the horizon, and no update
 //!   after the last step), so both give the same returns for the same seed and budget.
-//! - A step is journaled ([`super::journal`], synced) before the belief changes. A restarted
+//! - A step is journaled ([`crate::store::journal`], synced) before the belief changes. A restarted
 //!   learner replays the journal into the same belief and asks again for the step it was at;
 //!   the planner answers a repeated request with the action already chosen and the controller
 //!   never executes a step twice, so no action is repeated and no step is lost (the world's
@@ -24,13 +24,13 @@ use robrl_actors::learner::{BeliefSets, BeliefSettings};
 use robrl_domains::{FactoredPomdp, FeatureVec, discounted_return};
 use serde::Serialize;
 
-use super::journal::{Journal, StepRecord};
 use super::planner::wall_ns;
 use super::setup::RunSetup;
 use super::shell::{ActorCore, ActorError, Flow};
-use crate::config::Actor;
 use crate::results::{ExperimentResults, RunResult};
+use crate::store::{Journal, StepRecord};
 use crate::transport::{Transport, Wake};
+use crate::wire::Actor;
 use crate::wire::{ActionMsg, ArenaInput, EpisodeDone, Observation, PlanRequest, Stream};
 
 /// Where one step's time went, as measured by the learner.
@@ -452,10 +452,10 @@ impl<D: FactoredPomdp> LearnerActor<D> {
             "steps": &self.timings,
         }))
         .map_err(|e| ActorError::core(e.to_string()))?;
-        crate::results::write_atomic(&self.out.join("timings.json"), "json", |tmp| {
+        crate::store::write_atomic(&self.out.join("timings.json"), "json", |tmp| {
             std::fs::write(tmp, &timings)
         })
-        .map_err(|(path, e)| ActorError::core(format!("{}: {e}", path.display())))?;
+        .map_err(|e| ActorError::core(e.to_string()))?;
         tracing::info!(returns = ?self.returns, "results written");
         Ok(())
     }

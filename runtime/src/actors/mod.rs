@@ -17,14 +17,12 @@
 //! run is dropped and logged.
 
 pub mod controller;
-pub mod journal;
 pub mod learner;
 pub mod perception;
 pub mod planner;
 pub mod setup;
 pub mod shell;
 pub mod sim_camera;
-pub mod state_file;
 pub mod world;
 
 pub use setup::{RunSetup, run_actor};

@@ -37,10 +37,10 @@ use robrl_domains::workspace::{MAX_TOOLS, Spot};
 
 use super::setup::RunSetup;
 use super::shell::{ActorCore, ActorError, Flow};
-use super::state_file::StateFile;
-use crate::config::Actor;
 use crate::experiment::DomainKind;
+use crate::store::StateFile;
 use crate::transport::{Transport, Wake};
+use crate::wire::Actor;
 use crate::wire::{
     DepthFrame, Frame, Observation, ObservationSource, RgbFrame, SimScore, Status, StepOutcome,
     Stream,
@@ -111,7 +111,7 @@ impl PerceptionActor {
         };
         let core = |e: &dyn std::fmt::Display| ActorError::core(format!("perception: {e}"));
         let layout = TableLayout::new(ws.n_tools, usize::from(ws.copies)).map_err(|e| core(&e))?;
-        let saved = StateFile::for_run(setup, "perception");
+        let saved = StateFile::for_run(&setup.prefix, setup.run, "perception");
         let state = match saved.load::<PerceptionState>()? {
             Some(state) => {
                 tracing::info!(last = ?state.last, "continuing from the saved perception state");
@@ -267,7 +267,7 @@ impl PerceptionActor {
                 Err(Pending::Failed(why)) => {
                     tracing::error!(episode = key.0, step = key.1, %why, "perception failed: no observation for the step");
                     t.send(&Status {
-                        actor: Actor::Perception.name().into(),
+                        actor: Actor::Perception,
                         text: format!("episode {} step {}: perception failed: {why}", key.0, key.1),
                     })?;
                 }
@@ -355,7 +355,7 @@ impl<T: Transport> ActorCore<T> for PerceptionActor {
                 "no camera frames for the step"
             );
             t.send(&Status {
-                actor: Actor::Perception.name().into(),
+                actor: Actor::Perception,
                 text: format!(
                     "episode {} step {}: no camera frames for {waited:.1} s; no observation published",
                     key.0, key.1
@@ -524,7 +524,7 @@ mod tests {
         let score = stage.step(1, STEPS[1].0);
         stage.world.send(&score).expect("sends");
         // Killed after publishing step 1, before its state was saved: the file holds step 0.
-        let saved = StateFile::for_run(&stage.setup, "perception");
+        let saved = StateFile::for_run(&stage.setup.prefix, stage.setup.run, "perception");
         let after_step_0 = saved.load::<PerceptionState>().expect("loads");
         first.on_wake(&mut t1, Wake::default()).expect("handles");
         drop((first, t1));

@@ -23,8 +23,8 @@ use robrl_domains::{FactoredPomdp, FeatureVec};
 
 use super::setup::RunSetup;
 use super::shell::{ActorCore, ActorError, Flow};
-use crate::config::Actor;
 use crate::transport::{BeliefSample, Transport, Wake};
+use crate::wire::Actor;
 use crate::wire::{ActionMsg, ArenaView, PlanRequest, Stream};
 
 /// The search stops this much before the step's deadline, so that one last simulation and

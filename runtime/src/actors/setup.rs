@@ -11,10 +11,11 @@ use robrl_actors::learner::prior::{PriorEnsemble, PriorHeader, expected_header};
 use robrl_domains::{FactoredPomdp, SimulatedDomain};
 
 use super::shell::{self, ActorCore, Ended, ShellSettings};
-use crate::config::{Actor, Config};
+use crate::config::Config;
 use crate::experiment::World;
-use crate::prior_store::{cache_path, read_prior};
+use crate::store::prior::{cache_path, read_prior};
 use crate::transport::iceoryx2::{Iceoryx2Options, Iceoryx2Transport};
+use crate::wire::Actor;
 use crate::wire::RunPrefix;
 
 /// The run an actor belongs to.

@@ -16,8 +16,9 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
-use crate::config::Actor;
+use crate::store::StateFileError;
 use crate::transport::{Transport, TransportError, Wake};
+use crate::wire::Actor;
 use crate::wire::{Heartbeat, Stream};
 
 /// What a core wants after handling a wake.
@@ -38,6 +39,9 @@ pub enum ActorError {
     /// The core cannot go on.
     #[error("{0}")]
     Core(String),
+    /// The actor's state file could not be read or written.
+    #[error(transparent)]
+    State(#[from] StateFileError),
 }
 
 impl ActorError {
@@ -116,11 +120,7 @@ pub fn run<T: Transport, C: ActorCore<T>>(
     let pid = std::process::id();
     let mut seq = 0u64;
     let mut beat = |t: &mut T| -> Result<Instant, ActorError> {
-        t.send(&Heartbeat {
-            actor: actor.name().to_owned(),
-            pid,
-            seq,
-        })?;
+        t.send(&Heartbeat { actor, pid, seq })?;
         seq += 1;
         Ok(Instant::now() + settings.heartbeat)
     };

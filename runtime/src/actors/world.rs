@@ -22,9 +22,10 @@ use robrl_domains::workspace::Primitive;
 use super::setup::RunSetup;
 use super::shell::{ActorCore, ActorError, Flow};
 use super::sim_camera::{SimCameras, taken_tools};
-use super::state_file::StateFile;
-use crate::config::{Actor, ObservationMode, WorldMode};
+use crate::config::{ObservationMode, WorldMode};
+use crate::store::StateFile;
 use crate::transport::{Transport, Wake};
+use crate::wire::Actor;
 use crate::wire::{Observation, ObservationSource, SimScore, Stream, WorldCommand, WorldReply};
 
 /// The world actor.
@@ -48,7 +49,7 @@ impl<D: SimulatedDomain> WorldActor<D> {
                 Some(Duration::from_secs_f64(1.0 / setup.config.world.time_scale))
             }
         };
-        let saved = StateFile::for_run(setup, "world");
+        let saved = StateFile::for_run(&setup.prefix, setup.run, "world");
         let core = match saved.load()? {
             Some(snapshot) => {
                 tracing::info!("continuing from the saved world state");

@@ -73,13 +73,13 @@ mod validate;
 #[cfg(test)]
 mod tests;
 
-use std::fmt;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 use robrl_actors::learner::prior::PriorTraining;
 
 use crate::experiment::DomainKind;
+use crate::wire::Actor;
 
 pub use error::{ConfigError, Location, Origin};
 
@@ -87,54 +87,6 @@ use raw::RawConfig;
 
 /// `deploy/robrl.toml`, the default config, as compiled into the binary.
 pub const DEFAULT_TOML: &str = include_str!("../../../deploy/robrl.toml");
-
-/// One of the actors, each run as `robrl actor <name>`.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
-pub enum Actor {
-    /// The simulated workspace.
-    World,
-    /// Executes macro-actions.
-    Controller,
-    /// Journals steps and updates the belief.
-    Learner,
-    /// POMCP under a deadline.
-    Planner,
-    /// Step counting and tool detection.
-    Perception,
-}
-
-impl Actor {
-    /// Every actor.
-    pub const ALL: [Actor; 5] = [
-        Actor::World,
-        Actor::Controller,
-        Actor::Learner,
-        Actor::Planner,
-        Actor::Perception,
-    ];
-
-    /// The name used on the command line and in the config.
-    pub fn name(self) -> &'static str {
-        match self {
-            Actor::World => "world",
-            Actor::Controller => "controller",
-            Actor::Learner => "learner",
-            Actor::Planner => "planner",
-            Actor::Perception => "perception",
-        }
-    }
-
-    /// The actor of a name.
-    pub fn parse(name: &str) -> Option<Actor> {
-        Actor::ALL.into_iter().find(|actor| actor.name() == name)
-    }
-}
-
-impl fmt::Display for Actor {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(self.name())
-    }
-}
 
 /// How the simulated world advances time.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

@@ -11,10 +11,11 @@ use super::raw::{
     RawWorld,
 };
 use super::{
-    Actor, ActorSettings, CameraConditions, Config, LearnerSettings, ObservationMode, Overrides,
+    ActorSettings, CameraConditions, Config, LearnerSettings, ObservationMode, Overrides,
     PerceptionSettings, PlannerSettings, RunSettings, SupervisorSettings, WorldMode, WorldSettings,
 };
 use crate::experiment::{DomainKind, World};
+use crate::wire::Actor;
 
 /// A checked value that is out of range: its key path and why.
 #[derive(Debug, PartialEq)]

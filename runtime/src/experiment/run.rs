@@ -17,8 +17,8 @@ use robrl_actors::planner::PomcpConfig;
 use robrl_domains::FactoredPomdp;
 
 use super::spec::{AgentKind, ExperimentSpec, World};
-use crate::prior_store::{Provenance, load_or_train, read_prior};
 use crate::results::{ExperimentResults, RunResult};
+use crate::store::prior::{Provenance, load_or_train, read_prior};
 
 /// Called as work finishes (for progress bars).
 pub trait Progress: Sync {

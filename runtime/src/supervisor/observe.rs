@@ -8,7 +8,7 @@
 use std::time::Duration;
 
 use super::policy::{Exit, Outcome, Reason};
-use crate::config::Actor;
+use crate::wire::Actor;
 
 /// A finished episode, as reported by the learner.
 #[derive(Clone, Copy, Debug, PartialEq)]

@@ -19,7 +19,8 @@ use std::collections::VecDeque;
 use std::fmt;
 use std::time::Duration;
 
-use crate::config::{Actor, SupervisorSettings};
+use crate::config::SupervisorSettings;
+use crate::wire::Actor;
 
 /// How a child ended.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

@@ -30,7 +30,8 @@ use tokio::time::{Instant, sleep_until};
 
 use super::observe::{Console, EpisodeStatus, Observer, Record};
 use super::policy::{Decision, Event, Exit, Outcome, Policy};
-use crate::config::{Actor, Config, SupervisorSettings};
+use crate::config::{Config, SupervisorSettings};
+use crate::wire::Actor;
 
 /// Makes the command that runs an actor.
 pub trait CommandBuilder: Send {

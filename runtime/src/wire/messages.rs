@@ -251,13 +251,13 @@ pub mod world_to_perception {
 pub mod actor_to_supervisor {
     use serde::{Deserialize, Serialize};
 
-    use crate::wire::{Message, Stream};
+    use crate::wire::{Actor, Message, Stream};
 
     /// "I am alive": sent periodically; a gap longer than the deadline means hung.
     #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
     pub struct Heartbeat {
-        /// Actor name (`planner`, `learner`, ...).
-        pub actor: String,
+        /// Which actor.
+        pub actor: Actor,
         /// Its process id (to tell a restarted actor from the old one).
         pub pid: u32,
         /// Counter from 0 per process.
@@ -271,8 +271,8 @@ pub mod actor_to_supervisor {
     /// A human-readable status line (for logs only: nothing parses `text`).
     #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
     pub struct Status {
-        /// Actor name.
-        pub actor: String,
+        /// Which actor.
+        pub actor: Actor,
         /// What it has to say.
         pub text: String,
     }

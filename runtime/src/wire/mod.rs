@@ -33,6 +33,7 @@
 //! Any change to a payload layout, a field of a control message or a QoS value that another
 //! process must agree on bumps [`WIRE_VERSION`] (and the `.vN` suffix of the type names).
 
+pub mod actor;
 pub mod arena;
 pub mod codec;
 pub mod frames;
@@ -41,6 +42,7 @@ pub mod services;
 
 use std::fmt;
 
+pub use actor::Actor;
 pub use arena::{ArenaError, ArenaInput, ArenaShape, ArenaView, BeliefHeader};
 pub use codec::{Message, RejectReason, Rejections, WireError, decode, encode, encode_into};
 pub use frames::{DepthFrame, Frame, FrameHeader, RgbFrame};

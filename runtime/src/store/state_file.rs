@@ -2,16 +2,40 @@
 //! progress), saved after every change so a restarted process continues where the old one
 //! stopped.
 //!
+//! File: JSON `{"run": <run id>, "state": <the actor's state>}` at `DIR/<name>.state`.
+//!
 //! Guarantees: a save replaces the file atomically (temp file, rename), so a kill mid-save
-//! leaves the previous state (not synced: a power loss falls back on the learner's journal); a file of another run (another run id) is ignored, a file that
-//! does not decode is reported as an error and never loaded.
+//! leaves the previous state (not synced: a power loss falls back on the learner's journal); a
+//! file of another run (another run id) is ignored; a file that does not decode is reported as
+//! a typed [`StateFileError`] and never loaded.
 
 use std::path::{Path, PathBuf};
 
 use serde::Serialize;
 use serde::de::DeserializeOwned;
 
-use super::shell::ActorError;
+use crate::wire::RunPrefix;
+
+/// Why a state file could not be read or written; each names the file.
+#[derive(Debug, thiserror::Error)]
+pub enum StateFileError {
+    /// Reading, writing or renaming failed.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The cause.
+        source: std::io::Error,
+    },
+    /// The file is not a saved state of this shape, or the state does not encode.
+    #[error("{path}: {source}")]
+    Json {
+        /// The file.
+        path: PathBuf,
+        /// The cause.
+        source: serde_json::Error,
+    },
+}
 
 /// The saved state of one actor in one run.
 #[derive(Clone, Debug)]
@@ -35,48 +59,61 @@ impl StateFile {
         }
     }
 
-    /// The state of `actor` in the run of `setup`: in `/dev/shm` (a save costs tens of
+    /// The state of `actor` in the run `run` of `prefix`: in `/dev/shm` (a save costs tens of
     /// microseconds there, against hundreds on a disk, and it runs once per primitive step),
     /// under the run's file prefix, so it goes with the run's other files at its end and with a
     /// killed run's stale files.
-    pub fn for_run(setup: &super::RunSetup, actor: &str) -> Self {
-        let name = format!("{}{actor}", setup.prefix.file_prefix());
-        Self::new(Path::new("/dev/shm"), &name, setup.run)
+    pub fn for_run(prefix: &RunPrefix, run: u64, actor: &str) -> Self {
+        let name = format!("{}{actor}", prefix.file_prefix());
+        Self::new(Path::new("/dev/shm"), &name, run)
+    }
+
+    fn json(&self) -> impl FnOnce(serde_json::Error) -> StateFileError + '_ {
+        |source| StateFileError::Json {
+            path: self.path.clone(),
+            source,
+        }
     }
 
     /// The state saved by this run, if any.
-    pub fn load<T: DeserializeOwned>(&self) -> Result<Option<T>, ActorError> {
+    pub fn load<T: DeserializeOwned>(&self) -> Result<Option<T>, StateFileError> {
         let bytes = match std::fs::read(&self.path) {
             Ok(bytes) => bytes,
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
-            Err(e) => {
-                return Err(ActorError::core(format!("{}: {e}", self.path.display())));
+            Err(source) => {
+                return Err(StateFileError::Io {
+                    path: self.path.clone(),
+                    source,
+                });
             }
         };
-        let saved: Saved<serde_json::Value> = serde_json::from_slice(&bytes)
-            .map_err(|e| ActorError::core(format!("{}: {e}", self.path.display())))?;
+        let saved: Saved<serde_json::Value> =
+            serde_json::from_slice(&bytes).map_err(self.json())?;
         if saved.run != self.run {
             return Ok(None);
         }
         serde_json::from_value(saved.state)
             .map(Some)
-            .map_err(|e| ActorError::core(format!("{}: {e}", self.path.display())))
+            .map_err(self.json())
     }
 
     /// Saves `state`, replacing the previous one atomically.
-    pub fn save<T: Serialize>(&self, state: &T) -> Result<(), ActorError> {
+    pub fn save<T: Serialize>(&self, state: &T) -> Result<(), StateFileError> {
         let bytes = serde_json::to_vec(&Saved {
             run: self.run,
             state,
         })
-        .map_err(|e| ActorError::core(format!("{}: {e}", self.path.display())))?;
+        .map_err(self.json())?;
         // Temp file and rename: atomic against a killed process, which is what a restart
         // recovers from. No fsync (this runs once per primitive step): after a power loss the
         // run restarts from the learner's journal, which is synced.
         let tmp = self.path.with_extension("state.tmp");
         std::fs::write(&tmp, &bytes)
             .and_then(|()| std::fs::rename(&tmp, &self.path))
-            .map_err(|e| ActorError::core(format!("{}: {e}", self.path.display())))
+            .map_err(|source| StateFileError::Io {
+                path: self.path.clone(),
+                source,
+            })
     }
 }
 
@@ -94,6 +131,18 @@ mod tests {
         let other = StateFile::new(dir.path(), "world", 8);
         assert_eq!(other.load::<Vec<u32>>().expect("reads"), None);
         std::fs::write(dir.path().join("world.state"), b"{not json").expect("writes");
-        assert!(file.load::<Vec<u32>>().is_err());
+        assert!(matches!(
+            file.load::<Vec<u32>>(),
+            Err(StateFileError::Json { .. })
+        ));
+    }
+
+    #[test]
+    fn the_file_format_is_run_and_state() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let file = StateFile::new(dir.path(), "controller", 3);
+        file.save(&[5u8, 6]).expect("saves");
+        let bytes = std::fs::read(dir.path().join("controller.state")).expect("reads");
+        assert_eq!(bytes, br#"{"run":3,"state":[5,6]}"#);
     }
 }

@@ -3,24 +3,30 @@
 //!
 //! A cached prior lives at `CACHE/<domain>-<variant>-<key>.prior`, where the key is a checksum
 //! of the header it must have (domain, variant, domain parameters, shapes, training settings),
-//! so a changed setting never silently reuses an old prior. Files are written atomically
-//! (temp file, fsync, rename, directory fsync).
+//! so a changed setting never silently reuses an old prior. The file itself is the ensemble's
+//! own encoding ([`PriorEnsemble::to_bytes`]), header included.
+//!
+//! Guarantees: files are written atomically ([`super::write_atomic`]: temp file, fsync, rename,
+//! directory fsync); a read checks the file's header against the one wanted, so a corrupt file
+//! or one trained for something else is a typed [`PriorStoreError::Invalid`], never used and
+//! never silently replaced.
 
 use std::fs::{self, File};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use robrl_actors::learner::Variant;
+use robrl_actors::learner::mlp::MlpError;
 use robrl_actors::learner::prior::{
     PriorEnsemble, PriorError, PriorHeader, PriorTraining, expected_header, train_ensemble,
 };
 use robrl_domains::FactoredPomdp;
 
-use crate::results::write_atomic;
+use super::atomic::{WriteError, write_atomic};
 
 /// Errors of the prior store; each names the file.
 #[derive(Debug, thiserror::Error)]
-pub enum StoreError {
+pub enum PriorStoreError {
     /// Could not read or write the file.
     #[error("prior {path}: {source}")]
     Io {
@@ -39,12 +45,14 @@ pub enum StoreError {
     },
     /// Training failed.
     #[error("training the prior failed: {0}")]
-    Training(String),
+    Training(#[source] MlpError),
 }
 
 /// The cache file of the prior with `header`.
 pub fn cache_path(cache: &Path, header: &PriorHeader) -> PathBuf {
-    let encoded = rmp_serde::to_vec_named(header).unwrap_or_default();
+    // A header is strings, numbers and lists of them: msgpack encodes it or the process is
+    // out of memory, so there is no error to report (and no fallback to hide one).
+    let encoded = rmp_serde::to_vec_named(header).expect("a prior header always encodes");
     let key = crc32fast::hash(&encoded);
     cache.join(format!(
         "{}-{}-{key:08x}.prior",
@@ -54,12 +62,12 @@ pub fn cache_path(cache: &Path, header: &PriorHeader) -> PathBuf {
 }
 
 /// Reads a prior and checks it against `expected`.
-pub fn read_prior(path: &Path, expected: &PriorHeader) -> Result<PriorEnsemble, StoreError> {
-    let bytes = fs::read(path).map_err(|source| StoreError::Io {
+pub fn read_prior(path: &Path, expected: &PriorHeader) -> Result<PriorEnsemble, PriorStoreError> {
+    let bytes = fs::read(path).map_err(|source| PriorStoreError::Io {
         path: path.to_path_buf(),
         source,
     })?;
-    let invalid = |source| StoreError::Invalid {
+    let invalid = |source| PriorStoreError::Invalid {
         path: path.to_path_buf(),
         source,
     };
@@ -69,17 +77,19 @@ pub fn read_prior(path: &Path, expected: &PriorHeader) -> Result<PriorEnsemble, 
 }
 
 /// Writes a prior atomically.
-pub fn write_prior(path: &Path, prior: &PriorEnsemble) -> Result<(), StoreError> {
-    let bytes = prior.to_bytes().map_err(|source| StoreError::Invalid {
-        path: path.to_path_buf(),
-        source,
-    })?;
+pub fn write_prior(path: &Path, prior: &PriorEnsemble) -> Result<(), PriorStoreError> {
+    let bytes = prior
+        .to_bytes()
+        .map_err(|source| PriorStoreError::Invalid {
+            path: path.to_path_buf(),
+            source,
+        })?;
     write_atomic(path, "tmp", |tmp| {
         let mut file = File::create(tmp)?;
         file.write_all(&bytes)?;
         file.sync_all()
     })
-    .map_err(|(path, source)| StoreError::Io { path, source })
+    .map_err(|WriteError { path, source }| PriorStoreError::Io { path, source })
 }
 
 /// Whether a prior came from the cache or was trained now.
@@ -102,14 +112,14 @@ pub fn load_or_train<D: FactoredPomdp + Sync>(
     cache: &Path,
     jobs: usize,
     on_epoch: &(dyn Fn() + Sync),
-) -> Result<(PriorEnsemble, PathBuf, Provenance), StoreError> {
+) -> Result<(PriorEnsemble, PathBuf, Provenance), PriorStoreError> {
     let header = expected_header(domain, variant, training, params.clone());
     let path = cache_path(cache, &header);
     if path.exists() {
         return Ok((read_prior(&path, &header)?, path, Provenance::Cached));
     }
     let prior = train_ensemble(domain, variant, training, params, jobs, on_epoch)
-        .map_err(|e| StoreError::Training(e.to_string()))?;
+        .map_err(PriorStoreError::Training)?;
     write_prior(&path, &prior)?;
     Ok((prior, path, Provenance::Trained))
 }

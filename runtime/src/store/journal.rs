@@ -80,12 +80,13 @@ pub enum JournalError {
         expected: u64,
     },
     /// A record that could not be encoded.
-    #[error("journal {path}: encoding a record: {reason}")]
+    #[error("journal {path}: encoding a record: {source}")]
     Encode {
         /// The file.
         path: PathBuf,
         /// Why.
-        reason: String,
+        #[source]
+        source: rmp_serde::encode::Error,
     },
 }
 
@@ -169,9 +170,9 @@ impl Journal {
 
     /// Appends `record` and syncs it to disk.
     pub fn append(&mut self, record: &StepRecord) -> Result<(), JournalError> {
-        let payload = rmp_serde::to_vec(record).map_err(|e| JournalError::Encode {
+        let payload = rmp_serde::to_vec(record).map_err(|source| JournalError::Encode {
             path: self.path.clone(),
-            reason: e.to_string(),
+            source,
         })?;
         let mut frame = Vec::with_capacity(8 + payload.len());
         frame.extend_from_slice(&(payload.len() as u32).to_le_bytes());
