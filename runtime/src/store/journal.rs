@@ -6,10 +6,19 @@
 //! then records, each `u32` LE payload length, `u32` LE CRC-32 of the payload, and the
 //! msgpack payload.
 //!
-//! Guarantees: [`Journal::open`] returns every intact record; a torn or corrupt tail (a crash
-//! mid-append) is detected by length and checksum, reported, and cut off, never loaded; a file
-//! of another format or run fingerprint is refused with a typed error and left untouched.
-//! [`Journal::append`] returns only after the record is on disk (`fsync`).
+//! Guarantees (the storage rule: keep what cannot be proven bad):
+//! - [`Journal::open`] returns every intact record. Only a torn tail is cut: an incomplete final
+//!   record (a crash mid-append) in which no intact record begins and whose length field is
+//!   not the damaged one. Anything else that is wrong (a checksum, a payload, a length field, a
+//!   cut-short record with intact ones after it) is damage: [`JournalError::Damaged`] names the
+//!   record and its byte offset, the file is left untouched and a copy is kept beside it
+//!   ([`super::aside`]); no valid record is ever deleted. Every single-byte flip of a journal is
+//!   detected (tested exhaustively on a small one).
+//! - A file of another format or run fingerprint is refused with a typed error, untouched.
+//! - [`Journal::append`] returns only after the record is on disk (`fsync`); after a failed
+//!   append the journal takes no more records (a failed `fsync` is never retried as if the data
+//!   were safe).
+//! - [`scan`] reads any bytes without panicking.
 
 use std::fs::{File, OpenOptions};
 use std::io::{Read, Seek, SeekFrom, Write};
@@ -79,6 +88,30 @@ pub enum JournalError {
         /// This run's.
         expected: u64,
     },
+    /// A record in the journal is damaged; the file is left as it is.
+    #[error(
+        "journal {path}: record {record} at byte {offset} is damaged ({reason}); {intact} intact records before it; the file is left untouched, a copy is at {kept}"
+    )]
+    Damaged {
+        /// The file.
+        path: PathBuf,
+        /// Index of the damaged record.
+        record: usize,
+        /// Its offset.
+        offset: u64,
+        /// What is wrong.
+        reason: Damage,
+        /// Intact records before it.
+        intact: usize,
+        /// The copy kept aside.
+        kept: PathBuf,
+    },
+    /// An earlier append failed: the journal takes no more records in this process.
+    #[error("journal {path}: an earlier append failed; reopen the journal to go on")]
+    Failed {
+        /// The file.
+        path: PathBuf,
+    },
     /// A record that could not be encoded.
     #[error("journal {path}: encoding a record: {source}")]
     Encode {
@@ -90,16 +123,195 @@ pub enum JournalError {
     },
 }
 
+/// What reading a journal's records found after the last intact one.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Tail {
+    /// The records end exactly at the end of the file.
+    Clean,
+    /// An incomplete final record (a crash mid-append) of `len` bytes starting at `offset`: no
+    /// intact record begins anywhere in it, so cutting it loses nothing that was ever synced.
+    Torn {
+        /// Where the incomplete record starts.
+        offset: u64,
+        /// Its bytes.
+        len: u64,
+    },
+    /// Record number `record` (from 0) at `offset` is damaged: a complete record whose
+    /// checksum or contents are wrong, or an incomplete one followed by intact records.
+    Damaged {
+        /// Index of the damaged record.
+        record: usize,
+        /// Its offset in the file.
+        offset: u64,
+        /// What is wrong with it.
+        reason: Damage,
+    },
+}
+
+/// What is wrong with a damaged record.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, thiserror::Error)]
+pub enum Damage {
+    /// Its length field is beyond any record's.
+    #[error("a length of {0} bytes")]
+    Length(u32),
+    /// Its payload does not match its CRC-32.
+    #[error("a checksum mismatch")]
+    Checksum,
+    /// Its payload has the right checksum but is not a step record.
+    #[error("a payload that is not a step record")]
+    Payload,
+    /// It is cut short, but intact records follow it.
+    #[error("a cut-short record followed by intact records")]
+    CutShort,
+}
+
+/// The records of a journal's body and what follows them.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Scan {
+    /// The intact records, in order.
+    pub records: Vec<StepRecord>,
+    /// Bytes of the body they span.
+    pub intact_len: usize,
+    /// What comes after them.
+    pub tail: Tail,
+}
+
+/// Reads the records of a journal `body` (the bytes after the header, which starts at
+/// `base` in the file). Pure: never panics, whatever the bytes.
+pub fn scan(body: &[u8], base: u64) -> Scan {
+    let mut records = Vec::new();
+    let mut at = 0;
+    let tail = loop {
+        if at == body.len() {
+            break Tail::Clean;
+        }
+        let offset = base + at as u64;
+        let damaged = |reason| Tail::Damaged {
+            record: records.len(),
+            offset,
+            reason,
+        };
+        let frame = match read_frame(&body[at..]) {
+            Frame::Whole { len, crc } => (len, crc),
+            Frame::TooLong(len) => break damaged(Damage::Length(len)),
+            Frame::Short => {
+                let rest = &body[at..];
+                break if intact_frame_within(&rest[1..]) {
+                    damaged(Damage::CutShort)
+                } else if length_field_lies(rest) {
+                    damaged(Damage::Length(frame_len(rest)))
+                } else {
+                    Tail::Torn {
+                        offset,
+                        len: (body.len() - at) as u64,
+                    }
+                };
+            }
+        };
+        let payload = &body[at + 8..at + 8 + frame.0 as usize];
+        if crc32fast::hash(payload) != frame.1 {
+            let last = at + 8 + payload.len() == body.len();
+            break if last && !payload.is_empty() && payload.iter().all(|&b| b == 0) {
+                // The file grew but the record's bytes never came: an unwritten tail.
+                Tail::Torn {
+                    offset,
+                    len: (body.len() - at) as u64,
+                }
+            } else {
+                damaged(Damage::Checksum)
+            };
+        }
+        let Ok(record) = rmp_serde::from_slice::<StepRecord>(payload) else {
+            break damaged(Damage::Payload);
+        };
+        records.push(record);
+        at += 8 + frame.0 as usize;
+    };
+    Scan {
+        records,
+        intact_len: at,
+        tail,
+    }
+}
+
+/// How the bytes at a record's start read.
+enum Frame {
+    /// A complete record of a `len`-byte payload with checksum `crc`.
+    Whole { len: u32, crc: u32 },
+    /// A length no record has.
+    TooLong(u32),
+    /// Fewer bytes than the record needs.
+    Short,
+}
+
+fn read_frame(bytes: &[u8]) -> Frame {
+    let (Some(len), Some(crc)) = (bytes.get(..4), bytes.get(4..8)) else {
+        return Frame::Short;
+    };
+    let len = u32::from_le_bytes([len[0], len[1], len[2], len[3]]);
+    let crc = u32::from_le_bytes([crc[0], crc[1], crc[2], crc[3]]);
+    if len > MAX_RECORD {
+        return Frame::TooLong(len);
+    }
+    if bytes.len() < 8 + len as usize {
+        return Frame::Short;
+    }
+    Frame::Whole { len, crc }
+}
+
+fn frame_len(bytes: &[u8]) -> u32 {
+    match bytes.get(..4) {
+        Some(len) => u32::from_le_bytes([len[0], len[1], len[2], len[3]]),
+        None => 0,
+    }
+}
+
+/// Whether the cut-short record at the start of `bytes` is whole after all, under a damaged
+/// length field: some prefix of what follows its header has the record's checksum and is a
+/// step record. A record cut short by a crash has no such prefix.
+fn length_field_lies(bytes: &[u8]) -> bool {
+    let Some(crc) = bytes.get(4..8) else {
+        return false;
+    };
+    let crc = u32::from_le_bytes([crc[0], crc[1], crc[2], crc[3]]);
+    let payload = &bytes[8..];
+    let mut hasher = crc32fast::Hasher::new();
+    (0..=payload.len()).any(|k| {
+        if k > 0 {
+            hasher.update(&payload[k - 1..k]);
+        }
+        hasher.clone().finalize() == crc
+            && rmp_serde::from_slice::<StepRecord>(&payload[..k]).is_ok()
+    })
+}
+
+/// Whether an intact record (checksum and contents) begins at any offset of `bytes`: then a
+/// cut-short record before it is damage, not a torn tail.
+fn intact_frame_within(bytes: &[u8]) -> bool {
+    (0..bytes.len()).any(|at| match read_frame(&bytes[at..]) {
+        Frame::Whole { len, crc } => {
+            let payload = &bytes[at + 8..at + 8 + len as usize];
+            crc32fast::hash(payload) == crc && rmp_serde::from_slice::<StepRecord>(payload).is_ok()
+        }
+        _ => false,
+    })
+}
+
 /// An open journal, positioned for appending.
 #[derive(Debug)]
 pub struct Journal {
     path: PathBuf,
     file: File,
+    /// An append failed: the file's end is unknown, so nothing more is appended.
+    failed: bool,
 }
 
 impl Journal {
     /// Opens (or creates) the journal at `path` for the run `fingerprint`; returns it with its
     /// intact records and whether a torn tail was cut off.
+    ///
+    /// A damaged record ([`Tail::Damaged`]) is refused with [`JournalError::Damaged`]: the file
+    /// stays as it is, a copy is kept beside it, and no record is lost.
     pub fn open(
         path: &Path,
         fingerprint: u64,
@@ -117,6 +329,11 @@ impl Journal {
             .map_err(io)?;
         let mut bytes = Vec::new();
         file.read_to_end(&mut bytes).map_err(io)?;
+        let journal = |file| Journal {
+            path: path.to_owned(),
+            file,
+            failed: false,
+        };
         if bytes.is_empty() {
             let mut header = Vec::with_capacity(HEADER_LEN as usize);
             header.extend_from_slice(&JOURNAL_MAGIC);
@@ -125,24 +342,20 @@ impl Journal {
             file.write_all(&header).map_err(io)?;
             file.sync_all().map_err(io)?;
             sync_dir(path).map_err(io)?;
-            return Ok((
-                Journal {
-                    path: path.to_owned(),
-                    file,
-                },
-                Vec::new(),
-                false,
-            ));
+            return Ok((journal(file), Vec::new(), false));
         }
-        if bytes.len() < HEADER_LEN as usize
-            || bytes[..8] != JOURNAL_MAGIC
-            || bytes[8..12] != JOURNAL_VERSION.to_le_bytes()
+        let header = &bytes[..bytes.len().min(HEADER_LEN as usize)];
+        if header.len() < HEADER_LEN as usize
+            || header[..8] != JOURNAL_MAGIC
+            || header[8..12] != JOURNAL_VERSION.to_le_bytes()
         {
             return Err(JournalError::Format {
                 path: path.to_owned(),
             });
         }
-        let found = u64::from_le_bytes(bytes[12..20].try_into().expect("8 bytes"));
+        let mut found = [0u8; 8];
+        found.copy_from_slice(&header[12..20]);
+        let found = u64::from_le_bytes(found);
         if found != fingerprint {
             return Err(JournalError::OtherRun {
                 path: path.to_owned(),
@@ -150,26 +363,44 @@ impl Journal {
                 expected: fingerprint,
             });
         }
-        let (records, good_len) = parse_records(&bytes[HEADER_LEN as usize..]);
-        let end = HEADER_LEN + good_len as u64;
-        let torn = end < bytes.len() as u64;
-        if torn {
-            file.set_len(end).map_err(io)?;
-            file.sync_all().map_err(io)?;
-        }
+        let scan = scan(&bytes[HEADER_LEN as usize..], HEADER_LEN);
+        let end = HEADER_LEN + scan.intact_len as u64;
+        let torn = match scan.tail {
+            Tail::Clean => false,
+            Tail::Torn { .. } => {
+                file.set_len(end).map_err(io)?;
+                file.sync_all().map_err(io)?;
+                true
+            }
+            Tail::Damaged {
+                record,
+                offset,
+                reason,
+            } => {
+                let kept = super::aside::copy_aside(path, "damaged").map_err(io)?;
+                return Err(JournalError::Damaged {
+                    path: path.to_owned(),
+                    record,
+                    offset,
+                    reason,
+                    intact: scan.records.len(),
+                    kept,
+                });
+            }
+        };
         file.seek(SeekFrom::Start(end)).map_err(io)?;
-        Ok((
-            Journal {
-                path: path.to_owned(),
-                file,
-            },
-            records,
-            torn,
-        ))
+        Ok((journal(file), scan.records, torn))
     }
 
-    /// Appends `record` and syncs it to disk.
+    /// Appends `record` and syncs it to disk. After a failed append (a failed write or
+    /// `fsync`, e.g. a full disk) the journal refuses every later append: a failed `fsync` is
+    /// never retried as if nothing happened; reopening the file finds what is really there.
     pub fn append(&mut self, record: &StepRecord) -> Result<(), JournalError> {
+        if self.failed {
+            return Err(JournalError::Failed {
+                path: self.path.clone(),
+            });
+        }
         let payload = rmp_serde::to_vec(record).map_err(|source| JournalError::Encode {
             path: self.path.clone(),
             source,
@@ -178,38 +409,18 @@ impl Journal {
         frame.extend_from_slice(&(payload.len() as u32).to_le_bytes());
         frame.extend_from_slice(&crc32fast::hash(&payload).to_le_bytes());
         frame.extend_from_slice(&payload);
-        let io = |source| JournalError::Io {
-            path: self.path.clone(),
-            source,
-        };
-        self.file.write_all(&frame).map_err(io)?;
-        self.file.sync_data().map_err(io)
+        let written = self
+            .file
+            .write_all(&frame)
+            .and_then(|()| self.file.sync_data());
+        written.map_err(|source| {
+            self.failed = true;
+            JournalError::Io {
+                path: self.path.clone(),
+                source,
+            }
+        })
     }
-}
-
-/// The intact records at the start of `bytes` and how many bytes they span.
-fn parse_records(bytes: &[u8]) -> (Vec<StepRecord>, usize) {
-    let mut records = Vec::new();
-    let mut at = 0;
-    while let Some(frame) = bytes.get(at..at + 8) {
-        let len = u32::from_le_bytes(frame[..4].try_into().expect("4 bytes"));
-        let crc = u32::from_le_bytes(frame[4..].try_into().expect("4 bytes"));
-        if len > MAX_RECORD {
-            break;
-        }
-        let Some(payload) = bytes.get(at + 8..at + 8 + len as usize) else {
-            break;
-        };
-        if crc32fast::hash(payload) != crc {
-            break;
-        }
-        let Ok(record) = rmp_serde::from_slice::<StepRecord>(payload) else {
-            break;
-        };
-        records.push(record);
-        at += 8 + len as usize;
-    }
-    (records, at)
 }
 
 fn sync_dir(path: &Path) -> std::io::Result<()> {
@@ -273,22 +484,132 @@ mod tests {
         assert_eq!(records, vec![record(0), record(1)]);
     }
 
-    #[test]
-    fn a_flipped_byte_stops_the_replay_there() {
-        let dir = tempfile::tempdir().expect("tempdir");
-        let path = dir.path().join("journal.bin");
+    fn journal_of(dir: &Path, steps: u32) -> (PathBuf, Vec<u8>) {
+        let path = dir.join("journal.bin");
         let (mut j, _, _) = Journal::open(&path, 7).expect("opens");
-        for s in 0..3 {
+        for s in 0..steps {
             j.append(&record(s)).expect("appends");
         }
         drop(j);
-        let mut bytes = std::fs::read(&path).expect("reads");
-        let second = HEADER_LEN as usize + 8 + rmp_serde::to_vec(&record(0)).unwrap().len() + 10;
-        bytes[second] ^= 0xff;
+        let bytes = std::fs::read(&path).expect("reads");
+        (path, bytes)
+    }
+
+    fn kept_copies(dir: &Path) -> Vec<PathBuf> {
+        std::fs::read_dir(dir)
+            .expect("lists")
+            .flatten()
+            .map(|e| e.path())
+            .filter(|p| p.to_string_lossy().contains(".damaged-"))
+            .collect()
+    }
+
+    #[test]
+    fn a_damaged_record_in_the_middle_is_reported_and_nothing_is_cut() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let (path, mut bytes) = journal_of(dir.path(), 11);
+        let record_len = 8 + rmp_serde::to_vec(&record(0)).unwrap().len();
+        let fourth = HEADER_LEN as usize + 3 * record_len;
+        bytes[fourth + 10] ^= 0x01;
         std::fs::write(&path, &bytes).expect("writes");
-        let (_, records, torn) = Journal::open(&path, 7).expect("opens");
-        assert_eq!(records, vec![record(0)]);
-        assert!(torn);
+        let err = Journal::open(&path, 7).expect_err("damaged");
+        let JournalError::Damaged {
+            record,
+            offset,
+            intact,
+            ref kept,
+            ..
+        } = err
+        else {
+            panic!("{err}");
+        };
+        assert_eq!((record, offset, intact), (3, fourth as u64, 3));
+        assert_eq!(
+            std::fs::read(&path).expect("reads"),
+            bytes,
+            "left untouched"
+        );
+        assert_eq!(std::fs::read(kept).expect("copy"), bytes);
+        assert!(err.to_string().contains(&format!("byte {fourth}")), "{err}");
+    }
+
+    #[test]
+    fn a_length_pointing_past_the_end_in_the_middle_is_damage_not_a_torn_tail() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let (path, mut bytes) = journal_of(dir.path(), 11);
+        let record_len = 8 + rmp_serde::to_vec(&record(0)).unwrap().len();
+        let fourth = HEADER_LEN as usize + 3 * record_len;
+        bytes[fourth + 1] ^= 0x02; // the length grows by 512: past the end of the file
+        std::fs::write(&path, &bytes).expect("writes");
+        assert!(matches!(
+            Journal::open(&path, 7),
+            Err(JournalError::Damaged {
+                record: 3,
+                reason: Damage::CutShort,
+                ..
+            })
+        ));
+        assert_eq!(std::fs::read(&path).expect("reads"), bytes);
+    }
+
+    #[test]
+    fn every_single_byte_flip_is_detected_and_no_byte_is_cut() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let (path, bytes) = journal_of(dir.path(), 3);
+        for at in 0..bytes.len() {
+            for flip in [0x01u8, 0x02, 0x04, 0x08, 0x10, 0x20, 0x40, 0x80, 0xff] {
+                let mut flipped = bytes.clone();
+                flipped[at] ^= flip;
+                std::fs::write(&path, &flipped).expect("writes");
+                let opened = Journal::open(&path, 7);
+                assert!(opened.is_err(), "byte {at} ^ {flip:#04x} went unnoticed");
+                assert_eq!(
+                    std::fs::read(&path).expect("reads"),
+                    flipped,
+                    "byte {at} ^ {flip:#04x}: the file was changed"
+                );
+                for copy in kept_copies(dir.path()) {
+                    std::fs::remove_file(copy).expect("removes");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn every_cut_of_the_last_record_is_a_torn_tail() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let (path, bytes) = journal_of(dir.path(), 3);
+        let record_len = 8 + rmp_serde::to_vec(&record(0)).unwrap().len();
+        for cut in 1..record_len {
+            std::fs::write(&path, &bytes[..bytes.len() - cut]).expect("writes");
+            let (_, records, torn) = Journal::open(&path, 7).expect("a torn tail opens");
+            assert_eq!(records, vec![record(0), record(1)], "cut {cut}");
+            assert!(torn);
+            assert_eq!(
+                std::fs::metadata(&path).expect("exists").len() as usize,
+                bytes.len() - record_len
+            );
+        }
+    }
+
+    #[test]
+    fn an_append_after_a_failed_one_is_refused() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let path = dir.path().join("journal.bin");
+        let (mut j, _, _) = Journal::open(&path, 7).expect("opens");
+        j.failed = true;
+        assert!(matches!(
+            j.append(&record(0)),
+            Err(JournalError::Failed { .. })
+        ));
+    }
+
+    proptest::proptest! {
+        #[test]
+        fn scanning_any_bytes_never_panics(body in proptest::collection::vec(proptest::prelude::any::<u8>(), 0..400)) {
+            let scan = scan(&body, HEADER_LEN);
+            proptest::prop_assert!(scan.intact_len <= body.len());
+        }
     }
 
     #[test]
