@@ -23,7 +23,7 @@ use robrl_actors::learner::Variant;
 use robrl_domains::FactoredPomdp;
 use tokio::sync::mpsc;
 
-use crate::actors::setup::max_arena_floats;
+use crate::actors::belief_arena::max_arena_floats;
 use crate::config::Config;
 use crate::experiment::World;
 use crate::store::prior::{Provenance, load_or_train};
@@ -58,7 +58,7 @@ pub struct UpReport {
     /// Stale files of earlier runs removed at start.
     pub stale_removed: usize,
     /// The learner's timing summary (when the run completed).
-    pub timing: Option<crate::actors::learner::TimingSummary>,
+    pub timing: Option<crate::actors::timing::TimingSummary>,
 }
 
 /// Runs `config` to its end (or a stop signal).

@@ -22,124 +22,15 @@ use robrl_actors::learner::agent::BeliefTracker;
 use robrl_actors::learner::prior::PriorEnsemble;
 use robrl_actors::learner::{BeliefSets, BeliefSettings};
 use robrl_domains::{FactoredPomdp, FeatureVec, discounted_return};
-use serde::Serialize;
 
-use super::planner::wall_ns;
 use super::setup::RunSetup;
 use super::shell::{ActorCore, ActorError, Flow};
+use super::timing::{StepTiming, TimingSummary, wall_ns};
 use crate::results::{ExperimentResults, RunResult};
 use crate::store::{Journal, StepRecord};
 use crate::transport::{Transport, Wake};
 use crate::wire::Actor;
 use crate::wire::{ActionMsg, ArenaInput, EpisodeDone, Observation, PlanRequest, Stream};
-
-/// Where one step's time went, as measured by the learner.
-#[derive(Clone, Debug, Default, PartialEq, Serialize, serde::Deserialize)]
-pub struct StepTiming {
-    /// Episode.
-    pub episode: u32,
-    /// Step.
-    pub step: u32,
-    /// Planner simulations.
-    pub simulations: u64,
-    /// The planner stopped at its deadline.
-    pub hit_deadline: bool,
-    /// The action came after the deadline.
-    pub missed_deadline: bool,
-    /// Planning time reported by the planner, microseconds.
-    pub planning_us: u64,
-    /// Belief send to "planner can plan on it", nanoseconds.
-    pub handoff_ns: u64,
-    /// Plan request sent to observation received, microseconds.
-    pub loop_us: u64,
-    /// `loop_us - planning_us`: messaging, controller and world (the per-step overhead).
-    pub overhead_us: u64,
-    /// Appending the step to the journal and syncing it to disk, microseconds.
-    pub journal_us: u64,
-    /// Belief update after the step, microseconds (0 after the last step of an episode).
-    pub update_us: u64,
-    /// Laying out and publishing the next belief arena, microseconds.
-    pub publish_us: u64,
-}
-
-/// Medians and maxima over a run's [`StepTiming`]s (what `robrl up` prints at the end).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, serde::Deserialize)]
-pub struct TimingSummary {
-    /// Steps measured.
-    pub steps: usize,
-    /// Steps whose planning stopped at the deadline.
-    pub deadline_stops: usize,
-    /// Steps whose action came after the deadline.
-    pub deadline_misses: usize,
-    /// Longest planning, milliseconds.
-    pub planning_max_ms: f64,
-    /// Median per-step overhead outside planning and learning, milliseconds.
-    pub overhead_median_ms: f64,
-    /// Median belief hand-off, microseconds.
-    pub handoff_median_us: f64,
-    /// Longest belief hand-off, microseconds.
-    pub handoff_max_us: f64,
-    /// Median belief update, milliseconds.
-    pub update_median_ms: f64,
-    /// Median arena layout and publish, milliseconds.
-    pub publish_median_ms: f64,
-    /// Median journal append with fsync, milliseconds.
-    pub journal_median_ms: f64,
-}
-
-fn median(mut values: Vec<u64>) -> u64 {
-    values.sort_unstable();
-    values
-        .get(values.len().saturating_sub(1) / 2)
-        .copied()
-        .unwrap_or(0)
-}
-
-impl TimingSummary {
-    /// The summary of `timings` (zeros when empty).
-    pub fn of(timings: &[StepTiming]) -> Self {
-        let all = |f: fn(&StepTiming) -> u64| timings.iter().map(f).collect::<Vec<_>>();
-        let max = |f: fn(&StepTiming) -> u64| timings.iter().map(f).max().unwrap_or(0);
-        Self {
-            steps: timings.len(),
-            deadline_stops: timings.iter().filter(|t| t.hit_deadline).count(),
-            deadline_misses: timings.iter().filter(|t| t.missed_deadline).count(),
-            planning_max_ms: max(|t| t.planning_us) as f64 / 1e3,
-            overhead_median_ms: median(all(|t| t.overhead_us)) as f64 / 1e3,
-            handoff_median_us: median(all(|t| t.handoff_ns)) as f64 / 1e3,
-            handoff_max_us: max(|t| t.handoff_ns) as f64 / 1e3,
-            update_median_ms: median(
-                timings
-                    .iter()
-                    .filter(|t| t.update_us > 0)
-                    .map(|t| t.update_us)
-                    .collect(),
-            ) as f64
-                / 1e3,
-            publish_median_ms: median(all(|t| t.publish_us)) as f64 / 1e3,
-            journal_median_ms: median(all(|t| t.journal_us)) as f64 / 1e3,
-        }
-    }
-}
-
-impl std::fmt::Display for TimingSummary {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(
-            f,
-            "{} steps: planning max {:.1} ms ({} stopped at the deadline, {} missed it), overhead outside planning median {:.2} ms, belief hand-off median {:.0} us (max {:.0} us), belief update median {:.1} ms, arena publish median {:.1} ms, journal fsync median {:.2} ms",
-            self.steps,
-            self.planning_max_ms,
-            self.deadline_stops,
-            self.deadline_misses,
-            self.overhead_median_ms,
-            self.handoff_median_us,
-            self.handoff_max_us,
-            self.update_median_ms,
-            self.publish_median_ms,
-            self.journal_median_ms
-        )
-    }
-}
 
 /// What applying one step did.
 #[derive(Debug)]
@@ -189,14 +80,17 @@ pub struct LearnerActor<D: FactoredPomdp> {
 impl<D: FactoredPomdp> LearnerActor<D> {
     /// The learner of `setup`'s run on `domain`'s structure (its truth is never read); opens
     /// the run's journal, whose records are replayed at start.
-    pub fn new(setup: &RunSetup, domain: D, prior: &PriorEnsemble) -> anyhow::Result<Self> {
+    pub fn new(setup: &RunSetup, domain: D, prior: &PriorEnsemble) -> Result<Self, ActorError> {
         let cfg = &setup.config;
         let settings = BeliefSettings {
             particles: cfg.learner.particles,
             attempts_per_particle: cfg.learner.attempts_per_particle,
             ..BeliefSettings::default()
         };
-        std::fs::create_dir_all(setup.out())?;
+        std::fs::create_dir_all(setup.out()).map_err(|source| ActorError::Io {
+            path: setup.out().to_path_buf(),
+            source,
+        })?;
         let (journal, replay, torn) =
             Journal::open(&setup.out().join("journal.bin"), journal_fingerprint(setup))?;
         if torn {
@@ -537,36 +431,5 @@ impl<D: FactoredPomdp, T: Transport> ActorCore<T> for LearnerActor<D> {
             return self.complete(t, obs);
         }
         Ok(Flow::Continue)
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn the_summary_takes_medians_and_maxima() {
-        let step = |planning_us, overhead_us, handoff_ns, update_us| StepTiming {
-            planning_us,
-            overhead_us,
-            handoff_ns,
-            update_us,
-            hit_deadline: planning_us > 2_000_000,
-            ..StepTiming::default()
-        };
-        let summary = TimingSummary::of(&[
-            step(1_000, 3_000, 100_000, 5_000),
-            step(2_500_100, 1_000, 900_000, 0),
-            step(2_000, 2_000, 200_000, 7_000),
-        ]);
-        assert_eq!(summary.steps, 3);
-        assert_eq!(summary.deadline_stops, 1);
-        assert_eq!(summary.planning_max_ms, 2500.1);
-        assert_eq!(summary.overhead_median_ms, 2.0);
-        assert_eq!(summary.handoff_median_us, 200.0);
-        assert_eq!(summary.handoff_max_us, 900.0);
-        // Steps without an update (episode ends) do not count.
-        assert_eq!(summary.update_median_ms, 5.0);
-        assert_eq!(TimingSummary::of(&[]).steps, 0);
     }
 }

@@ -16,14 +16,18 @@
 //! Every actor publishes `heartbeat`. Every message carries the run id; a message of another
 //! run is dropped and logged.
 
+pub mod belief_arena;
 pub mod controller;
+pub mod launch;
 pub mod learner;
 pub mod perception;
 pub mod planner;
 pub mod setup;
 pub mod shell;
 pub mod sim_camera;
+pub mod timing;
 pub mod world;
 
-pub use setup::{RunSetup, run_actor};
+pub use launch::{LaunchError, run_actor};
+pub use setup::RunSetup;
 pub use shell::{ActorCore, ActorError, Ended, Flow, ShellSettings};

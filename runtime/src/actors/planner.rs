@@ -11,7 +11,7 @@
 //! - A belief whose structure does not fit this run's networks is refused with a logged error;
 //!   the request then waits for a belief that does.
 
-use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+use std::time::{Duration, Instant};
 
 use robrl_actors::agent::StepContext;
 use robrl_actors::clock::MonotonicClock;
@@ -23,6 +23,7 @@ use robrl_domains::{FactoredPomdp, FeatureVec};
 
 use super::setup::RunSetup;
 use super::shell::{ActorCore, ActorError, Flow};
+use super::timing::wall_ns;
 use crate::transport::{BeliefSample, Transport, Wake};
 use crate::wire::Actor;
 use crate::wire::{ActionMsg, ArenaView, PlanRequest, Stream};
@@ -34,13 +35,6 @@ pub const DEADLINE_MARGIN: Duration = Duration::from_millis(20);
 /// The search deadline for a step deadline (a margin before it, at least half of it).
 pub fn search_deadline(deadline: Duration) -> Duration {
     deadline.saturating_sub(DEADLINE_MARGIN).max(deadline / 2)
-}
-
-/// Nanoseconds since the Unix epoch on the wall clock (for cross-process hand-off figures).
-pub fn wall_ns() -> u64 {
-    SystemTime::now()
-        .duration_since(UNIX_EPOCH)
-        .map_or(0, |d| d.as_nanos() as u64)
 }
 
 /// A belief arena seen as a [`BeliefView`]: particles and their sets' networks in place.

@@ -1,22 +1,28 @@
-//! What every actor process derives from its config and run prefix, and the entry point that
-//! picks the actor and the domain.
+//! What every actor process derives from its config and run prefix: the run's id, its true
+//! world and where its prior is. Every adapter takes a [`RunSetup`]; building and running the
+//! actors is [`super::launch`]'s (so no adapter imports the launcher).
 
 use std::path::{Path, PathBuf};
-use std::sync::Arc;
-use std::sync::atomic::AtomicBool;
 
-use anyhow::{Context, Result};
 use robrl_actors::learner::Variant;
 use robrl_actors::learner::prior::{PriorEnsemble, PriorHeader, expected_header};
-use robrl_domains::{FactoredPomdp, SimulatedDomain};
+use robrl_domains::FactoredPomdp;
 
-use super::shell::{self, ActorCore, Ended, ShellSettings};
 use crate::config::Config;
-use crate::experiment::World;
-use crate::store::prior::{cache_path, read_prior};
-use crate::transport::iceoryx2::{Iceoryx2Options, Iceoryx2Transport};
-use crate::wire::Actor;
+use crate::experiment::{UsageError, World};
+use crate::store::prior::{PriorStoreError, cache_path, read_prior};
 use crate::wire::RunPrefix;
+
+/// Why a run's setup cannot be had.
+#[derive(Debug, thiserror::Error)]
+pub enum SetupError {
+    /// The config's world cannot be built.
+    #[error("the run's world")]
+    World(#[source] UsageError),
+    /// The run's prior cannot be read.
+    #[error("the run's prior")]
+    Prior(#[from] PriorStoreError),
+}
 
 /// The run an actor belongs to.
 #[derive(Clone, Debug)]
@@ -33,8 +39,8 @@ pub struct RunSetup {
 
 impl RunSetup {
     /// The run of `config` under `prefix`.
-    pub fn new(config: Config, prefix: RunPrefix) -> Result<Self> {
-        let world = config.run.world().map_err(|e| anyhow::anyhow!("{e}"))?;
+    pub fn new(config: Config, prefix: RunPrefix) -> Result<Self, SetupError> {
+        let world = config.run.world().map_err(SetupError::World)?;
         let run = run_id(&prefix);
         Ok(Self {
             config,
@@ -60,9 +66,11 @@ impl RunSetup {
     }
 
     /// Reads this run's prior (the supervisor trained it before starting the actors).
-    pub fn load_prior<D: FactoredPomdp>(&self, domain: &D) -> Result<PriorEnsemble> {
-        read_prior(&self.prior_path(domain), &self.prior_header(domain))
-            .map_err(|e| anyhow::anyhow!("{e}"))
+    pub fn load_prior<D: FactoredPomdp>(&self, domain: &D) -> Result<PriorEnsemble, SetupError> {
+        Ok(read_prior(
+            &self.prior_path(domain),
+            &self.prior_header(domain),
+        )?)
     }
 
     /// The output directory.
@@ -74,93 +82,4 @@ impl RunSetup {
 /// The run id of a prefix.
 pub fn run_id(prefix: &RunPrefix) -> u64 {
     u64::from(crc32fast::hash(prefix.as_str().as_bytes()))
-}
-
-/// Floats of the largest belief arena of a run: every particle with its own networks.
-pub fn max_arena_floats(
-    prior: &PriorEnsemble,
-    particles: usize,
-    state_len: usize,
-) -> Result<usize> {
-    let params = [
-        prior.header.transition_shape.num_params(),
-        prior.header.observation_shape.num_params(),
-    ];
-    let shape = crate::wire::ArenaShape::new(&params, particles, particles, state_len)
-        .map_err(|e| anyhow::anyhow!("belief arena: {e}"))?;
-    shape
-        .floats()
-        .map_err(|e| anyhow::anyhow!("belief arena: {e}"))
-}
-
-/// Runs `actor` of `setup` over iceoryx2 until it is done or stopped.
-pub fn run_actor(actor: Actor, setup: RunSetup) -> Result<Ended> {
-    let stop = shell::stop_flag().context("installing the signal handlers")?;
-    match setup.world.clone() {
-        World::Otd(domain) => run_on(actor, setup, domain, &stop),
-        World::Std(domain) => run_on(actor, setup, domain, &stop),
-    }
-}
-
-fn run_on<D: SimulatedDomain + Sync + 'static>(
-    actor: Actor,
-    setup: RunSetup,
-    domain: D,
-    stop: &Arc<AtomicBool>,
-) -> Result<Ended> {
-    let settings = ShellSettings::default();
-    let open = |options| {
-        Iceoryx2Transport::open_with(&setup.prefix, actor.name(), options)
-            .with_context(|| format!("opening the {actor} endpoint"))
-    };
-    match actor {
-        Actor::World => drive(
-            &mut open(Iceoryx2Options::default())?,
-            super::world::WorldActor::new(&setup, domain)?,
-            stop,
-            settings,
-        ),
-        Actor::Controller => drive(
-            &mut open(Iceoryx2Options::default())?,
-            super::controller::ControllerActor::new(&setup, domain)?,
-            stop,
-            settings,
-        ),
-        Actor::Planner => {
-            let prior = setup.load_prior(&domain)?;
-            drive(
-                &mut open(Iceoryx2Options::default())?,
-                super::planner::PlannerActor::new(&setup, domain, &prior),
-                stop,
-                settings,
-            )
-        }
-        Actor::Learner => {
-            let prior = setup.load_prior(&domain)?;
-            let options = Iceoryx2Options {
-                belief_initial_floats: max_arena_floats(
-                    &prior,
-                    setup.config.learner.particles,
-                    domain.state_schema().len(),
-                )?,
-            };
-            let learner = super::learner::LearnerActor::new(&setup, domain, &prior)?;
-            drive(&mut open(options)?, learner, stop, settings)
-        }
-        Actor::Perception => drive(
-            &mut open(Iceoryx2Options::default())?,
-            super::perception::PerceptionActor::new(&setup, &domain)?,
-            stop,
-            settings,
-        ),
-    }
-}
-
-fn drive<T: crate::transport::Transport, C: ActorCore<T>>(
-    transport: &mut T,
-    mut core: C,
-    stop: &AtomicBool,
-    settings: ShellSettings,
-) -> Result<Ended> {
-    Ok(shell::run(transport, &mut core, stop, settings)?)
 }

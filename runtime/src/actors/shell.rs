@@ -42,6 +42,18 @@ pub enum ActorError {
     /// The actor's state file could not be read or written.
     #[error(transparent)]
     State(#[from] StateFileError),
+    /// The learner's journal could not be opened or appended to.
+    #[error(transparent)]
+    Journal(#[from] crate::store::JournalError),
+    /// A directory or file of the run could not be made or written.
+    #[error("{}", path.display())]
+    Io {
+        /// The directory or file.
+        path: std::path::PathBuf,
+        /// The cause.
+        #[source]
+        source: std::io::Error,
+    },
 }
 
 impl ActorError {
