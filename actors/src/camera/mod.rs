@@ -8,6 +8,8 @@
 //!   (approaches per human, table contents per frame) and nuisances (sensor noise, invalid
 //!   pixels, illumination changes, dropped and repeated frames, passers-by at the image edge,
 //!   garbage frames, a frozen camera).
+//! - [`schedule`]: the simulated cameras' frame schedule (capture slots of each macro step's
+//!   burst, the pause between two steps' bursts).
 //!
 //! Guarantees: rendering is a pure function of the scene, the nuisance settings and the injected
 //! generator (same seed, same pixels); it writes every pixel of the output buffer and never
@@ -16,6 +18,7 @@
 
 pub mod depth;
 pub mod noise;
+pub mod schedule;
 pub mod sequence;
 pub mod table;
 

@@ -3,7 +3,8 @@
 //!
 //! Each concluded step is filmed as a burst of [`DEPTH_PER_STEP`] depth frames and
 //! [`RGB_PER_STEP`] table frames, `1 / world.camera_fps` apart, on a simulated clock that never
-//! goes back within a run (episode and step are part of the capture time). The depth burst is
+//! goes back within a run (episode and step are part of the capture time: the schedule of
+//! [`robrl_actors::camera::schedule`]). The depth burst is
 //! clear, near, near, clear when the human the robot faces took a tool during the step (an
 //! approach entering and leaving the view), all clear otherwise; the table frames show the
 //! copies still on the table. The last depth and the last RGB frame share one capture time, so
@@ -22,6 +23,7 @@
 //! detectors' handling of drops and repeats is tested on the core's frame sequences.
 
 use rand::Rng;
+use robrl_actors::camera::schedule::{DEPTH_PER_STEP, RGB_PER_STEP, first_slot, frame_period_ns};
 use robrl_actors::camera::{
     DepthScene, Edge, Illumination, NuisanceConfig, PasserBy, PersonInView, SlotContent,
     TableLayout, TableRenderer, render_depth,
@@ -32,26 +34,6 @@ use robrl_domains::workspace::{Spot, WorldState};
 use crate::config::CameraConditions;
 use crate::transport::{Transport, TransportError};
 use crate::wire::{DepthFrame, RgbFrame};
-
-/// Depth frames per step.
-pub const DEPTH_PER_STEP: u64 = 4;
-/// RGB frames per step (the table detector confirms a reading over 3 agreeing frames).
-pub const RGB_PER_STEP: u64 = 3;
-/// Frame slots reserved per macro step on the simulated clock.
-const SLOTS_PER_STEP: u64 = 8;
-
-/// Simulated time between frames at `fps` frames per second.
-pub fn frame_period_ns(fps: u32) -> u64 {
-    1_000_000_000 / u64::from(fps.max(1))
-}
-
-/// Simulated time from a step's last frame to the next step's first: the longest a camera
-/// facing a human stays without frames in lockstep mode.
-pub fn pause_between_steps_ns(fps: u32) -> u64 {
-    (SLOTS_PER_STEP - DEPTH_PER_STEP + 1) * frame_period_ns(fps)
-}
-/// Macro steps reserved per episode on the simulated clock.
-const STEPS_PER_EPISODE: u64 = 4096;
 
 /// A step's burst of frames.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -111,7 +93,7 @@ impl SimCameras {
         state: &WorldState,
         served: &[bool],
     ) -> Result<Burst, TransportError> {
-        let slot0 = (episode * STEPS_PER_EPISODE + step) * SLOTS_PER_STEP + 1;
+        let slot0 = first_slot(episode, step);
         let at = |i: u64| (slot0 + i) * self.period_ns;
         let mut rng = rng_for(self.seed, episode, step, Purpose::Camera);
         let approach = match state.spot {

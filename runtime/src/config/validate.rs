@@ -4,6 +4,7 @@
 use std::path::Path;
 use std::time::Duration;
 
+use robrl_actors::camera::schedule::pause_between_steps_ns;
 use robrl_actors::learner::prior::PriorTraining;
 
 use super::raw::{
@@ -291,7 +292,7 @@ fn check_perception(
     raw.table
         .validate(n_tools)
         .map_err(|e| bad("perception.table", e.to_string()))?;
-    let pause_ns = crate::actors::sim_camera::pause_between_steps_ns(world.camera_fps);
+    let pause_ns = pause_between_steps_ns(world.camera_fps);
     if pause_ns >= raw.depth.stream.max_blind_ns {
         return Err(bad(
             "perception.depth",
