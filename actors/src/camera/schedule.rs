@@ -19,6 +19,8 @@ pub const RGB_PER_STEP: u64 = 3;
 const SLOTS_PER_STEP: u64 = 8;
 /// Macro steps reserved per episode on the simulated clock.
 const STEPS_PER_EPISODE: u64 = 4096;
+// The table frames share the capture times of the last depth frames, and a burst leaves a pause.
+const _: () = assert!(RGB_PER_STEP <= DEPTH_PER_STEP && DEPTH_PER_STEP < SLOTS_PER_STEP);
 
 /// Simulated time between frames at `fps` frames per second (at least one frame per second).
 pub fn frame_period_ns(fps: u32) -> u64 {
@@ -55,7 +57,6 @@ mod tests {
         let last_depth = (first_slot(2, 7) + DEPTH_PER_STEP - 1) * period;
         let next_first = first_slot(2, 8) * period;
         assert_eq!(next_first - last_depth, pause_between_steps_ns(fps));
-        assert!(RGB_PER_STEP <= DEPTH_PER_STEP && DEPTH_PER_STEP < SLOTS_PER_STEP);
     }
 
     #[test]
