@@ -2,12 +2,14 @@
 //! progress), saved after every change so a restarted process continues where the old one
 //! stopped.
 //!
-//! File: JSON `{"run": <run id>, "state": <the actor's state>}` at `DIR/<name>.state`.
+//! File `DIR/<name>.state`: one line `RBRLSTATE <version> <CRC-32 of the rest, 8 hex digits>`,
+//! then JSON `{"run": <run id>, "state": <the actor's state>}`.
 //!
 //! Guarantees: a save replaces the file atomically (temp file, rename), so a kill mid-save
 //! leaves the previous state (not synced: a power loss falls back on the learner's journal); a
-//! file of another run (another run id) is ignored; a file that does not decode is reported as
-//! a typed [`StateFileError`] and never loaded.
+//! file of another run (another run id) is ignored; a file whose checksum does not match (every
+//! single-byte flip, tested exhaustively), of another format, or that does not decode is
+//! reported as a typed [`StateFileError`] naming the file, never loaded, and left as it is.
 
 use std::path::{Path, PathBuf};
 
@@ -27,6 +29,22 @@ pub enum StateFileError {
         /// The cause.
         source: std::io::Error,
     },
+    /// Not a state file of this format (its first line).
+    #[error("{path}: not a robrl state file of format {STATE_VERSION}")]
+    Format {
+        /// The file.
+        path: PathBuf,
+    },
+    /// The contents do not match the checksum of the first line.
+    #[error("{path}: damaged (checksum {found:08x}, the first line says {expected:08x})")]
+    Damaged {
+        /// The file.
+        path: PathBuf,
+        /// The checksum of the contents.
+        found: u32,
+        /// The checksum written.
+        expected: u32,
+    },
     /// The file is not a saved state of this shape, or the state does not encode.
     #[error("{path}: {source}")]
     Json {
@@ -36,6 +54,11 @@ pub enum StateFileError {
         source: serde_json::Error,
     },
 }
+
+/// The first word of a state file.
+pub const STATE_MAGIC: &str = "RBRLSTATE";
+/// Format version.
+pub const STATE_VERSION: u32 = 1;
 
 /// The saved state of one actor in one run.
 #[derive(Clone, Debug)]
@@ -87,8 +110,8 @@ impl StateFile {
                 });
             }
         };
-        let saved: Saved<serde_json::Value> =
-            serde_json::from_slice(&bytes).map_err(self.json())?;
+        let body = self.checked_body(&bytes)?;
+        let saved: Saved<serde_json::Value> = serde_json::from_slice(body).map_err(self.json())?;
         if saved.run != self.run {
             return Ok(None);
         }
@@ -97,13 +120,49 @@ impl StateFile {
             .map_err(self.json())
     }
 
+    /// The JSON after a valid first line whose checksum matches it.
+    fn checked_body<'b>(&self, bytes: &'b [u8]) -> Result<&'b [u8], StateFileError> {
+        let format = || StateFileError::Format {
+            path: self.path.clone(),
+        };
+        let newline = bytes.iter().position(|&b| b == b'\n').ok_or_else(format)?;
+        let (line, body) = (&bytes[..newline], &bytes[newline + 1..]);
+        let line = std::str::from_utf8(line).map_err(|_| format())?;
+        let mut words = line.split(' ');
+        let (Some(STATE_MAGIC), Some(version), Some(crc), None) =
+            (words.next(), words.next(), words.next(), words.next())
+        else {
+            return Err(format());
+        };
+        let lower_hex = |b: u8| b.is_ascii_digit() || (b'a'..=b'f').contains(&b);
+        if version != STATE_VERSION.to_string() || crc.len() != 8 || !crc.bytes().all(lower_hex) {
+            return Err(format());
+        }
+        let expected = u32::from_str_radix(crc, 16).map_err(|_| format())?;
+        let found = crc32fast::hash(body);
+        if found != expected {
+            return Err(StateFileError::Damaged {
+                path: self.path.clone(),
+                found,
+                expected,
+            });
+        }
+        Ok(body)
+    }
+
     /// Saves `state`, replacing the previous one atomically.
     pub fn save<T: Serialize>(&self, state: &T) -> Result<(), StateFileError> {
-        let bytes = serde_json::to_vec(&Saved {
+        let body = serde_json::to_vec(&Saved {
             run: self.run,
             state,
         })
         .map_err(self.json())?;
+        let mut bytes = format!(
+            "{STATE_MAGIC} {STATE_VERSION} {:08x}\n",
+            crc32fast::hash(&body)
+        )
+        .into_bytes();
+        bytes.extend_from_slice(&body);
         // Temp file and rename: atomic against a killed process, which is what a restart
         // recovers from. No fsync (this runs once per primitive step): after a power loss the
         // run restarts from the learner's journal, which is synced.
@@ -133,7 +192,7 @@ mod tests {
         std::fs::write(dir.path().join("world.state"), b"{not json").expect("writes");
         assert!(matches!(
             file.load::<Vec<u32>>(),
-            Err(StateFileError::Json { .. })
+            Err(StateFileError::Format { .. })
         ));
     }
 
@@ -143,6 +202,28 @@ mod tests {
         let file = StateFile::new(dir.path(), "controller", 3);
         file.save(&[5u8, 6]).expect("saves");
         let bytes = std::fs::read(dir.path().join("controller.state")).expect("reads");
-        assert_eq!(bytes, br#"{"run":3,"state":[5,6]}"#);
+        let body = br#"{"run":3,"state":[5,6]}"#;
+        let line = format!("RBRLSTATE 1 {:08x}\n", crc32fast::hash(body));
+        assert_eq!(bytes, [line.as_bytes(), body].concat());
+    }
+
+    #[test]
+    fn every_single_byte_flip_is_detected_and_the_file_left_as_it_is() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let file = StateFile::new(dir.path(), "perception", 9);
+        file.save(&(vec![3u32, 1, 4, 1, 5], "basket", Some(2.5f64)))
+            .expect("saves");
+        let path = dir.path().join("perception.state");
+        let bytes = std::fs::read(&path).expect("reads");
+        for at in 0..bytes.len() {
+            for flip in [0x01u8, 0x02, 0x04, 0x08, 0x10, 0x20, 0x40, 0x80, 0xff] {
+                let mut flipped = bytes.clone();
+                flipped[at] ^= flip;
+                std::fs::write(&path, &flipped).expect("writes");
+                let loaded = file.load::<(Vec<u32>, String, Option<f64>)>();
+                assert!(loaded.is_err(), "byte {at} ^ {flip:#04x}: {loaded:?}");
+                assert_eq!(std::fs::read(&path).expect("reads"), flipped);
+            }
+        }
     }
 }
