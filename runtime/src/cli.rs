@@ -35,6 +35,9 @@ pub enum Command {
     Up(UpArgs),
     /// Runs one actor process (started by `robrl up`).
     Actor(ActorArgs),
+    /// A seeded fault-injection campaign against `robrl up` (kills, pairs, hangs), compared
+    /// with the undisturbed run.
+    Chaos(crate::chaos::ChaosArgs),
 }
 
 /// Arguments of `robrl up`; each flag overrides its config key.

@@ -378,6 +378,7 @@ fn main() -> ExitCode {
         Command::Report(args) => report(args),
         Command::Up(args) => up(args),
         Command::Actor(args) => actor(args),
+        Command::Chaos(args) => return robrl_runtime::chaos::command(args),
     };
     match outcome {
         Ok(()) => ExitCode::SUCCESS,
