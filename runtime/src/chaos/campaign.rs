@@ -360,9 +360,17 @@ impl Disturbed {
                 return Err(ChaosError::Interrupted);
             }
             let now = Instant::now();
-            if watcher.poll(now) {
+            if watcher.poll(now) && !open.is_empty() {
+                // Records of steps already in flight do not count: data flows again once a
+                // new process of every victim's role is up (or a hung one was continued).
+                procs = child.run().scan();
+                last_scan = Some(now);
+                track(&mut open, &mut outcomes, &procs, child.run(), now);
                 for o in &open {
-                    outcomes[o.index].flow_ms.get_or_insert(ms(now - o.struck));
+                    let outcome = &mut outcomes[o.index];
+                    if outcome.respawn_ms.is_some() || outcome.continued {
+                        outcome.flow_ms.get_or_insert(ms(now - o.struck));
+                    }
                 }
             }
             if child.exited().is_some() {
@@ -529,7 +537,8 @@ fn track(
     open.retain(|o| {
         let outcome = &outcomes[o.index];
         let hang_done = o.hang_until.is_none() || o.hang_gone;
-        !(outcome.flow_ms.is_some() && outcome.respawn_ms.is_some() && hang_done)
+        let replaced = outcome.respawn_ms.is_some() || outcome.continued;
+        !(outcome.flow_ms.is_some() && replaced && hang_done)
     });
 }
 

@@ -17,9 +17,12 @@
 //! - Only actors of the disturbed run are hit: processes are matched in `/proc` on the exact
 //!   actor command the supervisor spawns with this run's resolved config path ([`procs`]);
 //!   parallel runs on other output directories are never touched.
-//! - Recovery is measured per fault from its first signal to the next new journal record
-//!   ("data flowing again"); the time until a new process of every victim's role appears in
-//!   `/proc` is reported beside it ("respawn"). Both are in the table and in chaos.json.
+//! - Recovery is measured per fault from its first signal to the first new journal record
+//!   seen after a new process of every victim's role is up in `/proc` ("data flowing again";
+//!   records of steps already in flight when the fault struck do not count); the time until
+//!   the new processes appear is reported beside it ("respawn"). The journal is polled every
+//!   millisecond and `/proc` every 3 ms, so both are exact to a few ms. Both are in the table
+//!   and in chaos.json.
 //! - A disturbed run that goes `--frozen-after` seconds (default 120) without a new journal
 //!   record is reported frozen and stopped (SIGTERM to `robrl up`, then SIGKILL of its process
 //!   group and of the run's actors); the campaign never hangs on a frozen run.

@@ -72,7 +72,8 @@ pub struct FaultOutcome {
     pub at_s: f64,
     /// The processes hit.
     pub victims: Vec<Victim>,
-    /// Kill (first signal) to the next new journal record.
+    /// First signal to the first new journal record after every victim's role has a new
+    /// process (or a hung one was continued).
     pub flow_ms: Option<u64>,
     /// Kill to a new process of every victim's role.
     pub respawn_ms: Option<u64>,
@@ -150,10 +151,9 @@ pub struct CampaignReport {
     pub reference: ReferenceSummary,
     /// Every planned fault and what became of it.
     pub faults: Vec<FaultOutcome>,
-    /// Recovery is measured from the first signal of a fault to the next new journal record
-    /// (data flowing again); respawn to a new process of the victim's role in `/proc`.
+    /// How recovery is measured ([`RECOVERY_MEASURE`]).
     pub recovery_measure: &'static str,
-    /// Kill to the next journal record, over every kill and pair.
+    /// Kill to data flowing again, over every kill and pair.
     pub recovery: Stats,
     /// Kill to a new process of the role.
     pub respawn: Stats,
@@ -178,8 +178,9 @@ pub struct CampaignReport {
 }
 
 /// The measure [`CampaignReport::recovery`] uses.
-pub const RECOVERY_MEASURE: &str =
-    "first signal of a fault to the next new journal record (data flowing again)";
+pub const RECOVERY_MEASURE: &str = "first signal of a fault to the first new journal record \
+     after a new process of every victim's role is up (data flowing again through the \
+     restarted actors); respawn: to the new processes alone";
 
 impl CampaignReport {
     /// The returns of both runs are equal, bit for bit.
@@ -256,7 +257,7 @@ impl CampaignReport {
         );
         let _ = writeln!(
             t,
-            "recovery (kill to next journal record): {}",
+            "recovery (kill to the first journal record after the respawn): {}",
             self.recovery.show()
         );
         let _ = writeln!(
