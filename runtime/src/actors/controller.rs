@@ -12,10 +12,10 @@ use robrl_actors::controller::{Accepted, Controller, StepKey};
 use robrl_domains::SimulatedDomain;
 use robrl_domains::workspace::{MAX_HUMANS, MacroOutcome, Primitive, Spot, WorldState};
 
+use super::io::{Input, Loan, Msg, NoJob, Outbox, Time};
 use super::setup::RunSetup;
 use super::shell::{ActorCore, ActorError, Flow};
 use crate::store::StateFile;
-use crate::transport::{Transport, Wake};
 use crate::wire::Actor;
 use crate::wire::{ActionMsg, StepOutcome, Stream, WirePrimitive, WorldCommand, WorldReply};
 
@@ -77,8 +77,8 @@ impl<D: SimulatedDomain> ControllerActor<D> {
         self.s.robot.1
     }
 
-    fn command<T: Transport>(&self, t: &mut T, f: &InFlight) -> Result<(), ActorError> {
-        t.send(&WorldCommand {
+    fn command(&self, out: &mut Outbox<NoJob>, f: &InFlight) {
+        out.send(WorldCommand {
             run: self.run,
             episode: f.key.episode as u32,
             step: f.key.step as u32,
@@ -87,29 +87,22 @@ impl<D: SimulatedDomain> ControllerActor<D> {
                 action: f.action,
                 arrive: matches!(f.primitive, Primitive::Arrive(_)),
             },
-        })?;
-        Ok(())
+        });
     }
 
-    fn outcome<T: Transport>(
-        &self,
-        t: &mut T,
-        key: StepKey,
-        outcome: &MacroOutcome,
-    ) -> Result<(), ActorError> {
+    fn outcome(&self, out: &mut Outbox<NoJob>, key: StepKey, outcome: &MacroOutcome) {
         let room = self.domain.workspace().layout.room(self.s.robot.1.spot);
-        t.send(&StepOutcome {
+        out.send(StepOutcome {
             run: self.run,
             episode: key.episode as u32,
             step: key.step as u32,
             duration: outcome.duration,
             robot_obs: vec![room],
             position_m: self.s.robot.1.spot.position(),
-        })?;
-        Ok(())
+        });
     }
 
-    fn on_action<T: Transport>(&mut self, t: &mut T, msg: &ActionMsg) -> Result<(), ActorError> {
+    fn on_action(&mut self, out: &mut Outbox<NoJob>, msg: &ActionMsg) -> Result<(), ActorError> {
         let key = StepKey {
             episode: u64::from(msg.episode),
             step: u64::from(msg.step),
@@ -130,21 +123,21 @@ impl<D: SimulatedDomain> ControllerActor<D> {
                 };
                 self.s.in_flight = Some(f);
                 self.saved.save(&self.s)?;
-                self.command(t, &f)?;
+                self.command(out, &f);
             }
             Accepted::Running => {
                 if let Some(f) = self.s.in_flight {
-                    self.command(t, &f)?;
+                    self.command(out, &f);
                 }
             }
-            Accepted::Finished(outcome) => self.outcome(t, key, &outcome)?,
+            Accepted::Finished(outcome) => self.outcome(out, key, &outcome),
             Accepted::Stale => tracing::debug!(?key, "action for an old step: ignored"),
             Accepted::Busy => tracing::warn!(?key, "action while another step runs: ignored"),
         }
         Ok(())
     }
 
-    fn on_reply<T: Transport>(&mut self, t: &mut T, reply: &WorldReply) -> Result<(), ActorError> {
+    fn on_reply(&mut self, out: &mut Outbox<NoJob>, reply: &WorldReply) -> Result<(), ActorError> {
         let Some(f) = self.s.in_flight else {
             return Ok(());
         };
@@ -155,13 +148,13 @@ impl<D: SimulatedDomain> ControllerActor<D> {
             return Ok(());
         }
         if let Some(why) = &reply.refused {
-            return Err(ActorError::core(format!(
-                "the world refused command {} of step {:?}: {why}",
-                f.seq, f.key
-            )));
+            return Err(ActorError::WorldRefused {
+                seq: f.seq,
+                key: f.key,
+                why: why.clone(),
+            });
         }
-        let spot = Spot::from_index(reply.spot)
-            .ok_or_else(|| ActorError::core(format!("world reply with spot {}", reply.spot)))?;
+        let spot = Spot::from_index(reply.spot).ok_or(ActorError::NoSuchSpot(reply.spot))?;
         self.s.robot.1.spot = spot;
         self.s.robot.1.t = reply.t;
         let mut served = [false; MAX_HUMANS];
@@ -182,13 +175,13 @@ impl<D: SimulatedDomain> ControllerActor<D> {
                 };
                 self.s.in_flight = Some(next);
                 self.saved.save(&self.s)?;
-                self.command(t, &next)?;
+                self.command(out, &next);
             }
             None => {
                 self.s.in_flight = None;
                 self.saved.save(&self.s)?;
                 if let Some((key, outcome)) = self.s.core.last_finished() {
-                    self.outcome(t, key, &outcome)?;
+                    self.outcome(out, key, &outcome);
                 }
             }
         }
@@ -196,36 +189,56 @@ impl<D: SimulatedDomain> ControllerActor<D> {
     }
 }
 
-impl<D: SimulatedDomain, T: Transport> ActorCore<T> for ControllerActor<D> {
+impl<D: SimulatedDomain, B> ActorCore<B> for ControllerActor<D> {
+    type Job = NoJob;
+
     fn actor(&self) -> Actor {
         Actor::Controller
     }
 
+    fn run(&self) -> u64 {
+        self.run
+    }
+
+    /// Replies first: a reply that finishes the step in flight frees the controller for an
+    /// action of the same wake.
     fn subscriptions(&self) -> &'static [Stream] {
-        &[Stream::Action, Stream::WorldReply]
+        &[Stream::WorldReply, Stream::Action]
     }
 
     /// A restarted controller sends its command in flight again (the world answers a repeat
     /// from its record).
-    fn start(&mut self, t: &mut T) -> Result<Flow, ActorError> {
+    fn start(&mut self, _: &dyn Time, out: &mut Outbox<NoJob>) -> Result<Flow, ActorError> {
         if let Some(f) = self.s.in_flight {
-            self.command(t, &f)?;
+            self.command(out, &f);
         }
         Ok(Flow::Continue)
     }
 
-    fn on_wake(&mut self, t: &mut T, _: Wake) -> Result<Flow, ActorError> {
-        let run = self.run;
-        let mut replies = Vec::new();
-        t.receive(|r: WorldReply| replies.push(r))?;
-        for reply in replies.iter().filter(|r| r.run == run) {
-            self.on_reply(t, reply)?;
+    fn on_input(
+        &mut self,
+        input: Input<'_, B>,
+        _: &dyn Time,
+        out: &mut Outbox<NoJob>,
+    ) -> Result<(), ActorError> {
+        match input {
+            Input::Message(Msg::WorldReply(reply)) => self.on_reply(out, &reply),
+            Input::Message(Msg::ActionMsg(action)) => self.on_action(out, &action),
+            _ => Ok(()),
         }
-        let mut actions = Vec::new();
-        t.receive(|a: ActionMsg| actions.push(a))?;
-        for action in actions.iter().filter(|a| a.run == run) {
-            self.on_action(t, action)?;
-        }
-        Ok(Flow::Continue)
+    }
+
+    fn perform(
+        &mut self,
+        job: NoJob,
+        _: &mut dyn Loan,
+        _: &dyn Time,
+        _: &mut Outbox<NoJob>,
+    ) -> Result<(), ActorError> {
+        match job {}
     }
 }
+
+#[cfg(test)]
+#[path = "controller_tests.rs"]
+mod tests;

@@ -113,7 +113,7 @@ fn run_on<D: SimulatedDomain + Sync + 'static>(
     .map_err(failed)
 }
 
-fn drive<T: Transport, C: ActorCore<T>>(
+fn drive<T: Transport, C: ActorCore<T::Belief>>(
     transport: &mut T,
     mut core: C,
     stop: &AtomicBool,

@@ -1,11 +1,13 @@
-//! The learner actor: journals every real step, updates the belief (rejection sampling with an
-//! SGD step per accepted particle), publishes it as a weight arena for the planner, asks for
-//! the next step, and writes the run's results at the end.
+//! The learner actor: journals every real step, feeds it to the run's [`LearnerCore`] (the
+//! belief and the episodes' bookkeeping), publishes the belief as a weight arena for the
+//! planner, asks for the next step, and writes the run's results at the end.
 //!
 //! Guarantees:
-//! - The episode loop is the one of `robrl experiment` ([`robrl_actors::agent::run_episode`]):
-//!   same seeds, same update rule, same end of episode (terminal or the horizon, and no update
-//!   after the last step), so both give the same returns for the same seed and budget.
+//! - The episode loop is the one of `robrl experiment`: the [`LearnerCore`] that
+//!   [`robrl_actors::agent::run_episode`] drives too (same seeds, same update rule, same end
+//!   of episode, no update after an episode's last step), so both give the same returns for
+//!   the same seed and budget. This adapter adds only the journal, the messages, the timings
+//!   and the results files.
 //! - A step is journaled ([`crate::store::journal`], synced) before the belief changes. A restarted
 //!   learner replays the journal into the same belief and asks again for the step it was at;
 //!   the planner answers a repeated request with the action already chosen and the controller
@@ -13,68 +15,92 @@
 //!   last observation reaches the new learner as a history sample).
 //! - An observation of the wrong shape or out of range is rejected (logged and counted),
 //!   never learned from.
+//! - The belief is laid out straight into the loaned belief sample ([`LearnerJob::Request`]);
+//!   the plan request follows it, stamped once the belief is out.
 
 use std::path::PathBuf;
-use std::time::Instant;
+use std::time::Duration;
 
-use robrl_actors::agent::StepContext;
-use robrl_actors::learner::agent::BeliefTracker;
+use robrl_actors::episode::StepResult;
+use robrl_actors::learner::BeliefSettings;
+use robrl_actors::learner::online::{LearnerCore, StepReport};
 use robrl_actors::learner::prior::PriorEnsemble;
-use robrl_actors::learner::{BeliefSets, BeliefSettings};
-use robrl_domains::{FactoredPomdp, FeatureVec, discounted_return};
+use robrl_domains::{FactoredPomdp, FeatureVec};
 
+use super::belief_arena::BeliefLayout;
+use super::io::{Input, Loan, Msg, Outbox, Time};
 use super::setup::RunSetup;
 use super::shell::{ActorCore, ActorError, Flow};
-use super::timing::{StepTiming, TimingSummary, wall_ns};
+use super::timing::{StepTiming, TimingSummary};
 use crate::results::{ExperimentResults, RunResult};
 use crate::store::{Journal, StepRecord};
-use crate::transport::{Transport, Wake};
 use crate::wire::Actor;
-use crate::wire::{ActionMsg, ArenaInput, EpisodeDone, Observation, PlanRequest, Stream};
+use crate::wire::{ActionMsg, EpisodeDone, Observation, PlanRequest, Stream};
 
-/// What applying one step did.
-#[derive(Debug)]
-struct Applied {
-    /// The episode it ended, if it ended one.
-    done: Option<EpisodeDone>,
-    /// The run is complete.
-    complete: bool,
-    /// Belief update time, microseconds (0 when the step ended the episode).
-    update_us: u64,
+/// What the learner does in its outbox's order.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum LearnerJob {
+    /// Lays the belief of the step awaited out into the loaned belief sample, then asks the
+    /// planner for the step's action.
+    Request,
+    /// Writes the run's results (once the last episode's summary is out).
+    WriteResults,
 }
 
-/// Where the loop is: the step whose action and observation are awaited.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-struct Cursor {
-    episode: u64,
-    step: u64,
+/// Why an observation is not learned from.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ObservationError {
+    /// Another number of features than the domain's.
+    #[error("{found} features, expected {expected}")]
+    Features {
+        /// Found.
+        found: usize,
+        /// The domain's.
+        expected: usize,
+    },
+    /// A feature out of its range.
+    #[error("feature {index} is {value}, must be below {limit}")]
+    Range {
+        /// The feature.
+        index: usize,
+        /// Its value.
+        value: u16,
+        /// Its cardinality.
+        limit: u16,
+    },
+    /// A reward that is not a number.
+    #[error("reward {0} is not finite")]
+    Reward(f64),
+}
+
+/// What the results file says of the run besides its returns.
+#[derive(Clone, Debug)]
+struct ResultsMeta {
+    domain: String,
+    truth: Vec<u32>,
+    config: serde_json::Value,
 }
 
 /// The learner actor.
 #[derive(Debug)]
 pub struct LearnerActor<D: FactoredPomdp> {
-    tracker: BeliefTracker<D>,
+    core: LearnerCore<D>,
     horizon: usize,
-    discount: f64,
     obs_limits: Vec<u16>,
     run: u64,
     seed: u64,
-    episodes: u64,
     journal: Journal,
     replay: Vec<StepRecord>,
-    at: Cursor,
     action: Option<ActionMsg>,
     pending_obs: Option<Observation>,
-    rewards: Vec<f64>,
-    episode_sims: u64,
-    episode_misses: u32,
-    returns: Vec<f64>,
-    request_sent: Option<Instant>,
+    request_sent: Option<Duration>,
+    /// The timing of the step just learned, until its belief is published.
+    unpublished: Option<StepTiming>,
     timings: Vec<StepTiming>,
     rejected: u64,
     last_digest: u32,
     out: PathBuf,
-    results_meta: (String, Vec<u32>, serde_json::Value),
+    meta: ResultsMeta,
 }
 
 impl<D: FactoredPomdp> LearnerActor<D> {
@@ -91,8 +117,10 @@ impl<D: FactoredPomdp> LearnerActor<D> {
             path: setup.out().to_path_buf(),
             source,
         })?;
-        let (journal, replay, torn) =
-            Journal::open(&setup.out().join("journal.bin"), journal_fingerprint(setup))?;
+        let (journal, replay, torn) = Journal::open(
+            &setup.out().join("journal.bin"),
+            journal_fingerprint(setup)?,
+        )?;
         if torn {
             tracing::warn!("the journal had a torn last record: cut off");
         }
@@ -112,84 +140,62 @@ impl<D: FactoredPomdp> LearnerActor<D> {
             "horizon": domain.horizon(),
             "discount": domain.discount(),
         });
-        let meta = (domain.name().to_owned(), cfg.run.truth.clone(), config);
+        let meta = ResultsMeta {
+            domain: domain.name().to_owned(),
+            truth: cfg.run.truth.clone(),
+            config,
+        };
         Ok(Self {
             horizon: domain.horizon(),
-            discount: domain.discount(),
             obs_limits: domain.obs_schema().iter().map(|f| f.cardinality).collect(),
-            tracker: BeliefTracker::new(domain, prior, settings),
+            core: LearnerCore::new(domain, prior, settings, cfg.run.seed, cfg.run.episodes),
             run: setup.run,
             seed: cfg.run.seed,
-            episodes: cfg.run.episodes,
             journal,
             replay,
-            at: Cursor {
-                episode: 0,
-                step: 0,
-            },
             action: None,
             pending_obs: None,
-            rewards: Vec::new(),
-            episode_sims: 0,
-            episode_misses: 0,
-            returns: Vec::new(),
             request_sent: None,
+            unpublished: None,
             timings: Vec::new(),
             rejected: 0,
             last_digest: 0,
             out: setup.out().to_path_buf(),
-            results_meta: meta,
+            meta,
         })
     }
 
-    /// Applies one journaled step.
-    fn apply(&mut self, record: &StepRecord) -> Applied {
-        self.rewards.push(record.reward);
-        self.episode_sims += record.simulations;
-        self.episode_misses += u32::from(record.missed_deadline);
-        let step = u64::from(record.step);
-        if record.terminal || step as usize + 1 == self.horizon {
-            let ret = discounted_return(&self.rewards, self.discount);
-            self.returns.push(ret);
-            let done = EpisodeDone {
-                run: self.run,
-                episode: record.episode,
-                steps: self.rewards.len() as u32,
-                ret,
-                simulations: self.episode_sims,
-                deadline_misses: self.episode_misses,
-                last: self.at.episode + 1 >= self.episodes,
-            };
-            self.rewards.clear();
-            self.episode_sims = 0;
-            self.episode_misses = 0;
-            let complete = done.last;
-            if !complete {
-                self.at = Cursor {
-                    episode: self.at.episode + 1,
-                    step: 0,
-                };
-                self.tracker.begin_episode(self.seed, self.at.episode);
-            }
-            return Applied {
-                done: Some(done),
-                complete,
-                update_us: 0,
-            };
-        }
-        let ctx = StepContext {
-            run_seed: self.seed,
-            episode: self.at.episode,
-            step,
-            steps_left: self.horizon - step as usize,
-        };
-        let obs = FeatureVec::from_slice(&record.obs);
-        let started = Instant::now();
-        let stats = self
-            .tracker
-            .observe(&ctx, record.action as usize, &obs, record.reward);
-        let update_us = started.elapsed().as_micros() as u64;
-        if stats.fallback_resampled || stats.fallback_unmatched {
+    /// The run's learner core (belief, cursor, returns).
+    pub fn core(&self) -> &LearnerCore<D> {
+        &self.core
+    }
+
+    /// Observations rejected so far.
+    pub fn rejected(&self) -> u64 {
+        self.rejected
+    }
+
+    /// The step awaited, as the wire numbers it.
+    fn at(&self) -> (u32, u32) {
+        let at = self.core.cursor();
+        (at.episode as u32, at.step as u32)
+    }
+
+    /// Feeds one journaled step to the core.
+    fn learn(&mut self, record: &StepRecord) -> Result<StepReport, ActorError> {
+        let report = self.core.step(
+            record.action as usize,
+            &FeatureVec::from_slice(&record.obs),
+            &StepResult {
+                reward: record.reward,
+                terminal: record.terminal,
+                simulations: record.simulations,
+                missed_deadline: record.missed_deadline,
+            },
+        )?;
+        if let Some(stats) = &report.update
+            && (stats.fallback_resampled || stats.fallback_unmatched)
+        {
             tracing::warn!(
                 episode = record.episode,
                 step = record.step,
@@ -198,85 +204,43 @@ impl<D: FactoredPomdp> LearnerActor<D> {
                 "belief update hit its attempt cap: fallback used"
             );
         }
-        self.at.step += 1;
-        Applied {
-            done: None,
-            complete: false,
-            update_us,
-        }
+        Ok(report)
     }
 
-    /// Publishes the belief of the current step and asks the planner for its action; returns
-    /// the microseconds the arena took to lay out and publish.
-    fn request<T: Transport>(&mut self, t: &mut T) -> Result<u64, ActorError> {
-        let belief = self
-            .tracker
-            .belief()
-            .ok_or_else(|| ActorError::core("no belief before the first episode"))?;
-        let sets = BeliefSets::of(belief);
-        let nets: Vec<&[f32]> = sets
-            .sets
-            .iter()
-            .flat_map(|s| [s.transition.params(), s.observation.params()])
-            .collect();
-        let state_len = sets.states.first().map_or(0, FeatureVec::len);
-        let states: Vec<u16> = sets
-            .states
-            .iter()
-            .flat_map(|s| s.as_slice().iter().copied())
-            .collect();
-        let input = ArenaInput {
-            run: self.run,
-            episode: self.at.episode as u32,
-            step: self.at.step as u32,
-            nets_per_set: 2,
-            nets: &nets,
-            particle_sets: &sets.particle_sets,
-            state_len,
-            states: &states,
-        };
-        let started = Instant::now();
-        let header = t.publish_belief(&input)?;
-        let publish_us = started.elapsed().as_micros() as u64;
-        self.last_digest = header.digest;
-        // Stamped before the send: once it is out, the planner may take this core at once.
-        self.request_sent = Some(Instant::now());
-        t.send(&PlanRequest {
-            run: self.run,
-            episode: self.at.episode as u32,
-            step: self.at.step as u32,
-            steps_left: (self.horizon - self.at.step as usize) as u32,
-            belief_sent_ns: wall_ns(),
-        })?;
-        Ok(publish_us)
-    }
-
-    fn valid(&self, obs: &Observation) -> Result<(), String> {
+    fn valid(&self, obs: &Observation) -> Result<(), ObservationError> {
         if obs.obs.len() != self.obs_limits.len() {
-            return Err(format!(
-                "{} features, expected {}",
-                obs.obs.len(),
-                self.obs_limits.len()
-            ));
+            return Err(ObservationError::Features {
+                found: obs.obs.len(),
+                expected: self.obs_limits.len(),
+            });
         }
-        if let Some((i, (&v, &limit))) = obs
+        if let Some((index, (&value, &limit))) = obs
             .obs
             .iter()
             .zip(&self.obs_limits)
             .enumerate()
             .find(|(_, (v, limit))| **v >= **limit)
         {
-            return Err(format!("feature {i} is {v}, must be below {limit}"));
+            return Err(ObservationError::Range {
+                index,
+                value,
+                limit,
+            });
         }
         if !obs.reward.is_finite() {
-            return Err(format!("reward {} is not finite", obs.reward));
+            return Err(ObservationError::Reward(obs.reward));
         }
         Ok(())
     }
 
-    /// The step completes with `obs` (the action is known): journal, learn, go on.
-    fn complete<T: Transport>(&mut self, t: &mut T, obs: Observation) -> Result<Flow, ActorError> {
-        let action = self.action.take().expect("checked by the caller");
+    /// The step completes with `action` and `obs`: journal, learn, go on.
+    fn complete(
+        &mut self,
+        action: ActionMsg,
+        obs: Observation,
+        time: &dyn Time,
+        out: &mut Outbox<LearnerJob>,
+    ) -> Result<Flow, ActorError> {
         let record = StepRecord {
             episode: obs.episode,
             step: obs.step,
@@ -289,16 +253,18 @@ impl<D: FactoredPomdp> LearnerActor<D> {
             missed_deadline: action.missed_deadline,
             belief_digest: action.belief_digest,
         };
+        let received = time.now();
         let loop_us = self
             .request_sent
-            .map_or(0, |s| s.elapsed().as_micros() as u64);
-        let journaled = Instant::now();
-        self.journal
-            .append(&record)
-            .map_err(|e| ActorError::core(e.to_string()))?;
-        let journal_us = journaled.elapsed().as_micros() as u64;
-        let applied = self.apply(&record);
-        let mut timing = StepTiming {
+            .map_or(0, |s| received.saturating_sub(s).as_micros() as u64);
+        self.journal.append(&record)?;
+        let journaled = time.now();
+        let report = self.learn(&record)?;
+        let update_us = match report.update {
+            Some(_) => time.now().saturating_sub(journaled).as_micros() as u64,
+            None => 0,
+        };
+        let timing = StepTiming {
             episode: record.episode,
             step: record.step,
             simulations: action.simulations,
@@ -308,128 +274,195 @@ impl<D: FactoredPomdp> LearnerActor<D> {
             handoff_ns: action.handoff_ns,
             loop_us,
             overhead_us: loop_us.saturating_sub(action.planning_us),
-            journal_us,
-            update_us: applied.update_us,
+            journal_us: journaled.saturating_sub(received).as_micros() as u64,
+            update_us,
             publish_us: 0,
         };
-        if let Some(done) = applied.done {
-            t.send(&done)?;
+        if let Some(summary) = report.ended {
+            out.send(EpisodeDone {
+                run: self.run,
+                episode: summary.episode as u32,
+                steps: summary.steps,
+                ret: summary.ret,
+                simulations: summary.simulations,
+                deadline_misses: summary.deadline_misses,
+                last: summary.last,
+            });
         }
-        if applied.complete {
+        if self.core.complete() {
             self.timings.push(timing);
-            self.write_results()?;
+            out.then(LearnerJob::WriteResults);
             return Ok(Flow::Done);
         }
-        timing.publish_us = self.request(t)?;
-        self.timings.push(timing);
+        self.unpublished = Some(timing);
+        out.then(LearnerJob::Request);
         Ok(Flow::Continue)
     }
 
+    /// Publishes the belief of the step awaited into `loan` and queues its plan request.
+    fn request(
+        &mut self,
+        loan: &mut dyn Loan,
+        time: &dyn Time,
+        out: &mut Outbox<LearnerJob>,
+    ) -> Result<(), ActorError> {
+        let (episode, step) = self.at();
+        let started = time.now();
+        let header = {
+            let layout = BeliefLayout::of(self.core.belief());
+            loan.belief(&layout.input(self.run, episode, step))?
+        };
+        let published = time.now();
+        self.last_digest = header.digest;
+        if let Some(mut timing) = self.unpublished.take() {
+            timing.publish_us = published.saturating_sub(started).as_micros() as u64;
+            self.timings.push(timing);
+        }
+        // Stamped before the send: once it is out, the planner may take this core at once.
+        self.request_sent = Some(published);
+        out.send(PlanRequest {
+            run: self.run,
+            episode,
+            step,
+            steps_left: self.horizon.saturating_sub(step as usize) as u32,
+            belief_sent_ns: time.wall_ns(),
+        });
+        Ok(())
+    }
+
     fn write_results(&self) -> Result<(), ActorError> {
-        let (domain, truth, config) = self.results_meta.clone();
+        let meta = self.meta.clone();
         let results = ExperimentResults::from_runs(
-            domain,
+            meta.domain,
             "factored",
-            truth,
-            config,
+            meta.truth,
+            meta.config,
             vec![RunResult {
                 seed: self.seed,
-                returns: self.returns.clone(),
+                returns: self.core.returns().to_vec(),
             }],
-        )
-        .map_err(|e| ActorError::core(e.to_string()))?;
-        results
-            .write_json(self.out.join("results.json"))
-            .map_err(|e| ActorError::core(e.to_string()))?;
+        )?;
+        results.write_json(self.out.join("results.json"))?;
         let timings = serde_json::to_vec_pretty(&serde_json::json!({
             "summary": TimingSummary::of(&self.timings),
             "steps": &self.timings,
         }))
-        .map_err(|e| ActorError::core(e.to_string()))?;
+        .map_err(ActorError::Timings)?;
         crate::store::write_atomic(&self.out.join("timings.json"), "json", |tmp| {
             std::fs::write(tmp, &timings)
-        })
-        .map_err(|e| ActorError::core(e.to_string()))?;
-        tracing::info!(returns = ?self.returns, "results written");
+        })?;
+        tracing::info!(returns = ?self.core.returns(), "results written");
         Ok(())
     }
 }
 
 /// The journal of a run belongs to its run prefix and config.
-fn journal_fingerprint(setup: &RunSetup) -> u64 {
-    let config = setup.config.to_toml().unwrap_or_default();
-    (setup.run << 32) ^ u64::from(crc32fast::hash(config.as_bytes()))
+fn journal_fingerprint(setup: &RunSetup) -> Result<u64, ActorError> {
+    let config = setup.config.to_toml().map_err(ActorError::Fingerprint)?;
+    Ok((setup.run << 32) ^ u64::from(crc32fast::hash(config.as_bytes())))
 }
 
-impl<D: FactoredPomdp, T: Transport> ActorCore<T> for LearnerActor<D> {
+impl<D: FactoredPomdp, B> ActorCore<B> for LearnerActor<D> {
+    type Job = LearnerJob;
+
     fn actor(&self) -> Actor {
         Actor::Learner
+    }
+
+    fn run(&self) -> u64 {
+        self.run
     }
 
     fn subscriptions(&self) -> &'static [Stream] {
         &[Stream::Action, Stream::Observation]
     }
 
-    fn start(&mut self, t: &mut T) -> Result<Flow, ActorError> {
-        self.tracker.begin_episode(self.seed, 0);
+    /// Replays the journal, then asks for the step it ends at (or, when it holds the whole
+    /// run, writes the results and is done).
+    fn start(&mut self, _: &dyn Time, out: &mut Outbox<LearnerJob>) -> Result<Flow, ActorError> {
         let replay = std::mem::take(&mut self.replay);
         for record in &replay {
-            let key = (u64::from(record.episode), u64::from(record.step));
-            if key != (self.at.episode, self.at.step) {
-                return Err(ActorError::core(format!(
-                    "journal record for episode {} step {} where episode {} step {} was expected",
-                    record.episode, record.step, self.at.episode, self.at.step
-                )));
+            let at = self.core.cursor();
+            if (u64::from(record.episode), u64::from(record.step)) != (at.episode, at.step) {
+                return Err(ActorError::JournalOrder {
+                    found_episode: record.episode,
+                    found_step: record.step,
+                    episode: at.episode,
+                    step: at.step,
+                });
             }
-            if self.apply(record).complete {
+            self.learn(record)?;
+            if self.core.complete() {
                 tracing::info!("the journal holds the complete run");
-                self.write_results()?;
+                out.then(LearnerJob::WriteResults);
                 return Ok(Flow::Done);
             }
         }
         if !replay.is_empty() {
+            let at = self.core.cursor();
             tracing::info!(
                 steps = replay.len(),
-                episode = self.at.episode,
-                step = self.at.step,
+                episode = at.episode,
+                step = at.step,
                 "belief rebuilt from the journal"
             );
         }
-        self.request(t)?;
+        out.then(LearnerJob::Request);
         Ok(Flow::Continue)
     }
 
-    fn on_wake(&mut self, t: &mut T, _: Wake) -> Result<Flow, ActorError> {
-        let at = (self.at.episode, self.at.step);
-        let run = self.run;
-        let mut actions = Vec::new();
-        t.receive(|a: ActionMsg| actions.push(a))?;
-        if let Some(a) = actions
-            .into_iter()
-            .rev()
-            .find(|a| a.run == run && (u64::from(a.episode), u64::from(a.step)) == at)
-        {
-            self.action = Some(a);
-        }
-        let mut observations = Vec::new();
-        t.receive(|o: Observation| observations.push(o))?;
-        for obs in observations {
-            if obs.run != run || (u64::from(obs.episode), u64::from(obs.step)) != at {
-                continue;
-            }
-            match self.valid(&obs) {
-                Ok(()) => self.pending_obs = Some(obs),
-                Err(why) => {
-                    self.rejected += 1;
-                    tracing::warn!(%why, rejected = self.rejected, "rejected an observation");
+    /// Keeps the last action and the last valid observation of the step awaited.
+    fn on_input(
+        &mut self,
+        input: Input<'_, B>,
+        _: &dyn Time,
+        _: &mut Outbox<LearnerJob>,
+    ) -> Result<(), ActorError> {
+        let at = self.at();
+        match input {
+            Input::Message(Msg::ActionMsg(a)) if (a.episode, a.step) == at => self.action = Some(a),
+            Input::Message(Msg::Observation(obs)) if (obs.episode, obs.step) == at => {
+                match self.valid(&obs) {
+                    Ok(()) => self.pending_obs = Some(obs),
+                    Err(why) => {
+                        self.rejected += 1;
+                        tracing::warn!(%why, rejected = self.rejected, "rejected an observation");
+                    }
                 }
             }
+            _ => {}
         }
+        Ok(())
+    }
+
+    fn after_inputs(
+        &mut self,
+        time: &dyn Time,
+        out: &mut Outbox<LearnerJob>,
+    ) -> Result<Flow, ActorError> {
         if self.action.is_some()
             && let Some(obs) = self.pending_obs.take()
+            && let Some(action) = self.action.take()
         {
-            return self.complete(t, obs);
+            return self.complete(action, obs, time, out);
         }
         Ok(Flow::Continue)
     }
+
+    fn perform(
+        &mut self,
+        job: LearnerJob,
+        loan: &mut dyn Loan,
+        time: &dyn Time,
+        out: &mut Outbox<LearnerJob>,
+    ) -> Result<(), ActorError> {
+        match job {
+            LearnerJob::Request => self.request(loan, time, out),
+            LearnerJob::WriteResults => self.write_results(),
+        }
+    }
 }
+
+#[cfg(test)]
+#[path = "learner_tests.rs"]
+mod tests;

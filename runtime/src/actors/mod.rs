@@ -2,8 +2,16 @@
 //!
 //! Each actor is a core (pure logic from `robrl_actors`) wrapped in a small adapter that speaks
 //! the [`crate::wire`] messages, driven by the [`shell`] loop over a [`crate::transport`]. The
-//! adapters are generic over the transport, so the whole system also runs as threads of one
+//! adapters never see the transport: the shell hands them decoded inputs and the injected time
+//! and sends the [`io::Outbox`] they fill (the contract is in [`shell`]'s doc), so each adapter
+//! is unit-tested without a transport, and the whole system also runs as threads of one
 //! process over the in-process twin (the tests do).
+//!
+//! Modules: [`setup`] (the run every actor belongs to), [`launch`] (builds and runs the actor a
+//! process was started as; the only module that knows every adapter), [`shell`] and [`io`]
+//! (the loop and the contract), [`error`] (why an actor stops), [`belief_arena`] (the belief's
+//! layout rule, encoded and decoded in one place), [`timing`] (step timings), [`sim_camera`]
+//! (the world's simulated cameras), and one module per adapter:
 //!
 //! | Actor | Receives | Publishes |
 //! |---|---|---|
@@ -18,6 +26,10 @@
 
 pub mod belief_arena;
 pub mod controller;
+pub mod error;
+#[cfg(test)]
+pub(crate) mod harness;
+pub mod io;
 pub mod launch;
 pub mod learner;
 pub mod perception;

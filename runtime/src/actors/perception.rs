@@ -25,21 +25,21 @@
 //! identical, and the learner takes each step once.
 
 use std::collections::{BTreeMap, VecDeque};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use robrl_actors::camera::{DEPTH_HEIGHT, DEPTH_WIDTH, RGB_HEIGHT, RGB_WIDTH, TableLayout};
 use robrl_actors::perception::{
-    FrameMeta, HumanOrder, ObservationAssembler, ObservationLayout, StepCountError, StepCounter,
-    StepPerception, TableDetector, TableError,
+    AssemblyError, FrameMeta, HumanOrder, ObservationAssembler, ObservationLayout, StepCountError,
+    StepCounter, StepPerception, TableDetector, TableError,
 };
 use robrl_domains::SimulatedDomain;
 use robrl_domains::workspace::{MAX_TOOLS, Spot};
 
+use super::io::{Input, Loan, Msg, Outbox, Time};
 use super::setup::RunSetup;
 use super::shell::{ActorCore, ActorError, Flow};
 use crate::experiment::DomainKind;
 use crate::store::StateFile;
-use crate::transport::{Transport, Wake};
 use crate::wire::Actor;
 use crate::wire::{
     DepthFrame, Frame, Observation, ObservationSource, RgbFrame, SimScore, Status, StepOutcome,
@@ -82,7 +82,40 @@ pub struct PerceptionActor {
     depth: VecDeque<Box<DepthFrame>>,
     rgb: VecDeque<Box<RgbFrame>>,
     /// The step waiting for its frames, since when, and whether the wait was reported.
-    waiting: Option<(Key, Instant, bool)>,
+    waiting: Option<(Key, Duration, bool)>,
+}
+
+/// What perception does in its outbox's order.
+#[derive(Debug)]
+pub enum PerceptionJob {
+    /// Saves the working state as it was after a step, once that step's observation (or
+    /// failure report) is out.
+    Save(Box<PerceptionState>),
+}
+
+/// Why perception fails for a step (reported on `status`, nothing published for the step).
+#[derive(Debug, thiserror::Error)]
+pub enum StepFailure {
+    /// The depth camera cannot watch the human faced.
+    #[error(transparent)]
+    Watch(StepCountError),
+    /// The step count is compromised.
+    #[error(transparent)]
+    Count(StepCountError),
+    /// The table has no stable reading.
+    #[error(transparent)]
+    Table(TableError),
+    /// The basket sensor reports another number of humans than the domain has.
+    #[error("basket sensor reports {reported} humans, the domain has {humans}")]
+    Basket {
+        /// Humans reported.
+        reported: usize,
+        /// Humans of the domain.
+        humans: usize,
+    },
+    /// The observation is physically impossible.
+    #[error(transparent)]
+    Assembly(AssemblyError),
 }
 
 /// Why a step cannot be assembled yet or at all.
@@ -91,7 +124,7 @@ enum Pending {
     /// Frames up to the step's end have not arrived yet.
     Waiting,
     /// Perception failed for the step.
-    Failed(String),
+    Failed(StepFailure),
 }
 
 impl PerceptionActor {
@@ -109,8 +142,7 @@ impl PerceptionActor {
                     .collect(),
             ),
         };
-        let core = |e: &dyn std::fmt::Display| ActorError::core(format!("perception: {e}"));
-        let layout = TableLayout::new(ws.n_tools, usize::from(ws.copies)).map_err(|e| core(&e))?;
+        let layout = TableLayout::new(ws.n_tools, usize::from(ws.copies))?;
         let saved = StateFile::for_run(&setup.prefix, setup.run, "perception");
         let state = match saved.load::<PerceptionState>()? {
             Some(state) => {
@@ -118,11 +150,9 @@ impl PerceptionActor {
                 state
             }
             None => PerceptionState {
-                counter: StepCounter::new(setup.config.perception.depth, humans)
-                    .map_err(|e| core(&e))?,
-                table: TableDetector::new(setup.config.perception.table.clone(), layout)
-                    .map_err(|e| core(&e))?,
-                assembler: ObservationAssembler::new(kind, ws, orders).map_err(|e| core(&e))?,
+                counter: StepCounter::new(setup.config.perception.depth, humans)?,
+                table: TableDetector::new(setup.config.perception.table.clone(), layout)?,
+                assembler: ObservationAssembler::new(kind, ws, orders)?,
                 episode: None,
                 last: None,
             },
@@ -144,24 +174,13 @@ impl PerceptionActor {
         })
     }
 
-    fn receive<T: Transport>(&mut self, t: &mut T) -> Result<(), ActorError> {
-        let run = self.run;
-        let done = self.state.last;
-        let fresh = |k: Key| done.is_none_or(|d| k > d);
-        let (outcomes, scores) = (&mut self.outcomes, &mut self.scores);
-        t.receive(|m: StepOutcome| {
-            if m.run == run && fresh((m.episode, m.step)) {
-                outcomes.insert((m.episode, m.step), m);
-            }
-        })?;
-        t.receive(|m: SimScore| {
-            if m.run == run && fresh((m.episode, m.step)) {
-                scores.insert((m.episode, m.step), m);
-            }
-        })?;
-        t.receive_frames(|f: &DepthFrame| enqueue(&mut self.depth, f))?;
-        t.receive_frames(|f: &RgbFrame| enqueue(&mut self.rgb, f))?;
-        Ok(())
+    /// The working state (what the state file holds after each step).
+    pub fn state(&self) -> &PerceptionState {
+        &self.state
+    }
+
+    fn fresh(&self, key: Key) -> bool {
+        self.state.last.is_none_or(|done| key > done)
     }
 
     /// The human whose delivery spot the robot stands at.
@@ -205,14 +224,14 @@ impl PerceptionActor {
         self.state
             .counter
             .watch(facing, from)
-            .map_err(|e| Pending::Failed(e.to_string()))?;
+            .map_err(|e| Pending::Failed(StepFailure::Watch(e)))?;
         self.read_frames(through);
         // Frames still missing may yet come, unless a later frame of that camera already did.
         let (depth_done, rgb_done) = (!self.depth.is_empty(), !self.rgb.is_empty());
         let w_step = match self.state.counter.counts_through(through) {
             Ok(c) => c.to_vec(),
             Err(StepCountError::NotCaughtUp { .. }) if !depth_done => return Err(Pending::Waiting),
-            Err(e) => return Err(Pending::Failed(e.to_string())),
+            Err(e) => return Err(Pending::Failed(StepFailure::Count(e))),
         };
         let mut on_table = [0u8; MAX_TOOLS];
         match self.state.table.stable_through(through) {
@@ -220,17 +239,16 @@ impl PerceptionActor {
             Err(TableError::Stale { .. } | TableError::NoReading) if !rgb_done => {
                 return Err(Pending::Waiting);
             }
-            Err(e) => return Err(Pending::Failed(e.to_string())),
+            Err(e) => return Err(Pending::Failed(StepFailure::Table(e))),
         }
         let Some(score) = self.scores.get(&key) else {
             return Err(Pending::Waiting);
         };
         if score.taken_tools.len() != self.humans {
-            return Err(Pending::Failed(format!(
-                "basket sensor reports {} humans, the domain has {}",
-                score.taken_tools.len(),
-                self.humans
-            )));
+            return Err(Pending::Failed(StepFailure::Basket {
+                reported: score.taken_tools.len(),
+                humans: self.humans,
+            }));
         }
         let obs = self
             .state
@@ -241,7 +259,7 @@ impl PerceptionActor {
                 on_table: &on_table[..self.n_tools],
                 taken_tools: &score.taken_tools,
             })
-            .map_err(|e| Pending::Failed(e.to_string()))?;
+            .map_err(|e| Pending::Failed(StepFailure::Assembly(e)))?;
         Ok(Observation {
             run: self.run,
             episode: key.0,
@@ -253,35 +271,36 @@ impl PerceptionActor {
         })
     }
 
-    fn publish_ready<T: Transport>(&mut self, t: &mut T) -> Result<(), ActorError> {
+    /// Publishes every step that can be assembled, in order, each followed by saving the
+    /// state after it.
+    fn publish_ready(&mut self, now: Duration, out: &mut Outbox<PerceptionJob>) {
         while let Some(&key) = self.outcomes.keys().next() {
             match self.assemble(key) {
-                Ok(obs) => t.send(&obs)?,
+                Ok(obs) => out.send(obs),
                 Err(Pending::Waiting) => {
                     let complete = self.scores.contains_key(&key);
                     if complete && self.waiting.is_none_or(|(k, _, _)| k != key) {
-                        self.waiting = Some((key, Instant::now(), false));
+                        self.waiting = Some((key, now, false));
                     }
-                    return Ok(());
+                    return;
                 }
                 Err(Pending::Failed(why)) => {
                     tracing::error!(episode = key.0, step = key.1, %why, "perception failed: no observation for the step");
-                    t.send(&Status {
+                    out.send(Status {
                         actor: Actor::Perception,
                         text: format!("episode {} step {}: perception failed: {why}", key.0, key.1),
-                    })?;
+                    });
                 }
             }
             self.outcomes.remove(&key);
             self.scores.remove(&key);
             self.state.last = Some(key);
             // After the publication: a kill in between publishes the step again, never loses it.
-            self.saved.save(&self.state)?;
+            out.then(PerceptionJob::Save(Box::new(self.state.clone())));
             if self.waiting.is_some_and(|(k, _, _)| k == key) {
                 self.waiting = None;
             }
         }
-        Ok(())
     }
 }
 
@@ -314,9 +333,15 @@ fn drain_through<F: Frame>(
     }
 }
 
-impl<T: Transport> ActorCore<T> for PerceptionActor {
+impl<B> ActorCore<B> for PerceptionActor {
+    type Job = PerceptionJob;
+
     fn actor(&self) -> Actor {
         Actor::Perception
+    }
+
+    fn run(&self) -> u64 {
+        self.run
     }
 
     fn subscriptions(&self) -> &'static [Stream] {
@@ -328,280 +353,87 @@ impl<T: Transport> ActorCore<T> for PerceptionActor {
         ]
     }
 
-    fn start(&mut self, _: &mut T) -> Result<Flow, ActorError> {
+    fn start(&mut self, _: &dyn Time, _: &mut Outbox<PerceptionJob>) -> Result<Flow, ActorError> {
         tracing::info!("assembling observations from camera frames");
         Ok(Flow::Continue)
     }
 
-    fn on_wake(&mut self, t: &mut T, _: Wake) -> Result<Flow, ActorError> {
-        self.receive(t)?;
-        self.publish_ready(t)?;
+    /// Outcomes and scores of steps not yet done are kept by step; frames are copied into
+    /// their camera's queue (the sample goes back to the camera).
+    fn on_input(
+        &mut self,
+        input: Input<'_, B>,
+        _: &dyn Time,
+        _: &mut Outbox<PerceptionJob>,
+    ) -> Result<(), ActorError> {
+        match input {
+            Input::Message(Msg::StepOutcome(m)) if self.fresh((m.episode, m.step)) => {
+                self.outcomes.insert((m.episode, m.step), m);
+            }
+            Input::Message(Msg::SimScore(m)) if self.fresh((m.episode, m.step)) => {
+                self.scores.insert((m.episode, m.step), m);
+            }
+            Input::Depth(f) => enqueue(&mut self.depth, f),
+            Input::Rgb(f) => enqueue(&mut self.rgb, f),
+            _ => {}
+        }
+        Ok(())
+    }
+
+    fn after_inputs(
+        &mut self,
+        time: &dyn Time,
+        out: &mut Outbox<PerceptionJob>,
+    ) -> Result<Flow, ActorError> {
+        self.publish_ready(time.now(), out);
         Ok(Flow::Continue)
     }
 
     /// A step that has its outcome and score but not its frames after [`FRAME_TIMEOUT`] is
     /// reported once: the camera is silent, and nothing is published for the step meanwhile.
-    fn on_tick(&mut self, t: &mut T, now: Instant) -> Result<Flow, ActorError> {
+    fn on_tick(
+        &mut self,
+        time: &dyn Time,
+        out: &mut Outbox<PerceptionJob>,
+    ) -> Result<Flow, ActorError> {
+        let now = time.now();
         if let Some((key, since, reported)) = &mut self.waiting
             && !*reported
-            && now.saturating_duration_since(*since) >= FRAME_TIMEOUT
+            && now.saturating_sub(*since) >= FRAME_TIMEOUT
         {
             *reported = true;
-            let waited = now.saturating_duration_since(*since).as_secs_f64();
+            let waited = now.saturating_sub(*since).as_secs_f64();
             tracing::error!(
                 episode = key.0,
                 step = key.1,
                 waited,
                 "no camera frames for the step"
             );
-            t.send(&Status {
+            out.send(Status {
                 actor: Actor::Perception,
                 text: format!(
                     "episode {} step {}: no camera frames for {waited:.1} s; no observation published",
                     key.0, key.1
                 ),
-            })?;
+            });
         }
         Ok(Flow::Continue)
+    }
+
+    fn perform(
+        &mut self,
+        job: PerceptionJob,
+        _: &mut dyn Loan,
+        _: &dyn Time,
+        _: &mut Outbox<PerceptionJob>,
+    ) -> Result<(), ActorError> {
+        match job {
+            PerceptionJob::Save(state) => self.saved.save(&*state)?,
+        }
+        Ok(())
     }
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::config::Config;
-    use crate::transport::inproc::InprocTransport;
-    use crate::wire::RunPrefix;
-
-    use crate::actors::sim_camera::{SimCameras, taken_tools};
-    use robrl_domains::workspace::{MacroAction, WorldState};
-
-    /// Plays OTD (order 0, 1, 2) as the world and the controller would: films each step,
-    /// publishes its outcome and score.
-    struct Stage {
-        setup: RunSetup,
-        domain: robrl_domains::Otd,
-        cameras: SimCameras,
-        state: WorldState,
-        world: InprocTransport,
-    }
-
-    impl Stage {
-        fn new(name: &str) -> Self {
-            let prefix = RunPrefix::unique(name).expect("valid");
-            let setup = RunSetup::new(Config::default(), prefix.clone()).expect("valid");
-            let domain = robrl_domains::Otd::with_order([0, 1, 2]);
-            let state = domain.workspace().initial_state();
-            let mut world = InprocTransport::open(&prefix).expect("opens");
-            world.subscribe(Stream::Observation).expect("subscribes");
-            world.subscribe(Stream::Status).expect("subscribes");
-            Self {
-                cameras: SimCameras::new(
-                    setup.config.run.seed,
-                    3,
-                    1,
-                    crate::config::CameraConditions::Noisy,
-                    30,
-                )
-                .expect("cameras"),
-                setup,
-                domain,
-                state,
-                world,
-            }
-        }
-
-        fn actor(&self) -> (PerceptionActor, InprocTransport) {
-            let actor = PerceptionActor::new(&self.setup, &self.domain).expect("builds");
-            let mut t = InprocTransport::open(&self.setup.prefix).expect("opens");
-            for stream in <PerceptionActor as ActorCore<InprocTransport>>::subscriptions(&actor) {
-                t.subscribe(*stream).expect("subscribes");
-            }
-            (actor, t)
-        }
-
-        /// Runs `action` as step `step`; returns the score (sent last, by `send_score`).
-        fn step(&mut self, step: u32, action: MacroAction) -> SimScore {
-            let ws = self.domain.workspace().clone();
-            let before = self.state;
-            let done = ws.execute(&mut self.state, action);
-            let burst = self
-                .cameras
-                .film(
-                    &mut self.world,
-                    0,
-                    u64::from(step),
-                    &self.state,
-                    &done.served[..1],
-                )
-                .expect("films");
-            self.world
-                .send(&StepOutcome {
-                    run: self.setup.run,
-                    episode: 0,
-                    step,
-                    duration: done.duration,
-                    robot_obs: vec![ws.layout.room(self.state.spot)],
-                    position_m: self.state.spot.position(),
-                })
-                .expect("sends");
-            SimScore {
-                run: self.setup.run,
-                episode: 0,
-                step,
-                reward: 0.0,
-                terminal: false,
-                frames_from_ns: burst.from_ns,
-                frames_through_ns: burst.through_ns,
-                taken_tools: taken_tools(&before, &self.state, &done.served[..1]),
-            }
-        }
-
-        /// A perception actor that has seen step 0 through (and published it).
-        fn after_first_step(&mut self) -> (PerceptionActor, InprocTransport) {
-            let (mut actor, mut t) = self.actor();
-            let score = self.step(0, STEPS[0].0);
-            self.world.send(&score).expect("sends");
-            actor.on_wake(&mut t, Wake::default()).expect("handles");
-            (actor, t)
-        }
-
-        fn observations(&mut self) -> Vec<(u32, Vec<u16>)> {
-            let mut got = Vec::new();
-            self.world
-                .receive(|o: Observation| got.push((o.step, o.obs)))
-                .expect("receives");
-            got
-        }
-    }
-
-    impl Drop for Stage {
-        fn drop(&mut self) {
-            let _ = crate::wire::services::remove_run_files(&self.setup.prefix);
-        }
-    }
-
-    /// Get tool 0, deliver it, get tool 1: the observations of SPEC 2's test vector.
-    const STEPS: [(MacroAction, [u16; 5]); 3] = [
-        (MacroAction::GetTool(0), [0, 1, 0, 0, 0]),
-        (MacroAction::Deliver(0), [1, 0, 0, 0, 1]),
-        (MacroAction::GetTool(1), [0, 0, 1, 0, 0]),
-    ];
-
-    #[test]
-    fn a_perception_actor_killed_mid_step_publishes_every_step_once_and_right() {
-        let mut stage = Stage::new("perc-kill");
-        let (mut first, mut t1) = stage.after_first_step();
-        // Step 1: the killed actor has seen the outcome and the frames, not yet the score.
-        let score = stage.step(1, STEPS[1].0);
-        first.on_wake(&mut t1, Wake::default()).expect("handles");
-        drop((first, t1));
-        stage.world.send(&score).expect("sends");
-        // The restarted actor: the saved state of step 0, the burst of step 1 from history.
-        let (mut second, mut t2) = stage.actor();
-        second.on_wake(&mut t2, Wake::default()).expect("handles");
-        let score = stage.step(2, STEPS[2].0);
-        stage.world.send(&score).expect("sends");
-        second.on_wake(&mut t2, Wake::default()).expect("handles");
-        let expected: Vec<(u32, Vec<u16>)> = STEPS
-            .iter()
-            .enumerate()
-            .map(|(i, (_, obs))| (i as u32, obs.to_vec()))
-            .collect();
-        assert_eq!(stage.observations(), expected);
-        let mut statuses = Vec::new();
-        stage
-            .world
-            .receive(|s: Status| statuses.push(s.text))
-            .expect("receives");
-        assert!(statuses.is_empty(), "no failure: {statuses:?}");
-    }
-
-    #[test]
-    fn a_step_published_but_not_saved_is_published_again_identical() {
-        let mut stage = Stage::new("perc-resend");
-        let (mut first, mut t1) = stage.after_first_step();
-        let score = stage.step(1, STEPS[1].0);
-        stage.world.send(&score).expect("sends");
-        // Killed after publishing step 1, before its state was saved: the file holds step 0.
-        let saved = StateFile::for_run(&stage.setup.prefix, stage.setup.run, "perception");
-        let after_step_0 = saved.load::<PerceptionState>().expect("loads");
-        first.on_wake(&mut t1, Wake::default()).expect("handles");
-        drop((first, t1));
-        saved
-            .save(&after_step_0.expect("saved after step 0"))
-            .expect("saves");
-        let (mut second, mut t2) = stage.actor();
-        second.on_wake(&mut t2, Wake::default()).expect("handles");
-        let got = stage.observations();
-        assert_eq!(
-            got,
-            vec![
-                (0, STEPS[0].1.to_vec()),
-                (1, STEPS[1].1.to_vec()),
-                (1, STEPS[1].1.to_vec())
-            ],
-            "step 1 again, identical (the learner takes it once)"
-        );
-    }
-
-    #[test]
-    fn a_step_without_frames_is_reported_once_and_publishes_nothing() {
-        let prefix = RunPrefix::unique("perc").expect("valid");
-        let setup = RunSetup::new(Config::default(), prefix.clone()).expect("valid");
-        let domain = robrl_domains::Otd::with_order([0, 1, 2]);
-        let mut actor = PerceptionActor::new(&setup, &domain).expect("builds");
-        let mut me = InprocTransport::open(&prefix).expect("opens");
-        let mut world = InprocTransport::open(&prefix).expect("opens");
-        for stream in <PerceptionActor as ActorCore<InprocTransport>>::subscriptions(&actor) {
-            me.subscribe(*stream).expect("subscribes");
-        }
-        world.subscribe(Stream::Status).expect("subscribes");
-        world.subscribe(Stream::Observation).expect("subscribes");
-        world
-            .send(&StepOutcome {
-                run: setup.run,
-                episode: 0,
-                step: 0,
-                duration: 5,
-                robot_obs: vec![0],
-                position_m: Spot::ToolReception.position(),
-            })
-            .expect("sends");
-        world
-            .send(&SimScore {
-                run: setup.run,
-                episode: 0,
-                step: 0,
-                reward: -5.0,
-                terminal: false,
-                frames_from_ns: 1_000,
-                frames_through_ns: 2_000,
-                taken_tools: vec![None],
-            })
-            .expect("sends");
-        actor.on_wake(&mut me, Wake::default()).expect("handles");
-        let start = Instant::now();
-        actor.on_tick(&mut me, start).expect("ticks");
-        let mut statuses = Vec::new();
-        world
-            .receive(|s: Status| statuses.push(s))
-            .expect("receives");
-        assert!(statuses.is_empty(), "no report before the timeout");
-        for late in [FRAME_TIMEOUT, FRAME_TIMEOUT * 2] {
-            actor
-                .on_tick(&mut me, start + late + Duration::from_millis(10))
-                .expect("ticks");
-        }
-        world
-            .receive(|s: Status| statuses.push(s))
-            .expect("receives");
-        assert_eq!(statuses.len(), 1, "reported once: {statuses:?}");
-        assert!(statuses[0].text.contains("no camera frames"));
-        let mut observations = 0;
-        world
-            .receive(|_: Observation| observations += 1)
-            .expect("receives");
-        assert_eq!(observations, 0, "never an observation without frames");
-    }
-}
+#[path = "perception_tests.rs"]
+mod tests;

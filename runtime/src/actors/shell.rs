@@ -1,27 +1,47 @@
-//! The actor shell: the one loop every actor process runs around its core.
+//! The actor shell: the one loop every actor process runs around its core, and the contract
+//! between the two.
 //!
-//! Guarantees:
-//! - The loop blocks in [`Transport::wait`] (an iceoryx2 WaitSet), never polls; it wakes for a
+//! **The contract** (copper-rs style `process(ctx, input, &mut output)`, the shell deciding):
+//! the shell owns the transport. It receives every subscribed stream, decodes control messages,
+//! drops those of another run (logged), and hands the core typed [`Input`]s, one at a time and
+//! in [`ActorCore::subscriptions`] order, then calls [`ActorCore::after_inputs`]; at most every
+//! [`ShellSettings::stop_check`] it calls [`ActorCore::on_tick`]. Every call gets the injected
+//! [`Time`] (cores never read a clock) and an [`Outbox`] the core fills with what to publish;
+//! after each call the shell sends the outbox in order. The core's logic is thus a function of
+//! its inputs and the time, tested without a transport (the test-only `harness` module drives
+//! a core exactly like this loop does).
+//!
+//! **Zero copy stays**: frames and beliefs arrive borrowed or held in their samples (the planner
+//! keeps the received belief and plans on it in place); what must be written in place into a
+//! loaned sample (the world's camera frames, the learner's belief arena) is an [`Out::Do`] job,
+//! which the shell hands back to [`ActorCore::perform`] with a [`Loan`] at its place in the
+//! outbox, so the core renders or lays out straight into the outgoing sample. Jobs also order
+//! effects after sends (perception saves its state only once its observation is out).
+//!
+//! Guarantees of the loop:
+//! - It blocks in [`Transport::wait`] (an iceoryx2 WaitSet), never polls; it wakes for a
 //!   pending sample, for the next heartbeat, or every [`ShellSettings::stop_check`] to look at
 //!   the stop flag.
 //! - A heartbeat goes out at start and then every [`ShellSettings::heartbeat`] while the
 //!   actor waits (a core that computes for longer delays it: the supervisor's heartbeat
-//!   timeout is set above the planning deadline).
+//!   timeout is set above the planning deadline). Heartbeats are the shell's alone.
 //! - SIGTERM and SIGINT set the stop flag ([`stop_flag`]); the loop then returns
 //!   [`Ended::Stopped`] at its next wake, within `stop_check` plus the core's current step.
 //! - The core decides when the actor is done ([`Flow::Done`], e.g. the learner after the last
-//!   episode); errors of the core or the transport end the loop with the error.
+//!   episode); its outbox is sent first. Errors of the core or the transport end the loop with
+//!   the error (what the core queued before failing is still sent).
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
-use crate::store::StateFileError;
-use crate::transport::{Transport, TransportError, Wake};
+pub use super::error::ActorError;
+pub use super::io::{Input, Loan, Msg, NoBelief, NoJob, Out, Outbox, Outlet, RealTime, Time};
+use crate::transport::{Transport, Wake};
 use crate::wire::Actor;
-use crate::wire::{Heartbeat, Stream};
+use crate::wire::{Heartbeat, PayloadKind, Stream};
 
-/// What a core wants after handling a wake.
+/// What a core wants after a call.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Flow {
     /// Keep going.
@@ -30,54 +50,53 @@ pub enum Flow {
     Done,
 }
 
-/// A failure that ends an actor.
-#[derive(Debug, thiserror::Error)]
-pub enum ActorError {
-    /// The transport failed.
-    #[error(transparent)]
-    Transport(#[from] TransportError),
-    /// The core cannot go on.
-    #[error("{0}")]
-    Core(String),
-    /// The actor's state file could not be read or written.
-    #[error(transparent)]
-    State(#[from] StateFileError),
-    /// The learner's journal could not be opened or appended to.
-    #[error(transparent)]
-    Journal(#[from] crate::store::JournalError),
-    /// A directory or file of the run could not be made or written.
-    #[error("{}", path.display())]
-    Io {
-        /// The directory or file.
-        path: std::path::PathBuf,
-        /// The cause.
-        #[source]
-        source: std::io::Error,
-    },
-}
+/// An actor's logic, driven by the shell; `B` is the transport's received belief (only the
+/// planner uses it; the other cores take any).
+pub trait ActorCore<B> {
+    /// What the core publishes in place or defers to its place in the outbox.
+    type Job;
 
-impl ActorError {
-    /// A core failure described by `what`.
-    pub fn core(what: impl Into<String>) -> Self {
-        ActorError::Core(what.into())
-    }
-}
-
-/// An actor's logic, driven by the shell.
-pub trait ActorCore<T: Transport> {
     /// Which actor it is.
     fn actor(&self) -> Actor;
-    /// Streams it receives.
+    /// The run whose messages it takes (others are dropped by the shell).
+    fn run(&self) -> u64;
+    /// Streams it receives, in the order the shell hands a wake's inputs over.
     fn subscriptions(&self) -> &'static [Stream];
-    /// Called once, after subscribing (publish what starts the work).
-    fn start(&mut self, transport: &mut T) -> Result<Flow, ActorError>;
-    /// Called when a subscribed stream has pending samples (`wake` says which).
-    fn on_wake(&mut self, transport: &mut T, wake: Wake) -> Result<Flow, ActorError>;
-    /// Called after every wait, at most [`ShellSettings::stop_check`] apart, with the time:
-    /// for timeouts of the core's own (a step whose data never came).
-    fn on_tick(&mut self, _transport: &mut T, _now: Instant) -> Result<Flow, ActorError> {
+    /// Called once, after subscribing: what starts the work.
+    fn start(&mut self, time: &dyn Time, out: &mut Outbox<Self::Job>) -> Result<Flow, ActorError>;
+    /// One input of a wake.
+    fn on_input(
+        &mut self,
+        input: Input<'_, B>,
+        time: &dyn Time,
+        out: &mut Outbox<Self::Job>,
+    ) -> Result<(), ActorError>;
+    /// After every input of a wake was handed over.
+    fn after_inputs(
+        &mut self,
+        _time: &dyn Time,
+        _out: &mut Outbox<Self::Job>,
+    ) -> Result<Flow, ActorError> {
         Ok(Flow::Continue)
     }
+    /// After every wait, at most [`ShellSettings::stop_check`] apart: for timeouts of the
+    /// core's own (a step whose data never came).
+    fn on_tick(
+        &mut self,
+        _time: &dyn Time,
+        _out: &mut Outbox<Self::Job>,
+    ) -> Result<Flow, ActorError> {
+        Ok(Flow::Continue)
+    }
+    /// Performs `job` at its place in the outbox, writing in place into `loan`; what it
+    /// queues in `out` is sent right after.
+    fn perform(
+        &mut self,
+        job: Self::Job,
+        loan: &mut dyn Loan,
+        time: &dyn Time,
+        out: &mut Outbox<Self::Job>,
+    ) -> Result<(), ActorError>;
 }
 
 /// How the shell paces itself.
@@ -116,8 +135,123 @@ pub fn stop_flag() -> std::io::Result<Arc<AtomicBool>> {
     Ok(flag)
 }
 
+/// Sends `out` through `outlet` in order, performing the core's jobs at their places (what a
+/// job queues is sent right after it).
+pub fn flush<B, C: ActorCore<B> + ?Sized, O: Outlet>(
+    core: &mut C,
+    out: &mut Outbox<C::Job>,
+    outlet: &mut O,
+    time: &dyn Time,
+) -> Result<(), ActorError> {
+    let mut queue: std::collections::VecDeque<Out<C::Job>> = out.take().into();
+    while let Some(item) = queue.pop_front() {
+        match item {
+            Out::Send(msg) => outlet.send_msg(&msg)?,
+            Out::Do(job) => {
+                let mut follow = Outbox::new();
+                core.perform(job, outlet, time, &mut follow)?;
+                for item in follow.take().into_iter().rev() {
+                    queue.push_front(item);
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Sends what a call queued, then passes its result on (a failed call's outbox is still sent;
+/// the call's error wins over a send's).
+pub fn settle<B, C: ActorCore<B> + ?Sized, O: Outlet, R>(
+    core: &mut C,
+    result: Result<R, ActorError>,
+    out: &mut Outbox<C::Job>,
+    outlet: &mut O,
+    time: &dyn Time,
+) -> Result<R, ActorError> {
+    let flushed = flush(core, out, outlet, time);
+    let value = result?;
+    flushed?;
+    Ok(value)
+}
+
+/// Hands `core` one input, drops a message of another run.
+pub fn deliver<B, C: ActorCore<B> + ?Sized>(
+    core: &mut C,
+    input: Input<'_, B>,
+    time: &dyn Time,
+    out: &mut Outbox<C::Job>,
+) -> Result<(), ActorError> {
+    if let Input::Message(msg) = &input
+        && let Some(run) = msg.run()
+        && run != core.run()
+    {
+        tracing::warn!(stream = %msg.stream(), run, "message of another run: dropped");
+        return Ok(());
+    }
+    core.on_input(input, time, out)
+}
+
+/// Receives everything `wake` brought and hands it to `core` (see the module's contract).
+fn take_inputs<T: Transport, C: ActorCore<T::Belief>>(
+    transport: &mut T,
+    core: &mut C,
+    wake: Wake,
+    time: &dyn Time,
+    out: &mut Outbox<C::Job>,
+) -> Result<(), ActorError> {
+    for &stream in core.subscriptions() {
+        let mut result = Ok(());
+        match stream.payload() {
+            PayloadKind::Bytes => {
+                let mut messages = Vec::new();
+                Msg::receive_from(transport, stream, |m| messages.push(m))?;
+                for msg in messages {
+                    deliver(core, Input::Message(msg), time, out)?;
+                }
+            }
+            PayloadKind::Frame if stream == Stream::DepthFrame => {
+                transport.receive_frames(|f: &crate::wire::DepthFrame| {
+                    if result.is_ok() {
+                        result = deliver(core, Input::Depth(f), time, out);
+                    }
+                })?;
+            }
+            PayloadKind::Frame => {
+                transport.receive_frames(|f: &crate::wire::RgbFrame| {
+                    if result.is_ok() {
+                        result = deliver(core, Input::Rgb(f), time, out);
+                    }
+                })?;
+            }
+            PayloadKind::Belief => {
+                if wake.contains(stream)
+                    && let Some(belief) = transport.receive_belief()?
+                {
+                    deliver(core, Input::Belief(belief), time, out)?;
+                }
+            }
+        }
+        result?;
+    }
+    Ok(())
+}
+
+/// One wake of `core` over `transport`, as [`run`] handles it: the inputs `wake` brought,
+/// [`ActorCore::after_inputs`], then the outbox sent.
+pub fn wake_once<T: Transport, C: ActorCore<T::Belief>>(
+    transport: &mut T,
+    core: &mut C,
+    wake: Wake,
+    time: &dyn Time,
+) -> Result<Flow, ActorError> {
+    let mut out = Outbox::new();
+    let taken = take_inputs(transport, core, wake, time, &mut out)
+        .and_then(|()| core.after_inputs(time, &mut out));
+    settle(core, taken, &mut out, transport, time)
+}
+
 /// Runs `core` on `transport` until it is done, `stop` is set, or an error.
-pub fn run<T: Transport, C: ActorCore<T>>(
+pub fn run<T: Transport, C: ActorCore<T::Belief>>(
     transport: &mut T,
     core: &mut C,
     stop: &AtomicBool,
@@ -129,16 +263,19 @@ pub fn run<T: Transport, C: ActorCore<T>>(
     for &stream in core.subscriptions() {
         transport.subscribe(stream)?;
     }
+    let time = RealTime::start();
     let pid = std::process::id();
     let mut seq = 0u64;
-    let mut beat = |t: &mut T| -> Result<Instant, ActorError> {
+    let mut beat = |t: &mut T| -> Result<Duration, ActorError> {
         t.send(&Heartbeat { actor, pid, seq })?;
         seq += 1;
-        Ok(Instant::now() + settings.heartbeat)
+        Ok(time.now() + settings.heartbeat)
     };
     let mut next_beat = beat(transport)?;
     tracing::info!(pid, "started");
-    if core.start(transport)? == Flow::Done {
+    let mut out = Outbox::new();
+    let started = core.start(&time, &mut out);
+    if settle(core, started, &mut out, transport, &time)? == Flow::Done {
         return Ok(Ended::Done);
     }
     loop {
@@ -147,17 +284,18 @@ pub fn run<T: Transport, C: ActorCore<T>>(
             return Ok(Ended::Stopped);
         }
         let timeout = next_beat
-            .saturating_duration_since(Instant::now())
+            .saturating_sub(time.now())
             .min(settings.stop_check);
         let wake = transport.wait(timeout)?;
-        if Instant::now() >= next_beat {
+        if time.now() >= next_beat {
             next_beat = beat(transport)?;
         }
-        if !wake.is_timeout() && core.on_wake(transport, wake)? == Flow::Done {
+        if !wake.is_timeout() && wake_once(transport, core, wake, &time)? == Flow::Done {
             tracing::info!("done");
             return Ok(Ended::Done);
         }
-        if core.on_tick(transport, Instant::now())? == Flow::Done {
+        let ticked = core.on_tick(&time, &mut out);
+        if settle(core, ticked, &mut out, transport, &time)? == Flow::Done {
             tracing::info!("done");
             return Ok(Ended::Done);
         }

@@ -24,6 +24,7 @@
 
 use rand::Rng;
 use robrl_actors::camera::schedule::{DEPTH_PER_STEP, RGB_PER_STEP, first_slot, frame_period_ns};
+use robrl_actors::camera::table::LayoutError;
 use robrl_actors::camera::{
     DepthScene, Edge, Illumination, NuisanceConfig, PasserBy, PersonInView, SlotContent,
     TableLayout, TableRenderer, render_depth,
@@ -31,9 +32,18 @@ use robrl_actors::camera::{
 use robrl_actors::seed::{Purpose, rng_for};
 use robrl_domains::workspace::{Spot, WorldState};
 
+use super::io::Loan;
 use crate::config::CameraConditions;
-use crate::transport::{Transport, TransportError};
+use crate::transport::TransportError;
 use crate::wire::{DepthFrame, RgbFrame};
+
+/// Why the cameras cannot film this workspace.
+#[derive(Debug, thiserror::Error)]
+pub enum SimCameraError {
+    /// The table of the workspace cannot be laid out.
+    #[error("simulated cameras: the table")]
+    Table(#[from] LayoutError),
+}
 
 /// A step's burst of frames.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -67,8 +77,8 @@ impl SimCameras {
         copies: u8,
         conditions: CameraConditions,
         fps: u32,
-    ) -> Result<Self, String> {
-        let layout = TableLayout::new(n_tools, usize::from(copies)).map_err(|e| e.to_string())?;
+    ) -> Result<Self, SimCameraError> {
+        let layout = TableLayout::new(n_tools, usize::from(copies))?;
         Ok(Self {
             seed,
             layout,
@@ -82,17 +92,29 @@ impl SimCameras {
         })
     }
 
-    /// Films step `(episode, step)` ending in `state`; `served`: per human, whether it took a
-    /// tool during the step (the one the robot faces then walks in and out of view). Publishes
-    /// the frames and returns their times.
-    pub fn film<T: Transport>(
+    /// The capture times of step `(episode, step)`'s burst (a pure function of the step and
+    /// the frame rate: what [`SimCameras::film`] stamps).
+    pub fn burst(&self, episode: u64, step: u64) -> Burst {
+        let slot0 = first_slot(episode, step);
+        let at = |i: u64| (slot0 + i) * self.period_ns;
+        Burst {
+            from_ns: at(0),
+            through_ns: at(DEPTH_PER_STEP - 1),
+        }
+    }
+
+    /// Films step `(episode, step)` ending in `state` into frames loaned from `loan` (rendered
+    /// in place); `served`: per human, whether it took a tool during the step (the one the
+    /// robot faces then walks in and out of view). The frames carry the times of
+    /// [`SimCameras::burst`].
+    pub fn film(
         &mut self,
-        t: &mut T,
+        loan: &mut dyn Loan,
         episode: u64,
         step: u64,
         state: &WorldState,
         served: &[bool],
-    ) -> Result<Burst, TransportError> {
+    ) -> Result<(), TransportError> {
         let slot0 = first_slot(episode, step);
         let at = |i: u64| (slot0 + i) * self.period_ns;
         let mut rng = rng_for(self.seed, episode, step, Purpose::Camera);
@@ -127,7 +149,7 @@ impl SimCameras {
                 ..DepthScene::EMPTY
             };
             let mut failed = None;
-            t.publish_frame(|f: &mut DepthFrame| {
+            loan.depth_frame(&mut |f: &mut DepthFrame| {
                 f.header.seq = slot0 + i;
                 f.header.timestamp_ns = at(i);
                 if let Err(e) =
@@ -160,7 +182,7 @@ impl SimCameras {
         for i in DEPTH_PER_STEP - RGB_PER_STEP..DEPTH_PER_STEP {
             let (renderer, noise) = (&mut self.renderer, &self.nuisance.rgb);
             let mut failed = None;
-            t.publish_frame(|f: &mut RgbFrame| {
+            loan.rgb_frame(&mut |f: &mut RgbFrame| {
                 f.header.seq = slot0 + i;
                 f.header.timestamp_ns = at(i);
                 if let Err(e) = renderer.render(&scene, &light, noise, &mut rng, &mut f.rgb) {
@@ -171,10 +193,7 @@ impl SimCameras {
                 tracing::error!(%e, "table frame not rendered");
             }
         }
-        Ok(Burst {
-            from_ns: at(0),
-            through_ns: at(DEPTH_PER_STEP - 1),
-        })
+        Ok(())
     }
 }
 

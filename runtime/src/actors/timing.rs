@@ -2,19 +2,10 @@
 //! `timings.json`) and their summary (what `robrl up` prints at the end).
 //!
 //! Guarantees: the summary is a pure function of the timings (medians take the lower middle of
-//! an even count; a summary of no steps is all zeros); [`wall_ns`] is the only wall-clock read
-//! of the hand-off figures, which compare stamps of two processes.
-
-use std::time::{SystemTime, UNIX_EPOCH};
+//! an even count; a summary of no steps is all zeros). The durations are measured on the
+//! shell's injected time ([`super::io::Time`]), the hand-off on its wall clock.
 
 use serde::Serialize;
-
-/// Nanoseconds since the Unix epoch on the wall clock (for cross-process hand-off figures).
-pub fn wall_ns() -> u64 {
-    SystemTime::now()
-        .duration_since(UNIX_EPOCH)
-        .map_or(0, |d| d.as_nanos() as u64)
-}
 
 /// Where one step's time went, as measured by the learner.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, serde::Deserialize)]

@@ -1,0 +1,202 @@
+//! The learner adapter without a transport: actions and observations in, beliefs, plan
+//! requests and episode summaries out, the journal and the results on disk.
+
+use robrl_domains::Otd;
+
+use super::*;
+use crate::actors::harness::{Harness, Sent, msgs, test_run, tiny_prior};
+use crate::actors::io::NoBelief;
+use crate::store::Journal;
+
+struct Run {
+    setup: RunSetup,
+    _files: crate::actors::harness::RunFiles,
+    _out: tempfile::TempDir,
+}
+
+fn run(tag: &str, episodes: u64) -> Run {
+    let (mut setup, files) = test_run(tag);
+    let out = tempfile::tempdir().expect("a temp dir");
+    setup.config.run.out = out.path().to_path_buf();
+    setup.config.run.episodes = episodes;
+    setup.config.learner.particles = 16;
+    setup.config.learner.attempts_per_particle = 4;
+    Run {
+        setup,
+        _files: files,
+        _out: out,
+    }
+}
+
+fn learner(run: &Run) -> Harness<LearnerActor<Otd>> {
+    Harness::new(
+        LearnerActor::new(&run.setup, Otd::with_order([0, 1, 2]), tiny_prior()).expect("builds"),
+    )
+}
+
+fn action(run: u64, episode: u32, step: u32) -> Msg {
+    Msg::ActionMsg(ActionMsg {
+        run,
+        episode,
+        step,
+        action: 0,
+        simulations: 64,
+        planning_us: 1_000,
+        hit_deadline: false,
+        missed_deadline: false,
+        belief_digest: 0,
+        handoff_ns: 0,
+    })
+}
+
+fn observation(run: u64, episode: u32, step: u32, terminal: bool) -> Msg {
+    Msg::Observation(Observation {
+        run,
+        episode,
+        step,
+        obs: vec![0, 1, 0, 0, 0],
+        reward: -1.0,
+        terminal,
+        source: crate::wire::ObservationSource::Perception,
+    })
+}
+
+/// The requests among `sent`, each with whether a belief of its step went out just before it.
+fn requests(sent: &[Sent]) -> Vec<((u32, u32), bool)> {
+    sent.iter()
+        .enumerate()
+        .filter_map(|(i, s)| match s {
+            Sent::Msg(Msg::PlanRequest(r)) => {
+                let belief_before = i > 0
+                    && matches!(&sent[i - 1], Sent::Belief(b)
+                        if crate::transport::BeliefSample::header(b).step == r.step
+                            && crate::transport::BeliefSample::header(b).episode == r.episode);
+                Some(((r.episode, r.step), belief_before))
+            }
+            _ => None,
+        })
+        .collect()
+}
+
+fn journal(run: &Run) -> Vec<StepRecord> {
+    let fingerprint = journal_fingerprint(&run.setup).expect("fingerprints");
+    let (_, records, _) =
+        Journal::open(&run.setup.out().join("journal.bin"), fingerprint).expect("opens");
+    records
+}
+
+#[test]
+fn the_learner_starts_by_publishing_the_belief_and_asking_for_step_0() {
+    let r = run("learn-start", 2);
+    let mut h = learner(&r);
+    let (flow, sent) = h.start::<NoBelief>().expect("starts");
+    assert_eq!(flow, Flow::Continue);
+    assert_eq!(requests(&sent), vec![((0, 0), true)]);
+}
+
+#[test]
+fn a_step_is_journaled_before_learning_and_the_next_step_is_asked_for() {
+    let r = run("learn-step", 2);
+    let run_id = r.setup.run;
+    let mut h = learner(&r);
+    h.start::<NoBelief>().expect("starts");
+    // The action alone completes nothing.
+    let (_, sent) = h
+        .messages::<NoBelief>([action(run_id, 0, 0)])
+        .expect("takes");
+    assert!(sent.is_empty());
+    let (flow, sent) = h
+        .messages::<NoBelief>([observation(run_id, 0, 0, false)])
+        .expect("learns");
+    assert_eq!(flow, Flow::Continue);
+    assert_eq!(requests(&sent), vec![((0, 1), true)]);
+    let records = journal(&r);
+    assert_eq!(records.len(), 1, "journaled");
+    assert_eq!((records[0].episode, records[0].step), (0, 0));
+    assert_eq!(h.core.core().cursor().step, 1);
+    // A history sample of the step just learned is ignored.
+    let (_, sent) = h
+        .messages::<NoBelief>([action(run_id, 0, 0), observation(run_id, 0, 0, false)])
+        .expect("ignores");
+    assert!(sent.is_empty());
+    assert_eq!(journal(&r).len(), 1);
+}
+
+#[test]
+fn an_invalid_observation_is_rejected_and_never_learned_from() {
+    let r = run("learn-reject", 2);
+    let run_id = r.setup.run;
+    let mut h = learner(&r);
+    h.start::<NoBelief>().expect("starts");
+    let mut bad = observation(run_id, 0, 0, false);
+    if let Msg::Observation(o) = &mut bad {
+        o.obs[0] = 999;
+    }
+    let (_, sent) = h
+        .messages::<NoBelief>([action(run_id, 0, 0), bad])
+        .expect("rejects");
+    assert!(sent.is_empty());
+    assert_eq!(h.core.rejected(), 1);
+    assert!(journal(&r).is_empty());
+}
+
+#[test]
+fn the_last_episode_ends_the_run_with_its_summary_and_results() {
+    let r = run("learn-end", 2);
+    let run_id = r.setup.run;
+    let mut h = learner(&r);
+    h.start::<NoBelief>().expect("starts");
+    let (flow, sent) = h
+        .messages::<NoBelief>([action(run_id, 0, 0), observation(run_id, 0, 0, true)])
+        .expect("ends episode 0");
+    assert_eq!(flow, Flow::Continue);
+    let done: Vec<&EpisodeDone> = msgs(&sent)
+        .into_iter()
+        .filter_map(|m| match m {
+            Msg::EpisodeDone(d) => Some(d),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(done.len(), 1);
+    assert_eq!(
+        (done[0].episode, done[0].steps, done[0].ret, done[0].last),
+        (0, 1, -1.0, false)
+    );
+    assert_eq!(requests(&sent), vec![((1, 0), true)], "episode 1 begins");
+    let (flow, sent) = h
+        .messages::<NoBelief>([action(run_id, 1, 0), observation(run_id, 1, 0, true)])
+        .expect("ends the run");
+    assert_eq!(flow, Flow::Done);
+    assert!(matches!(
+        msgs(&sent)[..],
+        [Msg::EpisodeDone(EpisodeDone { last: true, .. })]
+    ));
+    let results = crate::results::ExperimentResults::read_json(r.setup.out().join("results.json"))
+        .expect("results written");
+    assert_eq!(results.runs[0].returns, vec![-1.0, -1.0]);
+    assert!(r.setup.out().join("timings.json").exists());
+}
+
+#[test]
+fn a_restarted_learner_replays_its_journal_into_the_same_belief_and_asks_for_the_same_step() {
+    let r = run("learn-replay", 2);
+    let run_id = r.setup.run;
+    let mut first = learner(&r);
+    first.start::<NoBelief>().expect("starts");
+    let (_, learned) = first
+        .messages::<NoBelief>([action(run_id, 0, 0), observation(run_id, 0, 0, false)])
+        .expect("learns");
+    drop(first);
+    let mut second = learner(&r);
+    let (flow, replayed) = second.start::<NoBelief>().expect("replays");
+    assert_eq!(flow, Flow::Continue);
+    assert_eq!(requests(&replayed), vec![((0, 1), true)]);
+    let digest = |sent: &[Sent]| {
+        sent.iter().find_map(|s| match s {
+            Sent::Belief(b) => Some(crate::transport::BeliefSample::header(b).digest),
+            _ => None,
+        })
+    };
+    assert!(digest(&learned).is_some());
+    assert_eq!(digest(&learned), digest(&replayed), "the same belief");
+}
