@@ -10,8 +10,10 @@
 
 use rand::Rng;
 
+use super::geometry::{
+    BufferSizeError, DEPTH_FOCAL_PX, DEPTH_HEIGHT, DEPTH_PIXELS, DEPTH_WIDTH, PixelRect, check_len,
+};
 use super::noise::{DepthNoise, unit_noise};
-use super::{BufferSizeError, DEPTH_FOCAL_PX, DEPTH_HEIGHT, DEPTH_PIXELS, DEPTH_WIDTH, check_len};
 
 /// Nearest depth the sensor measures; nearer pixels read 0.
 pub const MIN_RANGE_MM: u16 = 250;
@@ -29,26 +31,6 @@ const PERSON_TOP_MM: f32 = 1400.0;
 const FLOOR_BELOW_AXIS_MM: f32 = 300.0;
 /// How much farther a body's sides are than its centre, in millimetres.
 const BODY_CURVATURE_MM: f32 = 120.0;
-
-/// An axis-aligned pixel rectangle, `x0..x1` by `y0..y1` (ends exclusive, clipped to the image).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub struct PixelRect {
-    /// First column.
-    pub x0: u16,
-    /// First row.
-    pub y0: u16,
-    /// One past the last column.
-    pub x1: u16,
-    /// One past the last row.
-    pub y1: u16,
-}
-
-impl PixelRect {
-    fn contains(&self, x: usize, y: usize) -> bool {
-        (usize::from(self.x0)..usize::from(self.x1)).contains(&x)
-            && (usize::from(self.y0)..usize::from(self.y1)).contains(&y)
-    }
-}
 
 /// A person facing the camera (the human coming to take a tool, or the one walking away).
 #[derive(Clone, Copy, Debug, PartialEq)]

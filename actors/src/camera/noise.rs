@@ -8,8 +8,7 @@
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 
-use super::depth::PixelRect;
-use super::{DEPTH_HEIGHT, DEPTH_WIDTH};
+use super::geometry::{DEPTH_HEIGHT, DEPTH_WIDTH, PixelRect};
 
 /// Mean of the sum of four uniform bytes.
 const IRWIN_HALL_MEAN: f32 = 510.0;

@@ -14,10 +14,10 @@
 
 use rand::Rng;
 
-use super::depth::{Edge, NearObject, PasserBy, PersonInView, PixelRect};
+use super::depth::{DepthScene, Edge, NearObject, PasserBy, PersonInView};
+use super::geometry::{DEPTH_HEIGHT, DEPTH_WIDTH, PixelRect};
 use super::noise::{Illumination, NuisanceConfig};
 use super::table::{SlotContent, TableLayout, TableScene};
-use super::{DEPTH_HEIGHT, DEPTH_WIDTH, DepthScene};
 use robrl_domains::workspace::MAX_HUMANS;
 
 /// Depth at which a person is at its bench, out of view of the delivery spot.

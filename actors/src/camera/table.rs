@@ -9,9 +9,10 @@
 
 use rand::Rng;
 
-use super::depth::PixelRect;
+use super::geometry::{
+    BufferSizeError, PixelRect, RGB_BYTES, RGB_CHANNELS, RGB_HEIGHT, RGB_WIDTH, check_len,
+};
 use super::noise::{Illumination, RgbNoise, unit_noise_pair};
-use super::{BufferSizeError, RGB_BYTES, RGB_CHANNELS, RGB_HEIGHT, RGB_WIDTH, check_len};
 
 /// Most slots a table has.
 pub const MAX_SLOTS: usize = 16;
