@@ -6,6 +6,7 @@
 //!   gaps, no frames) shared by both detectors.
 //! - [`steps`]: [`StepCounter`], each human's working step `w_step` from the depth camera.
 //! - [`table`]: [`TableDetector`], which tools are on the table (`t_table`) from the RGB camera.
+//! - [`table_error`]: [`TableError`], why a table frame gives no reading (both of the above).
 //! - [`observation`]: [`ObservationAssembler`], the domain's observation vector from `w_step`,
 //!   `t_table`, the robot's coordinates and the tracked basket `t_carry`.
 //!
@@ -21,6 +22,7 @@ pub mod reflectance;
 pub mod steps;
 pub mod stream;
 pub mod table;
+pub mod table_error;
 
 pub use config::{StepCounterConfig, TableDetectorConfig};
 pub use observation::{
@@ -29,7 +31,8 @@ pub use observation::{
 pub use reflectance::{Calibration, calibrate};
 pub use steps::{Approach, CountFault, DepthGarbage, DepthVerdict, StepCountError, StepCounter};
 pub use stream::{BlindCause, FrameMeta, StreamConfig, StreamFault, StreamHealth, StreamStats};
-pub use table::{TableDetector, TableError, TableReading, TableVerdict};
+pub use table::{TableDetector, TableReading, TableVerdict};
+pub use table_error::TableError;
 
 /// A configuration value out of its range.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

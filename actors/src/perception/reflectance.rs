@@ -5,11 +5,11 @@
 //! contrast, saturated) yields no statistics at all.
 
 use super::config::TableDetectorConfig;
-use super::table::TableError;
-use crate::camera::depth::PixelRect;
+use super::table_error::TableError;
 use crate::camera::table::{BLACK_PATCH, BLACK_REFLECTANCE, WHITE_PATCHES, WHITE_REFLECTANCE};
 use crate::camera::{
-    MAX_SLOTS, RGB_BYTES, RGB_CHANNELS, RGB_HEIGHT, RGB_WIDTH, SlotContent, TableLayout, TableScene,
+    MAX_SLOTS, PixelRect, RGB_BYTES, RGB_CHANNELS, RGB_HEIGHT, RGB_WIDTH, SlotContent, TableLayout,
+    TableScene,
 };
 
 /// Mean and largest per-channel standard deviation of the levels in `rect`.
