@@ -4,7 +4,7 @@
 //! non-negative integer (a spot, a room, a basket count, a stage, the time). A [`FeatureVec`]
 //! holds up to [`MAX_FEATURES`] of them inline, so it is `Copy`, hashes and compares fast, and
 //! never allocates on the planner's hot path. Unused slots are always zero, so equality and
-//! hashing only see the used prefix.
+//! hashing only see the used prefix. Decoding a longer sequence fails with [`TooManyFeatures`].
 
 use std::fmt;
 
@@ -81,12 +81,20 @@ impl From<FeatureVec> for Vec<u16> {
     }
 }
 
-impl TryFrom<Vec<u16>> for FeatureVec {
-    type Error = String;
+/// More values than a [`FeatureVec`] holds (a decoded vector from outside data).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, thiserror::Error)]
+#[error("{len} features, at most {MAX_FEATURES}")]
+pub struct TooManyFeatures {
+    /// Values given.
+    pub len: usize,
+}
 
-    fn try_from(values: Vec<u16>) -> Result<Self, String> {
+impl TryFrom<Vec<u16>> for FeatureVec {
+    type Error = TooManyFeatures;
+
+    fn try_from(values: Vec<u16>) -> Result<Self, TooManyFeatures> {
         if values.len() > MAX_FEATURES {
-            return Err(format!("{} features, at most {MAX_FEATURES}", values.len()));
+            return Err(TooManyFeatures { len: values.len() });
         }
         Ok(FeatureVec::from_slice(&values))
     }

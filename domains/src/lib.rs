@@ -7,6 +7,8 @@
 //!   with `robrl_actors::planner` (see the example there).
 //! - [`FactoredPomdp`]: the paper's factored view, the known robot dynamics `T_r` and
 //!   observation `O_r`, which features are learned, and the prior over hypotheses.
+//! - [`SimulatedDomain`]: a factored domain on the shared [`workspace`] simulation; its
+//!   [`Pomdp`] is one impl for every such domain (execute the macro-action, then conclude).
 //! - [`Otd`] (Ordered-Tools-Delivery) and [`Speedy`] (Speedy-Tools-Delivery), exactly as
 //!   `SPEC.md` sections 1-3 pin them down, on the shared [`workspace`] simulation.
 //!
@@ -21,7 +23,7 @@ pub mod speedy;
 pub mod workspace;
 
 pub use factored::FactoredPomdp;
-pub use features::{FeatureSpec, FeatureVec, MAX_FEATURES};
+pub use features::{FeatureSpec, FeatureVec, MAX_FEATURES, TooManyFeatures};
 pub use otd::{DomainError, Otd, permutations};
 pub use pomdp::{Action, Pomdp, Transition, discounted_return};
 pub use simulated::SimulatedDomain;

@@ -9,21 +9,14 @@ use rand::Rng;
 
 use crate::factored::FactoredPomdp;
 use crate::features::{FeatureSpec, FeatureVec};
-use crate::pomdp::{Action, Pomdp, Transition};
-use crate::simulated::SimulatedDomain;
+use crate::pomdp::{Action, Transition};
+use crate::simulated::{SimulatedDomain, known_robot_transition};
 use crate::workspace::{
-    HumanSpec, Layout, MAX_TOOLS, MacroAction, MacroOutcome, OTD_STAGE_DURATION, Spot,
-    WorkspaceConfig, WorldState, macro_duration,
+    HumanSpec, Layout, MAX_TOOLS, MacroAction, MacroOutcome, OTD_STAGE_DURATION, WorkspaceConfig,
+    WorldState,
 };
 
-/// Reward for a delivery that advanced the human's stage.
-pub const DELIVERY_REWARD: f64 = 100.0;
-/// Discount factor of both domains.
-pub const GAMMA: f64 = 0.95;
-/// Macro steps per episode at most.
-pub const HORIZON: usize = 20;
-/// Cardinality given to the time feature (it is never predicted by a network).
-pub const TIME_CARDINALITY: u16 = 1024;
+pub use crate::simulated::{DELIVERY_REWARD, GAMMA, HORIZON, TIME_CARDINALITY};
 
 /// Errors building a domain from user input.
 #[derive(Debug, thiserror::Error, PartialEq)]
@@ -181,50 +174,6 @@ pub fn permutations(n: usize) -> Vec<Vec<u32>> {
     out
 }
 
-impl Pomdp for Otd {
-    type State = WorldState;
-    type Obs = FeatureVec;
-
-    fn num_actions(&self) -> usize {
-        self.workspace.num_actions()
-    }
-
-    fn discount(&self) -> f64 {
-        GAMMA
-    }
-
-    fn horizon(&self) -> usize {
-        HORIZON
-    }
-
-    fn sample_initial_state<R: Rng + ?Sized>(&self, _rng: &mut R) -> WorldState {
-        self.workspace.initial_state()
-    }
-
-    fn step<R: Rng + ?Sized>(
-        &self,
-        state: &WorldState,
-        action: Action,
-        rng: &mut R,
-    ) -> Transition<WorldState, FeatureVec> {
-        let macro_action = self
-            .workspace
-            .macro_action(action)
-            .expect("action index in range");
-        let mut next = *state;
-        let outcome = self.workspace.execute(&mut next, macro_action);
-        self.conclude(state, macro_action, &next, &outcome, rng)
-    }
-
-    fn action_name(&self, action: Action) -> String {
-        match self.workspace.macro_action(action) {
-            Some(MacroAction::GetTool(i)) => format!("Get{i}"),
-            Some(MacroAction::Deliver(_)) => "Deliver".to_string(),
-            None => format!("a{action}"),
-        }
-    }
-}
-
 impl SimulatedDomain for Otd {
     fn workspace(&self) -> &WorkspaceConfig {
         &self.workspace
@@ -355,21 +304,4 @@ impl FactoredPomdp for Otd {
     fn is_terminal(&self, next: &FeatureVec) -> bool {
         usize::from(next.get(self.stage_index())) >= self.n_tools()
     }
-}
-
-/// `T_r` on features `[spot, t, room, ...]`: drive to the macro-action's goal.
-pub(crate) fn known_robot_transition(
-    workspace: &WorkspaceConfig,
-    state: &FeatureVec,
-    action: Action,
-) -> FeatureVec {
-    let macro_action = workspace.macro_action(action).expect("action in range");
-    let spot = Spot::from_index(state.get(0)).expect("a valid spot feature");
-    let duration = macro_duration(workspace.layout, spot, state.get(1), macro_action);
-    let goal = macro_action.goal();
-    let mut next = *state;
-    next.set(0, goal.index());
-    next.set(1, state.get(1) + duration);
-    next.set(2, workspace.layout.room(goal));
-    next
 }

@@ -21,11 +21,11 @@ use rand::Rng;
 
 use crate::factored::FactoredPomdp;
 use crate::features::{FeatureSpec, FeatureVec};
-use crate::otd::{
-    DELIVERY_REWARD, DomainError, GAMMA, HORIZON, TIME_CARDINALITY, known_robot_transition,
+use crate::otd::DomainError;
+use crate::pomdp::{Action, Transition};
+use crate::simulated::{
+    DELIVERY_REWARD, SimulatedDomain, TIME_CARDINALITY, known_robot_transition,
 };
-use crate::pomdp::{Action, Pomdp, Transition};
-use crate::simulated::SimulatedDomain;
 use crate::workspace::{HumanSpec, Layout, MacroAction, MacroOutcome, WorkspaceConfig, WorldState};
 
 /// The speed set `S` (stage durations in primitive steps).
@@ -157,50 +157,6 @@ impl Speedy {
             FAST_WAIT_PENALTY
         } else {
             SLOW_WAIT_PENALTY
-        }
-    }
-}
-
-impl Pomdp for Speedy {
-    type State = WorldState;
-    type Obs = FeatureVec;
-
-    fn num_actions(&self) -> usize {
-        self.workspace.num_actions()
-    }
-
-    fn discount(&self) -> f64 {
-        GAMMA
-    }
-
-    fn horizon(&self) -> usize {
-        HORIZON
-    }
-
-    fn sample_initial_state<R: Rng + ?Sized>(&self, _rng: &mut R) -> WorldState {
-        self.workspace.initial_state()
-    }
-
-    fn step<R: Rng + ?Sized>(
-        &self,
-        state: &WorldState,
-        action: Action,
-        rng: &mut R,
-    ) -> Transition<WorldState, FeatureVec> {
-        let macro_action = self
-            .workspace
-            .macro_action(action)
-            .expect("action index in range");
-        let mut next = *state;
-        let outcome = self.workspace.execute(&mut next, macro_action);
-        self.conclude(state, macro_action, &next, &outcome, rng)
-    }
-
-    fn action_name(&self, action: Action) -> String {
-        match self.workspace.macro_action(action) {
-            Some(MacroAction::GetTool(i)) => format!("Get{i}"),
-            Some(MacroAction::Deliver(j)) => format!("Del{j}"),
-            None => format!("a{action}"),
         }
     }
 }
