@@ -173,42 +173,6 @@ impl Belief {
         self.distinct_networks() * per_set * std::mem::size_of::<f32>()
     }
 
-    /// Particle `index` moved to `next`, with its own networks after one SGD step on
-    /// `(s, a, s', o)`.
-    #[allow(clippy::too_many_arguments)]
-    fn learned<D: FactoredPomdp, R: Rng + ?Sized>(
-        &self,
-        model: &BaModel<D>,
-        index: usize,
-        action: Action,
-        next: FeatureVec,
-        obs: &FeatureVec,
-        settings: &BeliefSettings,
-        scratch: &mut ModelScratch,
-        rng: &mut R,
-    ) -> Particle {
-        let particle = &self.particles[index];
-        let s = &particle.state.features;
-        let nets = learn(
-            model,
-            &particle.state.nets,
-            s,
-            action,
-            &next,
-            obs,
-            settings,
-            scratch,
-            rng,
-        );
-        Particle {
-            state: BaState {
-                features: next,
-                nets,
-            },
-            initial: particle.initial,
-        }
-    }
-
     /// The rejection-sampling update after the real step `(action, obs)`.
     pub fn update<'e, D: FactoredPomdp, R: Rng + ?Sized>(
         &mut self,
@@ -220,6 +184,12 @@ impl Belief {
     ) -> UpdateStats {
         let evidence = evidence.into();
         let obs = evidence.obs;
+        let real = RealStep {
+            model,
+            action,
+            obs,
+            learning_rate: settings.learning_rate,
+        };
         let target = self.particles.len();
         let cap = settings
             .attempts_per_particle
@@ -251,16 +221,7 @@ impl Belief {
             }
             model.sample_observation(s, action, &next, nets, &mut candidate, &mut scratch, rng);
             if candidate == *obs {
-                accepted.push(self.learned(
-                    model,
-                    index,
-                    action,
-                    next,
-                    obs,
-                    settings,
-                    &mut scratch,
-                    rng,
-                ));
+                accepted.push(real.learned(&self.particles[index], next, &mut scratch, rng));
             } else if matched_known.len() < target {
                 matched_known.push((index, next));
             }
@@ -274,16 +235,7 @@ impl Belief {
                 matched_known
             };
             for (index, next) in pool {
-                accepted.push(self.learned(
-                    model,
-                    index,
-                    action,
-                    next,
-                    obs,
-                    settings,
-                    &mut scratch,
-                    rng,
-                ));
+                accepted.push(real.learned(&self.particles[index], next, &mut scratch, rng));
             }
         }
         if accepted.len() < target {
@@ -299,29 +251,41 @@ impl Belief {
     }
 }
 
-/// A copy of `nets` after one SGD step on `(s, a, s', o)`.
-#[allow(clippy::too_many_arguments)]
-fn learn<D: FactoredPomdp, R: Rng + ?Sized>(
-    model: &BaModel<D>,
-    nets: &Arc<ParticleNets>,
-    state: &FeatureVec,
+/// The real step `(a, o)` of one update, which every accepted or kept proposal learns from.
+struct RealStep<'a, D: FactoredPomdp> {
+    model: &'a BaModel<D>,
     action: Action,
-    next: &FeatureVec,
-    obs: &FeatureVec,
-    settings: &BeliefSettings,
-    scratch: &mut ModelScratch,
-    rng: &mut R,
-) -> Arc<ParticleNets> {
-    let mut own = ParticleNets::clone(nets);
-    let lr = settings.learning_rate;
-    let spec = model.spec();
-    spec.encode_transition_input(state, action, &mut scratch.input);
-    spec.encode_transition_targets(state, next, &mut scratch.classes);
-    own.transition
-        .sgd_step(&scratch.input, &scratch.classes, lr, rng, &mut scratch.net);
-    spec.encode_observation_input(state, action, next, &mut scratch.input);
-    spec.encode_observation_targets(obs, &mut scratch.classes);
-    own.observation
-        .sgd_step(&scratch.input, &scratch.classes, lr, rng, &mut scratch.net);
-    Arc::new(own)
+    obs: &'a FeatureVec,
+    learning_rate: f32,
+}
+
+impl<D: FactoredPomdp> RealStep<'_, D> {
+    /// `particle` moved to `next`, with its own copy of the networks after one SGD step on
+    /// `(s, a, s', o)` (the transition net, then the observation net).
+    fn learned<R: Rng + ?Sized>(
+        &self,
+        particle: &Particle,
+        next: FeatureVec,
+        scratch: &mut ModelScratch,
+        rng: &mut R,
+    ) -> Particle {
+        let state = &particle.state.features;
+        let mut own = ParticleNets::clone(&particle.state.nets);
+        let (lr, spec) = (self.learning_rate, self.model.spec());
+        spec.encode_transition_input(state, self.action, &mut scratch.input);
+        spec.encode_transition_targets(state, &next, &mut scratch.classes);
+        own.transition
+            .sgd_step(&scratch.input, &scratch.classes, lr, rng, &mut scratch.net);
+        spec.encode_observation_input(state, self.action, &next, &mut scratch.input);
+        spec.encode_observation_targets(self.obs, &mut scratch.classes);
+        own.observation
+            .sgd_step(&scratch.input, &scratch.classes, lr, rng, &mut scratch.net);
+        Particle {
+            state: BaState {
+                features: next,
+                nets: Arc::new(own),
+            },
+            initial: particle.initial,
+        }
+    }
 }
