@@ -372,7 +372,7 @@ impl Bench {
         before: &WorldState,
         after: &WorldState,
         action: MacroAction,
-    ) -> Result<FeatureVec, String> {
+    ) -> Result<FeatureVec, Refusal> {
         let (old_table, new_table) = (self.table_of(domain, before), self.table_of(domain, after));
         self.counter.watch(None, self.now_ns).expect("nobody");
         for _ in 0..8 {
@@ -410,15 +410,8 @@ impl Bench {
         for _ in 0..6 {
             self.frame(&DepthScene::EMPTY, &new_table);
         }
-        let w_step = self
-            .counter
-            .counts_through(self.now_ns)
-            .map_err(|e| e.to_string())?
-            .to_vec();
-        let stable = self
-            .detector
-            .stable_through(self.now_ns)
-            .map_err(|e| e.to_string())?;
+        let w_step = self.counter.counts_through(self.now_ns)?.to_vec();
+        let stable = self.detector.stable_through(self.now_ns)?;
         let mut on_table = vec![0u8; domain.workspace().n_tools];
         stable.counts_into(&mut on_table);
         let input = StepPerception {
@@ -427,11 +420,20 @@ impl Bench {
             on_table: &on_table,
             taken_tools: &[],
         };
-        assembler.assemble(&input).map_err(|e| match e {
-            AssemblyError::AmbiguousTakenTool { .. } => "ambiguous".to_string(),
-            other => other.to_string(),
-        })
+        Ok(assembler.assemble(&input)?)
     }
+}
+
+/// Why the bench's step gives no observation: the step count, the table reading or the
+/// assembly refused.
+#[derive(Debug, thiserror::Error)]
+enum Refusal {
+    #[error(transparent)]
+    Steps(#[from] StepCountError),
+    #[error(transparent)]
+    Table(#[from] TableError),
+    #[error(transparent)]
+    Assembly(#[from] AssemblyError),
 }
 
 /// Random episodes of `domain` seen only through rendered frames: every observation that reaches
@@ -470,7 +472,13 @@ fn end_to_end<D: SimulatedDomain>(
                     assembled += 1;
                 }
                 Err(reason) => {
-                    assert_eq!(reason, "ambiguous", "unexpected refusal");
+                    assert!(
+                        matches!(
+                            reason,
+                            Refusal::Assembly(AssemblyError::AmbiguousTakenTool { .. })
+                        ),
+                        "unexpected refusal: {reason}"
+                    );
                     refused += 1;
                     break;
                 }
@@ -539,7 +547,7 @@ fn a_frozen_depth_camera_during_a_delivery_yields_no_observation() {
         );
         if served {
             let reason = result.expect_err("a frozen camera must not give a count");
-            assert!(reason.contains("unreliable"), "{reason}");
+            assert!(reason.to_string().contains("unreliable"), "{reason}");
             assert!(matches!(
                 bench.counter.count(0),
                 Err(StepCountError::Compromised { human: 0, .. })
