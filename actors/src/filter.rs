@@ -26,11 +26,16 @@ pub struct FilterStats {
 impl FilterStats {
     /// Accepted proposals per attempt.
     pub fn acceptance_rate(&self) -> f64 {
-        if self.attempts == 0 {
-            0.0
-        } else {
-            self.accepted as f64 / self.attempts as f64
-        }
+        acceptance_rate(self.accepted, self.attempts)
+    }
+}
+
+/// `accepted / attempts` of a rejection sampler, 0 before any attempt.
+pub fn acceptance_rate(accepted: u64, attempts: u64) -> f64 {
+    if attempts == 0 {
+        0.0
+    } else {
+        accepted as f64 / attempts as f64
     }
 }
 

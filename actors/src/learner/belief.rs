@@ -21,6 +21,7 @@ use robrl_domains::{Action, FactoredPomdp, FeatureVec, Pomdp};
 use serde::{Deserialize, Serialize};
 
 use super::model::{BaModel, BaState, ModelScratch, ParticleNets};
+use crate::filter::acceptance_rate;
 
 /// Settings of the belief.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -81,11 +82,7 @@ pub struct UpdateStats {
 impl UpdateStats {
     /// Accepted proposals per attempt.
     pub fn acceptance_rate(&self) -> f64 {
-        if self.attempts == 0 {
-            0.0
-        } else {
-            self.accepted as f64 / self.attempts as f64
-        }
+        acceptance_rate(self.accepted, self.attempts)
     }
 }
 
