@@ -160,10 +160,10 @@ mod tests {
     #[test]
     fn action_names_say_deliver_with_one_human_and_name_the_human_with_two() {
         let otd = Otd::with_order([0, 1, 2]);
-        let names: Vec<String> = (0..otd.num_actions()).map(|a| otd.action_name(a)).collect();
+        let names: Vec<_> = (0..otd.num_actions()).map(|a| otd.action_name(a)).collect();
         assert_eq!(names, ["Get0", "Get1", "Get2", "Deliver"]);
         let std = Speedy::new(&[10, 20]).expect("valid");
-        let names: Vec<String> = (0..std.num_actions()).map(|a| std.action_name(a)).collect();
+        let names: Vec<_> = (0..std.num_actions()).map(|a| std.action_name(a)).collect();
         assert_eq!(names, ["Get0", "Get1", "Get2", "Del0", "Del1"]);
         assert_eq!(std.action_name(99), "a99");
     }
