@@ -22,7 +22,7 @@ use robrl_actors::learner::{BaModel, BaState, Belief, BeliefSettings, NetSpec};
 use robrl_actors::planner::{Pomcp, PomcpConfig};
 use robrl_actors::seed::{Purpose, rng_for};
 use robrl_domains::{FactoredPomdp, FeatureVec, Pomdp, Speedy, discounted_return};
-use robrl_runtime::experiment::spec::HUMAN_CLOCKS_PARAM;
+use robrl_runtime::domain::HUMAN_CLOCKS_PARAM;
 
 const OPTIMAL: &str = "0,0,3,4,1,1,3,4,2,2,3,4";
 

@@ -7,8 +7,9 @@ use clap::{Args, Parser, Subcommand};
 
 use robrl_actors::learner::prior::PriorTraining;
 
+use crate::domain::{DomainKind, World, WorldError, WorldParams};
 use crate::experiment::spec::{parse_list, positive};
-use crate::experiment::{AgentKind, DomainKind, ExperimentSpec, UsageError, World};
+use crate::experiment::{AgentKind, ExperimentSpec, UsageError};
 
 /// robrl: on-robot Bayesian reinforcement learning for POMDPs.
 #[derive(Debug, Parser)]
@@ -319,7 +320,7 @@ pub struct BenchArgs {
 impl ExperimentArgs {
     /// Checks every argument; the first bad one is named in the error.
     pub fn validate(&self) -> Result<ExperimentSpec, UsageError> {
-        let domain = DomainKind::parse(&self.domain)?;
+        let domain = parse_domain(&self.domain)?;
         let mut agents = Vec::new();
         for name in self.agent.split(',') {
             let agent = AgentKind::parse(name.trim())?;
@@ -332,7 +333,21 @@ impl ExperimentArgs {
             Some(text) => parse_list("truth", text)?,
             None => domain.default_truth(),
         };
-        let world = World::build(domain, &truth)?;
+        let params = WorldParams {
+            truth: Some(truth.clone()),
+            p_correct: self.p_correct,
+            human_clocks: self.human_clocks,
+            ..WorldParams::new(domain)
+        };
+        let (world, _) = params.check().map_err(|e| world_usage(e, "p-correct"))?;
+        let prior_params = WorldParams {
+            p_correct: self.prior_p_correct.unwrap_or(self.p_correct),
+            human_clocks: self.human_clocks,
+            ..WorldParams::new(domain)
+        };
+        let (prior_world, _) = prior_params
+            .check()
+            .map_err(|e| world_usage(e, "prior-p-correct"))?;
         let runs = positive("runs", self.runs)?;
         let episodes = positive("episodes", self.episodes)?;
         if episodes > 10_000 {
@@ -352,13 +367,6 @@ impl ExperimentArgs {
             None => None,
         };
         let jobs = jobs_or_cores(self.jobs)?;
-        let world = world
-            .with_p_correct("p-correct", self.p_correct)?
-            .with_human_clocks("human-clocks", self.human_clocks)?;
-        let prior_p = self.prior_p_correct.unwrap_or(self.p_correct);
-        let prior_world = World::build(domain, &domain.default_truth())
-            .and_then(|w| w.with_p_correct("prior-p-correct", prior_p))?
-            .with_human_clocks("human-clocks", self.human_clocks)?;
         let attempts_per_particle = positive("attempts", self.attempts)?;
         let learners = agents
             .iter()
@@ -437,7 +445,7 @@ pub struct PriorCommand {
 impl PriorCommandArgs {
     /// Checks every argument.
     pub fn validate(&self) -> Result<PriorCommand, UsageError> {
-        let domain = DomainKind::parse(&self.domain)?;
+        let domain = parse_domain(&self.domain)?;
         let variant = robrl_actors::learner::Variant::parse(&self.variant).ok_or_else(|| {
             UsageError::new(
                 "variant",
@@ -459,9 +467,13 @@ impl PriorCommandArgs {
             }
             DomainKind::Std => domain.default_truth(),
         };
-        let world = World::build(domain, &truth)?
-            .with_p_correct("p-correct", self.p_correct)?
-            .with_human_clocks("human-clocks", self.human_clocks)?;
+        let params = WorldParams {
+            truth: Some(truth),
+            p_correct: self.p_correct,
+            human_clocks: self.human_clocks,
+            ..WorldParams::new(domain)
+        };
+        let (world, _) = params.check().map_err(|e| world_usage(e, "p-correct"))?;
         if self.out.is_dir() {
             return Err(UsageError::new(
                 "out",
@@ -476,4 +488,20 @@ impl PriorCommandArgs {
             jobs: jobs_or_cores(self.jobs)?,
         })
     }
+}
+
+/// `--domain`.
+fn parse_domain(text: &str) -> Result<DomainKind, UsageError> {
+    text.parse()
+        .map_err(|e: crate::names::UnknownName| UsageError::new("domain", e.to_string()))
+}
+
+/// A world error as the usage error of its flag (`p_correct` names the accuracy's flag).
+fn world_usage(error: WorldError, p_correct: &'static str) -> UsageError {
+    let arg = match error {
+        WorldError::Truth(_) => "truth",
+        WorldError::PCorrect(_) | WorldError::NoImperfectObservations => p_correct,
+        WorldError::NoHumanClocks => "human-clocks",
+    };
+    UsageError::new(arg, error.to_string())
 }

@@ -12,8 +12,9 @@ use robrl_runtime::bench;
 use robrl_runtime::cli::{
     ActorArgs, BenchArgs, Cli, Command, ExperimentArgs, PriorCommandArgs, ReportArgs, UpArgs,
 };
+use robrl_runtime::domain::{DomainKind, World};
 use robrl_runtime::experiment::output::{prepare_out_dir, write_outputs};
-use robrl_runtime::experiment::{AgentKind, Progress, UsageError, World, run_experiment};
+use robrl_runtime::experiment::{AgentKind, Progress, UsageError, run_experiment};
 use robrl_runtime::report::episode_table;
 use robrl_runtime::store::prior::{Provenance, write_prior};
 
@@ -224,9 +225,7 @@ fn bench_command(args: &BenchArgs) -> anyhow::Result<()> {
             Ok(())
         }
         "learner" => {
-            let training = args
-                .prior
-                .validate(robrl_runtime::experiment::DomainKind::Otd)?;
+            let training = args.prior.validate(DomainKind::Otd)?;
             if args.particles == 0 {
                 return Err(UsageError::new("particles", "must be at least 1").into());
             }

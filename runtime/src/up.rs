@@ -25,7 +25,7 @@ use tokio::sync::mpsc;
 
 use crate::actors::belief_arena::max_arena_floats;
 use crate::config::Config;
-use crate::experiment::World;
+use crate::domain::World;
 use crate::store::prior::{Provenance, load_or_train};
 use crate::supervisor::{
     ActorCommand, BeforeRespawn, EpisodeStatus, HookError, Input, Outcome, Supervisor, stop_signals,
@@ -73,10 +73,10 @@ pub fn up(config: &Config, progress: &dyn PriorProgress) -> Result<UpReport> {
             "removed shared memory of killed runs"
         );
     }
-    let world = config.run.world().map_err(|e| anyhow::anyhow!("{e}"))?;
-    match &world {
-        World::Otd(d) => prepare_prior(config, &world, d, progress)?,
-        World::Std(d) => prepare_prior(config, &world, d, progress)?,
+    let world = config.run.world();
+    match world {
+        World::Otd(d) => prepare_prior(config, world, d, progress)?,
+        World::Std(d) => prepare_prior(config, world, d, progress)?,
     }
     let prefix = RunPrefix::unique(RUN_TAG)?;
     let resolved = out.join("config.toml");

@@ -38,7 +38,7 @@ use robrl_domains::workspace::{MAX_TOOLS, Spot};
 use super::io::{Input, Loan, Msg, Outbox, Time};
 use super::setup::RunSetup;
 use super::shell::{ActorCore, ActorError, Flow};
-use crate::experiment::DomainKind;
+use crate::domain::DomainKind;
 use crate::store::StateFile;
 use crate::wire::Actor;
 use crate::wire::{

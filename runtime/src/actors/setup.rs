@@ -9,16 +9,13 @@ use robrl_actors::learner::prior::{PriorEnsemble, PriorHeader, expected_header};
 use robrl_domains::FactoredPomdp;
 
 use crate::config::Config;
-use crate::experiment::{UsageError, World};
+use crate::domain::World;
 use crate::store::prior::{PriorStoreError, cache_path, read_prior};
 use crate::wire::RunPrefix;
 
 /// Why a run's setup cannot be had.
 #[derive(Debug, thiserror::Error)]
 pub enum SetupError {
-    /// The config's world cannot be built.
-    #[error("the run's world")]
-    World(#[source] UsageError),
     /// The run's prior cannot be read.
     #[error("the run's prior")]
     Prior(#[from] PriorStoreError),
@@ -40,7 +37,7 @@ pub struct RunSetup {
 impl RunSetup {
     /// The run of `config` under `prefix`.
     pub fn new(config: Config, prefix: RunPrefix) -> Result<Self, SetupError> {
-        let world = config.run.world().map_err(SetupError::World)?;
+        let world = config.run.world().clone();
         let run = run_id(&prefix);
         Ok(Self {
             config,

@@ -78,7 +78,7 @@ use std::time::Duration;
 
 use robrl_actors::learner::prior::PriorTraining;
 
-use crate::experiment::DomainKind;
+use crate::domain::{DomainKind, World};
 use crate::wire::Actor;
 
 pub use error::{ConfigError, Location, Origin};
@@ -162,13 +162,14 @@ pub struct RunSettings {
     pub out: PathBuf,
     /// Whether the STD state carries the humans' clocks (experimental, not SPEC 3).
     pub human_clocks: bool,
+    /// The true world of `domain`, `truth` and `human_clocks`, built once when they were checked.
+    world: World,
 }
 
 impl RunSettings {
-    /// The true world of the run (checked when the config was).
-    pub fn world(&self) -> Result<crate::experiment::World, crate::experiment::UsageError> {
-        crate::experiment::World::build(self.domain, &self.truth)?
-            .with_human_clocks("run.human_clocks", self.human_clocks)
+    /// The true world of the run (built when the config was checked).
+    pub fn world(&self) -> &World {
+        &self.world
     }
 }
 

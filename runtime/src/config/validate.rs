@@ -15,7 +15,7 @@ use super::{
     ActorSettings, CameraConditions, Config, LearnerSettings, ObservationMode, Overrides,
     PerceptionSettings, PlannerSettings, RunSettings, SupervisorSettings, WorldMode, WorldSettings,
 };
-use crate::experiment::{DomainKind, World};
+use crate::domain::{DomainKind, WorldError, WorldParams};
 use crate::wire::Actor;
 
 /// A checked value that is out of range: its key path and why.
@@ -94,21 +94,19 @@ pub(crate) fn check(raw: &RawConfig) -> Result<Config, Bad> {
 }
 
 fn check_run(raw: &RawRun) -> Result<RunSettings, Bad> {
-    let domain = match raw.domain.as_str() {
-        "otd" => DomainKind::Otd,
-        "std" => DomainKind::Std,
-        other => {
-            return Err(bad(
-                "run.domain",
-                format!("unknown domain '{other}' (expected otd or std)"),
-            ));
-        }
+    let domain: DomainKind = raw
+        .domain
+        .parse()
+        .map_err(|e: crate::names::UnknownName| bad("run.domain", e.to_string()))?;
+    let params = WorldParams {
+        truth: raw.truth.clone(),
+        human_clocks: raw.human_clocks,
+        ..WorldParams::new(domain)
     };
-    let truth = raw.truth.clone().unwrap_or_else(|| domain.default_truth());
-    let world = World::build(domain, &truth).map_err(|e| bad("run.truth", e.reason))?;
-    world
-        .with_human_clocks("run.human_clocks", raw.human_clocks)
-        .map_err(|e| bad("run.human_clocks", e.reason))?;
+    let (world, truth) = params.check().map_err(|e| match e {
+        WorldError::NoHumanClocks => bad("run.human_clocks", e.to_string()),
+        _ => bad("run.truth", e.to_string()),
+    })?;
     non_empty("run.out", &raw.out)?;
     Ok(RunSettings {
         domain,
@@ -117,6 +115,7 @@ fn check_run(raw: &RawRun) -> Result<RunSettings, Bad> {
         seed: raw.seed,
         out: raw.out.clone(),
         human_clocks: raw.human_clocks,
+        world,
     })
 }
 
@@ -285,10 +284,7 @@ fn check_perception(
     raw.depth
         .validate()
         .map_err(|e| bad("perception.depth", e.to_string()))?;
-    let n_tools = run
-        .world()
-        .map_err(|e| bad("run.truth", e.reason))?
-        .n_tools();
+    let n_tools = run.world().n_tools();
     raw.table
         .validate(n_tools)
         .map_err(|e| bad("perception.table", e.to_string()))?;

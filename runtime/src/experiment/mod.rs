@@ -8,4 +8,4 @@ pub mod run;
 pub mod spec;
 
 pub use run::{Progress, Silent, run_experiment};
-pub use spec::{AgentKind, DomainKind, ExperimentSpec, UsageError, World};
+pub use spec::{AgentKind, ExperimentSpec, UsageError};

@@ -16,7 +16,8 @@ use robrl_actors::learner::{BeliefSettings, Variant};
 use robrl_actors::planner::PomcpConfig;
 use robrl_domains::FactoredPomdp;
 
-use super::spec::{AgentKind, ExperimentSpec, World};
+use super::spec::{AgentKind, ExperimentSpec};
+use crate::domain::World;
 use crate::results::{ExperimentResults, RunResult};
 use crate::store::prior::{Provenance, load_or_train, read_prior};
 

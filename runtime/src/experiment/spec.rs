@@ -30,7 +30,8 @@ use std::time::Duration;
 
 use robrl_actors::learner::Variant;
 use robrl_actors::learner::prior::PriorTraining;
-use robrl_domains::{DomainError, Otd, Speedy};
+
+use crate::domain::{DomainKind, World};
 
 /// A user error in the arguments: the argument's name and what is wrong with it.
 #[derive(Debug, thiserror::Error, PartialEq)]
@@ -48,62 +49,6 @@ impl UsageError {
         Self {
             arg,
             reason: reason.into(),
-        }
-    }
-}
-
-/// Which domain an experiment runs on.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum DomainKind {
-    /// Ordered-Tools-Delivery.
-    Otd,
-    /// Speedy-Tools-Delivery.
-    Std,
-}
-
-impl DomainKind {
-    /// Parses `otd` or `std`.
-    pub fn parse(text: &str) -> Result<Self, UsageError> {
-        match text {
-            "otd" => Ok(Self::Otd),
-            "std" => Ok(Self::Std),
-            other => Err(UsageError::new(
-                "domain",
-                format!("unknown domain '{other}' (expected otd or std)"),
-            )),
-        }
-    }
-
-    /// Name as on the command line.
-    pub fn name(self) -> &'static str {
-        match self {
-            Self::Otd => "otd",
-            Self::Std => "std",
-        }
-    }
-
-    /// The default truth of the domain.
-    pub fn default_truth(self) -> Vec<u32> {
-        match self {
-            Self::Otd => vec![0, 1, 2],
-            Self::Std => vec![10, 20],
-        }
-    }
-
-    /// Random-policy transitions per prior member: STD's later stages are rare under a random
-    /// policy, and with 3000 the nets invent deliveries there (README, "Prior data size").
-    pub fn default_prior_samples(self) -> usize {
-        match self {
-            Self::Otd => 3000,
-            Self::Std => 10_000,
-        }
-    }
-
-    /// The exploration constant chosen for the domain (see the README's sweep).
-    pub fn default_exploration(self) -> f64 {
-        match self {
-            Self::Otd => 300.0,
-            Self::Std => 500.0,
         }
     }
 }
@@ -142,97 +87,6 @@ impl AgentKind {
             Self::PomcpTrue => "pomcp-true",
             Self::Random => "random",
             Self::Learner(variant) => variant.name(),
-        }
-    }
-}
-
-/// The prior-header parameter that marks a prior trained with the humans' clocks.
-pub const HUMAN_CLOCKS_PARAM: &str = "human_clocks";
-
-/// The true domain instance of an experiment.
-#[derive(Clone, Debug, PartialEq)]
-pub enum World {
-    /// OTD with its true order.
-    Otd(Otd),
-    /// STD with its true speeds.
-    Std(Speedy),
-}
-
-impl World {
-    /// Builds the true domain from `--domain` and `--truth`.
-    pub fn build(domain: DomainKind, truth: &[u32]) -> Result<Self, UsageError> {
-        let invalid = |e: DomainError| UsageError::new("truth", e.to_string());
-        match domain {
-            DomainKind::Otd => Otd::new(truth).map(World::Otd).map_err(invalid),
-            DomainKind::Std => Speedy::new(truth).map(World::Std).map_err(invalid),
-        }
-    }
-
-    /// The same world with basket observations correct with probability `p_correct`
-    /// (`--p-correct`; OTD only).
-    pub fn with_p_correct(self, arg: &'static str, p_correct: f64) -> Result<Self, UsageError> {
-        match self {
-            World::Otd(otd) => otd
-                .with_p_correct(p_correct)
-                .map(World::Otd)
-                .map_err(|e| UsageError::new(arg, e.to_string())),
-            World::Std(_) if p_correct == 1.0 => Ok(self),
-            World::Std(_) => Err(UsageError::new(
-                arg,
-                "only the otd domain has an imperfect observation variant",
-            )),
-        }
-    }
-
-    /// The same world with the humans' clocks in the state (`--human-clocks`; STD only, a
-    /// deviation from SPEC 3); `on = false` leaves it as it is.
-    pub fn with_human_clocks(self, arg: &'static str, on: bool) -> Result<Self, UsageError> {
-        match self {
-            _ if !on => Ok(self),
-            World::Std(speedy) => Ok(World::Std(speedy.with_human_clocks())),
-            World::Otd(_) => Err(UsageError::new(arg, "only the std domain has human clocks")),
-        }
-    }
-
-    /// Number of tool kinds of the domain.
-    pub fn n_tools(&self) -> usize {
-        use robrl_domains::SimulatedDomain;
-        match self {
-            World::Otd(otd) => otd.workspace().n_tools,
-            World::Std(std) => std.workspace().n_tools,
-        }
-    }
-
-    /// Whether the state carries the humans' clocks (`--human-clocks`).
-    pub fn human_clocks(&self) -> bool {
-        matches!(self, World::Std(speedy) if speedy.has_human_clocks())
-    }
-
-    /// Probability that the basket is observed correctly (1 for STD, which has no noise).
-    pub fn p_correct(&self) -> f64 {
-        match self {
-            World::Otd(otd) => otd.p_correct(),
-            World::Std(_) => 1.0,
-        }
-    }
-
-    /// Domain parameters a prior's training data depends on (recorded in its header).
-    pub fn prior_params(&self) -> Vec<(String, String)> {
-        match self {
-            World::Otd(otd) => vec![
-                ("n_tools".into(), otd.n_tools().to_string()),
-                ("p_correct".into(), self.p_correct().to_string()),
-            ],
-            World::Std(speedy) => {
-                let mut params = vec![(
-                    "speeds".into(),
-                    format!("{:?}", robrl_domains::speedy::SPEEDS),
-                )];
-                if speedy.has_human_clocks() {
-                    params.push((HUMAN_CLOCKS_PARAM.into(), "true".into()));
-                }
-                params
-            }
         }
     }
 }
