@@ -16,7 +16,7 @@ use super::planner::PlannerActor;
 use super::setup::{RunSetup, SetupError};
 use super::shell::{self, ActorCore, ActorError, Ended, ShellSettings};
 use super::world::WorldActor;
-use crate::experiment::World;
+use crate::domain::World;
 use crate::transport::iceoryx2::{Iceoryx2Options, Iceoryx2Transport};
 use crate::transport::{Transport, TransportError};
 use crate::wire::Actor;
