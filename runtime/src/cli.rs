@@ -1,15 +1,20 @@
 //! The `robrl` command line: argument types and their validation into checked settings.
 
 use std::path::PathBuf;
-use std::time::Duration;
 
 use clap::{Args, Parser, Subcommand};
 
 use robrl_actors::learner::prior::PriorTraining;
 
-use crate::domain::{DomainKind, World, WorldError, WorldParams};
+use robrl_actors::learner::Variant;
+
+use crate::domain::{DomainKind, World, WorldParams};
 use crate::experiment::spec::{parse_list, positive};
 use crate::experiment::{AgentKind, ExperimentSpec, UsageError};
+use crate::names::{UnknownName, parse_name};
+use crate::params::{
+    BeliefParams, Field, ParamError, PlannerParams, PriorParams, Problem, RunParams, check_world,
+};
 
 /// robrl: on-robot Bayesian reinforcement learning for POMDPs.
 #[derive(Debug, Parser)]
@@ -227,31 +232,17 @@ pub struct PriorArgs {
 }
 
 impl PriorArgs {
-    /// Checks the settings for a prior of `domain`.
+    /// Checks the settings for a prior of `domain` (through [`PriorParams::check`]).
     pub fn validate(&self, domain: DomainKind) -> Result<PriorTraining, UsageError> {
-        let epochs = positive("prior-epochs", self.prior_epochs as u64)? as usize;
-        let samples = self
-            .prior_samples
-            .unwrap_or_else(|| domain.default_prior_samples());
-        let samples = positive("prior-samples", samples as u64)? as usize;
-        if !(self.prior_lr.is_finite() && self.prior_lr > 0.0) {
-            return Err(UsageError::new(
-                "prior-lr",
-                "must be a positive finite number",
-            ));
-        }
-        let hidden = positive("prior-hidden", self.prior_hidden as u64)? as usize;
-        if hidden > 4096 {
-            return Err(UsageError::new("prior-hidden", "at most 4096"));
-        }
-        Ok(PriorTraining {
-            samples,
-            epochs,
-            learning_rate: self.prior_lr,
-            hidden,
+        let params = PriorParams {
+            epochs: self.prior_epochs as u64,
+            samples: self.prior_samples.map(|s| s as u64),
+            lr: self.prior_lr,
+            hidden: self.prior_hidden as u64,
             seed: self.prior_seed,
-            ..PriorTraining::default()
-        })
+            ..PriorParams::default()
+        };
+        Ok(params.check(domain)?)
     }
 }
 
@@ -318,56 +309,56 @@ pub struct BenchArgs {
 }
 
 impl ExperimentArgs {
-    /// Checks every argument; the first bad one is named in the error.
+    /// Checks every argument; the first bad one is named in the error. The ranges are the
+    /// parameter sets' ([`crate::params`]), shared with the robot config.
     pub fn validate(&self) -> Result<ExperimentSpec, UsageError> {
         let domain = parse_domain(&self.domain)?;
         let mut agents = Vec::new();
         for name in self.agent.split(',') {
-            let agent = AgentKind::parse(name.trim())?;
+            let agent: AgentKind = name
+                .trim()
+                .parse()
+                .map_err(|e| UsageError::new("agent", Problem::from(e).to_string()))?;
             if agents.contains(&agent) {
                 return Err(UsageError::new("agent", format!("'{name}' given twice")));
             }
             agents.push(agent);
         }
         let truth = match &self.truth {
-            Some(text) => parse_list("truth", text)?,
-            None => domain.default_truth(),
+            Some(text) => Some(parse_list("truth", text)?),
+            None => None,
         };
-        let params = WorldParams {
-            truth: Some(truth.clone()),
-            p_correct: self.p_correct,
-            human_clocks: self.human_clocks,
-            ..WorldParams::new(domain)
-        };
-        let (world, _) = params.check().map_err(|e| world_usage(e, "p-correct"))?;
+        let run = RunParams {
+            world: WorldParams {
+                truth,
+                p_correct: self.p_correct,
+                human_clocks: self.human_clocks,
+                ..WorldParams::new(domain)
+            },
+            episodes: self.episodes,
+        }
+        .check()?;
         let prior_params = WorldParams {
             p_correct: self.prior_p_correct.unwrap_or(self.p_correct),
             human_clocks: self.human_clocks,
             ..WorldParams::new(domain)
         };
-        let (prior_world, _) = prior_params
-            .check()
-            .map_err(|e| world_usage(e, "prior-p-correct"))?;
+        let (prior_world, _) = check_world(&prior_params, Field::PriorPCorrect)?;
         let runs = positive("runs", self.runs)?;
-        let episodes = positive("episodes", self.episodes)?;
-        if episodes > 10_000 {
-            return Err(UsageError::new("episodes", "at most 10000"));
+        let planner = PlannerParams {
+            sims: Some(self.sims),
+            deadline_ms: self.deadline_ms,
+            exploration: self.exploration,
         }
-        let sims = positive("sims", self.sims)?;
-        let exploration = self.exploration.unwrap_or(domain.default_exploration());
-        if !(exploration.is_finite() && exploration > 0.0) {
-            return Err(UsageError::new(
-                "exploration",
-                "must be a positive finite number",
-            ));
+        .check(domain)?;
+        let belief = BeliefParams {
+            particles: self.particles as u64,
+            attempts: self.attempts,
+            online_lr: self.online_lr,
+            reward_evidence: self.reward_evidence,
         }
-        let particles = positive("particles", self.particles as u64)? as usize;
-        let deadline = match self.deadline_ms {
-            Some(ms) => Some(Duration::from_millis(positive("deadline-ms", ms)?)),
-            None => None,
-        };
+        .check()?;
         let jobs = jobs_or_cores(self.jobs)?;
-        let attempts_per_particle = positive("attempts", self.attempts)?;
         let learners = agents
             .iter()
             .filter(|a| matches!(a, AgentKind::Learner(_)))
@@ -389,32 +380,20 @@ impl ExperimentArgs {
         };
         Ok(ExperimentSpec {
             domain,
-            world,
-            truth,
+            world: run.world,
+            truth: run.truth,
             agents,
             runs,
-            episodes,
-            sims,
-            exploration,
-            particles,
+            episodes: run.episodes,
+            planner,
+            belief,
             seed: self.seed,
-            deadline,
             jobs,
             out: self.out.clone(),
             prior_world,
             prior: self.prior.validate(domain)?,
             prior_cache: self.prior_cache.clone(),
             prior_file,
-            reward_evidence: self.reward_evidence,
-            online_lr: if self.online_lr.is_finite() && self.online_lr >= 0.0 {
-                self.online_lr
-            } else {
-                return Err(UsageError::new(
-                    "online-lr",
-                    format!("must be >= 0 and finite (got {})", self.online_lr),
-                ));
-            },
-            attempts_per_particle,
         })
     }
 }
@@ -446,15 +425,8 @@ impl PriorCommandArgs {
     /// Checks every argument.
     pub fn validate(&self) -> Result<PriorCommand, UsageError> {
         let domain = parse_domain(&self.domain)?;
-        let variant = robrl_actors::learner::Variant::parse(&self.variant).ok_or_else(|| {
-            UsageError::new(
-                "variant",
-                format!(
-                    "unknown variant '{}' (expected factored, baddr, trans or obs)",
-                    self.variant
-                ),
-            )
-        })?;
+        let variant = parse_name("variant", &Variant::ALL, Variant::name, &self.variant)
+            .map_err(|e| UsageError::new("variant", e.to_string()))?;
         let truth = match domain {
             DomainKind::Otd => {
                 if !(1..=robrl_domains::workspace::MAX_TOOLS).contains(&self.tools) {
@@ -473,7 +445,7 @@ impl PriorCommandArgs {
             human_clocks: self.human_clocks,
             ..WorldParams::new(domain)
         };
-        let (world, _) = params.check().map_err(|e| world_usage(e, "p-correct"))?;
+        let (world, _) = check_world(&params, Field::PCorrect)?;
         if self.out.is_dir() {
             return Err(UsageError::new(
                 "out",
@@ -493,15 +465,5 @@ impl PriorCommandArgs {
 /// `--domain`.
 fn parse_domain(text: &str) -> Result<DomainKind, UsageError> {
     text.parse()
-        .map_err(|e: crate::names::UnknownName| UsageError::new("domain", e.to_string()))
-}
-
-/// A world error as the usage error of its flag (`p_correct` names the accuracy's flag).
-fn world_usage(error: WorldError, p_correct: &'static str) -> UsageError {
-    let arg = match error {
-        WorldError::Truth(_) => "truth",
-        WorldError::PCorrect(_) | WorldError::NoImperfectObservations => p_correct,
-        WorldError::NoHumanClocks => "human-clocks",
-    };
-    UsageError::new(arg, error.to_string())
+        .map_err(|e: UnknownName| UsageError::from(ParamError::new(Field::Domain, e)))
 }

@@ -10,6 +10,9 @@
 //! | [`bench`](mod@bench) | `robrl bench` |
 //! | [`cli`] | the command line's arguments |
 //! | [`config`] | the `robrl up` config, checked once |
+//! | [`domain`] | the run's domain kind and true world, shared by config, CLI and experiments |
+//! | [`names`] | the one parse of named enum values and its error |
+//! | [`params`] | the parameter sets the CLI and the config share, each with its `check()` |
 //! | [`experiment`] | in-process experiments (`robrl run`) and their output directory |
 //! | [`plot`], [`report`], [`results`] | learning-curve plots, tables, the results file |
 //! | [`store`] | everything on disk: atomic writes, the journal, state files, cached priors |
@@ -26,6 +29,7 @@ pub mod config;
 pub mod domain;
 pub mod experiment;
 pub mod names;
+pub mod params;
 pub mod plot;
 pub mod report;
 pub mod results;

@@ -118,9 +118,11 @@ fn experiment(args: &ExperimentArgs) -> anyhow::Result<()> {
         spec.truth,
         spec.runs,
         spec.episodes,
-        spec.sims,
-        spec.exploration,
-        spec.particles
+        spec.planner
+            .sims
+            .map_or_else(|| "deadline-bound".to_owned(), |sims| sims.to_string()),
+        spec.planner.exploration,
+        spec.belief.particles
     );
     text.push_str(&episode_table(&refs));
     for path in written {
@@ -226,9 +228,11 @@ fn bench_command(args: &BenchArgs) -> anyhow::Result<()> {
         }
         "learner" => {
             let training = args.prior.validate(DomainKind::Otd)?;
-            if args.particles == 0 {
-                return Err(UsageError::new("particles", "must be at least 1").into());
-            }
+            robrl_runtime::params::count(
+                robrl_runtime::params::Field::Particles,
+                args.particles as u64,
+            )
+            .map_err(UsageError::from)?;
             let otd = robrl_domains::Otd::with_order([0, 1, 2]);
             let params = World::Otd(otd.clone()).prior_params();
             let bars = Bars::new(0, false);
@@ -326,15 +330,13 @@ fn up(args: &UpArgs) -> anyhow::Result<()> {
 
 fn actor(args: &ActorArgs) -> anyhow::Result<()> {
     init_logs();
-    let actor = robrl_runtime::wire::Actor::parse(&args.name).ok_or_else(|| {
-        UsageError::new(
-            "name",
-            format!(
-                "unknown actor '{}' (world, controller, planner, learner)",
-                args.name
-            ),
-        )
-    })?;
+    let actor = robrl_runtime::names::parse_name(
+        "actor",
+        &robrl_runtime::wire::Actor::ALL,
+        robrl_runtime::wire::Actor::name,
+        &args.name,
+    )
+    .map_err(|e| UsageError::new("name", e.to_string()))?;
     let config = robrl_runtime::config::Config::load(Some(&args.config), &Default::default())
         .map_err(|e| UsageError::new("config", e.to_string()))?;
     let prefix = robrl_runtime::wire::RunPrefix::new(&args.prefix)

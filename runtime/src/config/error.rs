@@ -80,19 +80,29 @@ pub enum ConfigError {
         /// ` (expected one of ...)`, or empty.
         expected: String,
     },
-    /// A key with a value of the wrong type or out of range.
+    /// A key with a value of the wrong type (as TOML's parser says).
+    #[error("{at}: {key}: {message}")]
+    Mistyped {
+        /// Where.
+        at: Location,
+        /// The key path, e.g. `planner.deadline_ms`.
+        key: String,
+        /// The parser's message.
+        message: String,
+    },
+    /// A key with a value out of range.
     #[error("{at}: {key}: {reason}")]
     Invalid {
         /// Where.
         at: Location,
         /// The key path, e.g. `planner.deadline_ms`.
         key: String,
-        /// What is wrong and what is allowed.
-        reason: String,
+        /// What is wrong and what is allowed (kept out of `source()`: the line shows it).
+        reason: Box<crate::params::Problem>,
     },
     /// The config could not be written as TOML (a path that is not UTF-8).
-    #[error("cannot write the config as TOML: {0}")]
-    Serialize(String),
+    #[error("cannot write the config as TOML")]
+    Serialize(#[source] toml::ser::Error),
 }
 
 impl ConfigError {
@@ -107,7 +117,9 @@ impl ConfigError {
                     Some(format!("{table}.{key}"))
                 }
             }
-            ConfigError::Invalid { key, .. } => Some(key.clone()),
+            ConfigError::Invalid { key, .. } | ConfigError::Mistyped { key, .. } => {
+                Some(key.clone())
+            }
             _ => None,
         }
     }
@@ -147,10 +159,10 @@ pub(crate) fn from_toml(text: &str, origin: &Origin, error: &toml::de::Error) ->
                 expected: expected_tail(&message),
             }
         }
-        Some(Found::Value(path)) => ConfigError::Invalid {
+        Some(Found::Value(path)) => ConfigError::Mistyped {
             at,
             key: path.join("."),
-            reason: message,
+            message,
         },
         None => ConfigError::Syntax { at, message },
     }

@@ -74,11 +74,13 @@ mod validate;
 mod tests;
 
 use std::path::{Path, PathBuf};
+use std::str::FromStr;
 use std::time::Duration;
 
 use robrl_actors::learner::prior::PriorTraining;
 
 use crate::domain::{DomainKind, World};
+use crate::names::{UnknownName, parse_name};
 use crate::wire::Actor;
 
 pub use error::{ConfigError, Location, Origin};
@@ -98,6 +100,9 @@ pub enum WorldMode {
 }
 
 impl WorldMode {
+    /// Every mode.
+    pub const ALL: [WorldMode; 2] = [WorldMode::Lockstep, WorldMode::Realtime];
+
     /// The name used in the config.
     pub fn name(self) -> &'static str {
         match self {
@@ -118,6 +123,10 @@ pub enum ObservationMode {
 }
 
 impl ObservationMode {
+    /// Every source.
+    pub const ALL: [ObservationMode; 2] =
+        [ObservationMode::Perception, ObservationMode::GroundTruth];
+
     /// The name used in the config.
     pub fn name(self) -> &'static str {
         match self {
@@ -138,12 +147,39 @@ pub enum CameraConditions {
 }
 
 impl CameraConditions {
+    /// Every condition.
+    pub const ALL: [CameraConditions; 2] = [CameraConditions::Clean, CameraConditions::Noisy];
+
     /// The name used in the config.
     pub fn name(self) -> &'static str {
         match self {
             CameraConditions::Clean => "clean",
             CameraConditions::Noisy => "noisy",
         }
+    }
+}
+
+impl FromStr for WorldMode {
+    type Err = UnknownName;
+
+    fn from_str(text: &str) -> Result<Self, UnknownName> {
+        parse_name("mode", &Self::ALL, Self::name, text)
+    }
+}
+
+impl FromStr for ObservationMode {
+    type Err = UnknownName;
+
+    fn from_str(text: &str) -> Result<Self, UnknownName> {
+        parse_name("source", &Self::ALL, Self::name, text)
+    }
+}
+
+impl FromStr for CameraConditions {
+    type Err = UnknownName;
+
+    fn from_str(text: &str) -> Result<Self, UnknownName> {
+        parse_name("conditions", &Self::ALL, Self::name, text)
     }
 }
 
@@ -348,15 +384,16 @@ impl Config {
             toml::from_str(text).map_err(|e| error::from_toml(text, origin, &e))?;
         let overridden = validate::apply(overrides, &mut raw);
         validate::check(&raw).map_err(|bad| {
-            let (origin, line) = if overridden.contains(&bad.key) {
+            let key = bad.field.name();
+            let (origin, line) = if overridden.contains(&key) {
                 (Origin::CommandLine, None)
             } else {
-                (origin.clone(), error::line_of_key(text, bad.key))
+                (origin.clone(), error::line_of_key(text, key))
             };
             ConfigError::Invalid {
                 at: Location { origin, line },
-                key: bad.key.to_owned(),
-                reason: bad.reason,
+                key: key.to_owned(),
+                reason: Box::new(bad.problem),
             }
         })
     }
@@ -364,7 +401,6 @@ impl Config {
     /// The config as TOML (every value explicit); parsing it gives back an equal config. This is
     /// what the supervisor hands its actors with `--config`, so overrides reach them too.
     pub fn to_toml(&self) -> Result<String, ConfigError> {
-        toml::to_string_pretty(&validate::unchecked(self))
-            .map_err(|e| ConfigError::Serialize(e.to_string()))
+        toml::to_string_pretty(&validate::unchecked(self)).map_err(ConfigError::Serialize)
     }
 }

@@ -10,9 +10,9 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use anyhow::{Context, Result};
 use robrl_actors::agent::{Agent, BeliefConfig, PomcpTrueAgent, RandomAgent, run_episode};
 use robrl_actors::clock::MonotonicClock;
+use robrl_actors::learner::Variant;
 use robrl_actors::learner::agent::BaAgent;
 use robrl_actors::learner::prior::{PriorEnsemble, expected_header};
-use robrl_actors::learner::{BeliefSettings, Variant};
 use robrl_actors::planner::PomcpConfig;
 use robrl_domains::FactoredPomdp;
 
@@ -106,19 +106,19 @@ pub fn config_json(
     serde_json::json!({
         "prior": prior.map(|p| p.display().to_string()),
         "prior_training": learner.then_some(&spec.prior),
-        "attempts_per_particle": learner.then_some(spec.attempts_per_particle),
-        "reward_evidence": learner.then_some(spec.reward_evidence),
-        "learning_rate": learner.then_some(spec.online_lr),
+        "attempts_per_particle": learner.then_some(spec.belief.attempts_per_particle),
+        "reward_evidence": learner.then_some(spec.belief.reward_evidence),
+        "learning_rate": learner.then_some(spec.belief.learning_rate),
         "human_clocks": spec.world.human_clocks(),
         "p_correct": spec.world.p_correct(),
         "prior_p_correct": spec.prior_world.p_correct(),
         "runs": spec.runs,
         "episodes": spec.episodes,
-        "sims": if agent == AgentKind::Random { None } else { Some(spec.sims) },
-        "exploration": spec.exploration,
-        "particles": spec.particles,
+        "sims": if agent == AgentKind::Random { None } else { spec.planner.sims },
+        "exploration": spec.planner.exploration,
+        "particles": spec.belief.particles,
         "seed": spec.seed,
-        "deadline_ms": spec.deadline.map(|d| d.as_millis() as u64),
+        "deadline_ms": spec.planner.deadline.map(|d| d.as_millis() as u64),
         "horizon": robrl_domains::otd::HORIZON,
         "discount": robrl_domains::otd::GAMMA,
     })
@@ -132,28 +132,25 @@ fn build_agent<D: FactoredPomdp + 'static>(
     prior: Option<&PriorEnsemble>,
 ) -> Box<dyn Agent> {
     let planner = PomcpConfig {
-        exploration: spec.exploration,
-        max_simulations: Some(spec.sims),
-        deadline: spec.deadline,
+        exploration: spec.planner.exploration,
+        max_simulations: spec.planner.sims,
+        deadline: spec.planner.deadline,
     };
     match (kind, prior) {
         (AgentKind::Random, _) => Box::new(RandomAgent::new(world.num_actions())),
         (AgentKind::PomcpTrue, _) => {
             let belief = BeliefConfig {
-                particles: spec.particles,
-                attempts_per_particle: spec.attempts_per_particle,
+                particles: spec.belief.particles,
+                attempts_per_particle: spec.belief.attempts_per_particle,
             };
             Box::new(PomcpTrueAgent::new(world.clone(), planner, belief))
         }
-        (AgentKind::Learner(_), Some(prior)) => {
-            let settings = BeliefSettings {
-                particles: spec.particles,
-                attempts_per_particle: spec.attempts_per_particle,
-                reward_evidence: spec.reward_evidence,
-                learning_rate: spec.online_lr,
-            };
-            Box::new(BaAgent::new(prior_domain.clone(), prior, planner, settings))
-        }
+        (AgentKind::Learner(_), Some(prior)) => Box::new(BaAgent::new(
+            prior_domain.clone(),
+            prior,
+            planner,
+            spec.belief.clone(),
+        )),
         (AgentKind::Learner(_), None) => {
             unreachable!("a learner's prior is loaded before its runs")
         }

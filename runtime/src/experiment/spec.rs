@@ -1,5 +1,8 @@
 //! Validated experiment settings: parsed once from the command line, checked, then trusted.
 //!
+//! The ranges shared with the robot config are the parameter sets' of [`crate::params`] (and
+//! the world's, [`crate::domain::WorldParams`]); a bad value names its flag.
+//!
 //! | Name | Default | Meaning | Range |
 //! |---|---|---|---|
 //! | domain | otd | `otd` or `std` | |
@@ -11,27 +14,30 @@
 //! | exploration | 300 (otd), 500 (std) | UCB1 constant | > 0, finite |
 //! | particles | 1024 | belief particles | >= 1 |
 //! | seed | 0 | first run seed | |
-//! | deadline-ms | none | planning deadline per step (breaks determinism) | >= 1 |
+//! | deadline-ms | none | planning deadline per step (breaks determinism) | 1..=600000 |
 //! | jobs | cores | runs in parallel | >= 1 |
 //! | p-correct | 1 | probability the basket is observed correctly (otd) | [0, 1] |
 //! | prior-p-correct | p-correct | the same, in the prior's training data | [0, 1] |
 //! | prior-epochs | 2000 | full-batch epochs per prior member | >= 1 |
 //! | prior-samples | 3000 (otd), 10000 (std) | random-policy transitions per prior member | >= 1 |
-//! | prior-lr | 0.1 | prior training learning rate | > 0 |
+//! | prior-lr | 0.1 | prior training learning rate | > 0, finite |
 //! | prior-seed | 0 | seed of the prior ensemble | |
 //! | prior-hidden | 128 | hidden width of the networks | 1..=4096 |
 //! | prior-cache | out/priors | directory of cached priors | |
 //! | prior | none | a prior file (from `robrl prior`) to use instead of the cache | one learner agent |
 //! | attempts | 32 | belief-update attempt cap per particle | >= 1 |
+//! | online-lr | 0.001 | SGD step per accepted particle | >= 0, finite |
 //! | reward-evidence | off | the belief update also matches rewards (experimental) | flag |
 
 use std::path::PathBuf;
-use std::time::Duration;
+use std::str::FromStr;
 
-use robrl_actors::learner::Variant;
 use robrl_actors::learner::prior::PriorTraining;
+use robrl_actors::learner::{BeliefSettings, Variant};
 
 use crate::domain::{DomainKind, World};
+use crate::names::{UnknownName, parse_name};
+use crate::params::{ParamError, PlannerSettings, Problem};
 
 /// A user error in the arguments: the argument's name and what is wrong with it.
 #[derive(Debug, thiserror::Error, PartialEq)]
@@ -41,6 +47,14 @@ pub struct UsageError {
     pub arg: &'static str,
     /// What is wrong.
     pub reason: String,
+}
+
+impl From<ParamError> for UsageError {
+    /// The parameter's flag and the reason.
+    fn from(error: ParamError) -> Self {
+        let arg = error.field.flag().unwrap_or(error.field.name());
+        Self::new(arg, error.problem.to_string())
+    }
 }
 
 impl UsageError {
@@ -65,21 +79,15 @@ pub enum AgentKind {
 }
 
 impl AgentKind {
-    /// Parses one agent name.
-    pub fn parse(text: &str) -> Result<Self, UsageError> {
-        match text {
-            "pomcp-true" => Ok(Self::PomcpTrue),
-            "random" => Ok(Self::Random),
-            other => Variant::parse(other).map(Self::Learner).ok_or_else(|| {
-                UsageError::new(
-                    "agent",
-                    format!(
-                        "unknown agent '{other}' (expected pomcp-true, random, factored, baddr, trans or obs)"
-                    ),
-                )
-            }),
-        }
-    }
+    /// Every agent.
+    pub const ALL: [AgentKind; 6] = [
+        Self::PomcpTrue,
+        Self::Random,
+        Self::Learner(Variant::Factored),
+        Self::Learner(Variant::Baddr),
+        Self::Learner(Variant::Trans),
+        Self::Learner(Variant::Obs),
+    ];
 
     /// Name as on the command line.
     pub fn name(self) -> &'static str {
@@ -88,6 +96,15 @@ impl AgentKind {
             Self::Random => "random",
             Self::Learner(variant) => variant.name(),
         }
+    }
+}
+
+impl FromStr for AgentKind {
+    type Err = UnknownName;
+
+    /// One agent name.
+    fn from_str(text: &str) -> Result<Self, UnknownName> {
+        parse_name("agent", &Self::ALL, Self::name, text)
     }
 }
 
@@ -106,16 +123,12 @@ pub struct ExperimentSpec {
     pub runs: u64,
     /// Episodes per run.
     pub episodes: u64,
-    /// Simulations per planning step.
-    pub sims: u64,
-    /// UCB1 exploration constant.
-    pub exploration: f64,
-    /// Belief particles.
-    pub particles: usize,
+    /// The planner (simulations always set).
+    pub planner: PlannerSettings,
+    /// The belief of the learners (and of pomcp-true: particles, attempts).
+    pub belief: BeliefSettings,
     /// Seed of the first run.
     pub seed: u64,
-    /// Planning deadline, if any.
-    pub deadline: Option<Duration>,
     /// Runs executed in parallel.
     pub jobs: usize,
     /// Output directory.
@@ -129,12 +142,6 @@ pub struct ExperimentSpec {
     pub prior_cache: PathBuf,
     /// A prior file to use instead of the cache (`--prior`; one learner agent only).
     pub prior_file: Option<PathBuf>,
-    /// Rewards count as evidence in the belief update (`--reward-evidence`, experimental).
-    pub reward_evidence: bool,
-    /// SGD learning rate per accepted particle (`--online-lr`; SPEC: 0.001).
-    pub online_lr: f32,
-    /// Belief update attempt cap, per particle.
-    pub attempts_per_particle: u64,
 }
 
 /// Parses a comma-separated list of unsigned integers for `--arg`.
@@ -148,10 +155,13 @@ pub fn parse_list(arg: &'static str, text: &str) -> Result<Vec<u32>, UsageError>
         .collect()
 }
 
-/// Checks that a count is at least one.
+/// Checks that a command-line-only count (`--runs`, `--jobs`) is at least one.
 pub fn positive(arg: &'static str, value: u64) -> Result<u64, UsageError> {
     if value == 0 {
-        Err(UsageError::new(arg, "must be at least 1"))
+        Err(UsageError::new(
+            arg,
+            Problem::Below { min: 1, got: 0 }.to_string(),
+        ))
     } else {
         Ok(value)
     }

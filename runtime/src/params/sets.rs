@@ -1,0 +1,234 @@
+//! The parameter sets the command line and the robot config share, each with its `check()`.
+
+use std::time::Duration;
+
+use robrl_actors::learner::BeliefSettings;
+use robrl_actors::learner::prior::PriorTraining;
+
+use super::{Field, Number, ParamError, Problem, at_least_one, count, positive_finite, within};
+use crate::domain::{DomainKind, World, WorldError, WorldParams};
+
+/// The longest planning deadline per step (10 minutes).
+pub const MAX_DEADLINE_MS: u64 = 600_000;
+
+/// The most episodes of a run.
+pub const MAX_EPISODES: u64 = 10_000;
+
+/// The widest hidden layer of the networks.
+pub const MAX_HIDDEN: u64 = 4096;
+
+/// The planner's settings, unchecked.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PlannerParams {
+    /// Simulations per step; `None`: until the deadline.
+    pub sims: Option<u64>,
+    /// Planning deadline per step in milliseconds; `None`: none.
+    pub deadline_ms: Option<u64>,
+    /// UCB1 exploration constant; `None`: the domain's.
+    pub exploration: Option<f64>,
+}
+
+/// The planner's settings, checked.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PlannerSettings {
+    /// Simulations per step (>= 1); `None`: until the deadline.
+    pub sims: Option<u64>,
+    /// Planning deadline per step (1 ms..=10 min), if any.
+    pub deadline: Option<Duration>,
+    /// UCB1 exploration constant (> 0, finite).
+    pub exploration: f64,
+}
+
+impl PlannerParams {
+    /// Checks the settings for a planner on `domain`.
+    pub fn check(&self, domain: DomainKind) -> Result<PlannerSettings, ParamError> {
+        let sims = self
+            .sims
+            .map(|sims| at_least_one(Field::Sims, sims))
+            .transpose()?;
+        let deadline = self
+            .deadline_ms
+            .map(|ms| within(Field::DeadlineMs, ms, 1, MAX_DEADLINE_MS).map(Duration::from_millis))
+            .transpose()?;
+        let exploration = positive_finite(
+            Field::Exploration,
+            self.exploration
+                .unwrap_or_else(|| domain.default_exploration()),
+        )?;
+        Ok(PlannerSettings {
+            sims,
+            deadline,
+            exploration,
+        })
+    }
+}
+
+/// The belief's settings, unchecked.
+#[derive(Clone, Debug, PartialEq)]
+pub struct BeliefParams {
+    /// Belief particles.
+    pub particles: u64,
+    /// Belief-update attempt cap, per particle.
+    pub attempts: u64,
+    /// Online SGD learning rate per accepted particle.
+    pub online_lr: f32,
+    /// Rewards count as evidence in the belief update (experimental).
+    pub reward_evidence: bool,
+}
+
+impl Default for BeliefParams {
+    /// The learner's own defaults.
+    fn default() -> Self {
+        let settings = BeliefSettings::default();
+        Self {
+            particles: settings.particles as u64,
+            attempts: settings.attempts_per_particle,
+            online_lr: settings.learning_rate,
+            reward_evidence: settings.reward_evidence,
+        }
+    }
+}
+
+impl BeliefParams {
+    /// Checks the settings: particles and attempts >= 1, the learning rate >= 0 and finite.
+    pub fn check(&self) -> Result<BeliefSettings, ParamError> {
+        let lr = self.online_lr;
+        if !(lr.is_finite() && lr >= 0.0) {
+            return Err(ParamError::new(
+                Field::OnlineLr,
+                Problem::Negative(Number::F32(lr)),
+            ));
+        }
+        Ok(BeliefSettings {
+            particles: count(Field::Particles, self.particles)?,
+            attempts_per_particle: at_least_one(Field::Attempts, self.attempts)?,
+            learning_rate: lr,
+            reward_evidence: self.reward_evidence,
+        })
+    }
+}
+
+/// How a prior ensemble is trained, unchecked.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PriorParams {
+    /// Full-batch epochs per member.
+    pub epochs: u64,
+    /// Random-policy transitions per member; `None`: the domain's default.
+    pub samples: Option<u64>,
+    /// Learning rate.
+    pub lr: f32,
+    /// Hidden width of the networks.
+    pub hidden: u64,
+    /// Dropout rate.
+    pub dropout: f32,
+    /// Seed of the ensemble.
+    pub seed: u64,
+}
+
+impl Default for PriorParams {
+    /// The learner's own defaults; the data size is the domain's.
+    fn default() -> Self {
+        let t = PriorTraining::default();
+        Self {
+            epochs: t.epochs as u64,
+            samples: None,
+            lr: t.learning_rate,
+            hidden: t.hidden as u64,
+            dropout: t.dropout,
+            seed: t.seed,
+        }
+    }
+}
+
+impl From<&PriorTraining> for PriorParams {
+    fn from(t: &PriorTraining) -> Self {
+        Self {
+            epochs: t.epochs as u64,
+            samples: Some(t.samples as u64),
+            lr: t.learning_rate,
+            hidden: t.hidden as u64,
+            dropout: t.dropout,
+            seed: t.seed,
+        }
+    }
+}
+
+impl PriorParams {
+    /// Checks the settings for a prior of `domain`: epochs and samples >= 1, the learning rate
+    /// > 0 and finite, the width in 1..=4096, the dropout in [0, 1).
+    pub fn check(&self, domain: DomainKind) -> Result<PriorTraining, ParamError> {
+        let lr = self.lr;
+        if !(lr.is_finite() && lr > 0.0) {
+            return Err(ParamError::new(
+                Field::PriorLr,
+                Problem::NotPositive(Number::F32(lr)),
+            ));
+        }
+        let dropout = self.dropout;
+        if !(0.0..1.0).contains(&dropout) {
+            return Err(ParamError::new(
+                Field::PriorDropout,
+                Problem::NotARate(Number::F32(dropout)),
+            ));
+        }
+        let samples = self
+            .samples
+            .unwrap_or(domain.default_prior_samples() as u64);
+        Ok(PriorTraining {
+            samples: count(Field::PriorSamples, samples)?,
+            epochs: count(Field::PriorEpochs, self.epochs)?,
+            learning_rate: lr,
+            hidden: within(Field::PriorHidden, self.hidden, 1, MAX_HIDDEN)? as usize,
+            dropout,
+            seed: self.seed,
+        })
+    }
+}
+
+/// A run's world and length, unchecked.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RunParams {
+    /// The world.
+    pub world: WorldParams,
+    /// Episodes of the run.
+    pub episodes: u64,
+}
+
+/// A run's world and length, checked.
+#[derive(Clone, Debug, PartialEq)]
+pub struct CheckedRun {
+    /// The true world.
+    pub world: World,
+    /// The truth it was built from.
+    pub truth: Vec<u32>,
+    /// Episodes (1..=10000).
+    pub episodes: u64,
+}
+
+impl RunParams {
+    /// Checks the world, then the episodes.
+    pub fn check(&self) -> Result<CheckedRun, ParamError> {
+        let (world, truth) = check_world(&self.world, Field::PCorrect)?;
+        Ok(CheckedRun {
+            world,
+            truth,
+            episodes: within(Field::Episodes, self.episodes, 1, MAX_EPISODES)?,
+        })
+    }
+}
+
+/// The world of `params`; an error about its accuracy names `p_correct` (`--p-correct` or
+/// `--prior-p-correct`).
+pub fn check_world(
+    params: &WorldParams,
+    p_correct: Field,
+) -> Result<(World, Vec<u32>), ParamError> {
+    params.check().map_err(|e| {
+        let field = match e {
+            WorldError::Truth(_) => Field::Truth,
+            WorldError::PCorrect(_) | WorldError::NoImperfectObservations => p_correct,
+            WorldError::NoHumanClocks => Field::HumanClocks,
+        };
+        ParamError::new(field, e)
+    })
+}

@@ -1,0 +1,188 @@
+use super::*;
+use crate::domain::{DomainKind, WorldParams};
+
+#[test]
+fn every_field_has_a_key_or_a_flag() {
+    use Field::*;
+    let all = [
+        Domain,
+        Truth,
+        HumanClocks,
+        PCorrect,
+        PriorPCorrect,
+        Episodes,
+        Out,
+        Sims,
+        DeadlineMs,
+        Exploration,
+        Particles,
+        Attempts,
+        OnlineLr,
+        PriorCache,
+        PriorEpochs,
+        PriorSamples,
+        PriorLr,
+        PriorHidden,
+        PriorDropout,
+        WorldMode,
+        TimeScale,
+        Observations,
+        Cameras,
+        CameraFps,
+        MaxRestarts,
+        WindowS,
+        BackoffInitialMs,
+        BackoffMaxMs,
+        StableS,
+        HeartbeatTimeoutMs,
+        GraceMs,
+        Depth,
+        Table,
+        ActorsStart,
+    ];
+    for field in all {
+        assert!(field.key().or(field.flag()).is_some(), "{field:?}");
+        assert_ne!(field.name(), "?");
+    }
+    assert_eq!(DeadlineMs.key(), Some("planner.deadline_ms"));
+    assert_eq!(DeadlineMs.flag(), Some("deadline-ms"));
+    assert_eq!(OnlineLr.to_string(), "online-lr");
+}
+
+#[test]
+fn the_planner_ranges() {
+    let ok = PlannerParams {
+        sims: Some(8),
+        deadline_ms: Some(MAX_DEADLINE_MS),
+        exploration: None,
+    };
+    let checked = ok.check(DomainKind::Std).expect("valid");
+    assert_eq!(checked.exploration, DomainKind::Std.default_exploration());
+    assert_eq!(checked.deadline, Some(std::time::Duration::from_secs(600)));
+    let e = PlannerParams {
+        deadline_ms: Some(0),
+        ..ok.clone()
+    }
+    .check(DomainKind::Otd)
+    .unwrap_err();
+    assert_eq!(e.to_string(), "planner.deadline_ms: must be >= 1 (got 0)");
+    let e = PlannerParams {
+        sims: Some(0),
+        ..ok.clone()
+    }
+    .check(DomainKind::Otd)
+    .unwrap_err();
+    assert_eq!(e.field, Field::Sims);
+    let e = PlannerParams {
+        exploration: Some(f64::NAN),
+        ..ok
+    }
+    .check(DomainKind::Otd)
+    .unwrap_err();
+    assert_eq!(e.field, Field::Exploration);
+}
+
+#[test]
+fn the_prior_and_belief_ranges() {
+    let prior = PriorParams::default();
+    assert_eq!(
+        prior.check(DomainKind::Otd).expect("the defaults").samples,
+        3000
+    );
+    let cases = [
+        (
+            PriorParams {
+                epochs: 0,
+                ..prior.clone()
+            },
+            Field::PriorEpochs,
+        ),
+        (
+            PriorParams {
+                samples: Some(0),
+                ..prior.clone()
+            },
+            Field::PriorSamples,
+        ),
+        (
+            PriorParams {
+                lr: 0.0,
+                ..prior.clone()
+            },
+            Field::PriorLr,
+        ),
+        (
+            PriorParams {
+                hidden: 4097,
+                ..prior.clone()
+            },
+            Field::PriorHidden,
+        ),
+        (
+            PriorParams {
+                dropout: 1.0,
+                ..prior.clone()
+            },
+            Field::PriorDropout,
+        ),
+    ];
+    for (params, field) in cases {
+        assert_eq!(params.check(DomainKind::Otd).unwrap_err().field, field);
+    }
+    let e = PriorParams { lr: -0.1, ..prior }
+        .check(DomainKind::Otd)
+        .unwrap_err();
+    assert_eq!(
+        e.to_string(),
+        "learner.prior.lr: must be > 0 and finite (got -0.1)"
+    );
+    let belief = BeliefParams::default();
+    assert_eq!(belief.check().expect("the defaults"), Default::default());
+    let e = BeliefParams {
+        online_lr: -0.5,
+        ..belief.clone()
+    }
+    .check()
+    .unwrap_err();
+    assert_eq!(
+        e.to_string(),
+        "online-lr: must be >= 0 and finite (got -0.5)"
+    );
+    let e = BeliefParams {
+        attempts: 0,
+        ..belief
+    }
+    .check()
+    .unwrap_err();
+    assert_eq!(e.field, Field::Attempts);
+}
+
+#[test]
+fn world_errors_name_their_parameter() {
+    let run = RunParams {
+        world: WorldParams::new(DomainKind::Otd),
+        episodes: 3,
+    };
+    assert_eq!(run.check().expect("valid").truth, vec![0, 1, 2]);
+    let e = RunParams {
+        episodes: 10_001,
+        ..run.clone()
+    }
+    .check()
+    .unwrap_err();
+    assert_eq!(e.to_string(), "run.episodes: must be <= 10000 (got 10001)");
+    let clocks = WorldParams {
+        human_clocks: true,
+        ..WorldParams::new(DomainKind::Otd)
+    };
+    let e = check_world(&clocks, Field::PCorrect).unwrap_err();
+    assert_eq!(e.field, Field::HumanClocks);
+    let noisy = WorldParams {
+        p_correct: 0.5,
+        ..WorldParams::new(DomainKind::Std)
+    };
+    assert_eq!(
+        check_world(&noisy, Field::PriorPCorrect).unwrap_err().field,
+        Field::PriorPCorrect
+    );
+}
