@@ -70,7 +70,7 @@ pub fn run(
     say(&format!(
         "chaos: reference done: {} steps in {:.1} s (median step {} ms); disturbed run with {} fault(s) into {}",
         reference.summary.steps,
-        reference.summary.wall_s,
+        reference.summary.steps_s,
         reference.summary.median_step_ms,
         plan.faults.len(),
         spec.out.join("chaos").display()
@@ -290,6 +290,10 @@ fn reference_run(
         summary: ReferenceSummary {
             steps,
             wall_s,
+            steps_s: match (watcher.reached(1), watcher.last_growth()) {
+                (Some(first), Some(last)) => last.duration_since(first).as_secs_f64(),
+                _ => 0.0,
+            },
             median_step_ms: Stats::of(&watcher.intervals_ms()).median_ms.unwrap_or(0),
         },
         returns,

@@ -99,8 +99,10 @@ pub struct ActorCounts {
 pub struct ReferenceSummary {
     /// Journaled steps.
     pub steps: u64,
-    /// Wall seconds.
+    /// Wall seconds, with the start (and a prior trained on first use).
     pub wall_s: f64,
+    /// Seconds from the first journal record to the last.
+    pub steps_s: f64,
     /// Median interval between journal records, ms.
     pub median_step_ms: u64,
 }
@@ -231,8 +233,11 @@ impl CampaignReport {
         );
         let _ = writeln!(
             t,
-            "reference: {} steps in {:.1} s, median step {} ms",
-            self.reference.steps, self.reference.wall_s, self.reference.median_step_ms
+            "reference: {} steps in {:.1} s from the first record to the last ({:.1} s with the start), median step {} ms",
+            self.reference.steps,
+            self.reference.steps_s,
+            self.reference.wall_s,
+            self.reference.median_step_ms
         );
         let _ = writeln!(
             t,
@@ -415,6 +420,7 @@ mod tests {
             reference: ReferenceSummary {
                 steps: 40,
                 wall_s: 3.0,
+                steps_s: 2.5,
                 median_step_ms: 70,
             },
             per_actor: per_actor(&faults, &actors),
