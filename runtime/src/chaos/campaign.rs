@@ -94,6 +94,7 @@ pub fn run(
         recovery: Stats::of(&measured(|o| o.flow_ms, false)),
         respawn: Stats::of(&measured(|o| o.respawn_ms, false)),
         hang_detection: Stats::of(&measured(|o| o.detected_ms, true)),
+        hang_recovery: Stats::of(&measured(|o| o.flow_ms, true)),
         per_actor: per_actor(&disturbed.outcomes, &actors),
         faults: disturbed.outcomes,
         completed: disturbed.status.is_some_and(|s| s.success()) && chaos_returns.is_some(),

@@ -161,6 +161,8 @@ pub struct CampaignReport {
     pub respawn: Stats,
     /// Hangs: SIGSTOP to the supervisor's kill of the stopped process.
     pub hang_detection: Stats,
+    /// Hangs: SIGSTOP to data flowing again through the replacement.
+    pub hang_recovery: Stats,
     /// Signals per actor.
     pub per_actor: BTreeMap<String, ActorCounts>,
     /// The disturbed `robrl up` exited successfully with a results.json.
@@ -280,6 +282,11 @@ impl CampaignReport {
                 t,
                 "hang detection (SIGSTOP to the supervisor's kill): {}; {continued} left stopped until SIGCONT",
                 self.hang_detection.show()
+            );
+            let _ = writeln!(
+                t,
+                "hang recovery (SIGSTOP to the first journal record after the replacement): {}",
+                self.hang_recovery.show()
             );
         }
         let _ = writeln!(t, "run completed: {} ({})", yes(self.completed), self.exit);
@@ -429,6 +436,7 @@ mod tests {
             recovery: Stats::of(&[100, 100]),
             respawn: Stats::of(&[50, 50]),
             hang_detection: Stats::of(&[]),
+            hang_recovery: Stats::of(&[]),
             completed: true,
             exit: "exit status: 0".into(),
             frozen: None,
