@@ -9,23 +9,11 @@ use robrl_domains::{Action, FactoredPomdp, FeatureVec};
 use serde::{Deserialize, Serialize};
 
 use crate::clock::Clock;
+pub use crate::episode::StepContext;
 use crate::episode::{AfterStep, EpisodeBook, StepResult};
 use crate::filter::{FilterStats, rejection_update};
 use crate::planner::{Pomcp, PomcpConfig, SearchStats};
 use crate::seed::{Purpose, rng_for};
-
-/// Where in a run a decision is made.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-pub struct StepContext {
-    /// The run's seed.
-    pub run_seed: u64,
-    /// Episode index, from 0.
-    pub episode: u64,
-    /// Step index within the episode, from 0.
-    pub step: u64,
-    /// Steps left before the episode cap.
-    pub steps_left: usize,
-}
 
 /// Something that picks actions and learns from observations.
 pub trait Agent {

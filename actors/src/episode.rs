@@ -16,7 +16,18 @@
 use robrl_domains::discounted_return;
 use serde::{Deserialize, Serialize};
 
-use crate::agent::StepContext;
+/// Where in a run a decision is made.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct StepContext {
+    /// The run's seed.
+    pub run_seed: u64,
+    /// Episode index, from 0.
+    pub episode: u64,
+    /// Step index within the episode, from 0.
+    pub step: u64,
+    /// Steps left before the episode cap.
+    pub steps_left: usize,
+}
 
 /// What the bookkeeping needs of one real step.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
