@@ -10,10 +10,12 @@
 //! - [`SimulatedDomain`]: a factored domain on the shared [`workspace`] simulation; its
 //!   [`Pomdp`] is one impl for every such domain (execute the macro-action, then conclude).
 //! - [`Otd`] (Ordered-Tools-Delivery) and [`Speedy`] (Speedy-Tools-Delivery), exactly as
-//!   `SPEC.md` sections 1-3 pin them down, on the shared [`workspace`] simulation.
+//!   `docs/spec.md` sections 1-3 pin them down, on the shared [`workspace`] simulation.
+//! - [`DomainError`]: why a domain cannot be built from user input.
 //!
 //! Nothing here does I/O, reads a clock or owns a random generator.
 
+pub mod error;
 pub mod factored;
 pub mod features;
 pub mod otd;
@@ -22,9 +24,10 @@ pub mod simulated;
 pub mod speedy;
 pub mod workspace;
 
+pub use error::DomainError;
 pub use factored::FactoredPomdp;
 pub use features::{FeatureSpec, FeatureVec, MAX_FEATURES, TooManyFeatures};
-pub use otd::{DomainError, Otd, permutations};
+pub use otd::{Otd, permutations};
 pub use pomdp::{Action, Pomdp, Transition, discounted_return};
 pub use simulated::SimulatedDomain;
 pub use speedy::Speedy;

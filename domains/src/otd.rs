@@ -1,4 +1,4 @@
-//! Ordered-Tools-Delivery (SPEC section 2): one human needs `T` tools in an unknown order.
+//! Ordered-Tools-Delivery (docs/spec.md section 2): one human needs `T` tools in an unknown order.
 //!
 //! State features `[spot, t, room, basket_0 .. basket_{T-1}, stage]`; observation features
 //! `[room, basket_0 .. basket_{T-1}, stage seen]`, the stage seen only in the work room. With
@@ -7,6 +7,7 @@
 
 use rand::Rng;
 
+use crate::error::DomainError;
 use crate::factored::FactoredPomdp;
 use crate::features::{FeatureSpec, FeatureVec};
 use crate::pomdp::{Action, Transition};
@@ -17,23 +18,6 @@ use crate::workspace::{
 };
 
 pub use crate::simulated::{DELIVERY_REWARD, GAMMA, HORIZON, TIME_CARDINALITY};
-
-/// Errors building a domain from user input.
-#[derive(Debug, thiserror::Error, PartialEq)]
-pub enum DomainError {
-    /// The order is not a permutation of `0..n_tools`.
-    #[error("order {0:?} is not a permutation of 0..{1}")]
-    NotAPermutation(Vec<u32>, usize),
-    /// Unsupported number of tools.
-    #[error("number of tools must be in 1..={MAX_TOOLS}, got {0}")]
-    ToolCount(usize),
-    /// A speed outside the speed set, or two equal speeds.
-    #[error("speeds {0:?} must be two different values from {1:?}")]
-    Speeds(Vec<u32>, Vec<u32>),
-    /// `p_correct` outside `[0, 1]`.
-    #[error("p_correct must be in [0, 1], got {0}")]
-    Probability(f64),
-}
 
 /// An OTD instance: the number of tools, the true order, and the observation accuracy.
 #[derive(Clone, Debug, PartialEq)]

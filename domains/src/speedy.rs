@@ -1,5 +1,5 @@
-//! Speedy-Tools-Delivery (SPEC section 3): two humans of unknown, different speeds both need
-//! tools 0, 1, 2 in that order; the table holds two copies of each.
+//! Speedy-Tools-Delivery (docs/spec.md section 3): two humans of unknown, different speeds both
+//! need tools 0, 1, 2 in that order; the table holds two copies of each.
 //!
 //! State features `[spot, t, room, basket_0..2 (counts), gone_0..2, next_0, next_1, b_speed]`
 //! (`gone_i` = both copies of tool `i` handed out, `next_j` = human `j`'s next requested tool
@@ -19,9 +19,9 @@
 
 use rand::Rng;
 
+use crate::error::DomainError;
 use crate::factored::FactoredPomdp;
 use crate::features::{FeatureSpec, FeatureVec};
-use crate::otd::DomainError;
 use crate::pomdp::{Action, Transition};
 use crate::simulated::{
     DELIVERY_REWARD, SimulatedDomain, TIME_CARDINALITY, known_robot_transition,
