@@ -1,4 +1,4 @@
-//! The physical tool-delivery workspace shared by OTD and STD (SPEC sections 1-3).
+//! The physical tool-delivery workspace shared by OTD and STD (docs/spec.md sections 1-3).
 //!
 //! This module is the ground truth the robot lives in: the Turtlebot's spots and rooms, the
 //! macro-action durations (the known robot dynamics `T_r`), Fetch handing tools into the basket,
@@ -135,7 +135,7 @@ pub fn travel_steps(from: Spot, to: Spot) -> u16 {
     cm.div_ceil(SPEED_CM_PER_STEP) as u16
 }
 
-/// Duration in primitive steps of `action` started at `from` at time `t` (SPEC section 1).
+/// Duration in primitive steps of `action` started at `from` at time `t` (docs/spec.md section 1).
 pub fn macro_duration(layout: Layout, from: Spot, t: u16, action: MacroAction) -> u16 {
     let goal = action.goal();
     let fetch_wait = match action {

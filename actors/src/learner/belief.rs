@@ -1,4 +1,5 @@
-//! The particle belief over `(state, networks)` and its rejection-sampling update (SPEC 4).
+//! The particle belief over `(state, networks)` and its rejection-sampling update
+//! (docs/spec.md section 4).
 //!
 //! After a real step `(a, o)`: draw a particle uniformly, propose `s'` with its frozen networks
 //! (known parts exact), compare the known part of the observation first (no observation-net

@@ -1,4 +1,4 @@
-//! Dropout MLP used for the learned transition and observation networks (SPEC section 4).
+//! Dropout MLP used for the learned transition and observation networks (docs/spec.md section 4).
 //!
 //! # Architecture
 //!

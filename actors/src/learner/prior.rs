@@ -1,4 +1,4 @@
-//! Prior ensembles: one trained parameter set per prior hypothesis (SPEC section 4).
+//! Prior ensembles: one trained parameter set per prior hypothesis (docs/spec.md section 4).
 //!
 //! Each member is trained on transitions `(s, a, s', o)` of its hypothesis's true simulator
 //! under a uniformly random policy (reset on terminal or after the episode cap), full batch,

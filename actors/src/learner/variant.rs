@@ -16,7 +16,7 @@ use serde::{Deserialize, Serialize};
 
 use super::mlp::MlpShape;
 
-/// A Bayes-adaptive model variant (SPEC section 4).
+/// A Bayes-adaptive model variant (docs/spec.md section 4).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Variant {
