@@ -346,6 +346,20 @@ fn actor(args: &ActorArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// Whether `error` is the user's: a bad argument, config or file given (exit code 2).
+fn is_usage(error: &anyhow::Error) -> bool {
+    use robrl_runtime::experiment::ExperimentError;
+    use robrl_runtime::store::PriorStoreError;
+    let invalid_prior = |e: &PriorStoreError| matches!(e, PriorStoreError::Invalid { .. });
+    error.downcast_ref::<UsageError>().is_some()
+        || error
+            .downcast_ref::<PriorStoreError>()
+            .is_some_and(invalid_prior)
+        || error
+            .downcast_ref::<ExperimentError>()
+            .is_some_and(|e| matches!(e, ExperimentError::Prior(p) if invalid_prior(p)))
+}
+
 /// Parses the command line; a bad argument gets one line naming it and exit code 2.
 fn parse_cli() -> Result<Cli, ExitCode> {
     Cli::try_parse().map_err(|error| {
@@ -385,12 +399,7 @@ fn main() -> ExitCode {
         Ok(()) => ExitCode::SUCCESS,
         Err(error) => {
             eprintln!("robrl: error: {error:#}");
-            let is_usage = error.downcast_ref::<UsageError>().is_some()
-                || error
-                    .downcast_ref::<robrl_runtime::store::PriorStoreError>()
-                    .is_some_and(|e| {
-                        matches!(e, robrl_runtime::store::PriorStoreError::Invalid { .. })
-                    });
+            let is_usage = is_usage(&error);
             if is_usage {
                 ExitCode::from(USAGE)
             } else {

@@ -94,12 +94,13 @@ pub enum PlotError {
     #[error("cannot register embedded font {0:?}")]
     Font(&'static str),
     /// Rendering or encoding failed.
-    #[error("plot {}: drawing failed: {message}", path.display())]
+    #[error("plot {}: drawing failed", path.display())]
     Draw {
         /// The destination file.
         path: PathBuf,
-        /// The plotters error, rendered.
-        message: String,
+        /// The plotters error.
+        #[source]
+        source: DrawError,
     },
     /// Filesystem error.
     #[error("plot {}: {source}", path.display())]
@@ -175,16 +176,16 @@ pub fn learning_curves_png(
 
     let mut draw_error = None;
     write_atomic(path, "png", |tmp| {
-        if let Err(message) = render(tmp, title, curves, upper_bound) {
-            draw_error = Some(message);
+        if let Err(error) = render(tmp, title, curves, upper_bound) {
+            draw_error = Some(error);
             return Err(std::io::Error::other("drawing failed"));
         }
         File::open(tmp)?.sync_all()
     })
     .map_err(|WriteError { path: p, source }| match draw_error.take() {
-        Some(message) => PlotError::Draw {
+        Some(source) => PlotError::Draw {
             path: path.to_path_buf(),
-            message,
+            source,
         },
         None => PlotError::Io { path: p, source },
     })
@@ -245,28 +246,20 @@ fn ranges(curves: &[&Curve]) -> ((f64, f64), (f64, f64)) {
     (x, (lo - pad, hi + pad))
 }
 
-/// Renders to `path` (whose extension selects PNG). Errors are rendered as
-/// strings because plotters' error type is generic over the backend.
-fn render(
-    path: &Path,
-    title: &str,
-    curves: &[Curve],
-    upper_bound: Option<&Curve>,
-) -> Result<(), String> {
+/// Renders to `path` (whose extension selects PNG).
+fn render(path: &Path, title: &str, curves: &[Curve], upper_bound: Option<&Curve>) -> DrawResult {
     let all: Vec<&Curve> = curves.iter().chain(upper_bound).collect();
     let ((x0, x1), (y0, y1)) = ranges(&all);
     let max_episodes = all.iter().map(|c| c.mean.len()).max().unwrap_or(1);
-    let e = |err: &dyn std::fmt::Display| err.to_string();
 
     let root = BitMapBackend::new(path, PLOT_SIZE).into_drawing_area();
-    root.fill(&WHITE).map_err(|x| e(&x))?;
+    root.fill(&WHITE)?;
     let mut chart = ChartBuilder::on(&root)
         .caption(title, ("sans-serif", 28))
         .margin(16)
         .x_label_area_size(50)
         .y_label_area_size(70)
-        .build_cartesian_2d(x0..x1, y0..y1)
-        .map_err(|x| e(&x))?;
+        .build_cartesian_2d(x0..x1, y0..y1)?;
 
     let x_labels = max_episodes.clamp(2, 11);
     let decimals = tick_decimals(y1 - y0, 8);
@@ -288,8 +281,7 @@ fn render(
         .y_label_formatter(&|y| format_tick(*y, decimals))
         .light_line_style(RGBColor(246, 246, 246))
         .bold_line_style(RGBColor(215, 215, 215))
-        .draw()
-        .map_err(|x| e(&x))?;
+        .draw()?;
 
     let points = |c: &Curve| -> Vec<(f64, f64)> {
         c.mean
@@ -306,15 +298,14 @@ fn render(
         .map(|(i, c)| (c, PALETTE[i % PALETTE.len()].mix(0.22)))
         .chain(upper_bound.map(|c| (c, BOUND_COLOR.mix(0.08))));
     for (c, colour) in bands {
-        draw_band(&mut chart, c, colour).map_err(|x| e(&x))?;
+        draw_band(&mut chart, c, colour)?;
     }
 
     for (i, c) in curves.iter().enumerate() {
         let colour = PALETTE[i % PALETTE.len()];
         let style = colour.stroke_width(2);
         chart
-            .draw_series(LineSeries::new(points(c), style))
-            .map_err(|x| e(&x))?
+            .draw_series(LineSeries::new(points(c), style))?
             .label(c.label.clone())
             .legend(move |(x, y)| {
                 EmptyElement::at((x, y))
@@ -322,15 +313,14 @@ fn render(
                     + PathElement::new(vec![(0, 0), (21, 0)], style)
             });
         if c.mean.len() == 1 {
-            draw_markers(&mut chart, c, colour).map_err(|x| e(&x))?;
+            draw_markers(&mut chart, c, colour)?;
         }
     }
 
     if let Some(c) = upper_bound {
         let style = BOUND_COLOR.stroke_width(2);
         chart
-            .draw_series(DashedLineSeries::new(points(c), 9, 6, style))
-            .map_err(|x| e(&x))?
+            .draw_series(DashedLineSeries::new(points(c), 9, 6, style))?
             .label(c.label.clone())
             .legend(move |(x, y)| {
                 EmptyElement::at((x, y))
@@ -338,7 +328,7 @@ fn render(
                     + PathElement::new(vec![(13, 0), (21, 0)], style)
             });
         if c.mean.len() == 1 {
-            draw_markers(&mut chart, c, BOUND_COLOR).map_err(|x| e(&x))?;
+            draw_markers(&mut chart, c, BOUND_COLOR)?;
         }
     }
 
@@ -349,10 +339,9 @@ fn render(
         .border_style(RGBColor(160, 160, 160))
         .label_font(("sans-serif", 18))
         .margin(12)
-        .draw()
-        .map_err(|x| e(&x))?;
+        .draw()?;
 
-    root.present().map_err(|x| e(&x))?;
+    root.present()?;
     Ok(())
 }
 
@@ -362,8 +351,10 @@ type Chart<'a, 'b> = ChartContext<
     Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
 >;
 
-type DrawResult =
-    Result<(), DrawingAreaErrorKind<<BitMapBackend<'static> as DrawingBackend>::ErrorType>>;
+/// What plotters reports when drawing to a bitmap fails.
+pub type DrawError = DrawingAreaErrorKind<<BitMapBackend<'static> as DrawingBackend>::ErrorType>;
+
+type DrawResult = Result<(), DrawError>;
 
 /// The ±1 standard-error band: a polygon, or a vertical bar for a single
 /// episode.

@@ -77,8 +77,47 @@ pub enum ResultsError {
     Invalid {
         /// The file being read.
         path: PathBuf,
-        /// What is wrong.
-        reason: String,
+        /// What is wrong (kept out of `source()`: the message already shows it).
+        reason: Inconsistency,
+    },
+}
+
+/// How a results file read back disagrees with itself.
+#[derive(Debug, thiserror::Error)]
+pub enum Inconsistency {
+    /// `config` is not a JSON object.
+    #[error("\"config\" must be a JSON object")]
+    ConfigNotObject,
+    /// The runs themselves are not a results set (none, ragged, non-finite).
+    #[error(transparent)]
+    Runs(Box<ResultsError>),
+    /// `mean` or `stderr` has another length than the runs.
+    #[error(
+        "\"mean\" has {mean} and \"stderr\" has {stderr} entries but runs have {episodes} episodes"
+    )]
+    Lengths {
+        /// Entries of `mean`.
+        mean: usize,
+        /// Entries of `stderr`.
+        stderr: usize,
+        /// Episodes of the runs.
+        episodes: usize,
+    },
+    /// A stored statistic disagrees with the runs.
+    #[error(
+        "episode {episode}: stored mean/stderr {stored_mean}/{stored_stderr} disagree with the runs ({mean}/{stderr})"
+    )]
+    Stats {
+        /// 1-based episode.
+        episode: usize,
+        /// The stored mean.
+        stored_mean: f64,
+        /// The stored standard error.
+        stored_stderr: f64,
+        /// The runs' mean.
+        mean: f64,
+        /// The runs' standard error.
+        stderr: f64,
     },
 }
 
@@ -245,18 +284,18 @@ impl ExperimentResults {
 
     /// Checks internal consistency (config is an object, runs agree on the
     /// episode count, mean/stderr have that length and match the runs).
-    fn validate(&self) -> Result<(), String> {
+    fn validate(&self) -> Result<(), Inconsistency> {
         if !self.config.is_object() {
-            return Err("\"config\" must be a JSON object".into());
+            return Err(Inconsistency::ConfigNotObject);
         }
-        let (mean, stderr) = episode_stats(&self.runs).map_err(|e| e.to_string())?;
+        let (mean, stderr) =
+            episode_stats(&self.runs).map_err(|e| Inconsistency::Runs(Box::new(e)))?;
         if self.mean.len() != mean.len() || self.stderr.len() != stderr.len() {
-            return Err(format!(
-                "\"mean\" has {} and \"stderr\" has {} entries but runs have {} episodes",
-                self.mean.len(),
-                self.stderr.len(),
-                mean.len()
-            ));
+            return Err(Inconsistency::Lengths {
+                mean: self.mean.len(),
+                stderr: self.stderr.len(),
+                episodes: mean.len(),
+            });
         }
         let close = |a: f64, b: f64| (a - b).abs() <= 1e-9 * (1.0 + a.abs().max(b.abs()));
         for (e, ((m, s), (m2, s2))) in self
@@ -267,10 +306,13 @@ impl ExperimentResults {
             .enumerate()
         {
             if !close(*m, *m2) || !close(*s, *s2) {
-                return Err(format!(
-                    "episode {}: stored mean/stderr {m}/{s} disagree with the runs ({m2}/{s2})",
-                    e + 1
-                ));
+                return Err(Inconsistency::Stats {
+                    episode: e + 1,
+                    stored_mean: *m,
+                    stored_stderr: *s,
+                    mean: *m2,
+                    stderr: *s2,
+                });
             }
         }
         Ok(())

@@ -1,13 +1,38 @@
-//! Where an experiment's files go, checked before any work starts.
+//! Where an experiment's files go, checked before any work starts, and writing them.
+//!
+//! Guarantees: [`prepare_out_dir`] proves the directory writable before a run starts;
+//! [`write_outputs`] writes every results file atomically, then the plot, and says which file
+//! failed in a typed [`OutputError`].
 
 use std::fs;
 use std::path::{Path, PathBuf};
 
-use anyhow::{Context, Result};
-
 use super::spec::UsageError;
-use crate::plot::{Curve, learning_curves_png};
-use crate::results::ExperimentResults;
+use crate::plot::{Curve, PlotError, learning_curves_png};
+use crate::results::{ExperimentResults, ResultsError};
+
+/// Why an experiment's files could not be written.
+#[derive(Debug, thiserror::Error)]
+pub enum OutputError {
+    /// There were no results to write.
+    #[error("no results to write")]
+    NoResults,
+    /// A directory could not be created.
+    #[error("creating {}", path.display())]
+    CreateDir {
+        /// The directory.
+        path: PathBuf,
+        /// Why.
+        #[source]
+        source: std::io::Error,
+    },
+    /// A results file could not be written.
+    #[error(transparent)]
+    Results(#[from] ResultsError),
+    /// The plot could not be drawn or written.
+    #[error(transparent)]
+    Plot(#[from] PlotError),
+}
 
 /// Creates `dir` if needed and proves it writable, so a long run never fails at its end.
 pub fn prepare_out_dir(dir: &Path) -> Result<(), UsageError> {
@@ -36,13 +61,17 @@ pub fn results_path(dir: &Path, agent: &str, several: bool) -> PathBuf {
 }
 
 /// Writes every agent's `results.json` and the learning-curve plot; returns the files written.
-pub fn write_outputs(dir: &Path, all: &[ExperimentResults]) -> Result<Vec<PathBuf>> {
+pub fn write_outputs(dir: &Path, all: &[ExperimentResults]) -> Result<Vec<PathBuf>, OutputError> {
+    let first = all.first().ok_or(OutputError::NoResults)?;
     let several = all.len() > 1;
     let mut written = Vec::new();
     for results in all {
         let path = results_path(dir, &results.agent, several);
         if let Some(parent) = path.parent() {
-            fs::create_dir_all(parent).with_context(|| format!("creating {}", parent.display()))?;
+            fs::create_dir_all(parent).map_err(|source| OutputError::CreateDir {
+                path: parent.to_owned(),
+                source,
+            })?;
         }
         results.write_json(&path)?;
         written.push(path);
@@ -53,7 +82,6 @@ pub fn write_outputs(dir: &Path, all: &[ExperimentResults]) -> Result<Vec<PathBu
         .filter(|r| !(several && r.agent == "pomcp-true"))
         .map(Curve::from_results)
         .collect();
-    let first = &all[0];
     let title = format!(
         "{} truth {:?}: {} run(s)",
         first.domain.to_uppercase(),

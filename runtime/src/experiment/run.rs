@@ -7,7 +7,6 @@ use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
-use anyhow::{Context, Result};
 use robrl_actors::agent::{Agent, BeliefConfig, PomcpTrueAgent, RandomAgent, run_episode};
 use robrl_actors::clock::MonotonicClock;
 use robrl_actors::learner::Variant;
@@ -18,8 +17,22 @@ use robrl_domains::FactoredPomdp;
 
 use super::spec::{AgentKind, ExperimentSpec};
 use crate::domain::World;
-use crate::results::{ExperimentResults, RunResult};
-use crate::store::prior::{Provenance, load_or_train, read_prior};
+use crate::results::{ExperimentResults, ResultsError, RunResult};
+use crate::store::prior::{PriorStoreError, Provenance, load_or_train, read_prior};
+
+/// Why an experiment could not run to its results.
+#[derive(Debug, thiserror::Error)]
+pub enum ExperimentError {
+    /// A prior could not be read, checked or trained.
+    #[error(transparent)]
+    Prior(#[from] PriorStoreError),
+    /// A run's worker ended without its returns (a worker panicked).
+    #[error("run {0} did not finish")]
+    RunMissing(usize),
+    /// The runs' returns do not make a results set.
+    #[error("collecting results")]
+    Results(#[source] ResultsError),
+}
 
 /// Called as work finishes (for progress bars).
 pub trait Progress: Sync {
@@ -47,7 +60,7 @@ impl Progress for Silent {
 pub fn run_experiment(
     spec: &ExperimentSpec,
     progress: &dyn Progress,
-) -> Result<Vec<ExperimentResults>> {
+) -> Result<Vec<ExperimentResults>, ExperimentError> {
     spec.agents
         .iter()
         .map(|&agent| match (&spec.world, &spec.prior_world) {
@@ -69,7 +82,7 @@ pub fn prior_for<D: FactoredPomdp + Sync>(
     prior_domain: &D,
     variant: Variant,
     progress: &dyn Progress,
-) -> Result<(PriorEnsemble, PathBuf)> {
+) -> Result<(PriorEnsemble, PathBuf), ExperimentError> {
     if let Some(path) = &spec.prior_file {
         let expected = expected_header(
             prior_domain,
@@ -163,7 +176,7 @@ fn run_agent<D: FactoredPomdp + Sync + 'static>(
     prior_domain: &D,
     kind: AgentKind,
     progress: &dyn Progress,
-) -> Result<ExperimentResults> {
+) -> Result<ExperimentResults, ExperimentError> {
     let prior = match kind {
         AgentKind::Learner(variant) => Some(prior_for(spec, prior_domain, variant, progress)?),
         _ => None,
@@ -199,8 +212,9 @@ fn run_agent<D: FactoredPomdp + Sync + 'static>(
         .into_inner()
         .expect("no worker panicked")
         .into_iter()
-        .collect::<Option<_>>()
-        .context("a run did not finish")?;
+        .enumerate()
+        .map(|(r, run)| run.ok_or(ExperimentError::RunMissing(r)))
+        .collect::<Result<_, _>>()?;
     ExperimentResults::from_runs(
         world.name(),
         kind.name(),
@@ -208,5 +222,5 @@ fn run_agent<D: FactoredPomdp + Sync + 'static>(
         config_json(spec, kind, prior.as_ref().map(|(_, path)| path.as_path())),
         runs,
     )
-    .context("collecting results")
+    .map_err(ExperimentError::Results)
 }
