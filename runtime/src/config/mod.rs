@@ -8,7 +8,10 @@
 //!   default or command line), the line when known, and the key path, e.g.
 //!   `robrl.toml:7: planner.deadline_ms: must be >= 1` or
 //!   `robrl.toml:3: unknown key 'plannr' in [actors] (expected start)`;
-//! - command-line [`Overrides`] go through the same checks as the file.
+//! - command-line [`Overrides`] go through the same checks as the file;
+//! - the ranges the config shares with `robrl experiment` (`run.*`, `planner.*`, `learner.*`)
+//!   are the parameter sets' of [`crate::params`], written once; the run's true world is built
+//!   once, when `[run]` is checked, and read with [`RunSettings::world`].
 //!
 //! | Name | Default | Meaning | Range |
 //! |---|---|---|---|
@@ -209,7 +212,8 @@ impl RunSettings {
     }
 }
 
-/// `[planner]`, checked.
+/// `[planner]`, checked (through [`crate::params::PlannerParams`]; the robot always has a
+/// deadline).
 #[derive(Clone, Debug, PartialEq)]
 pub struct PlannerSettings {
     /// Simulations per step; `None`: until the deadline.
@@ -220,7 +224,8 @@ pub struct PlannerSettings {
     pub exploration: f64,
 }
 
-/// `[learner]`, checked.
+/// `[learner]`, checked (through [`crate::params::BeliefParams`] and
+/// [`crate::params::PriorParams`]).
 #[derive(Clone, Debug, PartialEq)]
 pub struct LearnerSettings {
     /// Belief particles.
