@@ -9,7 +9,9 @@
 //!   the same seed and budget. This adapter adds only the journal, the messages, the timings
 //!   and the results files.
 //! - A step is journaled ([`crate::store::journal`], synced) before the belief changes. A restarted
-//!   learner replays the journal into the same belief and asks again for the step it was at;
+//!   learner replays the journal into the same belief, in slices of at most [`REPLAY_SLICE`]
+//!   so that its heartbeats go on however long the journal ([`Flow::Busy`]; what arrives
+//!   meanwhile is handed over after the replay), and asks again for the step it was at;
 //!   the planner answers a repeated request with the action already chosen and the controller
 //!   never executes a step twice, so no action is repeated and no step is lost (the world's
 //!   last observation reaches the new learner as a history sample).
@@ -81,6 +83,9 @@ struct ResultsMeta {
     config: serde_json::Value,
 }
 
+/// The longest stretch of journal replay between two heartbeats of the shell.
+pub const REPLAY_SLICE: Duration = Duration::from_millis(100);
+
 /// The learner actor.
 #[derive(Debug)]
 pub struct LearnerActor<D: FactoredPomdp> {
@@ -90,7 +95,12 @@ pub struct LearnerActor<D: FactoredPomdp> {
     run: u64,
     seed: u64,
     journal: Journal,
-    replay: Vec<StepRecord>,
+    /// Journal records still to replay (at start, in slices of [`REPLAY_SLICE`]).
+    replay: std::collections::VecDeque<StepRecord>,
+    /// Records replayed so far.
+    replayed: usize,
+    /// Messages that came during the replay, handed over once it is done.
+    deferred: Vec<Msg>,
     action: Option<ActionMsg>,
     pending_obs: Option<Observation>,
     request_sent: Option<Duration>,
@@ -152,7 +162,9 @@ impl<D: FactoredPomdp> LearnerActor<D> {
             run: setup.run,
             seed: cfg.run.seed,
             journal,
-            replay,
+            replay: replay.into(),
+            replayed: 0,
+            deferred: Vec::new(),
             action: None,
             pending_obs: None,
             request_sent: None,
@@ -377,11 +389,29 @@ impl<D: FactoredPomdp, B> ActorCore<B> for LearnerActor<D> {
         &[Stream::Action, Stream::Observation]
     }
 
-    /// Replays the journal, then asks for the step it ends at (or, when it holds the whole
-    /// run, writes the results and is done).
+    /// Starts the replay of the journal (in slices, see [`Self::on_tick`]), or asks for the
+    /// first step of a new run.
     fn start(&mut self, _: &dyn Time, out: &mut Outbox<LearnerJob>) -> Result<Flow, ActorError> {
-        let replay = std::mem::take(&mut self.replay);
-        for record in &replay {
+        if self.replay.is_empty() {
+            out.then(LearnerJob::Request);
+            return Ok(Flow::Continue);
+        }
+        Ok(Flow::Busy)
+    }
+
+    /// Replays journal records for at most [`REPLAY_SLICE`] (the shell beats between slices),
+    /// then asks for the step the journal ends at (or, when it holds the whole run, writes the
+    /// results and is done) and hands over what arrived meanwhile.
+    fn on_tick(
+        &mut self,
+        time: &dyn Time,
+        out: &mut Outbox<LearnerJob>,
+    ) -> Result<Flow, ActorError> {
+        if self.replay.is_empty() {
+            return Ok(Flow::Continue);
+        }
+        let began = time.now();
+        while let Some(record) = self.replay.pop_front() {
             let at = self.core.cursor();
             if (u64::from(record.episode), u64::from(record.step)) != (at.episode, at.step) {
                 return Err(ActorError::JournalOrder {
@@ -391,24 +421,30 @@ impl<D: FactoredPomdp, B> ActorCore<B> for LearnerActor<D> {
                     step: at.step,
                 });
             }
-            self.learn(record)?;
+            self.learn(&record)?;
+            self.replayed += 1;
             if self.core.complete() {
                 tracing::info!("the journal holds the complete run");
+                self.replay.clear();
                 out.then(LearnerJob::WriteResults);
                 return Ok(Flow::Done);
             }
+            if time.now().saturating_sub(began) >= REPLAY_SLICE {
+                return Ok(Flow::Busy);
+            }
         }
-        if !replay.is_empty() {
-            let at = self.core.cursor();
-            tracing::info!(
-                steps = replay.len(),
-                episode = at.episode,
-                step = at.step,
-                "belief rebuilt from the journal"
-            );
-        }
+        let at = self.core.cursor();
+        tracing::info!(
+            steps = self.replayed,
+            episode = at.episode,
+            step = at.step,
+            "belief rebuilt from the journal"
+        );
         out.then(LearnerJob::Request);
-        Ok(Flow::Continue)
+        for msg in std::mem::take(&mut self.deferred) {
+            ActorCore::<B>::on_input(self, Input::Message(msg), time, out)?;
+        }
+        ActorCore::<B>::after_inputs(self, time, out)
     }
 
     /// Keeps the last action and the last valid observation of the step awaited.
@@ -418,6 +454,12 @@ impl<D: FactoredPomdp, B> ActorCore<B> for LearnerActor<D> {
         _: &dyn Time,
         _: &mut Outbox<LearnerJob>,
     ) -> Result<(), ActorError> {
+        if !self.replay.is_empty() {
+            if let Input::Message(msg) = input {
+                self.deferred.push(msg);
+            }
+            return Ok(());
+        }
         let at = self.at();
         match input {
             Input::Message(Msg::ActionMsg(a)) if (a.episode, a.step) == at => self.action = Some(a),

@@ -188,9 +188,28 @@ fn a_restarted_learner_replays_its_journal_into_the_same_belief_and_asks_for_the
         .expect("learns");
     drop(first);
     let mut second = learner(&r);
-    let (flow, replayed) = second.start::<NoBelief>().expect("replays");
+    let (flow, sent) = second.start::<NoBelief>().expect("starts replaying");
+    assert_eq!(
+        flow,
+        Flow::Busy,
+        "the replay runs in slices, between heartbeats"
+    );
+    assert!(
+        sent.is_empty(),
+        "nothing is asked for before the replay is done"
+    );
+    // The planner's answer to the old learner's request arrives during the replay: kept.
+    let (_, sent) = second
+        .messages::<NoBelief>([action(run_id, 0, 1)])
+        .expect("deferred");
+    assert!(sent.is_empty());
+    let (flow, replayed) = second.tick::<NoBelief>().expect("replays");
     assert_eq!(flow, Flow::Continue);
     assert_eq!(requests(&replayed), vec![((0, 1), true)]);
+    let (_, after) = second
+        .messages::<NoBelief>([observation(run_id, 0, 1, false)])
+        .expect("completes the step with the deferred action");
+    assert_eq!(requests(&after), vec![((0, 2), true)]);
     let digest = |sent: &[Sent]| {
         sent.iter().find_map(|s| match s {
             Sent::Belief(b) => Some(crate::transport::BeliefSample::header(b).digest),

@@ -23,8 +23,9 @@
 //!   pending sample, for the next heartbeat, or every [`ShellSettings::stop_check`] to look at
 //!   the stop flag.
 //! - A heartbeat goes out at start and then every [`ShellSettings::heartbeat`] while the
-//!   actor waits (a core that computes for longer delays it: the supervisor's heartbeat
-//!   timeout is set above the planning deadline). Heartbeats are the shell's alone.
+//!   actor waits or between the slices of a busy core ([`Flow::Busy`]: the learner replays its
+//!   journal in slices); one call that computes for longer delays it (the supervisor's
+//!   heartbeat timeout is set above the planning deadline). Heartbeats are the shell's alone.
 //! - SIGTERM and SIGINT set the stop flag ([`stop_flag`]); the loop then returns
 //!   [`Ended::Stopped`] at its next wake, within `stop_check` plus the core's current step.
 //! - The core decides when the actor is done ([`Flow::Done`], e.g. the learner after the last
@@ -46,6 +47,10 @@ use crate::wire::{Heartbeat, PayloadKind, Stream};
 pub enum Flow {
     /// Keep going.
     Continue,
+    /// More work is ready (e.g. replaying a journal): the shell beats if a heartbeat is due,
+    /// serves the transport without waiting, and calls [`ActorCore::on_tick`] again at once. A
+    /// core that computes for long splits the work into such slices, so its heartbeats go on.
+    Busy,
     /// The actor's work is done: exit with status 0.
     Done,
 }
@@ -275,7 +280,8 @@ pub fn run<T: Transport, C: ActorCore<T::Belief>>(
     tracing::info!(pid, "started");
     let mut out = Outbox::new();
     let started = core.start(&time, &mut out);
-    if settle(core, started, &mut out, transport, &time)? == Flow::Done {
+    let mut flow = settle(core, started, &mut out, transport, &time)?;
+    if flow == Flow::Done {
         return Ok(Ended::Done);
     }
     loop {
@@ -283,9 +289,13 @@ pub fn run<T: Transport, C: ActorCore<T::Belief>>(
             tracing::info!("stopping on signal");
             return Ok(Ended::Stopped);
         }
-        let timeout = next_beat
-            .saturating_sub(time.now())
-            .min(settings.stop_check);
+        let timeout = if flow == Flow::Busy {
+            Duration::ZERO
+        } else {
+            next_beat
+                .saturating_sub(time.now())
+                .min(settings.stop_check)
+        };
         let wake = transport.wait(timeout)?;
         if time.now() >= next_beat {
             next_beat = beat(transport)?;
@@ -295,7 +305,8 @@ pub fn run<T: Transport, C: ActorCore<T::Belief>>(
             return Ok(Ended::Done);
         }
         let ticked = core.on_tick(&time, &mut out);
-        if settle(core, ticked, &mut out, transport, &time)? == Flow::Done {
+        flow = settle(core, ticked, &mut out, transport, &time)?;
+        if flow == Flow::Done {
             tracing::info!("done");
             return Ok(Ended::Done);
         }
