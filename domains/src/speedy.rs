@@ -7,7 +7,7 @@
 //! `[room, basket_0..2, gone_0..2 (seen in the tool room), stage_0 (seen in room 1),
 //! stage_1 (seen in room 2)]`.
 //!
-//! **Human clocks (a documented deviation from SPEC 3, off by default).** The SPEC's state has
+//! **Human clocks (a documented deviation from docs/spec.md section 3, off by default).** The paper's state (docs/spec.md section 3) has
 //! no human timer, so a network cannot know whether a human is ready: it can only learn how
 //! often a delivery succeeded under the random policy of its training data. With
 //! [`Speedy::with_human_clocks`] the state gains `clock_0, clock_1` (primitive steps since human
@@ -113,7 +113,7 @@ impl Speedy {
     }
 
     /// The same instance with the humans' clocks in the state (see the module doc: a
-    /// deviation from SPEC 3, for the experiments that measure what time-blindness costs).
+    /// deviation from docs/spec.md section 3, for the experiments that measure what time-blindness costs).
     pub fn with_human_clocks(mut self) -> Self {
         if !self.clocks {
             self.clocks = true;

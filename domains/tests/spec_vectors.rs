@@ -1,4 +1,4 @@
-//! The SPEC test vectors, step by step, and property tests of both domains.
+//! The test vectors of docs/spec.md, step by step, and property tests of both domains.
 
 use proptest::prelude::*;
 use rand::SeedableRng;
@@ -281,7 +281,7 @@ fn human_clocks_are_opt_in_and_tell_readiness() {
     assert_eq!(
         spec.state_schema().len(),
         12,
-        "SPEC 3's state has no clocks"
+        "spec section 3's state has no clocks"
     );
     assert_eq!(spec.net_input_features().len(), 10);
     let timed = spec.with_human_clocks();

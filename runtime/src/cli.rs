@@ -201,12 +201,12 @@ pub struct ExperimentArgs {
     /// real one (not the paper's method; see the README on STD).
     #[arg(long)]
     pub reward_evidence: bool,
-    /// Online learning rate: the SGD step per accepted particle (SPEC: 0.001; 0 keeps every
+    /// Online learning rate: the SGD step per accepted particle (docs/spec.md section 4: 0.001; 0 keeps every
     /// particle's networks as the prior made them, a diagnostic).
     #[arg(long, default_value_t = 0.001)]
     pub online_lr: f32,
     /// Experimental (std only): the state carries each human's clock, steps since its stage
-    /// began, which the networks read (a deviation from SPEC 3; see the README on STD).
+    /// began, which the networks read (a deviation from docs/spec.md section 3; see the README on STD).
     #[arg(long)]
     pub human_clocks: bool,
 }

@@ -158,7 +158,7 @@ impl World {
         }
     }
 
-    /// The same world with the humans' clocks in the state (STD only, a deviation from SPEC 3);
+    /// The same world with the humans' clocks in the state (STD only, a deviation from docs/spec.md section 3);
     /// `on = false` leaves it as it is.
     pub fn with_human_clocks(self, on: bool) -> Result<Self, WorldError> {
         match self {

@@ -50,7 +50,7 @@ pub struct PriorTraining {
 impl Default for PriorTraining {
     fn default() -> Self {
         Self {
-            // The SPEC leaves the data size open. With 1000 random-policy transitions the later
+            // The method (docs/spec.md section 4) leaves the data size open. With 1000 random-policy transitions the later
             // stages (reached only after lucky deliveries) are too rare, and the nets
             // extrapolate there; 3000 covers them (README, "Prior data size").
             samples: 3000,

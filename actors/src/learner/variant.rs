@@ -82,7 +82,7 @@ pub struct NetSpec {
     /// State features fed to the networks.
     pub inputs: Vec<usize>,
     /// The factor each input is multiplied by ([`FactoredPomdp::net_input_scale`]; 1 for
-    /// every SPEC feature).
+    /// every feature of docs/spec.md).
     pub input_scales: Vec<f32>,
     /// Number of actions (one-hot).
     pub actions: usize,
@@ -268,7 +268,11 @@ mod tests {
             "clocks are derived, not predicted"
         );
         assert_eq!(spec.transition.len(), 9, "as without clocks");
-        assert_eq!(&spec.input_scales[..10], &[1.0; 10], "SPEC inputs stay raw");
+        assert_eq!(
+            &spec.input_scales[..10],
+            &[1.0; 10],
+            "the paper's inputs stay raw"
+        );
         assert_eq!(
             &spec.input_scales[10..],
             &[0.1, 0.1],

@@ -124,7 +124,7 @@ impl Drop for Stage {
     }
 }
 
-/// Get tool 0, deliver it, get tool 1: the observations of SPEC 2's test vector.
+/// Get tool 0, deliver it, get tool 1: the observations of spec section 2's test vector.
 const STEPS: [(MacroAction, [u16; 5]); 3] = [
     (MacroAction::GetTool(0), [0, 1, 0, 0, 0]),
     (MacroAction::Deliver(0), [1, 0, 0, 0, 1]),

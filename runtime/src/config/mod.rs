@@ -20,7 +20,7 @@
 //! | `run.episodes` | `5` | episodes of the run | 1..=10000 |
 //! | `run.seed` | `0` | run seed (every random draw derives from it) | any u64 |
 //! | `run.out` | `out/run` | directory of journals, snapshots and results | non-empty path |
-//! | `run.human_clocks` | `false` | experimental, std only (not SPEC 3): the state carries each human's clock, steps since its stage began, which the networks read (README, "STD with the humans' clocks") | `true` with `run.domain = "std"` |
+//! | `run.human_clocks` | `false` | experimental, std only (not docs/spec.md section 3): the state carries each human's clock, steps since its stage began, which the networks read (README, "STD with the humans' clocks") | `true` with `run.domain = "std"` |
 //! | `planner.sims` | unset | POMCP simulations per step; unset: until the deadline | >= 1 |
 //! | `planner.deadline_ms` | `2500` | planning deadline per step | 1..=600000 |
 //! | `planner.exploration` | `300` (otd), `500` (std) | UCB1 exploration constant | > 0, finite |
@@ -199,7 +199,7 @@ pub struct RunSettings {
     pub seed: u64,
     /// Output directory.
     pub out: PathBuf,
-    /// Whether the STD state carries the humans' clocks (experimental, not SPEC 3).
+    /// Whether the STD state carries the humans' clocks (experimental, not docs/spec.md section 3).
     pub human_clocks: bool,
     /// The true world of `domain`, `truth` and `human_clocks`, built once when they were checked.
     world: World,
