@@ -7,6 +7,11 @@
 //! restarted planner, a history sample) never moves the robot twice: while the step runs the
 //! current command is sent again (the world answers repeats from its record), and once it
 //! finished the recorded outcome is published again.
+//!
+//! Liveness: a [`crate::wire::StepRequest`] of the learner for the step it finished last is
+//! answered the same way, with the recorded outcome (kept in its saved state), so an outcome
+//! whose only copy was a dead controller's history sample is recovered (see
+//! [`super::rerequest`]).
 
 use robrl_actors::controller::{Accepted, Controller, StepKey};
 use robrl_domains::SimulatedDomain;
@@ -203,7 +208,7 @@ impl<D: SimulatedDomain, B> ActorCore<B> for ControllerActor<D> {
     /// Replies first: a reply that finishes the step in flight frees the controller for an
     /// action of the same wake.
     fn subscriptions(&self) -> &'static [Stream] {
-        &[Stream::WorldReply, Stream::Action]
+        &[Stream::WorldReply, Stream::Action, Stream::StepRequest]
     }
 
     /// A restarted controller sends its command in flight again (the world answers a repeat
@@ -224,6 +229,20 @@ impl<D: SimulatedDomain, B> ActorCore<B> for ControllerActor<D> {
         match input {
             Input::Message(Msg::WorldReply(reply)) => self.on_reply(out, &reply),
             Input::Message(Msg::ActionMsg(action)) => self.on_action(out, &action),
+            Input::Message(Msg::StepRequest(r)) => {
+                if self.s.in_flight.is_none()
+                    && let Some((key, outcome)) = self.s.core.last_finished()
+                    && (key.episode, key.step) == (u64::from(r.episode), u64::from(r.step))
+                {
+                    tracing::info!(
+                        episode = r.episode,
+                        step = r.step,
+                        "step asked for again: its outcome published again"
+                    );
+                    self.outcome(out, key, &outcome);
+                }
+                Ok(())
+            }
             _ => Ok(()),
         }
     }

@@ -20,7 +20,8 @@ use robrl_actors::clock::Clock;
 use crate::transport::{Transport, TransportError};
 use crate::wire::{
     ActionMsg, ArenaInput, BeliefHeader, DepthFrame, EpisodeDone, Heartbeat, Observation,
-    PlanRequest, RgbFrame, SimScore, Status, StepOutcome, Stream, WorldCommand, WorldReply,
+    PlanRequest, RgbFrame, SimScore, Status, StepOutcome, StepRequest, Stream, WorldCommand,
+    WorldReply,
 };
 
 /// The time a core is handed: monotonic time since the actor started, and the wall clock.
@@ -158,6 +159,7 @@ messages!(
     WorldReply,
     EpisodeDone,
     SimScore,
+    StepRequest,
 );
 
 impl Msg {
@@ -172,6 +174,7 @@ impl Msg {
             Msg::WorldReply(m) => Some(m.run),
             Msg::EpisodeDone(m) => Some(m.run),
             Msg::SimScore(m) => Some(m.run),
+            Msg::StepRequest(m) => Some(m.run),
             Msg::Heartbeat(_) | Msg::Status(_) => None,
         }
     }

@@ -19,6 +19,11 @@
 //!   never learned from.
 //! - The belief is laid out straight into the loaned belief sample ([`LearnerJob::Request`]);
 //!   the plan request follows it, stamped once the belief is out.
+//! - Liveness: a step whose action or observation is overdue is asked for again
+//!   ([`super::rerequest`]: the plan request repeated and a [`StepRequest`] that perception and
+//!   the controller answer from their saved state), with backoff, each ask logged ("step k:
+//!   no observation for N s, asking again"), reported on `status` and counted
+//!   ([`LearnerActor::re_requests`]), so a lost message never freezes the run and a stall shows.
 
 use std::path::PathBuf;
 use std::time::Duration;
@@ -31,13 +36,14 @@ use robrl_domains::{FactoredPomdp, FeatureVec};
 
 use super::belief_arena::BeliefLayout;
 use super::io::{Input, Loan, Msg, Outbox, Time};
+use super::rerequest::StepWatch;
 use super::setup::RunSetup;
 use super::shell::{ActorCore, ActorError, Flow};
 use super::timing::{StepTiming, TimingSummary};
 use crate::results::{ExperimentResults, RunResult};
 use crate::store::{Journal, StepRecord};
 use crate::wire::Actor;
-use crate::wire::{ActionMsg, EpisodeDone, Observation, PlanRequest, Stream};
+use crate::wire::{ActionMsg, EpisodeDone, Observation, PlanRequest, Status, StepRequest, Stream};
 
 /// What the learner does in its outbox's order.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -109,6 +115,8 @@ pub struct LearnerActor<D: FactoredPomdp> {
     timings: Vec<StepTiming>,
     rejected: u64,
     last_digest: u32,
+    /// The step awaited, and when to ask for it again.
+    watch: StepWatch,
     out: PathBuf,
     meta: ResultsMeta,
 }
@@ -172,6 +180,7 @@ impl<D: FactoredPomdp> LearnerActor<D> {
             timings: Vec::new(),
             rejected: 0,
             last_digest: 0,
+            watch: StepWatch::new(cfg.planner.deadline),
             out: setup.out().to_path_buf(),
             meta,
         })
@@ -185,6 +194,11 @@ impl<D: FactoredPomdp> LearnerActor<D> {
     /// Observations rejected so far.
     pub fn rejected(&self) -> u64 {
         self.rejected
+    }
+
+    /// Times a step's action or observation was asked for again (see [`super::rerequest`]).
+    pub fn re_requests(&self) -> u64 {
+        self.watch.asked()
     }
 
     /// The step awaited, as the wire numbers it.
@@ -269,6 +283,7 @@ impl<D: FactoredPomdp> LearnerActor<D> {
         let loop_us = self
             .request_sent
             .map_or(0, |s| received.saturating_sub(s).as_micros() as u64);
+        self.watch.settled();
         self.journal.append(&record)?;
         let journaled = time.now();
         let report = self.learn(&record)?;
@@ -332,14 +347,48 @@ impl<D: FactoredPomdp> LearnerActor<D> {
         }
         // Stamped before the send: once it is out, the planner may take this core at once.
         self.request_sent = Some(published);
-        out.send(PlanRequest {
+        let request = PlanRequest {
             run: self.run,
             episode,
             step,
             steps_left: self.horizon.saturating_sub(step as usize) as u32,
             belief_sent_ns: time.wall_ns(),
-        });
+        };
+        self.watch.requested(request.clone(), published);
+        if self.action.is_some() {
+            self.watch.action_arrived(published);
+        }
+        out.send(request);
         Ok(())
+    }
+
+    /// Asks again for the step awaited once it is overdue (see [`super::rerequest`]).
+    fn ask_again(
+        &mut self,
+        time: &dyn Time,
+        out: &mut Outbox<LearnerJob>,
+    ) -> Result<Flow, ActorError> {
+        let Some(ask) = self.watch.due(time.now()) else {
+            return Ok(Flow::Continue);
+        };
+        let (episode, step) = (ask.request.episode, ask.request.step);
+        let text = format!(
+            "episode {episode} step {step}: no {} for {:.1} s, asking again",
+            ask.missing.noun(),
+            ask.waited.as_secs_f64()
+        );
+        tracing::warn!(asked = self.watch.asked(), "{text}");
+        out.send(Status {
+            actor: Actor::Learner,
+            text,
+        });
+        out.send(ask.request);
+        out.send(StepRequest {
+            run: self.run,
+            episode,
+            step,
+        });
+        Ok(Flow::Continue)
     }
 
     fn write_results(&self) -> Result<(), ActorError> {
@@ -408,7 +457,7 @@ impl<D: FactoredPomdp, B> ActorCore<B> for LearnerActor<D> {
         out: &mut Outbox<LearnerJob>,
     ) -> Result<Flow, ActorError> {
         if self.replay.is_empty() {
-            return Ok(Flow::Continue);
+            return self.ask_again(time, out);
         }
         let began = time.now();
         while let Some(record) = self.replay.pop_front() {
@@ -451,7 +500,7 @@ impl<D: FactoredPomdp, B> ActorCore<B> for LearnerActor<D> {
     fn on_input(
         &mut self,
         input: Input<'_, B>,
-        _: &dyn Time,
+        time: &dyn Time,
         _: &mut Outbox<LearnerJob>,
     ) -> Result<(), ActorError> {
         if !self.replay.is_empty() {
@@ -462,7 +511,10 @@ impl<D: FactoredPomdp, B> ActorCore<B> for LearnerActor<D> {
         }
         let at = self.at();
         match input {
-            Input::Message(Msg::ActionMsg(a)) if (a.episode, a.step) == at => self.action = Some(a),
+            Input::Message(Msg::ActionMsg(a)) if (a.episode, a.step) == at => {
+                self.watch.action_arrived(time.now());
+                self.action = Some(a);
+            }
             Input::Message(Msg::Observation(obs)) if (obs.episode, obs.step) == at => {
                 match self.valid(&obs) {
                     Ok(()) => self.pending_obs = Some(obs),

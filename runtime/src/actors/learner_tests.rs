@@ -219,3 +219,86 @@ fn a_restarted_learner_replays_its_journal_into_the_same_belief_and_asks_for_the
     assert!(digest(&learned).is_some());
     assert_eq!(digest(&learned), digest(&replayed), "the same belief");
 }
+
+/// A re-request as sent: the repeated plan request's step, the step request's step, and the
+/// status line.
+type AskSent = ((u32, u32), (u32, u32), String);
+
+/// The re-requests among `sent`.
+fn asks(sent: &[Sent]) -> Vec<AskSent> {
+    let m = msgs(sent);
+    match m[..] {
+        [] => vec![],
+        [
+            Msg::Status(status),
+            Msg::PlanRequest(plan),
+            Msg::StepRequest(step),
+        ] => vec![(
+            (plan.episode, plan.step),
+            (step.episode, step.step),
+            status.text.clone(),
+        )],
+        _ => panic!("a status, the plan request and a step request expected: {m:?}"),
+    }
+}
+
+#[test]
+fn a_missing_action_is_asked_for_again_after_the_bound_and_not_before() {
+    use crate::actors::rerequest::action_bound;
+    let r = run("learn-askact", 2);
+    let bound = action_bound(r.setup.config.planner.deadline);
+    let mut h = learner(&r);
+    h.start::<NoBelief>().expect("starts");
+    h.time.advance(bound - Duration::from_millis(1));
+    let (_, sent) = h.tick::<NoBelief>().expect("ticks");
+    assert!(asks(&sent).is_empty(), "not before the bound: {sent:?}");
+    h.time.advance(Duration::from_millis(1));
+    let (_, sent) = h.tick::<NoBelief>().expect("ticks");
+    let got = asks(&sent);
+    assert_eq!((got.len(), got[0].0, got[0].1), (1, (0, 0), (0, 0)));
+    assert!(got[0].2.contains("step 0: no action for"), "{}", got[0].2);
+    assert!(got[0].2.ends_with("asking again"), "{}", got[0].2);
+    assert_eq!(h.core.re_requests(), 1);
+    // Backoff: the next one only after twice the bound.
+    h.time.advance(bound);
+    assert!(asks(&h.tick::<NoBelief>().expect("ticks").1).is_empty());
+    h.time.advance(bound);
+    assert_eq!(asks(&h.tick::<NoBelief>().expect("ticks").1).len(), 1);
+    assert_eq!(h.core.re_requests(), 2);
+}
+
+#[test]
+fn a_missing_observation_is_asked_for_again_two_seconds_after_the_action() {
+    use crate::actors::rerequest::OBSERVATION_BOUND;
+    let r = run("learn-askobs", 2);
+    let run_id = r.setup.run;
+    let mut h = learner(&r);
+    h.start::<NoBelief>().expect("starts");
+    h.time.advance(Duration::from_millis(700));
+    h.messages::<NoBelief>([action(run_id, 0, 0)])
+        .expect("takes");
+    h.time.advance(OBSERVATION_BOUND - Duration::from_millis(1));
+    assert!(asks(&h.tick::<NoBelief>().expect("ticks").1).is_empty());
+    h.time.advance(Duration::from_millis(1));
+    let got = asks(&h.tick::<NoBelief>().expect("ticks").1);
+    assert_eq!(got.len(), 1);
+    assert_eq!(got[0].1, (0, 0));
+    assert!(
+        got[0]
+            .2
+            .contains("step 0: no observation for 2.0 s, asking again"),
+        "{}",
+        got[0].2
+    );
+    // The observation comes: the step completes, the next one is watched from its request.
+    let (_, sent) = h
+        .messages::<NoBelief>([observation(run_id, 0, 0, false)])
+        .expect("learns");
+    assert_eq!(requests(&sent), vec![((0, 1), true)]);
+    h.time.advance(OBSERVATION_BOUND * 2);
+    assert!(
+        asks(&h.tick::<NoBelief>().expect("ticks").1).is_empty(),
+        "step 1 waits for its action, whose bound is longer"
+    );
+    assert_eq!(h.core.re_requests(), 1);
+}

@@ -16,10 +16,10 @@
 //! | Actor | Receives | Publishes |
 //! |---|---|---|
 //! | [`world`] | `world_command` | `world_reply`, `depth_frame`, `rgb_frame`, `sim_score` (with `world.observations = "ground-truth"`, a test path: `observation` instead) |
-//! | [`perception`] | `step_outcome`, `sim_score`, `depth_frame`, `rgb_frame` | `observation` |
-//! | [`controller`] | `action`, `world_reply` | `world_command`, `step_outcome` |
+//! | [`perception`] | `step_outcome`, `sim_score`, `depth_frame`, `rgb_frame`, `step_request` | `observation` |
+//! | [`controller`] | `action`, `world_reply`, `step_request` | `world_command`, `step_outcome` |
 //! | [`planner`] | `plan_request`, `belief` | `action` |
-//! | [`learner`] | `action`, `observation` | `belief`, `plan_request`, `episode_done` |
+//! | [`learner`] | `action`, `observation` | `belief`, `plan_request`, `step_request` (a step overdue, [`rerequest`]), `episode_done` |
 //!
 //! Every actor publishes `heartbeat`. Every message carries the run id; a message of another
 //! run is dropped and logged.
@@ -34,6 +34,7 @@ pub mod launch;
 pub mod learner;
 pub mod perception;
 pub mod planner;
+pub mod rerequest;
 pub mod setup;
 pub mod shell;
 pub mod sim_camera;

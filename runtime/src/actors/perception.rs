@@ -23,6 +23,14 @@
 //! assembled from the same frames (frames of earlier steps are stale to the restored
 //! detectors). A step published just before the kill and not yet saved is published again,
 //! identical, and the learner takes each step once.
+//!
+//! Liveness: the saved state keeps the last observation published
+//! ([`PerceptionState::published`]), so that observation outlives the process that published
+//! it (a late subscriber gets only a live publisher's history). It is published again,
+//! identical, when the learner asks for that step ([`crate::wire::StepRequest`], see
+//! [`super::rerequest`]) and when the outcome or the score of that step arrives again (a
+//! restarted learner's repeated request makes the controller repeat the outcome): a learner
+//! that died before journaling the step gets it from a perception that died after saving it.
 
 use std::collections::{BTreeMap, VecDeque};
 use std::time::Duration;
@@ -66,6 +74,10 @@ pub struct PerceptionState {
     episode: Option<u32>,
     /// The last step done (published, or failed and reported).
     last: Option<Key>,
+    /// The last observation published (answered again when that step is asked for; absent in
+    /// a state saved before it was kept).
+    #[serde(default)]
+    published: Option<Observation>,
 }
 
 /// The perception actor.
@@ -83,6 +95,8 @@ pub struct PerceptionActor {
     rgb: VecDeque<Box<RgbFrame>>,
     /// The step waiting for its frames, since when, and whether the wait was reported.
     waiting: Option<(Key, Duration, bool)>,
+    /// A step done that was asked for again in this wake (answered in `after_inputs`).
+    asked_again: Option<Key>,
 }
 
 /// What perception does in its outbox's order.
@@ -155,6 +169,7 @@ impl PerceptionActor {
                 assembler: ObservationAssembler::new(kind, ws, orders)?,
                 episode: None,
                 last: None,
+                published: None,
             },
         };
         Ok(Self {
@@ -171,6 +186,7 @@ impl PerceptionActor {
             depth: VecDeque::new(),
             rgb: VecDeque::new(),
             waiting: None,
+            asked_again: None,
         })
     }
 
@@ -181,6 +197,36 @@ impl PerceptionActor {
 
     fn fresh(&self, key: Key) -> bool {
         self.state.last.is_none_or(|done| key > done)
+    }
+
+    /// The saved observation of `key`, if `key` is the last step done and was published.
+    pub fn saved_observation(&self, key: Key) -> Option<&Observation> {
+        self.state
+            .published
+            .as_ref()
+            .filter(|o| self.state.last == Some(key) && (o.episode, o.step) == key)
+    }
+
+    /// Publishes again the saved observation of a step asked for in this wake.
+    fn answer_again(&mut self, out: &mut Outbox<PerceptionJob>) {
+        let Some(key) = self.asked_again.take() else {
+            return;
+        };
+        match self.saved_observation(key) {
+            Some(obs) => {
+                tracing::info!(
+                    episode = key.0,
+                    step = key.1,
+                    "step asked for again: the saved observation published again"
+                );
+                out.send(obs.clone());
+            }
+            None => tracing::debug!(
+                episode = key.0,
+                step = key.1,
+                "step asked for again: no saved observation of it"
+            ),
+        }
     }
 
     /// The human whose delivery spot the robot stands at.
@@ -276,7 +322,10 @@ impl PerceptionActor {
     fn publish_ready(&mut self, now: Duration, out: &mut Outbox<PerceptionJob>) {
         while let Some(&key) = self.outcomes.keys().next() {
             match self.assemble(key) {
-                Ok(obs) => out.send(obs),
+                Ok(obs) => {
+                    self.state.published = Some(obs.clone());
+                    out.send(obs);
+                }
                 Err(Pending::Waiting) => {
                     let complete = self.scores.contains_key(&key);
                     if complete && self.waiting.is_none_or(|(k, _, _)| k != key) {
@@ -350,6 +399,7 @@ impl<B> ActorCore<B> for PerceptionActor {
             Stream::SimScore,
             Stream::DepthFrame,
             Stream::RgbFrame,
+            Stream::StepRequest,
         ]
     }
 
@@ -359,7 +409,8 @@ impl<B> ActorCore<B> for PerceptionActor {
     }
 
     /// Outcomes and scores of steps not yet done are kept by step; frames are copied into
-    /// their camera's queue (the sample goes back to the camera).
+    /// their camera's queue (the sample goes back to the camera). A step request, or a repeated
+    /// outcome or score, of the last step done is answered with its saved observation.
     fn on_input(
         &mut self,
         input: Input<'_, B>,
@@ -373,6 +424,15 @@ impl<B> ActorCore<B> for PerceptionActor {
             Input::Message(Msg::SimScore(m)) if self.fresh((m.episode, m.step)) => {
                 self.scores.insert((m.episode, m.step), m);
             }
+            Input::Message(Msg::StepOutcome(m)) if self.state.last == Some((m.episode, m.step)) => {
+                self.asked_again = Some((m.episode, m.step));
+            }
+            Input::Message(Msg::SimScore(m)) if self.state.last == Some((m.episode, m.step)) => {
+                self.asked_again = Some((m.episode, m.step));
+            }
+            Input::Message(Msg::StepRequest(m)) if self.state.last == Some((m.episode, m.step)) => {
+                self.asked_again = Some((m.episode, m.step));
+            }
             Input::Depth(f) => enqueue(&mut self.depth, f),
             Input::Rgb(f) => enqueue(&mut self.rgb, f),
             _ => {}
@@ -385,6 +445,7 @@ impl<B> ActorCore<B> for PerceptionActor {
         time: &dyn Time,
         out: &mut Outbox<PerceptionJob>,
     ) -> Result<Flow, ActorError> {
+        self.answer_again(out);
         self.publish_ready(time.now(), out);
         Ok(Flow::Continue)
     }

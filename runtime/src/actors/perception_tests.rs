@@ -286,7 +286,65 @@ fn a_step_is_published_once_then_its_state_saved_and_repeats_are_ignored() {
         .expect("loads")
         .expect("saved after the publication");
     assert_eq!(saved.last, Some((0, 0)));
-    // The same outcome and score again (history samples): nothing more.
-    let (_, sent) = h.messages::<NoBelief>([outcome, score]).expect("ignores");
-    assert!(sent.is_empty(), "published once: {sent:?}");
+    assert_eq!(saved.published.as_ref(), Some(observations[0]));
+    // The same outcome and score again (history samples, a repeated request): the saved
+    // observation once more, identical, nothing assembled or saved again.
+    let (_, sent) = h.messages::<NoBelief>([outcome, score]).expect("answers");
+    assert_eq!(
+        only_observations(&sent),
+        vec![observations[0].clone()],
+        "{sent:?}"
+    );
+}
+
+/// The sent items, which must all be observations.
+fn only_observations(sent: &[Sent]) -> Vec<Observation> {
+    sent.iter()
+        .map(|s| match s {
+            Sent::Msg(Msg::Observation(o)) => o.clone(),
+            other => panic!("only an observation expected, got {other:?}"),
+        })
+        .collect()
+}
+
+fn step_request(run: u64, step: u32) -> Msg {
+    Msg::StepRequest(crate::wire::StepRequest {
+        run,
+        episode: 0,
+        step,
+    })
+}
+
+#[test]
+fn a_step_request_is_answered_with_the_saved_observation_also_after_a_restart() {
+    let mut stage = Stage::new("perc-ask");
+    let run = stage.setup.run;
+    let (first, t1) = stage.after_first_step();
+    let published = stage.observations();
+    assert_eq!(published, vec![(0, STEPS[0].1.to_vec())]);
+    let mut h = Harness::new(first);
+    // A step not done yet, or done before the last: nothing.
+    let (_, sent) = h
+        .messages::<NoBelief>([step_request(run, 1)])
+        .expect("handles");
+    assert!(sent.is_empty(), "{sent:?}");
+    let (_, sent) = h
+        .messages::<NoBelief>([step_request(run, 0)])
+        .expect("answers");
+    let again = only_observations(&sent);
+    assert_eq!(again.len(), 1);
+    assert_eq!((again[0].step, again[0].obs.clone()), published[0]);
+    // Killed: the restarted actor answers from its state file, the identical observation.
+    drop((h, t1));
+    let mut restarted =
+        Harness::new(PerceptionActor::new(&stage.setup, &stage.domain).expect("restores"));
+    let (_, sent) = restarted
+        .messages::<NoBelief>([step_request(run, 0), step_request(run, 0)])
+        .expect("answers");
+    assert_eq!(only_observations(&sent), again, "once per wake, identical");
+    // A request of another run is dropped by the shell.
+    let (_, sent) = restarted
+        .messages::<NoBelief>([step_request(run ^ 1, 0)])
+        .expect("drops");
+    assert!(sent.is_empty());
 }

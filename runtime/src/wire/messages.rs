@@ -34,6 +34,31 @@ pub mod learner_to_planner {
     }
 }
 
+/// Learner to the producers of a step's data (perception, the controller): "I still need step
+/// `(episode, step)`" (the liveness re-request, see [`crate::actors::rerequest`]).
+pub mod learner_to_producers {
+    use serde::{Deserialize, Serialize};
+
+    use crate::wire::{Message, Stream};
+
+    /// The learner has waited too long for the action or the observation of `(episode, step)`:
+    /// whoever saved its part of that step publishes it again (perception its observation, the
+    /// controller its step outcome); a repeat is harmless, every consumer is idempotent by key.
+    #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+    pub struct StepRequest {
+        /// Run id.
+        pub run: u64,
+        /// Episode.
+        pub episode: u32,
+        /// Macro step still needed.
+        pub step: u32,
+    }
+
+    impl Message for StepRequest {
+        const STREAM: Stream = Stream::StepRequest;
+    }
+}
+
 /// Planner to controller (the learner listens too, to journal the action).
 pub mod planner_to_controller {
     use serde::{Deserialize, Serialize};

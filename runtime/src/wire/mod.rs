@@ -14,6 +14,7 @@
 //! | `world_command` | [`WorldCommand`] (bytes) | controller | world | [`messages::controller_to_world`] |
 //! | `world_reply` | [`WorldReply`] (bytes) | world | controller | [`messages::world_to_controller`] |
 //! | `sim_score` | [`SimScore`] (bytes) | world (not with `ground-truth` observations) | perception | [`messages::world_to_perception`] |
+//! | `step_request` | [`StepRequest`] (bytes) | learner (a step overdue) | perception, controller | [`messages::learner_to_producers`] |
 //! | `episode_done` | [`EpisodeDone`] (bytes) | learner | supervisor | [`messages::actor_to_supervisor`] |
 //! | `heartbeat` | [`Heartbeat`] (bytes) | every actor | supervisor | [`messages::actor_to_supervisor`] |
 //! | `status` | [`Status`] (bytes) | every actor | supervisor | [`messages::actor_to_supervisor`] |
@@ -50,6 +51,7 @@ pub use messages::actor_to_supervisor::{EpisodeDone, Heartbeat, Status};
 pub use messages::controller_to_perception::StepOutcome;
 pub use messages::controller_to_world::{WirePrimitive, WorldCommand};
 pub use messages::learner_to_planner::PlanRequest;
+pub use messages::learner_to_producers::StepRequest;
 pub use messages::perception_to_learner::{Observation, ObservationSource};
 pub use messages::planner_to_controller::ActionMsg;
 pub use messages::world_to_controller::WorldReply;
@@ -57,7 +59,7 @@ pub use messages::world_to_perception::SimScore;
 pub use services::{Qos, RunPrefix, ServiceError};
 
 /// Version of everything on the wire (control framing, message fields, payload layouts, QoS).
-pub const WIRE_VERSION: u16 = 3;
+pub const WIRE_VERSION: u16 = 4;
 
 /// What a stream carries.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -100,11 +102,13 @@ pub enum Stream {
     EpisodeDone = 11,
     /// The simulated world's score of a step (reward, terminal) for the perception actor.
     SimScore = 12,
+    /// The learner asks again for a step whose action or observation is overdue.
+    StepRequest = 13,
 }
 
 impl Stream {
     /// Number of streams.
-    pub const COUNT: usize = 13;
+    pub const COUNT: usize = 14;
 
     /// Every stream, in discriminant order.
     pub const ALL: [Stream; Stream::COUNT] = [
@@ -121,6 +125,7 @@ impl Stream {
         Stream::WorldReply,
         Stream::EpisodeDone,
         Stream::SimScore,
+        Stream::StepRequest,
     ];
 
     /// Dense index (the discriminant), for per-stream tables.
@@ -149,6 +154,7 @@ impl Stream {
             Stream::WorldReply => "world_reply",
             Stream::EpisodeDone => "episode_done",
             Stream::SimScore => "sim_score",
+            Stream::StepRequest => "step_request",
         }
     }
 

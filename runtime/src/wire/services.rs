@@ -338,6 +338,7 @@ impl Qos {
 /// | Stream | history | buffer | borrowed | loans | publishers | subscribers |
 /// |---|---|---|---|---|---|---|
 /// | control (plan_request, action, step_outcome, observation, world_command, world_reply, episode_done, sim_score) | 1 | 4 | 2 | 1 | 2 | 4 |
+/// | step_request | 1 | 4 | 2 | 1 | 2 | 6 |
 /// | heartbeat, status | 1 | 16 | 2 | 1 | 12 | 2 |
 /// | depth_frame, rgb_frame | 8 | 8 | 2 | 1 | 2 | 2 |
 /// | belief | 1 | 1 | 2 | 1 | 2 | 2 |
@@ -367,6 +368,11 @@ pub const fn qos(stream: Stream) -> Qos {
         | Stream::WorldReply
         | Stream::EpisodeDone
         | Stream::SimScore => base,
+        // Two consumers (perception, the controller), the supervisor, and respawns.
+        Stream::StepRequest => Qos {
+            max_subscribers: 6,
+            ..base
+        },
         Stream::Heartbeat | Stream::Status => Qos {
             subscriber_buffer: 16,
             max_publishers: 12,
