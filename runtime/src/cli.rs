@@ -95,6 +95,10 @@ pub struct UpArgs {
     /// No progress bar while a prior trains.
     #[arg(long)]
     pub quiet: bool,
+    /// Start over: move the journal of an earlier run in run.out aside instead of resuming
+    /// or continuing it.
+    #[arg(long)]
+    pub fresh: bool,
 }
 
 impl UpArgs {

@@ -33,6 +33,7 @@ pub mod params;
 pub mod plot;
 pub mod report;
 pub mod results;
+pub mod resume;
 pub mod store;
 pub mod supervisor;
 pub mod transport;

@@ -309,7 +309,8 @@ fn up(args: &UpArgs) -> anyhow::Result<()> {
             .collect::<Vec<_>>()
             .join(",")
     ));
-    let report = robrl_runtime::up::up(&config, &bars)?;
+    let report = robrl_runtime::up::up(&config, args.fresh, &bars)?;
+    say(&journal_line(&report.journal));
     match report.outcome {
         robrl_runtime::supervisor::Outcome::Completed { .. } => {
             if let Some(timing) = &report.timing {
@@ -324,6 +325,30 @@ fn up(args: &UpArgs) -> anyhow::Result<()> {
         }
         robrl_runtime::supervisor::Outcome::Failed(reason) => {
             anyhow::bail!("the run failed: {reason}")
+        }
+    }
+}
+
+/// What `robrl up` did with the journal it found (empty for a new run).
+fn journal_line(plan: &robrl_runtime::resume::JournalPlan) -> String {
+    use robrl_runtime::resume::JournalPlan;
+    match plan {
+        JournalPlan::New => String::new(),
+        JournalPlan::SetAside { to } => format!("earlier journal kept at {}\n", to.display()),
+        JournalPlan::Resumed {
+            episodes,
+            steps,
+            rewound,
+        } => {
+            let again = match rewound {
+                Some(r) => format!(
+                    "; the interrupted episode ran again ({} step(s), whole journal kept at {})",
+                    r.dropped,
+                    r.kept.display()
+                ),
+                None => String::new(),
+            };
+            format!("resumed from the journal: {episodes} episode(s), {steps} step(s){again}\n")
         }
     }
 }

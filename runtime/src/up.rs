@@ -8,8 +8,9 @@
 //!   this run's files are removed when it ends.
 //! - `/dev/shm` is checked to hold the belief service's preallocated samples before anything
 //!   starts (iceoryx2 would otherwise die of SIGBUS mid-run).
-//! - A journal left in the output directory by an earlier run is moved aside, never reused or
-//!   deleted.
+//! - A journal left in the output directory by an earlier run of the same config is taken up
+//!   (resumed, or continued for more episodes); one of another config is refused unless
+//!   `--fresh` moves it aside ([`crate::resume`]). No journal is ever deleted.
 //! - Before an actor is respawned, dead iceoryx2 nodes of its crashed predecessor are cleaned.
 
 use std::collections::BTreeMap;
@@ -26,6 +27,7 @@ use tokio::sync::mpsc;
 use crate::actors::belief_arena::max_arena_floats;
 use crate::config::Config;
 use crate::domain::World;
+use crate::resume::JournalPlan;
 use crate::store::prior::{Provenance, load_or_train};
 use crate::supervisor::{
     ActorCommand, BeforeRespawn, EpisodeStatus, HookError, Input, Outcome, Supervisor, stop_signals,
@@ -59,13 +61,16 @@ pub struct UpReport {
     pub stale_removed: usize,
     /// The learner's timing summary (when the run completed).
     pub timing: Option<crate::actors::timing::TimingSummary>,
+    /// What was done with the journal found in the output directory.
+    pub journal: JournalPlan,
 }
 
-/// Runs `config` to its end (or a stop signal).
-pub fn up(config: &Config, progress: &dyn PriorProgress) -> Result<UpReport> {
+/// Runs `config` to its end (or a stop signal), taking up the journal of an earlier run of
+/// the same config in its output directory; `fresh`: set that journal aside instead.
+pub fn up(config: &Config, fresh: bool, progress: &dyn PriorProgress) -> Result<UpReport> {
     let out = config.run.out.clone();
     crate::experiment::output::prepare_out_dir(&out).map_err(anyhow::Error::from)?;
-    set_aside_old_journal(&out)?;
+    let journal = prepare_journal(&out, config, fresh)?;
     let stale_removed = remove_stale_runs(RUN_TAG).context("removing stale shared memory")?;
     if stale_removed > 0 {
         tracing::info!(
@@ -121,6 +126,7 @@ pub fn up(config: &Config, progress: &dyn PriorProgress) -> Result<UpReport> {
         results: out.join("results.json"),
         stale_removed,
         timing,
+        journal,
     })
 }
 
@@ -165,18 +171,34 @@ fn check_shm(need: usize) -> Result<()> {
     Ok(())
 }
 
-fn set_aside_old_journal(out: &Path) -> Result<()> {
-    let journal = out.join("journal.bin");
-    if journal.exists() {
-        let stamp = std::time::SystemTime::now()
-            .duration_since(std::time::UNIX_EPOCH)
-            .map_or(0, |d| d.as_secs());
-        let aside = out.join(format!("journal-{stamp}.bin"));
-        std::fs::rename(&journal, &aside)
-            .with_context(|| format!("moving the old journal to {}", aside.display()))?;
-        tracing::info!(to = %aside.display(), "kept the journal of an earlier run");
+/// Takes up, rewinds, sets aside or refuses the journal in `out` ([`crate::resume`]).
+fn prepare_journal(out: &Path, config: &Config, fresh: bool) -> Result<JournalPlan> {
+    let horizon = match config.run.world() {
+        World::Otd(d) => robrl_domains::Pomdp::horizon(d),
+        World::Std(d) => robrl_domains::Pomdp::horizon(d),
+    };
+    let plan = crate::resume::prepare_journal(out, config, horizon, fresh)?;
+    match &plan {
+        JournalPlan::New => {}
+        JournalPlan::SetAside { to } => {
+            tracing::info!(to = %to.display(), "--fresh: kept the earlier journal aside");
+        }
+        JournalPlan::Resumed {
+            episodes,
+            steps,
+            rewound,
+        } => {
+            if let Some(rewound) = rewound {
+                tracing::info!(
+                    dropped = rewound.dropped,
+                    kept = %rewound.kept.display(),
+                    "the interrupted episode runs again from its start"
+                );
+            }
+            tracing::info!(episodes, steps, "resuming the run from its journal");
+        }
     }
-    Ok(())
+    Ok(plan)
 }
 
 /// Cleans dead iceoryx2 nodes: creating a node of the run does it (the run's iceoryx2 config

@@ -11,7 +11,7 @@ use robrl_actors::episode::BookError;
 
 use super::belief_arena::BeliefArenaError;
 use super::sim_camera::SimCameraError;
-use crate::config::ConfigError;
+use crate::config::fingerprint::FingerprintError;
 use crate::results::ResultsError;
 use crate::store::{JournalError, StateFileError, WriteError};
 use crate::transport::TransportError;
@@ -48,9 +48,9 @@ pub enum ActorError {
     /// A step came after the run's last episode.
     #[error(transparent)]
     Book(#[from] BookError),
-    /// The journal's fingerprint needs the config's TOML, which could not be written.
+    /// The journal's fingerprint needs the config's belief keys, which could not be had.
     #[error("the journal fingerprint")]
-    Fingerprint(#[source] ConfigError),
+    Fingerprint(#[from] FingerprintError),
     /// The results could not be built or written.
     #[error(transparent)]
     Results(#[from] ResultsError),

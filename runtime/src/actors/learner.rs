@@ -417,10 +417,13 @@ impl<D: FactoredPomdp> LearnerActor<D> {
     }
 }
 
-/// The journal of a run belongs to its run prefix and config.
+/// The journal belongs to the config keys that decide the belief
+/// ([`crate::config::fingerprint`]), not to the run prefix: a later `robrl up` of the same
+/// config resumes or continues it.
 fn journal_fingerprint(setup: &RunSetup) -> Result<u64, ActorError> {
-    let config = setup.config.to_toml().map_err(ActorError::Fingerprint)?;
-    Ok((setup.run << 32) ^ u64::from(crc32fast::hash(config.as_bytes())))
+    Ok(crate::config::fingerprint::belief_fingerprint(
+        &setup.config,
+    )?)
 }
 
 impl<D: FactoredPomdp, B> ActorCore<B> for LearnerActor<D> {

@@ -70,6 +70,7 @@
 //! | `actors.start` | `["world", "perception", "controller", "planner", "learner"]` (without `perception` when `world.observations = "ground-truth"`) | actors to run, in start order (stopped in reverse) | non-empty, distinct, of `world`, `controller`, `learner`, `planner`, `perception`; `perception` exactly when `world.observations = "perception"` |
 
 mod error;
+pub mod fingerprint;
 mod raw;
 mod validate;
 
