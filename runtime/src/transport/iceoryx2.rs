@@ -19,6 +19,7 @@ use std::any::Any;
 use std::fmt::Debug;
 use std::time::{Duration, Instant};
 
+use ::iceoryx2::port::ReceiveError;
 use ::iceoryx2::port::listener::Listener;
 use ::iceoryx2::port::notifier::Notifier;
 use ::iceoryx2::port::publisher::Publisher;
@@ -28,7 +29,7 @@ use ::iceoryx2::prelude::*;
 use ::iceoryx2::sample::Sample;
 use ::iceoryx2::sample_mut::SampleMut;
 
-use super::{BeliefSample, Transport, TransportError, Wake, expect_kind};
+use super::{BeliefSample, Transport, TransportError, Wake};
 use crate::wire::arena::write_arena;
 use crate::wire::services::{
     self, CONTROL_INITIAL_BYTES, IpcOp, ServiceError, iceoryx_config, qos,
@@ -116,6 +117,26 @@ struct Outlet {
     connected: Listener<Ipc>,
 }
 
+impl Outlet {
+    /// Wakes the subscribers of `stream` (after every send, and after handing a late subscriber
+    /// its history).
+    fn notify(&self, stream: Stream) -> Result<(), TransportError> {
+        self.ready
+            .notify()
+            .map(drop)
+            .map_err(TransportError::ipc(IpcOp::Notify, stream))
+    }
+}
+
+/// What a listener of a wait is for.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Wakeup {
+    /// An inlet's `ready`: a sample arrived.
+    Ready,
+    /// An outlet's `connected`: a late subscriber wants its history.
+    Connected,
+}
+
 struct Inlet {
     subscriber: Box<dyn AnySubscriber>,
     ready: Listener<Ipc>,
@@ -144,10 +165,24 @@ impl Debug for Iceoryx2Transport {
 }
 
 fn downcast<T: 'static>(any: &dyn Any, stream: Stream) -> Result<&T, TransportError> {
-    any.downcast_ref::<T>().ok_or(TransportError::WrongPayload {
-        stream,
-        kind: stream.payload(),
-    })
+    any.downcast_ref::<T>()
+        .ok_or(TransportError::WrongPayload(stream.wrong_payload()))
+}
+
+/// Hands every sample `next` yields to `each`, oldest first; returns how many. The one receive
+/// loop of the control and frame streams (the belief keeps only the newest, see
+/// [`Transport::receive_belief`]).
+fn drain<S>(
+    stream: Stream,
+    mut next: impl FnMut() -> Result<Option<S>, ReceiveError>,
+    mut each: impl FnMut(S),
+) -> Result<usize, TransportError> {
+    let mut n = 0;
+    while let Some(sample) = next().map_err(TransportError::ipc(IpcOp::Receive, stream))? {
+        each(sample);
+        n += 1;
+    }
+    Ok(n)
 }
 
 /// Loans a frame and zeroes it in place (no stack temporary of the frame's size).
@@ -307,6 +342,49 @@ impl Iceoryx2Transport {
             .ok_or(TransportError::NotSubscribed(stream))
     }
 
+    /// The subscriber of `stream`, of payload `P` under header `H`.
+    fn subscriber<P, H>(&self, stream: Stream) -> Result<&Subscriber<Ipc, P, H>, TransportError>
+    where
+        P: Debug + IceoryxSend + ?Sized + 'static,
+        H: Debug + ZeroCopySend + 'static,
+    {
+        downcast(self.inlet(stream)?.subscriber.as_any(), stream)
+    }
+
+    /// The one publishing path: `send` loans a sample of the publisher of `stream` (created on
+    /// first use), fills and sends it; then the stream's subscribers are notified.
+    fn publish_with<P, H, R>(
+        &mut self,
+        stream: Stream,
+        send: impl FnOnce(&Publisher<Ipc, P, H>) -> Result<R, TransportError>,
+    ) -> Result<R, TransportError>
+    where
+        P: Debug + IceoryxSend + ?Sized + 'static,
+        H: Debug + ZeroCopySend + 'static,
+    {
+        let outlet = self.outlet(stream)?;
+        let sent = send(downcast(outlet.publisher.as_any(), stream)?)?;
+        outlet.notify(stream)?;
+        Ok(sent)
+    }
+
+    /// Every listener a wait attaches: each inlet's `ready`, each outlet's `connected`.
+    fn listeners(&self) -> impl Iterator<Item = (Stream, Wakeup, &Listener<Ipc>)> {
+        let ready = Stream::ALL
+            .into_iter()
+            .zip(&self.inlets)
+            .filter_map(|(s, inlet)| inlet.as_ref().map(|i| (s, Wakeup::Ready, &i.ready)));
+        let connected = Stream::ALL
+            .into_iter()
+            .zip(&self.outlets)
+            .filter_map(|(s, outlet)| {
+                outlet
+                    .as_ref()
+                    .map(|o| (s, Wakeup::Connected, &o.connected))
+            });
+        ready.chain(connected)
+    }
+
     fn pending(&self) -> Result<Wake, TransportError> {
         let mut wake = Wake::default();
         for (stream, inlet) in Stream::ALL.iter().zip(&self.inlets) {
@@ -329,23 +407,12 @@ impl Iceoryx2Transport {
         let mut failure: Option<TransportError> = None;
         {
             let mut guards = Vec::new();
-            for (stream, inlet) in Stream::ALL.iter().zip(&self.inlets) {
-                if let Some(inlet) = inlet {
-                    let guard = self
-                        .waitset
-                        .attach_notification(&inlet.ready)
-                        .map_err(TransportError::ipc(IpcOp::WaitSet, *stream))?;
-                    guards.push((*stream, false, guard));
-                }
-            }
-            for (stream, outlet) in Stream::ALL.iter().zip(&self.outlets) {
-                if let Some(outlet) = outlet {
-                    let guard = self
-                        .waitset
-                        .attach_notification(&outlet.connected)
-                        .map_err(TransportError::ipc(IpcOp::WaitSet, *stream))?;
-                    guards.push((*stream, true, guard));
-                }
+            for (stream, wakeup, listener) in self.listeners() {
+                let guard = self
+                    .waitset
+                    .attach_notification(listener)
+                    .map_err(TransportError::ipc(IpcOp::WaitSet, stream))?;
+                guards.push((stream, wakeup, listener, guard));
             }
             if guards.is_empty() {
                 // Nothing can wake us: sleeping out the timeout is what waiting means here.
@@ -353,20 +420,15 @@ impl Iceoryx2Transport {
                 return Ok(());
             }
             let on_event = |id: WaitSetAttachmentId<Ipc>| {
-                for (stream, is_connect, guard) in &guards {
+                for &(stream, wakeup, listener, ref guard) in &guards {
                     if !id.has_event_from(guard) {
                         continue;
                     }
-                    let listener = if *is_connect {
-                        self.outlets[stream.index()].as_ref().map(|o| &o.connected)
-                    } else {
-                        self.inlets[stream.index()].as_ref().map(|i| &i.ready)
-                    };
-                    if let Some(Err(e)) = listener.map(|l| l.try_wait(|_| {})) {
-                        failure = Some(TransportError::ipc(IpcOp::Wait, *stream)(e));
+                    if let Err(e) = listener.try_wait(|_| {}) {
+                        failure = Some(TransportError::ipc(IpcOp::Wait, stream)(e));
                     }
-                    if *is_connect {
-                        connects.insert(*stream);
+                    if wakeup == Wakeup::Connected {
+                        connects.insert(stream);
                     }
                 }
                 CallbackProgression::Continue
@@ -384,10 +446,7 @@ impl Iceoryx2Transport {
                     .publisher
                     .update()
                     .map_err(TransportError::ipc(IpcOp::UpdateConnections, stream))?;
-                outlet
-                    .ready
-                    .notify()
-                    .map_err(TransportError::ipc(IpcOp::Notify, stream))?;
+                outlet.notify(stream)?;
             }
         }
         Ok(())
@@ -425,20 +484,16 @@ impl Transport for Iceoryx2Transport {
     }
 
     fn publish_bytes(&mut self, stream: Stream, bytes: &[u8]) -> Result<(), TransportError> {
-        expect_kind(stream, PayloadKind::Bytes)?;
-        let outlet = self.outlet(stream)?;
-        let publisher: &Publisher<Ipc, [u8], ()> = downcast(outlet.publisher.as_any(), stream)?;
-        publisher
-            .loan_slice_uninit(bytes.len())
-            .map_err(TransportError::ipc(IpcOp::Loan, stream))?
-            .write_from_slice(bytes)
-            .send()
-            .map_err(TransportError::ipc(IpcOp::Send, stream))?;
-        outlet
-            .ready
-            .notify()
-            .map_err(TransportError::ipc(IpcOp::Notify, stream))?;
-        Ok(())
+        stream.expect_payload(PayloadKind::Bytes)?;
+        self.publish_with(stream, |publisher: &Publisher<Ipc, [u8], ()>| {
+            publisher
+                .loan_slice_uninit(bytes.len())
+                .map_err(TransportError::ipc(IpcOp::Loan, stream))?
+                .write_from_slice(bytes)
+                .send()
+                .map_err(TransportError::ipc(IpcOp::Send, stream))
+        })
+        .map(drop)
     }
 
     fn receive_bytes(
@@ -446,80 +501,60 @@ impl Transport for Iceoryx2Transport {
         stream: Stream,
         mut each: impl FnMut(&[u8]),
     ) -> Result<usize, TransportError> {
-        expect_kind(stream, PayloadKind::Bytes)?;
-        let subscriber: &Subscriber<Ipc, [u8], ()> =
-            downcast(self.inlet(stream)?.subscriber.as_any(), stream)?;
-        let mut n = 0;
-        while let Some(sample) = subscriber
-            .receive()
-            .map_err(TransportError::ipc(IpcOp::Receive, stream))?
-        {
-            each(sample.payload());
-            n += 1;
-        }
-        Ok(n)
+        stream.expect_payload(PayloadKind::Bytes)?;
+        let subscriber = self.subscriber::<[u8], ()>(stream)?;
+        drain(
+            stream,
+            || subscriber.receive(),
+            |sample| each(sample.payload()),
+        )
     }
 
     fn publish_frame<F: Frame>(&mut self, fill: impl FnOnce(&mut F)) -> Result<(), TransportError> {
-        let outlet = self.outlet(F::STREAM)?;
-        let publisher: &Publisher<Ipc, F, ()> = downcast(outlet.publisher.as_any(), F::STREAM)?;
-        let mut sample = loan_zeroed(publisher)?;
-        let frame = sample.payload_mut();
-        frame.header_mut().width = F::WIDTH;
-        frame.header_mut().height = F::HEIGHT;
-        fill(frame);
-        sample
-            .send()
-            .map_err(TransportError::ipc(IpcOp::Send, F::STREAM))?;
-        outlet
-            .ready
-            .notify()
-            .map_err(TransportError::ipc(IpcOp::Notify, F::STREAM))?;
-        Ok(())
+        self.publish_with(F::STREAM, |publisher: &Publisher<Ipc, F, ()>| {
+            let mut sample = loan_zeroed(publisher)?;
+            let frame = sample.payload_mut();
+            frame.header_mut().width = F::WIDTH;
+            frame.header_mut().height = F::HEIGHT;
+            fill(frame);
+            sample
+                .send()
+                .map_err(TransportError::ipc(IpcOp::Send, F::STREAM))
+        })
+        .map(drop)
     }
 
     fn receive_frames<F: Frame>(
         &mut self,
         mut each: impl FnMut(&F),
     ) -> Result<usize, TransportError> {
-        let subscriber: &Subscriber<Ipc, F, ()> =
-            downcast(self.inlet(F::STREAM)?.subscriber.as_any(), F::STREAM)?;
-        let mut n = 0;
-        while let Some(sample) = subscriber
-            .receive()
-            .map_err(TransportError::ipc(IpcOp::Receive, F::STREAM))?
-        {
-            each(sample.payload());
-            n += 1;
-        }
-        Ok(n)
+        let subscriber = self.subscriber::<F, ()>(F::STREAM)?;
+        drain(
+            F::STREAM,
+            || subscriber.receive(),
+            |sample| each(sample.payload()),
+        )
     }
 
     fn publish_belief(&mut self, input: &ArenaInput<'_>) -> Result<BeliefHeader, TransportError> {
         let len = input.shape()?.floats()?;
         let stream = Stream::Belief;
-        let outlet = self.outlet(stream)?;
-        let publisher: &Publisher<Ipc, [f32], BeliefHeader> =
-            downcast(outlet.publisher.as_any(), stream)?;
-        let mut sample = publisher
-            .loan_slice(len)
-            .map_err(TransportError::ipc(IpcOp::Loan, stream))?;
-        let header = write_arena(input, sample.payload_mut())?;
-        *sample.user_header_mut() = header;
-        sample
-            .send()
-            .map_err(TransportError::ipc(IpcOp::Send, stream))?;
-        outlet
-            .ready
-            .notify()
-            .map_err(TransportError::ipc(IpcOp::Notify, stream))?;
-        Ok(header)
+        self.publish_with(stream, |publisher: &Publisher<Ipc, [f32], BeliefHeader>| {
+            let mut sample = publisher
+                .loan_slice(len)
+                .map_err(TransportError::ipc(IpcOp::Loan, stream))?;
+            let header = write_arena(input, sample.payload_mut())?;
+            *sample.user_header_mut() = header;
+            sample
+                .send()
+                .map_err(TransportError::ipc(IpcOp::Send, stream))?;
+            Ok(header)
+        })
     }
 
     fn receive_belief(&mut self) -> Result<Option<Self::Belief>, TransportError> {
         let stream = Stream::Belief;
-        let subscriber: &Subscriber<Ipc, [f32], BeliefHeader> =
-            downcast(self.inlet(stream)?.subscriber.as_any(), stream)?;
+        let subscriber = self.subscriber::<[f32], BeliefHeader>(stream)?;
         let mut latest = None;
         // Release the older sample before borrowing the next: the borrow budget stays at one
         // here plus whatever the caller holds.

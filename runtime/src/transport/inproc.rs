@@ -17,7 +17,7 @@ use std::collections::{HashMap, VecDeque};
 use std::sync::{Arc, Condvar, LazyLock, Mutex, MutexGuard, Weak};
 use std::time::{Duration, Instant};
 
-use super::{BeliefSample, Transport, TransportError, Wake, expect_kind};
+use super::{BeliefSample, Transport, TransportError, Wake};
 use crate::wire::arena::write_arena;
 use crate::wire::services::qos;
 use crate::wire::{ArenaInput, BeliefHeader, Frame, PayloadKind, Rejections, RunPrefix, Stream};
@@ -182,7 +182,7 @@ impl Transport for InprocTransport {
     }
 
     fn publish_bytes(&mut self, stream: Stream, bytes: &[u8]) -> Result<(), TransportError> {
-        expect_kind(stream, PayloadKind::Bytes)?;
+        stream.expect_payload(PayloadKind::Bytes)?;
         self.publish(stream, Sample::Bytes(Arc::from(bytes)))
     }
 
@@ -191,7 +191,7 @@ impl Transport for InprocTransport {
         stream: Stream,
         mut each: impl FnMut(&[u8]),
     ) -> Result<usize, TransportError> {
-        expect_kind(stream, PayloadKind::Bytes)?;
+        stream.expect_payload(PayloadKind::Bytes)?;
         let mut n = 0;
         for sample in self.take(stream)? {
             if let Sample::Bytes(bytes) = sample {

@@ -21,17 +21,22 @@
 //!   notifications are consumed and never reported.
 //! - Control frames that do not decode are counted in [`Transport::rejections`] and skipped by
 //!   [`Transport::receive`]; no received frame can make a transport panic.
+//!
+//! Measuring a hand-off (nothing here times itself; tests never assert timings): ping-pong a
+//! small control message between two endpoints and read one clock around the round trip (half
+//! of it is publish, notify, wake, receive), with event-driven waits only (busy-polling looks
+//! faster on an idle machine and is far slower under contention). For the belief, time
+//! `publish_belief` + `receive_belief` + `view` apart from the arena layout and digest.
 
 pub mod iceoryx2;
 pub mod inproc;
-pub mod latency;
 
 use std::time::Duration;
 
 use crate::wire::services::{IpcOp, ServiceError};
 use crate::wire::{
-    ArenaError, ArenaInput, ArenaView, BeliefHeader, Frame, Message, PayloadKind, Rejections,
-    RunPrefix, Stream, WireError,
+    ArenaError, ArenaInput, ArenaView, BeliefHeader, Frame, Message, Rejections, RunPrefix, Stream,
+    WireError, WrongPayload,
 };
 
 /// A failure of the transport itself (never one of a received message: those are rejections).
@@ -41,13 +46,8 @@ pub enum TransportError {
     #[error(transparent)]
     Service(#[from] ServiceError),
     /// A stream used with the wrong payload kind.
-    #[error("stream {stream} carries {kind:?} payloads")]
-    WrongPayload {
-        /// The stream.
-        stream: Stream,
-        /// What it carries.
-        kind: PayloadKind,
-    },
+    #[error(transparent)]
+    WrongPayload(#[from] WrongPayload),
     /// Receiving from a stream without [`Transport::subscribe`] first.
     #[error("not subscribed to {0}")]
     NotSubscribed(Stream),
@@ -188,16 +188,5 @@ pub trait Transport {
             self.rejections_mut().record(M::STREAM, e);
         }
         Ok(delivered)
-    }
-}
-
-pub(crate) fn expect_kind(stream: Stream, kind: PayloadKind) -> Result<(), TransportError> {
-    if stream.payload() == kind {
-        Ok(())
-    } else {
-        Err(TransportError::WrongPayload {
-            stream,
-            kind: stream.payload(),
-        })
     }
 }

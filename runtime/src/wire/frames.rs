@@ -6,7 +6,7 @@
 //! only the frame types of this module implement it. Pixels are row-major.
 //!
 //! [`FrameHeader::timestamp_ns`] is the capture time on the camera's clock; it orders frames and
-//! ages them, it is not a latency measurement (see [`crate::transport::latency`] for that).
+//! ages them, it is not a latency measurement (see [`crate::transport`] for that).
 
 use std::fmt;
 

@@ -168,6 +168,36 @@ impl Stream {
     }
 }
 
+/// A stream used with a payload kind it does not carry (a bug of the caller, never of a
+/// received message).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, thiserror::Error)]
+#[error("stream {stream} carries {kind:?} payloads")]
+pub struct WrongPayload {
+    /// The stream.
+    pub stream: Stream,
+    /// What it carries.
+    pub kind: PayloadKind,
+}
+
+impl Stream {
+    /// Ok when the stream carries `kind` payloads; else what it carries.
+    pub fn expect_payload(self, kind: PayloadKind) -> Result<(), WrongPayload> {
+        if self.payload() == kind {
+            Ok(())
+        } else {
+            Err(self.wrong_payload())
+        }
+    }
+
+    /// The error of using this stream with a payload it does not carry.
+    pub fn wrong_payload(self) -> WrongPayload {
+        WrongPayload {
+            stream: self,
+            kind: self.payload(),
+        }
+    }
+}
+
 impl fmt::Display for Stream {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         f.write_str(self.name())

@@ -25,7 +25,7 @@ use iceoryx2::service::builder::publish_subscribe::Builder as PubSubBuilder;
 use iceoryx2::service::port_factory::event::PortFactory as EventFactory;
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFactory;
 
-use super::{BeliefHeader, Frame, PayloadKind, Stream};
+use super::{BeliefHeader, Frame, PayloadKind, Stream, WrongPayload};
 
 /// Root of iceoryx2's node and service files (short: Unix socket paths are limited).
 pub const IPC_ROOT: &str = "/tmp/robrl-iox2/";
@@ -94,13 +94,8 @@ pub enum ServiceError {
         reason: &'static str,
     },
     /// A stream used with the wrong payload kind.
-    #[error("stream {stream} carries {kind:?} payloads")]
-    WrongPayload {
-        /// The stream.
-        stream: Stream,
-        /// What it carries.
-        kind: PayloadKind,
-    },
+    #[error(transparent)]
+    WrongPayload(#[from] WrongPayload),
     /// An iceoryx2 call failed.
     #[error("iceoryx2 {op} ({what}): {source}")]
     Ipc {
@@ -415,24 +410,13 @@ fn service_name(name: &str) -> Result<ServiceName, ServiceError> {
     ServiceName::new(name).map_err(ServiceError::ipc(IpcOp::OpenService, name))
 }
 
-fn expect_kind(stream: Stream, kind: PayloadKind) -> Result<(), ServiceError> {
-    if stream.payload() == kind {
-        Ok(())
-    } else {
-        Err(ServiceError::WrongPayload {
-            stream,
-            kind: stream.payload(),
-        })
-    }
-}
-
 /// Opens the pub/sub service of a control `stream` (`[u8]` payload).
 pub fn open_control(
     node: &Node<ipc::Service>,
     prefix: &RunPrefix,
     stream: Stream,
 ) -> Result<PubSub<[u8]>, ServiceError> {
-    expect_kind(stream, PayloadKind::Bytes)?;
+    stream.expect_payload(PayloadKind::Bytes)?;
     let name = prefix.service_name(stream);
     let builder = node
         .service_builder(&service_name(&name)?)
