@@ -1,6 +1,7 @@
 //! `robrl up`: the whole runtime on one machine. Checks the machine, prepares the prior and the
-//! output directory, then runs the supervisor over the actor processes and a monitor thread
-//! that turns heartbeats and episode summaries into supervisor inputs.
+//! output directory, then runs the supervisor over the actor processes, fed by its monitor
+//! thread ([`crate::supervisor::monitor`]). This module is only the orchestration: the policy,
+//! the process plumbing and the hang rule live in [`crate::supervisor`].
 //!
 //! Guarantees:
 //! - Every run gets its own service namespace ([`RunPrefix::unique`]); files that killed runs
@@ -11,31 +12,88 @@
 //! - A journal left in the output directory by an earlier run of the same config is taken up
 //!   (resumed, or continued for more episodes); one of another config is refused unless
 //!   `--fresh` moves it aside ([`crate::resume`]). No journal is ever deleted.
+//! - One run per output directory: its lock ([`RunLock`], `OUT/robrl.lock`) is held for the
+//!   whole run, and a second `robrl up` on it is refused naming the holder's pid.
 //! - Before an actor is respawned, dead iceoryx2 nodes of its crashed predecessor are cleaned.
+//! - Every failure is an [`UpError`] naming what was being done, with its cause as the source;
+//!   the config the actors read is the checked config written back, or an error (no fallback).
 
-use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::time::{Duration, Instant};
 
-use anyhow::{Context, Result};
 use robrl_actors::learner::Variant;
 use robrl_domains::FactoredPomdp;
 use tokio::sync::mpsc;
 
-use crate::actors::belief_arena::max_arena_floats;
-use crate::config::Config;
+use crate::actors::belief_arena::{BeliefArenaError, max_arena_floats};
+use crate::config::{Config, ConfigError};
 use crate::domain::World;
-use crate::resume::JournalPlan;
-use crate::store::prior::{Provenance, load_or_train};
+use crate::experiment::UsageError;
+use crate::resume::{JournalPlan, ResumeError};
+use crate::store::prior::{PriorStoreError, Provenance, load_or_train};
+use crate::store::{LockError, RunLock, WriteError, write_atomic};
 use crate::supervisor::{
-    ActorCommand, BeforeRespawn, EpisodeStatus, HookError, Input, Outcome, Supervisor, stop_signals,
+    ActorCommand, BeforeRespawn, HookError, Outcome, Supervisor, spawn_monitor, stop_signals,
 };
-use crate::transport::Transport;
+use crate::transport::TransportError;
 use crate::transport::iceoryx2::Iceoryx2Transport;
 use crate::wire::services::{qos, remove_run_files, remove_stale_runs};
-use crate::wire::{Actor, EpisodeDone, Heartbeat, RunPrefix, Stream};
+use crate::wire::{Actor, RunPrefix, ServiceError, Stream};
+
+/// Why `robrl up` could not run; each names what it was doing, with the cause as its source.
+#[derive(Debug, thiserror::Error)]
+pub enum UpError {
+    /// The output directory is not usable (the user's `run.out`).
+    #[error(transparent)]
+    OutDir(UsageError),
+    /// Another run holds the output directory.
+    #[error(transparent)]
+    Lock(#[from] LockError),
+    /// The journal found in the output directory cannot be taken up.
+    #[error(transparent)]
+    Resume(#[from] ResumeError),
+    /// Shared memory of killed runs could not be removed.
+    #[error("removing stale shared memory")]
+    StaleRuns(#[source] std::io::Error),
+    /// The prior could not be loaded or trained.
+    #[error(transparent)]
+    Prior(#[from] PriorStoreError),
+    /// The run's largest belief arena cannot be laid out.
+    #[error(transparent)]
+    Arena(#[from] BeliefArenaError),
+    /// `/dev/shm` could not be inspected.
+    #[error("/dev/shm: cannot stat")]
+    ShmStat(#[source] nix::Error),
+    /// `/dev/shm` is too small for the belief service.
+    #[error(
+        "/dev/shm: {free_mib} MiB free, the belief service needs {need_mib} MiB (fewer learner.particles, or a larger /dev/shm)"
+    )]
+    ShmFull {
+        /// Free space, MiB.
+        free_mib: u128,
+        /// Needed, MiB.
+        need_mib: u128,
+    },
+    /// No run prefix could be made.
+    #[error(transparent)]
+    Prefix(#[from] ServiceError),
+    /// The checked config could not be written back as TOML.
+    #[error("writing the run's config")]
+    Resolve(#[source] ConfigError),
+    /// The run's config file could not be written.
+    #[error(transparent)]
+    WriteConfig(#[from] WriteError),
+    /// The robrl binary (which runs the actors) could not be found.
+    #[error("locating the robrl binary")]
+    Exe(#[source] std::io::Error),
+    /// The supervisor's async runtime could not start.
+    #[error("starting the tokio runtime")]
+    Runtime(#[source] std::io::Error),
+    /// SIGTERM/SIGINT handlers could not be installed.
+    #[error("installing signal handlers")]
+    Signals(#[source] std::io::Error),
+}
 
 /// The tag of `robrl up` run prefixes.
 pub const RUN_TAG: &str = "up";
@@ -66,12 +124,21 @@ pub struct UpReport {
 }
 
 /// Runs `config` to its end (or a stop signal), taking up the journal of an earlier run of
-/// the same config in its output directory; `fresh`: set that journal aside instead.
-pub fn up(config: &Config, fresh: bool, progress: &dyn PriorProgress) -> Result<UpReport> {
+/// the same config in its output directory; `fresh`: set that journal aside instead. The
+/// output directory's lock ([`RunLock`]) is held for the whole run: a second `robrl up` on it
+/// is refused.
+pub fn up(config: &Config, fresh: bool, progress: &dyn PriorProgress) -> Result<UpReport, UpError> {
     let out = config.run.out.clone();
-    crate::experiment::output::prepare_out_dir(&out).map_err(anyhow::Error::from)?;
+    crate::experiment::output::prepare_out_dir(&out).map_err(UpError::OutDir)?;
+    let lock = RunLock::acquire(&out)?;
+    if let Some(pid) = lock.took_over() {
+        tracing::info!(
+            pid,
+            "took the output directory's lock (its last holder has ended)"
+        );
+    }
     let journal = prepare_journal(&out, config, fresh)?;
-    let stale_removed = remove_stale_runs(RUN_TAG).context("removing stale shared memory")?;
+    let stale_removed = remove_stale_runs(RUN_TAG).map_err(UpError::StaleRuns)?;
     if stale_removed > 0 {
         tracing::info!(
             files = stale_removed,
@@ -85,12 +152,18 @@ pub fn up(config: &Config, fresh: bool, progress: &dyn PriorProgress) -> Result<
     }
     let prefix = RunPrefix::unique(RUN_TAG)?;
     let resolved = out.join("config.toml");
-    crate::store::write_atomic(&resolved, "toml", |tmp| {
-        std::fs::write(tmp, config.to_toml().unwrap_or_default())
-    })?;
+    let toml = config.to_toml().map_err(UpError::Resolve)?;
+    write_atomic(&resolved, "toml", |tmp| std::fs::write(tmp, &toml))?;
     let commands = ActorCommand::current_exe(&resolved)
-        .context("locating the robrl binary")?
+        .map_err(UpError::Exe)?
         .with_prefix(prefix.as_str());
+    let runtime = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .map_err(UpError::Runtime)?;
+    let supervisor = Supervisor::from_config(config, commands).with_hook(DeadNodeCleanup {
+        prefix: prefix.clone(),
+    });
     let (inputs_tx, inputs_rx) = mpsc::unbounded_channel();
     let quit = Arc::new(AtomicBool::new(false));
     let monitor = spawn_monitor(
@@ -99,17 +172,11 @@ pub fn up(config: &Config, fresh: bool, progress: &dyn PriorProgress) -> Result<
         inputs_tx,
         Arc::clone(&quit),
     );
-    let runtime = tokio::runtime::Builder::new_current_thread()
-        .enable_all()
-        .build()
-        .context("starting the tokio runtime")?;
-    let supervisor = Supervisor::from_config(config, commands).with_hook(DeadNodeCleanup {
-        prefix: prefix.clone(),
-    });
     let outcome = runtime.block_on(async {
-        let stop = stop_signals().context("installing signal handlers")?;
-        anyhow::Ok(supervisor.run(inputs_rx, stop).await)
-    })?;
+        let stop = stop_signals().map_err(UpError::Signals)?;
+        Ok::<_, UpError>(supervisor.run(inputs_rx, stop).await)
+    });
+    // The monitor goes and the run's files are removed however the supervisor ended.
     quit.store(true, Ordering::Relaxed);
     if monitor.join().is_err() {
         tracing::warn!("the monitor thread panicked");
@@ -117,17 +184,37 @@ pub fn up(config: &Config, fresh: bool, progress: &dyn PriorProgress) -> Result<
     if let Err(e) = remove_run_files(&prefix) {
         tracing::warn!(error = %e, "could not remove this run's shared memory files");
     }
-    let timing = std::fs::read(out.join("timings.json"))
-        .ok()
-        .and_then(|bytes| serde_json::from_slice::<serde_json::Value>(&bytes).ok())
-        .and_then(|json| serde_json::from_value(json["summary"].clone()).ok());
+    drop(lock);
     Ok(UpReport {
-        outcome,
+        outcome: outcome?,
         results: out.join("results.json"),
         stale_removed,
-        timing,
+        timing: read_timing(&out.join("timings.json")),
         journal,
     })
+}
+
+/// The learner's timing summary in `path`: `None` when the run wrote none (it did not
+/// complete); a file that is there but does not read is logged and also `None` (the run's
+/// results do not depend on it).
+fn read_timing(path: &Path) -> Option<crate::actors::timing::TimingSummary> {
+    let bytes = match std::fs::read(path) {
+        Ok(bytes) => bytes,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return None,
+        Err(e) => {
+            tracing::warn!(path = %path.display(), error = %e, "could not read the timings");
+            return None;
+        }
+    };
+    let summary = serde_json::from_slice::<serde_json::Value>(&bytes)
+        .and_then(|json| serde_json::from_value(json["summary"].clone()));
+    match summary {
+        Ok(summary) => Some(summary),
+        Err(e) => {
+            tracing::warn!(path = %path.display(), error = %e, "the timings do not decode");
+            None
+        }
+    }
 }
 
 fn prepare_prior<D: FactoredPomdp + Sync>(
@@ -135,7 +222,7 @@ fn prepare_prior<D: FactoredPomdp + Sync>(
     world: &World,
     domain: &D,
     progress: &dyn PriorProgress,
-) -> Result<()> {
+) -> Result<(), UpError> {
     let members = domain.prior_hypotheses().len() as u64;
     progress.started(2 * members * config.learner.prior.epochs as u64);
     let jobs = std::thread::available_parallelism().map_or(1, |n| n.get());
@@ -158,21 +245,20 @@ fn prepare_prior<D: FactoredPomdp + Sync>(
 }
 
 /// Fails unless `/dev/shm` has `need` bytes free.
-fn check_shm(need: usize) -> Result<()> {
-    let stat = nix::sys::statvfs::statvfs("/dev/shm").context("/dev/shm: cannot stat")?;
+fn check_shm(need: usize) -> Result<(), UpError> {
+    let stat = nix::sys::statvfs::statvfs("/dev/shm").map_err(UpError::ShmStat)?;
     let free = stat.blocks_available() as u128 * stat.fragment_size() as u128;
     if (need as u128) > free {
-        anyhow::bail!(
-            "/dev/shm: {} MiB free, the belief service needs {} MiB (fewer learner.particles, or a larger /dev/shm)",
-            free >> 20,
-            need >> 20
-        );
+        return Err(UpError::ShmFull {
+            free_mib: free >> 20,
+            need_mib: need as u128 >> 20,
+        });
     }
     Ok(())
 }
 
 /// Takes up, rewinds, sets aside or refuses the journal in `out` ([`crate::resume`]).
-fn prepare_journal(out: &Path, config: &Config, fresh: bool) -> Result<JournalPlan> {
+fn prepare_journal(out: &Path, config: &Config, fresh: bool) -> Result<JournalPlan, UpError> {
     let horizon = match config.run.world() {
         World::Otd(d) => robrl_domains::Pomdp::horizon(d),
         World::Std(d) => robrl_domains::Pomdp::horizon(d),
@@ -201,6 +287,15 @@ fn prepare_journal(out: &Path, config: &Config, fresh: bool) -> Result<JournalPl
     Ok(plan)
 }
 
+/// Dead nodes could not be cleaned before `actor` was respawned.
+#[derive(Debug, thiserror::Error)]
+#[error("cleaning dead nodes before {actor}")]
+struct CleanupError {
+    actor: Actor,
+    #[source]
+    source: TransportError,
+}
+
 /// Cleans dead iceoryx2 nodes: creating a node of the run does it (the run's iceoryx2 config
 /// cleans dead nodes on creation).
 struct DeadNodeCleanup {
@@ -211,72 +306,6 @@ impl BeforeRespawn for DeadNodeCleanup {
     fn before_respawn(&mut self, actor: Actor) -> Result<(), HookError> {
         Iceoryx2Transport::open(&self.prefix, "cleanup")
             .map(drop)
-            .map_err(|e| -> HookError { format!("cleaning dead nodes before {actor}: {e}").into() })
+            .map_err(|source| CleanupError { actor, source }.into())
     }
-}
-
-/// The supervisor's iceoryx2 thread: pre-creates the control services (and keeps them while
-/// actors come and go), forwards episode summaries, and reports actors whose heartbeat went
-/// silent for `timeout`.
-fn spawn_monitor(
-    prefix: RunPrefix,
-    timeout: Duration,
-    inputs: mpsc::UnboundedSender<Input>,
-    quit: Arc<AtomicBool>,
-) -> std::thread::JoinHandle<()> {
-    std::thread::spawn(move || {
-        if let Err(e) = monitor(&prefix, timeout, &inputs, &quit) {
-            tracing::error!(error = %e, "the supervisor's monitor stopped");
-        }
-    })
-}
-
-fn monitor(
-    prefix: &RunPrefix,
-    timeout: Duration,
-    inputs: &mpsc::UnboundedSender<Input>,
-    quit: &AtomicBool,
-) -> Result<()> {
-    let mut t = Iceoryx2Transport::open(prefix, "supervisor")?;
-    let control: Vec<Stream> = Stream::ALL
-        .into_iter()
-        .filter(|s| s.payload() == crate::wire::PayloadKind::Bytes)
-        .collect();
-    for &stream in &control {
-        t.subscribe(stream)?;
-    }
-    let mut last_beat: BTreeMap<Actor, Instant> = BTreeMap::new();
-    while !quit.load(Ordering::Relaxed) {
-        let wake = t.wait(Duration::from_millis(200))?;
-        let mut beats = Vec::new();
-        t.receive(|h: Heartbeat| beats.push(h))?;
-        for beat in beats {
-            last_beat.insert(beat.actor, Instant::now());
-        }
-        let mut done = Vec::new();
-        t.receive(|e: EpisodeDone| done.push(e))?;
-        for e in done {
-            let _ = inputs.send(Input::EpisodeDone(EpisodeStatus {
-                episode: u64::from(e.episode),
-                steps: u64::from(e.steps),
-                ret: e.ret,
-                simulations: e.simulations,
-                deadline_misses: e.deadline_misses,
-            }));
-        }
-        for stream in wake.streams() {
-            if !matches!(stream, Stream::Heartbeat | Stream::EpisodeDone) {
-                t.receive_bytes(stream, |_| {})?;
-            }
-        }
-        let now = Instant::now();
-        last_beat.retain(|&actor, &mut at| {
-            let silent = now.saturating_duration_since(at) > timeout;
-            if silent {
-                let _ = inputs.send(Input::HeartbeatMissed(actor));
-            }
-            !silent
-        });
-    }
-    Ok(())
 }

@@ -4,22 +4,25 @@
 //!
 //! Supervision decisions are data: [`policy`] is a pure function from events to decisions, with
 //! injected time and no processes; [`process`] is the tokio plumbing that spawns, reaps and
-//! signals children and executes the decisions; [`observe`] is what it reports.
+//! signals children and executes the decisions; [`monitor`] turns what the actors publish
+//! (heartbeats, with its pure hang rule, and episode summaries) into the supervisor's
+//! [`Input`]s; [`observe`] is what it reports.
 //!
-//! The lead wires it as (sketch):
+//! [`crate::up`] wires it as (sketch):
 //! ```ignore
-//! let config = Config::load(path, &overrides)?;
-//! std::fs::write(&resolved, config.to_toml()?)?;       // actors read the same config
+//! let (inputs_tx, inputs_rx) = tokio::sync::mpsc::unbounded_channel();
+//! let monitor = spawn_monitor(prefix, config.supervisor.heartbeat_timeout, inputs_tx, quit);
 //! let supervisor = Supervisor::from_config(&config, ActorCommand::current_exe(&resolved)?)
-//!     .with_hook(|actor| cleanup_dead_nodes(actor));    // iceoryx2 dead-node cleanup
+//!     .with_hook(cleanup);                                // iceoryx2 dead-node cleanup
 //! let outcome = supervisor.run(inputs_rx, stop_signals()?).await;
-//! std::process::exit(outcome.exit_code().into());
 //! ```
 
+pub mod monitor;
 pub mod observe;
 pub mod policy;
 pub mod process;
 
+pub use monitor::{HeartbeatWatch, overdue, spawn_monitor};
 pub use observe::{Console, EpisodeStatus, Observer, Record, status_line};
 pub use policy::{Decision, Event, Exit, Outcome, Policy, Reason};
 pub use process::{

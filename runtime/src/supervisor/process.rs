@@ -106,6 +106,18 @@ impl<F: FnMut(Actor) -> Result<(), HookError> + Send> BeforeRespawn for F {
     }
 }
 
+/// `error` and its sources, `outer: inner: ...` (what a [`Record`] keeps of an error).
+fn with_sources(error: &(dyn std::error::Error + 'static)) -> String {
+    let mut text = error.to_string();
+    let mut source = error.source();
+    while let Some(e) = source {
+        text.push_str(": ");
+        text.push_str(&e.to_string());
+        source = e.source();
+    }
+    text
+}
+
 /// A hook that does nothing.
 #[derive(Clone, Copy, Debug, Default)]
 pub struct NoCleanup;
@@ -119,7 +131,7 @@ impl BeforeRespawn for NoCleanup {
 /// What the rest of the runtime tells the supervisor while it runs.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Input {
-    /// An actor's heartbeat is overdue (detected by the iceoryx2 thread's deadlines).
+    /// An actor's heartbeat is overdue (detected by [`super::monitor`]).
     HeartbeatMissed(Actor),
     /// The learner finished an episode.
     EpisodeDone(EpisodeStatus),
@@ -353,7 +365,7 @@ impl Shell {
             Err(error) => {
                 self.record(Record::SpawnFailed {
                     actor,
-                    error: error.to_string(),
+                    error: with_sources(&error),
                 });
                 self.feed(Event::ChildExited {
                     actor,
@@ -414,7 +426,7 @@ impl Shell {
                 Ok(()) => self.record(Record::BeforeRespawn { actor }),
                 Err(error) => self.record(Record::HookFailed {
                     actor,
-                    error: error.to_string(),
+                    error: with_sources(error.as_ref()),
                 }),
             }
             self.spawn(actor);
