@@ -166,12 +166,7 @@ pub fn up(config: &Config, fresh: bool, progress: &dyn PriorProgress) -> Result<
     });
     let (inputs_tx, inputs_rx) = mpsc::unbounded_channel();
     let quit = Arc::new(AtomicBool::new(false));
-    let monitor = spawn_monitor(
-        prefix.clone(),
-        config.supervisor.heartbeat_timeout,
-        inputs_tx,
-        Arc::clone(&quit),
-    );
+    let monitor = spawn_monitor(prefix.clone(), inputs_tx, Arc::clone(&quit));
     let outcome = runtime.block_on(async {
         let stop = stop_signals().map_err(UpError::Signals)?;
         Ok::<_, UpError>(supervisor.run(inputs_rx, stop).await)

@@ -43,6 +43,7 @@
 //! | `supervisor.backoff_max_ms` | `5000` | cap of the restart delay | `backoff_initial_ms`..=600000 |
 //! | `supervisor.stable_s` | `30` | an actor up this long has its backoff reset | 1..=86400 |
 //! | `supervisor.heartbeat_timeout_ms` | `5000` | silence after which an actor counts as hung and is killed | > `planner.deadline_ms`, <= 600000 |
+//! | `supervisor.progress_timeout_s` | `60` | the learner requesting no new step for this long, while every heartbeat is fine, is a stall: the learner is restarted (a crash for the restart-intensity rule) | 1..=86400, > `heartbeat_timeout_ms` |
 //! | `supervisor.grace_ms` | `3000` | SIGTERM-to-SIGKILL delay per actor at stop | 1..=5000 (the unit's `TimeoutStopSec=30` covers 5 actors) |
 //! | `world.cameras` | `clean` | what the simulated cameras suffer: `clean` (the sensors' noise floor) or `noisy` (strong depth and RGB noise, invalid and flying pixels, invalid regions, a new random table lighting every step, passers-by at the image edge) | `clean`, `noisy` |
 //! | `perception.depth.width` | `160` | depth image width (pixels) | > 0 |
@@ -269,6 +270,8 @@ pub struct SupervisorSettings {
     pub stable: Duration,
     /// Heartbeat silence after which an actor counts as hung.
     pub heartbeat_timeout: Duration,
+    /// Time without a new step of the learner after which the run counts as stalled.
+    pub progress_timeout: Duration,
     /// SIGTERM-to-SIGKILL delay per actor.
     pub grace: Duration,
 }

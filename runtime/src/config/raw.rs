@@ -169,6 +169,7 @@ pub(crate) struct RawSupervisor {
     pub backoff_max_ms: u64,
     pub stable_s: u64,
     pub heartbeat_timeout_ms: u64,
+    pub progress_timeout_s: u64,
     pub grace_ms: u64,
 }
 
@@ -181,6 +182,7 @@ impl Default for RawSupervisor {
             backoff_max_ms: 5000,
             stable_s: 30,
             heartbeat_timeout_ms: 5000,
+            progress_timeout_s: 60,
             grace_ms: 3000,
         }
     }

@@ -128,6 +128,14 @@ fn bad_values_name_file_line_and_key() {
             "robrl.toml: supervisor.heartbeat_timeout_ms: must exceed planner.deadline_ms (9000), or a planning step looks like a hang (got 5000)",
         ),
         (
+            "[supervisor]\nprogress_timeout_s = 5\n",
+            "robrl.toml:2: supervisor.progress_timeout_s: must exceed supervisor.heartbeat_timeout_ms (5000), or a hang looks like a stall (got 5 s)",
+        ),
+        (
+            "[supervisor]\nprogress_timeout_s = 0\n",
+            "robrl.toml:2: supervisor.progress_timeout_s: must be >= 1 (got 0)",
+        ),
+        (
             "[supervisor]\ngrace_ms = 6000\n",
             "robrl.toml:2: supervisor.grace_ms: must be <= 5000 (got 6000)",
         ),
@@ -361,7 +369,7 @@ fn the_doc_table_has_a_row_for_every_key() {
     let table: toml::Table = config.to_toml().expect("toml").parse().expect("parses");
     let mut all = Vec::new();
     keys("", &table, &mut all);
-    assert_eq!(all.len(), 53, "{all:?}");
+    assert_eq!(all.len(), 54, "{all:?}");
     let doc = include_str!("mod.rs");
     for key in all {
         assert!(

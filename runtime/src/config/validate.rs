@@ -210,6 +210,21 @@ impl RawSupervisor {
                 },
             ));
         }
+        let progress_s = within(
+            Field::ProgressTimeoutS,
+            self.progress_timeout_s,
+            1,
+            86_400,
+        )?;
+        if progress_s.saturating_mul(1_000) <= heartbeat {
+            return Err(ParamError::new(
+                Field::ProgressTimeoutS,
+                Problem::ProgressWithinHeartbeat {
+                    heartbeat_ms: heartbeat,
+                    got: progress_s,
+                },
+            ));
+        }
         let grace = within(Field::GraceMs, self.grace_ms, 1, 5_000)?;
         Ok(SupervisorSettings {
             max_restarts: max_restarts as u32,
@@ -218,6 +233,7 @@ impl RawSupervisor {
             backoff_max: Duration::from_millis(max),
             stable: Duration::from_secs(stable_s),
             heartbeat_timeout: Duration::from_millis(heartbeat),
+            progress_timeout: Duration::from_secs(progress_s),
             grace: Duration::from_millis(grace),
         })
     }
@@ -390,6 +406,7 @@ pub(crate) fn unchecked(config: &Config) -> RawConfig {
             backoff_max_ms: ms(s.backoff_max),
             stable_s: s.stable.as_secs(),
             heartbeat_timeout_ms: ms(s.heartbeat_timeout),
+            progress_timeout_s: s.progress_timeout.as_secs(),
             grace_ms: ms(s.grace),
         },
         perception: RawPerception {

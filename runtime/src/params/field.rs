@@ -65,6 +65,8 @@ pub enum Field {
     StableS,
     /// `supervisor.heartbeat_timeout_ms`.
     HeartbeatTimeoutMs,
+    /// `supervisor.progress_timeout_s`.
+    ProgressTimeoutS,
     /// `supervisor.grace_ms`.
     GraceMs,
     /// `perception.depth`.
@@ -107,6 +109,7 @@ impl Field {
             Field::BackoffMaxMs => "supervisor.backoff_max_ms",
             Field::StableS => "supervisor.stable_s",
             Field::HeartbeatTimeoutMs => "supervisor.heartbeat_timeout_ms",
+            Field::ProgressTimeoutS => "supervisor.progress_timeout_s",
             Field::GraceMs => "supervisor.grace_ms",
             Field::Depth => "perception.depth",
             Field::Table => "perception.table",

@@ -143,6 +143,16 @@ pub enum Problem {
         /// The value.
         got: u64,
     },
+    /// A no-progress bound that a hang can reach first.
+    #[error(
+        "must exceed supervisor.heartbeat_timeout_ms ({heartbeat_ms}), or a hang looks like a stall (got {got} s)"
+    )]
+    ProgressWithinHeartbeat {
+        /// The heartbeat timeout.
+        heartbeat_ms: u64,
+        /// The value.
+        got: u64,
+    },
     /// A perception core's own check failed.
     #[error(transparent)]
     Perception(#[from] robrl_actors::perception::ConfigError),

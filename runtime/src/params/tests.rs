@@ -35,6 +35,7 @@ fn every_field_has_a_key_or_a_flag() {
         BackoffMaxMs,
         StableS,
         HeartbeatTimeoutMs,
+        ProgressTimeoutS,
         GraceMs,
         Depth,
         Table,

@@ -5,13 +5,14 @@
 //! Supervision decisions are data: [`policy`] is a pure function from events to decisions, with
 //! injected time and no processes; [`process`] is the tokio plumbing that spawns, reaps and
 //! signals children and executes the decisions; [`monitor`] turns what the actors publish
-//! (heartbeats, with its pure hang rule, and episode summaries) into the supervisor's
-//! [`Input`]s; [`observe`] is what it reports.
+//! (heartbeats, plan requests, episode summaries) into the supervisor's [`Input`]s and holds the
+//! pure rules that judge them (the per-process hang rule and the no-progress rule, fed by
+//! [`process`] with every spawn); [`observe`] is what it reports.
 //!
 //! [`crate::up`] wires it as (sketch):
 //! ```ignore
 //! let (inputs_tx, inputs_rx) = tokio::sync::mpsc::unbounded_channel();
-//! let monitor = spawn_monitor(prefix, config.supervisor.heartbeat_timeout, inputs_tx, quit);
+//! let monitor = spawn_monitor(prefix, inputs_tx, quit);
 //! let supervisor = Supervisor::from_config(&config, ActorCommand::current_exe(&resolved)?)
 //!     .with_hook(cleanup);                                // iceoryx2 dead-node cleanup
 //! let outcome = supervisor.run(inputs_rx, stop_signals()?).await;
@@ -22,7 +23,7 @@ pub mod observe;
 pub mod policy;
 pub mod process;
 
-pub use monitor::{HeartbeatWatch, overdue, spawn_monitor};
+pub use monitor::{HeartbeatWatch, ProgressWatch, Stall, overdue, spawn_monitor};
 pub use observe::{Console, EpisodeStatus, Observer, Record, status_line};
 pub use policy::{Decision, Event, Exit, Outcome, Policy, Reason};
 pub use process::{

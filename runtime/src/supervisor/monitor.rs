@@ -1,26 +1,36 @@
-//! The supervisor's ears: turns what the actors publish (heartbeats, episode summaries) into
-//! [`Input`]s of the supervisor.
+//! The supervisor's ears: turns what the actors publish (heartbeats, plan requests, episode
+//! summaries) into [`Input`]s of the supervisor, and the pure rules that judge them.
 //!
-//! The hang rule is pure: [`overdue`] is a function of the last heartbeat of every actor and
-//! `now`; [`HeartbeatWatch`] keeps those beats and reports each silence once. [`watch`] is the
-//! loop over any [`Transport`] (tested in-process), [`spawn_monitor`] runs it on its own thread
-//! over iceoryx2 for `robrl up`.
+//! Both rules are pure, with injected time (a [`Duration`] since the supervisor started, as in
+//! [`super::policy`]), and run inside the supervisor, which knows when it spawned which process:
+//! - [`HeartbeatWatch`] watches **processes**, not names: the watch of an actor starts when the
+//!   supervisor spawns it ([`HeartbeatWatch::spawned`], with the child's pid), a beat counts only
+//!   when it comes from that pid (a beat of an earlier process of the same actor is ignored and
+//!   counted), and the actor is reported hung when more than `timeout` passed (strictly) since
+//!   its last counted beat, or since its spawn if it never beat. A silence is reported once; a
+//!   replacement is never reported for its predecessor's silence, because its spawn replaces the
+//!   predecessor's entry. An actor's exit ends its watch.
+//! - [`ProgressWatch`] watches the learner's progress: the highest `(episode, step)` of its plan
+//!   requests (one per journaled step; a re-request of a step already seen is no progress). When
+//!   more than `bound` passed since the last progress, or since the learner's spawn, while the
+//!   learner runs, the run is stalled ([`Stall`]), reported once until the next progress or the
+//!   next spawn of the learner. The supervisor then restarts the learner like a hung actor (its
+//!   exit counts as a crash, under the same restart-intensity rule).
 //!
-//! Guarantees:
-//! - an actor is reported hung ([`Input::HeartbeatMissed`]) when more than `timeout` passed
-//!   since its last heartbeat (strictly more); it is then forgotten until it beats again, so a
-//!   silence is reported once, and an actor that never beat is never reported;
-//! - every [`EpisodeDone`] becomes one [`Input::EpisodeDone`], in arrival order;
+//! [`watch`] is the loop over any [`Transport`] (tested in-process), [`spawn_monitor`] runs it on
+//! its own thread over iceoryx2 for `robrl up`. Guarantees of the loop:
+//! - every [`Heartbeat`] becomes one [`Input::Heartbeat`], every [`PlanRequest`] one
+//!   [`Input::Progress`] and every [`EpisodeDone`] one [`Input::EpisodeDone`], in arrival order
+//!   per stream;
 //! - the monitor subscribes to every control stream and drains the ones it does not read, so
 //!   the control services exist (and keep their last sample for late subscribers) while actors
 //!   come and go;
-//! - the loop wakes at least every [`POLL`], so `quit` and the hang rule are checked even when
-//!   nothing arrives.
+//! - the loop wakes at least every [`POLL`], so `quit` is checked even when nothing arrives.
 
 use std::collections::BTreeMap;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use tokio::sync::mpsc;
 
@@ -28,52 +38,186 @@ use super::observe::EpisodeStatus;
 use super::process::Input;
 use crate::transport::iceoryx2::Iceoryx2Transport;
 use crate::transport::{Transport, TransportError};
-use crate::wire::{Actor, EpisodeDone, Heartbeat, PayloadKind, RunPrefix, Stream};
+use crate::wire::{Actor, EpisodeDone, Heartbeat, PayloadKind, PlanRequest, RunPrefix, Stream};
 
-/// The longest the monitor waits before it looks at the clock and the quit flag again.
+/// The longest the monitor waits before it looks at the quit flag again.
 pub const POLL: Duration = Duration::from_millis(200);
 
-/// The actors whose last heartbeat is more than `timeout` before `now`, in actor order.
+/// The process of an actor being watched.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Watched {
+    /// Its process id.
+    pub pid: u32,
+    /// Its last counted beat, or its spawn.
+    pub last: Duration,
+}
+
+/// The watched actors whose last beat (or spawn) is more than `timeout` before `now`, in actor
+/// order, with the pid that went silent.
 pub fn overdue(
-    last_beats: &BTreeMap<Actor, Instant>,
-    now: Instant,
+    watched: &BTreeMap<Actor, Watched>,
+    now: Duration,
     timeout: Duration,
-) -> Vec<Actor> {
-    last_beats
+) -> Vec<(Actor, u32)> {
+    watched
         .iter()
-        .filter(|&(_, &at)| now.saturating_duration_since(at) > timeout)
-        .map(|(&actor, _)| actor)
+        .filter(|&(_, w)| now.saturating_sub(w.last) > timeout)
+        .map(|(&actor, w)| (actor, w.pid))
         .collect()
 }
 
-/// The last heartbeat of every actor that is not (yet) reported hung.
+/// What a beat was.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Beat {
+    /// From the watched process of its actor: counted.
+    Counted,
+    /// From another process (an earlier one of the actor, or one not spawned by this
+    /// supervisor), or from an actor not watched (exited, or already reported hung): ignored.
+    Ignored,
+}
+
+/// The current process of every actor the supervisor spawned and that is not (yet) reported
+/// hung; see the module's rule.
 #[derive(Clone, Debug)]
 pub struct HeartbeatWatch {
     timeout: Duration,
-    last_beats: BTreeMap<Actor, Instant>,
+    watched: BTreeMap<Actor, Watched>,
+    ignored: u64,
 }
 
 impl HeartbeatWatch {
-    /// A watch with nothing heard yet.
+    /// A watch of no process yet.
     pub fn new(timeout: Duration) -> Self {
         Self {
             timeout,
-            last_beats: BTreeMap::new(),
+            watched: BTreeMap::new(),
+            ignored: 0,
         }
     }
 
-    /// `actor` beat at `now`.
-    pub fn beat(&mut self, actor: Actor, now: Instant) {
-        self.last_beats.insert(actor, now);
+    /// The supervisor spawned `actor` as `pid` at `now`: its watch starts (replacing any earlier
+    /// process of the actor).
+    pub fn spawned(&mut self, actor: Actor, pid: u32, now: Duration) {
+        self.watched.insert(actor, Watched { pid, last: now });
     }
 
-    /// The actors hung at `now` ([`overdue`]); they are forgotten until they beat again.
-    pub fn hung(&mut self, now: Instant) -> Vec<Actor> {
-        let hung = overdue(&self.last_beats, now, self.timeout);
-        for actor in &hung {
-            self.last_beats.remove(actor);
+    /// `actor`'s process ended: its watch ends.
+    pub fn exited(&mut self, actor: Actor) {
+        self.watched.remove(&actor);
+    }
+
+    /// A heartbeat of `actor` from `pid` arrived at `now`.
+    pub fn beat(&mut self, actor: Actor, pid: u32, now: Duration) -> Beat {
+        match self.watched.get_mut(&actor) {
+            Some(w) if w.pid == pid => {
+                w.last = w.last.max(now);
+                Beat::Counted
+            }
+            _ => {
+                self.ignored = self.ignored.saturating_add(1);
+                Beat::Ignored
+            }
+        }
+    }
+
+    /// Beats ignored so far.
+    pub fn ignored(&self) -> u64 {
+        self.ignored
+    }
+
+    /// The process watched for `actor`, if any.
+    pub fn current(&self, actor: Actor) -> Option<Watched> {
+        self.watched.get(&actor).copied()
+    }
+
+    /// When [`Self::hung`] can next report something.
+    pub fn next_due(&self) -> Option<Duration> {
+        self.watched
+            .values()
+            .map(|w| w.last + self.timeout + Duration::from_millis(1))
+            .min()
+    }
+
+    /// The actors hung at `now` ([`overdue`]), with their silent pid; they are no longer watched
+    /// (until their next spawn).
+    pub fn hung(&mut self, now: Duration) -> Vec<(Actor, u32)> {
+        let hung = overdue(&self.watched, now, self.timeout);
+        for (actor, _) in &hung {
+            self.watched.remove(actor);
         }
         hung
+    }
+}
+
+/// A learner that made no progress within the bound.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Stall {
+    /// The last `(episode, step)` requested, if any since the supervisor started.
+    pub at: Option<(u32, u32)>,
+    /// How long nothing moved (since the last progress or the learner's spawn).
+    pub silent: Duration,
+}
+
+/// The learner's progress; see the module's rule.
+#[derive(Clone, Debug)]
+pub struct ProgressWatch {
+    bound: Duration,
+    /// The highest `(episode, step)` requested so far.
+    high: Option<(u32, u32)>,
+    /// Since when nothing moved, while the learner runs and no stall is reported.
+    armed: Option<Duration>,
+}
+
+impl ProgressWatch {
+    /// A watch of no learner yet.
+    pub fn new(bound: Duration) -> Self {
+        Self {
+            bound,
+            high: None,
+            armed: None,
+        }
+    }
+
+    /// The learner was spawned at `now`: it has `bound` from now to make progress.
+    pub fn spawned(&mut self, now: Duration) {
+        self.armed = Some(now);
+    }
+
+    /// The learner's process ended: nothing to watch until its next spawn.
+    pub fn exited(&mut self) {
+        self.armed = None;
+    }
+
+    /// The learner requested `(episode, step)` at `now`. Returns whether that is progress.
+    pub fn requested(&mut self, key: (u32, u32), now: Duration) -> bool {
+        if self.high.is_some_and(|high| key <= high) {
+            return false;
+        }
+        self.high = Some(key);
+        if self.armed.is_some() {
+            self.armed = Some(now);
+        }
+        true
+    }
+
+    /// When [`Self::stalled`] can next report.
+    pub fn next_due(&self) -> Option<Duration> {
+        self.armed
+            .map(|since| since + self.bound + Duration::from_millis(1))
+    }
+
+    /// The stall at `now`, if more than `bound` passed without progress; reported once.
+    pub fn stalled(&mut self, now: Duration) -> Option<Stall> {
+        let since = self.armed?;
+        let silent = now.saturating_sub(since);
+        if silent <= self.bound {
+            return None;
+        }
+        self.armed = None;
+        Some(Stall {
+            at: self.high,
+            silent,
+        })
     }
 }
 
@@ -92,7 +236,6 @@ pub fn episode_status(done: &EpisodeDone) -> EpisodeStatus {
 /// channel (the supervisor is gone) is not an error: the loop runs on until `quit`.
 pub fn watch<T: Transport>(
     t: &mut T,
-    timeout: Duration,
     inputs: &mpsc::UnboundedSender<Input>,
     quit: &AtomicBool,
 ) -> Result<(), TransportError> {
@@ -102,25 +245,30 @@ pub fn watch<T: Transport>(
     {
         t.subscribe(stream)?;
     }
-    let mut beats = HeartbeatWatch::new(timeout);
     while !quit.load(Ordering::Relaxed) {
         let wake = t.wait(POLL)?;
-        let mut heard = Vec::new();
-        t.receive(|h: Heartbeat| heard.push(h.actor))?;
-        let now = Instant::now();
-        for actor in heard {
-            beats.beat(actor, now);
-        }
+        t.receive(|h: Heartbeat| {
+            let _ = inputs.send(Input::Heartbeat {
+                actor: h.actor,
+                pid: h.pid,
+            });
+        })?;
+        t.receive(|p: PlanRequest| {
+            let _ = inputs.send(Input::Progress {
+                episode: p.episode,
+                step: p.step,
+            });
+        })?;
         t.receive(|e: EpisodeDone| {
             let _ = inputs.send(Input::EpisodeDone(episode_status(&e)));
         })?;
         for stream in wake.streams() {
-            if !matches!(stream, Stream::Heartbeat | Stream::EpisodeDone) {
+            if !matches!(
+                stream,
+                Stream::Heartbeat | Stream::EpisodeDone | Stream::PlanRequest
+            ) {
                 t.receive_bytes(stream, |_| {})?;
             }
-        }
-        for actor in beats.hung(Instant::now()) {
-            let _ = inputs.send(Input::HeartbeatMissed(actor));
         }
     }
     Ok(())
@@ -131,13 +279,12 @@ pub fn watch<T: Transport>(
 /// failure of the transport is logged and ends the thread.
 pub fn spawn_monitor(
     prefix: RunPrefix,
-    timeout: Duration,
     inputs: mpsc::UnboundedSender<Input>,
     quit: Arc<AtomicBool>,
 ) -> std::thread::JoinHandle<()> {
     std::thread::spawn(move || {
         let watched = Iceoryx2Transport::open(&prefix, "supervisor")
-            .and_then(|mut t| watch(&mut t, timeout, &inputs, &quit));
+            .and_then(|mut t| watch(&mut t, &inputs, &quit));
         if let Err(e) = watched {
             tracing::error!(error = %e, "the supervisor's monitor stopped");
         }
@@ -145,100 +292,5 @@ pub fn spawn_monitor(
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::transport::inproc::InprocTransport;
-
-    const W: Actor = Actor::World;
-    const C: Actor = Actor::Controller;
-    const L: Actor = Actor::Learner;
-
-    fn ms(n: u64) -> Duration {
-        Duration::from_millis(n)
-    }
-
-    #[test]
-    fn overdue_is_strictly_past_the_timeout() {
-        let t0 = Instant::now();
-        let timeout = ms(100);
-        /// (last beats as offsets from t0 in ms, now as an offset, overdue)
-        type Row = (&'static [(Actor, u64)], u64, &'static [Actor]);
-        let table: &[Row] = &[
-            (&[], 1_000, &[]),
-            (&[(W, 0)], 100, &[]),
-            (&[(W, 0)], 101, &[W]),
-            (&[(W, 0), (C, 50)], 120, &[W]),
-            (&[(W, 0), (C, 50)], 151, &[W, C]),
-            (&[(L, 10), (W, 200)], 250, &[L]),
-            // A beat "after" now (a clock read late) is never overdue.
-            (&[(C, 500)], 300, &[]),
-        ];
-        for &(beats, now, want) in table {
-            let last: BTreeMap<Actor, Instant> =
-                beats.iter().map(|&(a, at)| (a, t0 + ms(at))).collect();
-            assert_eq!(
-                overdue(&last, t0 + ms(now), timeout),
-                want,
-                "{beats:?} at {now}"
-            );
-        }
-    }
-
-    #[test]
-    fn a_silence_is_reported_once_until_the_actor_beats_again() {
-        let t0 = Instant::now();
-        let mut watch = HeartbeatWatch::new(ms(100));
-        assert_eq!(
-            watch.hung(t0 + ms(10_000)),
-            vec![],
-            "never beat: never hung"
-        );
-        watch.beat(W, t0);
-        watch.beat(C, t0 + ms(80));
-        assert_eq!(watch.hung(t0 + ms(150)), vec![W]);
-        assert_eq!(watch.hung(t0 + ms(160)), vec![]);
-        assert_eq!(watch.hung(t0 + ms(181)), vec![C]);
-        watch.beat(W, t0 + ms(200));
-        assert_eq!(watch.hung(t0 + ms(300)), vec![]);
-        assert_eq!(watch.hung(t0 + ms(301)), vec![W]);
-    }
-
-    #[test]
-    fn the_loop_forwards_episodes_and_reports_a_silent_actor() {
-        let prefix = RunPrefix::unique("monitor").expect("valid");
-        let mut actor = InprocTransport::open(&prefix).expect("opens");
-        let (tx, mut rx) = mpsc::unbounded_channel();
-        let quit = Arc::new(AtomicBool::new(false));
-        let monitor = {
-            let (prefix, quit) = (prefix.clone(), Arc::clone(&quit));
-            std::thread::spawn(move || {
-                let mut t = InprocTransport::open(&prefix)?;
-                watch(&mut t, ms(300), &tx, &quit)
-            })
-        };
-        let done = EpisodeDone {
-            run: 1,
-            episode: 2,
-            steps: 9,
-            ret: -12.5,
-            simulations: 4096,
-            deadline_misses: 1,
-            last: false,
-        };
-        actor
-            .send(&Heartbeat {
-                actor: L,
-                pid: 1,
-                seq: 0,
-            })
-            .expect("sends");
-        actor.send(&done).expect("sends");
-        let first = rx.blocking_recv().expect("an input");
-        assert_eq!(first, Input::EpisodeDone(episode_status(&done)));
-        let second = rx.blocking_recv().expect("an input");
-        assert_eq!(second, Input::HeartbeatMissed(L));
-        quit.store(true, Ordering::Relaxed);
-        monitor.join().expect("joins").expect("no transport error");
-        assert!(rx.try_recv().is_err(), "a silence is reported once");
-    }
-}
+#[path = "monitor_tests.rs"]
+mod tests;

@@ -7,6 +7,7 @@
 
 use std::time::Duration;
 
+use super::monitor::Stall;
 use super::policy::{Exit, Outcome, Reason};
 use crate::wire::Actor;
 
@@ -49,10 +50,19 @@ pub enum Record {
         /// How.
         exit: Exit,
     },
-    /// `actor`'s heartbeat is overdue.
+    /// The heartbeat of `actor`'s process `pid` is overdue.
     HeartbeatMissed {
         /// Which.
         actor: Actor,
+        /// Its process.
+        pid: u32,
+    },
+    /// `actor` (the learner) made no progress within the bound.
+    NoProgress {
+        /// Which.
+        actor: Actor,
+        /// Where it stood and for how long.
+        stall: Stall,
     },
     /// `actor` will be spawned again after `after`.
     RestartScheduled {
@@ -149,7 +159,22 @@ impl Observer for Console {
                 tracing::warn!(t, %actor, %error, "spawn failed");
             }
             Record::Exited { actor, exit } => tracing::info!(t, %actor, %exit, "exited"),
-            Record::HeartbeatMissed { actor } => tracing::warn!(t, %actor, "heartbeat missed"),
+            Record::HeartbeatMissed { actor, pid } => {
+                tracing::warn!(t, %actor, pid, "heartbeat missed");
+            }
+            Record::NoProgress { actor, stall } => {
+                let at = stall.at.map_or_else(
+                    || "none".to_owned(),
+                    |(e, s)| format!("episode {e} step {s}"),
+                );
+                tracing::warn!(
+                    t,
+                    %actor,
+                    last_request = %at,
+                    silent_ms = stall.silent.as_millis() as u64,
+                    "no progress within the bound while every heartbeat is fine: restarting it"
+                );
+            }
             Record::RestartScheduled { actor, after } => {
                 tracing::warn!(t, %actor, after_ms = after.as_millis() as u64, "restarting");
             }

@@ -10,7 +10,15 @@
 //!   since the actor was last up for `stable`;
 //! - **a finished run**: an actor exiting with status 0 on its own (not killed as hung) ends the
 //!   run: everything else is stopped and the outcome is [`Outcome::Completed`];
+//! - **backoff reset** (`stable`): an actor's crash streak (the exponent `k`) goes back to 0
+//!   when the process that crashed had been running for at least `stable` (measured from its
+//!   spawn to its exit); a crash of a process younger than `stable` doubles the next delay.
+//!   Restart intensity is separate: it counts restarts within `window`, however long each
+//!   process lived;
 //! - **hangs**: a missed heartbeat kills the actor; its exit then counts as a crash;
+//! - **no progress**: a learner that made no progress within the bound is killed the same way
+//!   ([`Event::NoProgress`]); its exit counts as a crash (so repeated stalls escalate under the
+//!   restart-intensity rule);
 //! - **stopping** is sequential in reverse start order: SIGTERM one actor, wait for its exit, and
 //!   SIGKILL it if it is still there after `grace`; then the next. Actors waiting for a restart
 //!   are not restarted once stopping began. Stopping ends with [`Decision::Exit`].
@@ -63,6 +71,11 @@ pub enum Event {
     },
     /// An actor's heartbeat is overdue.
     HeartbeatMissed {
+        /// Which.
+        actor: Actor,
+    },
+    /// An actor (the learner) made no progress within the bound.
+    NoProgress {
         /// Which.
         actor: Actor,
     },
@@ -278,6 +291,10 @@ impl Policy {
             Event::Started { actor } => self.started(now, actor),
             Event::ChildExited { actor, exit } => self.exited(now, actor, exit),
             Event::HeartbeatMissed { actor } => self.hung(actor),
+            Event::NoProgress { actor } => match self.phase {
+                Phase::Supervising => self.hung(actor),
+                _ => Vec::new(),
+            },
             Event::StopRequested => match self.phase {
                 Phase::Supervising => self.begin_stopping(now, Outcome::Stopped, Vec::new()),
                 _ => Vec::new(),

@@ -5,7 +5,7 @@ use std::time::Duration;
 use super::*;
 use Actor::{Controller as C, Learner as L, World as W};
 use Decision::{Ignore, Kill, StopAll, Terminate};
-use Event::{HeartbeatMissed, StopRequested, Tick};
+use Event::{HeartbeatMissed, NoProgress, StopRequested, Tick};
 
 /// max 2 restarts in 10 s, backoff 100 ms doubling to 400 ms, stable after 5 s, grace 1 s.
 fn settings() -> SupervisorSettings {
@@ -16,6 +16,7 @@ fn settings() -> SupervisorSettings {
         backoff_max: ms(400),
         stable: Duration::from_secs(5),
         heartbeat_timeout: Duration::from_secs(3),
+        progress_timeout: Duration::from_secs(60),
         grace: Duration::from_secs(1),
     }
 }
@@ -273,6 +274,35 @@ fn decision_table() {
                 (220, started(C), vec![Ignore]),
                 (300, HeartbeatMissed { actor: C }, vec![Kill { actor: C }]),
                 (310, exited(C, Exit::Code(0)), vec![restart(C, 200)]),
+            ],
+        ),
+        scenario(
+            "no progress kills the learner; repeated stalls escalate as crashes",
+            &[W, L],
+            vec![
+                (0, started(W), vec![Ignore]),
+                (0, started(L), vec![Ignore]),
+                (60_001, NoProgress { actor: L }, vec![Kill { actor: L }]),
+                (60_002, NoProgress { actor: L }, vec![Ignore]),
+                (60_010, exited(L, Exit::Signal(9)), vec![restart(L, 100)]),
+                (60_020, NoProgress { actor: L }, vec![Ignore]),
+                (60_110, started(L), vec![Ignore]),
+                (61_000, NoProgress { actor: L }, vec![Kill { actor: L }]),
+                (61_010, exited(L, Exit::Signal(9)), vec![restart(L, 200)]),
+                (61_210, started(L), vec![Ignore]),
+                (62_000, NoProgress { actor: L }, vec![Kill { actor: L }]),
+                (
+                    62_010,
+                    exited(L, Exit::Signal(9)),
+                    vec![
+                        Decision::Escalate {
+                            reason: intensity(L, 2, Exit::Signal(9)),
+                        },
+                        StopAll { order: vec![W] },
+                        Terminate { actor: W },
+                    ],
+                ),
+                (62_020, NoProgress { actor: L }, vec![Ignore]),
             ],
         ),
         scenario(

@@ -10,7 +10,12 @@
 //!   child is unreaped, so a signal never reaches a recycled pid;
 //! - the [`BeforeRespawn`] hook runs before every restart (not before the first start), so dead
 //!   iceoryx2 nodes of the crashed process are cleaned before its successor opens its ports;
-//! - [`Supervisor::run`] returns only once every child it spawned has been reaped.
+//! - [`Supervisor::run`] returns only once every child it spawned has been reaped;
+//! - the hang and no-progress rules ([`HeartbeatWatch`], [`ProgressWatch`]) are fed here, where
+//!   spawns are known: a child's heartbeat watch starts at its spawn with its pid, and ends at
+//!   its exit; the learner's progress bound starts at its spawn. A hung child is killed
+//!   ([`Event::HeartbeatMissed`]), a stalled learner too ([`Event::NoProgress`]), and both are
+//!   then restarted as crashed.
 //!
 //! SIGTERM is sent with the system's `kill` command: the workspace denies `unsafe` and has no
 //! signal crate (`rustix` with `process` would replace it). Should `kill` fail, the grace timer's
@@ -28,6 +33,7 @@ use tokio::process::{Child, Command};
 use tokio::sync::mpsc;
 use tokio::time::{Instant, sleep_until};
 
+use super::monitor::{Beat, HeartbeatWatch, ProgressWatch};
 use super::observe::{Console, EpisodeStatus, Observer, Record};
 use super::policy::{Decision, Event, Exit, Outcome, Policy};
 use crate::config::{Config, SupervisorSettings};
@@ -128,11 +134,23 @@ impl BeforeRespawn for NoCleanup {
     }
 }
 
-/// What the rest of the runtime tells the supervisor while it runs.
+/// What the rest of the runtime (the [`super::monitor`]) tells the supervisor while it runs.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Input {
-    /// An actor's heartbeat is overdue (detected by [`super::monitor`]).
-    HeartbeatMissed(Actor),
+    /// A heartbeat of `actor`'s process `pid`.
+    Heartbeat {
+        /// Which actor.
+        actor: Actor,
+        /// Which process.
+        pid: u32,
+    },
+    /// The learner requested the plan of `(episode, step)` (its progress).
+    Progress {
+        /// The episode.
+        episode: u32,
+        /// The step within it.
+        step: u32,
+    },
     /// The learner finished an episode.
     EpisodeDone(EpisodeStatus),
 }
@@ -154,6 +172,8 @@ pub fn stop_signals() -> io::Result<impl Future<Output = ()> + Send + 'static> {
 /// The supervisor: a policy, how to make actor commands, a respawn hook and an observer.
 pub struct Supervisor {
     policy: Policy,
+    beats: HeartbeatWatch,
+    progress: ProgressWatch,
     commands: Box<dyn CommandBuilder>,
     hook: Box<dyn BeforeRespawn>,
     observer: Box<dyn Observer>,
@@ -168,6 +188,8 @@ impl Supervisor {
     ) -> Self {
         Self {
             policy: Policy::new(settings, start),
+            beats: HeartbeatWatch::new(settings.heartbeat_timeout),
+            progress: ProgressWatch::new(settings.progress_timeout),
             commands: Box::new(commands),
             hook: Box::new(NoCleanup),
             observer: Box::new(Console { episodes: 0 }),
@@ -359,6 +381,13 @@ impl Shell {
                 );
                 let ended = self.ended_tx.clone();
                 tokio::spawn(watch(child, actor, generation, rx, ended));
+                let now = self.now();
+                if let Some(pid) = pid {
+                    self.sup.beats.spawned(actor, pid, now);
+                }
+                if actor == Actor::Learner {
+                    self.sup.progress.spawned(now);
+                }
                 self.record(Record::Spawned { actor, pid });
                 self.feed(Event::Started { actor });
             }
@@ -384,6 +413,10 @@ impl Shell {
             return;
         }
         self.children.remove(&ended.actor);
+        self.sup.beats.exited(ended.actor);
+        if ended.actor == Actor::Learner {
+            self.sup.progress.exited();
+        }
         self.record(Record::Exited {
             actor: ended.actor,
             exit: ended.exit,
@@ -396,9 +429,16 @@ impl Shell {
 
     fn input(&mut self, input: Input) {
         match input {
-            Input::HeartbeatMissed(actor) => {
-                self.record(Record::HeartbeatMissed { actor });
-                self.feed(Event::HeartbeatMissed { actor });
+            Input::Heartbeat { actor, pid } => {
+                let now = self.now();
+                if self.sup.beats.beat(actor, pid, now) == Beat::Ignored {
+                    let ignored = self.sup.beats.ignored();
+                    tracing::debug!(%actor, pid, ignored, "heartbeat of a process not watched");
+                }
+            }
+            Input::Progress { episode, step } => {
+                let now = self.now();
+                self.sup.progress.requested((episode, step), now);
             }
             Input::EpisodeDone(status) => {
                 let restarts = self.restarts;
@@ -409,10 +449,33 @@ impl Shell {
 
     fn next_wake(&self) -> Option<Instant> {
         let restart = self.pending.first().map(|&(due, _)| due);
-        let tick = self.sup.policy.next_deadline().map(|d| self.clock + d);
+        let watches = [
+            self.sup.policy.next_deadline(),
+            self.sup.beats.next_due(),
+            self.sup.progress.next_due(),
+        ];
+        let tick = watches.into_iter().flatten().min().map(|d| self.clock + d);
         match (restart, tick) {
             (Some(a), Some(b)) => Some(a.min(b)),
             (a, b) => a.or(b),
+        }
+    }
+
+    /// Reports the hung children and a stalled learner to the policy.
+    fn judge(&mut self) {
+        let now = self.now();
+        for (actor, pid) in self.sup.beats.hung(now) {
+            self.record(Record::HeartbeatMissed { actor, pid });
+            self.feed(Event::HeartbeatMissed { actor });
+        }
+        if let Some(stall) = self.sup.progress.stalled(now) {
+            self.record(Record::NoProgress {
+                actor: Actor::Learner,
+                stall,
+            });
+            self.feed(Event::NoProgress {
+                actor: Actor::Learner,
+            });
         }
     }
 
@@ -431,6 +494,7 @@ impl Shell {
             }
             self.spawn(actor);
         }
+        self.judge();
         if self
             .sup
             .policy

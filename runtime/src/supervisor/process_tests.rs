@@ -25,6 +25,7 @@ fn settings() -> SupervisorSettings {
         backoff_max: Duration::from_millis(100),
         stable: Duration::from_secs(60),
         heartbeat_timeout: Duration::from_secs(5),
+        progress_timeout: Duration::from_secs(60),
         grace: Duration::from_millis(300),
     }
 }
@@ -141,7 +142,8 @@ fn brief(journal: &[(Duration, Record)]) -> Vec<String> {
             Record::Spawned { actor, .. } => format!("spawned {actor}"),
             Record::SpawnFailed { actor, .. } => format!("spawn failed {actor}"),
             Record::Exited { actor, exit } => format!("exited {actor} {exit}"),
-            Record::HeartbeatMissed { actor } => format!("heartbeat missed {actor}"),
+            Record::HeartbeatMissed { actor, .. } => format!("heartbeat missed {actor}"),
+            Record::NoProgress { actor, .. } => format!("no progress {actor}"),
             Record::RestartScheduled { actor, after } => {
                 format!("restart {actor} after {} ms", after.as_millis())
             }
@@ -372,8 +374,21 @@ async fn a_finished_actor_completes_the_run() {
     assert_eq!(outcome.exit_code(), 0);
 }
 
+/// The pids of `actor`'s spawns so far.
+fn pids(journal: &Journal, actor: Actor) -> Vec<u32> {
+    journal
+        .lock()
+        .expect("journal")
+        .iter()
+        .filter_map(|(_, r)| match r {
+            Record::Spawned { actor: a, pid } if *a == actor => *pid,
+            _ => None,
+        })
+        .collect()
+}
+
 #[tokio::test]
-async fn a_missed_heartbeat_kills_and_restarts_and_episodes_are_reported() {
+async fn a_silent_process_is_killed_and_a_beating_replacement_is_not() {
     let dir = tempdir();
     let count = dir.path().join("count");
     let script = format!(
@@ -382,7 +397,12 @@ async fn a_missed_heartbeat_kills_and_restarts_and_episodes_are_reported() {
         c = count.display(),
         d = dir.path().display(),
     );
-    let mut harness = start(&settings(), &[Controller], scripts(&[(Controller, script)]));
+    let timeout = Duration::from_millis(300);
+    let settings = SupervisorSettings {
+        heartbeat_timeout: timeout,
+        ..settings()
+    };
+    let mut harness = start(&settings, &[Controller], scripts(&[(Controller, script)]));
     let episode = |episode| {
         Input::EpisodeDone(EpisodeStatus {
             episode,
@@ -393,12 +413,23 @@ async fn a_missed_heartbeat_kills_and_restarts_and_episodes_are_reported() {
         })
     };
     wait_file(&ready(dir.path(), "0")).await;
+    let first = pids(&harness.journal, Controller)[0];
+    // One beat, then silence: the old process's last beat is what a name-keyed watch would
+    // still hold when its replacement starts.
+    let beat = |pid| Input::Heartbeat {
+        actor: Controller,
+        pid,
+    };
+    harness.inputs.send(beat(first)).expect("running");
     harness.inputs.send(episode(0)).expect("running");
-    harness
-        .inputs
-        .send(Input::HeartbeatMissed(Controller))
-        .expect("running");
     wait_file(&ready(dir.path(), "1")).await;
+    let second = pids(&harness.journal, Controller)[1];
+    // The replacement beats (and the old pid's late beats are ignored) for 4 timeouts.
+    for _ in 0..24 {
+        harness.inputs.send(beat(second)).expect("running");
+        harness.inputs.send(beat(first)).expect("running");
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
     harness.inputs.send(episode(1)).expect("running");
     harness
         .wait_record(
@@ -426,7 +457,153 @@ async fn a_missed_heartbeat_kills_and_restarts_and_episodes_are_reported() {
             "finished Stopped",
         ]
     );
+    let spawned = time_of(&journal, "spawned controller", 0);
+    let missed = time_of(&journal, "heartbeat missed controller", 0);
+    assert!(
+        missed - spawned > timeout,
+        "missed after {:?}",
+        missed - spawned
+    );
+    assert!(
+        journal
+            .iter()
+            .any(|(_, r)| matches!(r, Record::HeartbeatMissed { pid, .. } if *pid == first))
+    );
     assert_eq!(outcome, Outcome::Stopped);
+}
+
+#[tokio::test]
+async fn a_child_that_never_beats_is_killed_after_the_timeout_from_its_spawn() {
+    let dir = tempdir();
+    let timeout = Duration::from_millis(200);
+    let settings = SupervisorSettings {
+        heartbeat_timeout: timeout,
+        max_restarts: 0,
+        ..settings()
+    };
+    let harness = start(
+        &settings,
+        &[World, Controller],
+        scripts(&[
+            (World, sleeper(dir.path(), "w")),
+            (Controller, sleeper(dir.path(), "c")),
+        ]),
+    );
+    // The world beats; the controller never does.
+    let beats = {
+        let inputs = harness.inputs.clone();
+        let journal = Arc::clone(&harness.journal);
+        tokio::spawn(async move {
+            loop {
+                for pid in pids(&journal, World) {
+                    let _ = inputs.send(Input::Heartbeat { actor: World, pid });
+                }
+                tokio::time::sleep(Duration::from_millis(40)).await;
+            }
+        })
+    };
+    let (outcome, journal) = harness.outcome().await;
+    beats.abort();
+    assert_eq!(
+        brief(&journal),
+        [
+            "spawned world",
+            "spawned controller",
+            "heartbeat missed controller",
+            "SIGKILL controller",
+            "exited controller signal 9",
+            "escalated",
+            "stopping [world]",
+            "SIGTERM world",
+            "exited world signal 15",
+            "finished Failed(RestartIntensity { actor: Controller, restarts: 0, window: 60s, exit: Signal(9) })",
+        ]
+    );
+    let spawned = time_of(&journal, "spawned controller", 0);
+    let missed = time_of(&journal, "heartbeat missed controller", 0);
+    assert!(
+        missed - spawned > timeout,
+        "missed after {:?}",
+        missed - spawned
+    );
+    assert_eq!(outcome.exit_code(), 1);
+}
+
+#[tokio::test]
+async fn a_learner_without_progress_is_restarted_then_escalated() {
+    let dir = tempdir();
+    let bound = Duration::from_millis(300);
+    let settings = SupervisorSettings {
+        progress_timeout: bound,
+        heartbeat_timeout: Duration::from_secs(60),
+        ..settings()
+    };
+    let harness = start(
+        &settings,
+        &[World, Learner],
+        scripts(&[
+            (World, sleeper(dir.path(), "w")),
+            (Learner, "exec sleep 100".into()),
+        ]),
+    );
+    // Steps move for a while, then only re-requests of the last step come.
+    for step in 0..4 {
+        harness
+            .inputs
+            .send(Input::Progress { episode: 0, step })
+            .expect("running");
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
+    let requests = {
+        let inputs = harness.inputs.clone();
+        tokio::spawn(async move {
+            loop {
+                let _ = inputs.send(Input::Progress {
+                    episode: 0,
+                    step: 3,
+                });
+                tokio::time::sleep(Duration::from_millis(50)).await;
+            }
+        })
+    };
+    let (outcome, journal) = harness.outcome().await;
+    requests.abort();
+    assert_eq!(
+        brief(&journal),
+        [
+            "spawned world",
+            "spawned learner",
+            "no progress learner",
+            "SIGKILL learner",
+            "exited learner signal 9",
+            "restart learner after 50 ms",
+            "hook learner",
+            "spawned learner",
+            "no progress learner",
+            "SIGKILL learner",
+            "exited learner signal 9",
+            "restart learner after 100 ms",
+            "hook learner",
+            "spawned learner",
+            "no progress learner",
+            "SIGKILL learner",
+            "exited learner signal 9",
+            "escalated",
+            "stopping [world]",
+            "SIGTERM world",
+            "exited world signal 15",
+            "finished Failed(RestartIntensity { actor: Learner, restarts: 2, window: 60s, exit: Signal(9) })",
+        ]
+    );
+    // The first stall counts from the last new step (3, at about 300 ms), not from the spawn.
+    let spawned = time_of(&journal, "spawned learner", 0);
+    let stalled = time_of(&journal, "no progress learner", 0);
+    assert!(stalled - spawned > Duration::from_millis(300) + bound);
+    // A restarted learner has the bound from its spawn.
+    let respawned = time_of(&journal, "spawned learner", 1);
+    let again = time_of(&journal, "no progress learner", 1);
+    assert!(again - respawned > bound);
+    assert_eq!(outcome.exit_code(), 1);
 }
 
 #[tokio::test]
