@@ -360,6 +360,8 @@ fn journal_line(plan: &robrl_runtime::resume::JournalPlan) -> String {
 }
 
 fn actor(args: &ActorArgs) -> anyhow::Result<()> {
+    // First of all: an actor of a supervisor dies with it (and ends now if it is gone already).
+    robrl_runtime::actors::parent::die_with_supervisor()?;
     init_logs();
     let actor = robrl_runtime::names::parse_name(
         "actor",

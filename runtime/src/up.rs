@@ -53,6 +53,15 @@ pub enum UpError {
     /// The journal found in the output directory cannot be taken up.
     #[error(transparent)]
     Resume(#[from] ResumeError),
+    /// Actors an earlier run on this output directory left behind could not be ended.
+    #[error("ending orphaned actors of {}", out.display())]
+    Orphans {
+        /// The output directory.
+        out: PathBuf,
+        /// The cause.
+        #[source]
+        source: crate::supervisor::orphans::OrphanError,
+    },
     /// Shared memory of killed runs could not be removed.
     #[error("removing stale shared memory")]
     StaleRuns(#[source] std::io::Error),
@@ -123,6 +132,25 @@ pub struct UpReport {
     pub journal: JournalPlan,
 }
 
+/// Ends the actors an earlier supervisor of `out` left running, before anything of the run's
+/// files is touched ([`crate::supervisor::orphans`]).
+fn end_orphans_of(out: &Path) -> Result<(), UpError> {
+    let config = out.join("config.toml");
+    let ended =
+        crate::supervisor::orphans::end_orphans(&config).map_err(|source| UpError::Orphans {
+            out: out.to_path_buf(),
+            source,
+        })?;
+    if !ended.is_empty() {
+        tracing::warn!(
+            pids = ?ended,
+            config = %config.display(),
+            "killed orphaned actors of an earlier run on this output directory"
+        );
+    }
+    Ok(())
+}
+
 /// Runs `config` to its end (or a stop signal), taking up the journal of an earlier run of
 /// the same config in its output directory; `fresh`: set that journal aside instead. The
 /// output directory's lock ([`RunLock`]) is held for the whole run: a second `robrl up` on it
@@ -137,6 +165,7 @@ pub fn up(config: &Config, fresh: bool, progress: &dyn PriorProgress) -> Result<
             "took the output directory's lock (its last holder has ended)"
         );
     }
+    end_orphans_of(&out)?;
     let journal = prepare_journal(&out, config, fresh)?;
     let stale_removed = remove_stale_runs(RUN_TAG).map_err(UpError::StaleRuns)?;
     if stale_removed > 0 {

@@ -32,6 +32,7 @@ pub(crate) mod harness;
 pub mod io;
 pub mod launch;
 pub mod learner;
+pub mod parent;
 pub mod perception;
 pub mod planner;
 pub mod rerequest;

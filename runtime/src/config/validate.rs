@@ -210,12 +210,7 @@ impl RawSupervisor {
                 },
             ));
         }
-        let progress_s = within(
-            Field::ProgressTimeoutS,
-            self.progress_timeout_s,
-            1,
-            86_400,
-        )?;
+        let progress_s = within(Field::ProgressTimeoutS, self.progress_timeout_s, 1, 86_400)?;
         if progress_s.saturating_mul(1_000) <= heartbeat {
             return Err(ParamError::new(
                 Field::ProgressTimeoutS,

@@ -20,6 +20,7 @@
 
 pub mod monitor;
 pub mod observe;
+pub mod orphans;
 pub mod policy;
 pub mod process;
 

@@ -36,6 +36,7 @@ use tokio::time::{Instant, sleep_until};
 use super::monitor::{Beat, HeartbeatWatch, ProgressWatch};
 use super::observe::{Console, EpisodeStatus, Observer, Record};
 use super::policy::{Decision, Event, Exit, Outcome, Policy};
+use crate::actors::parent::SUPERVISOR_PID_ENV;
 use crate::config::{Config, SupervisorSettings};
 use crate::wire::Actor;
 
@@ -51,7 +52,9 @@ impl<F: Fn(Actor) -> Command + Send> CommandBuilder for F {
     }
 }
 
-/// `<exe> actor <name> --config <config> [--prefix <prefix>]`: the production command.
+/// `<exe> actor <name> --config <config> [--prefix <prefix>]`: the production command, with the
+/// supervisor's pid in [`SUPERVISOR_PID_ENV`] (the actor dies with the supervisor:
+/// [`crate::actors::parent`]).
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct ActorCommand {
     exe: PathBuf,
@@ -88,7 +91,8 @@ impl CommandBuilder for ActorCommand {
             .arg("actor")
             .arg(actor.name())
             .arg("--config")
-            .arg(&self.config);
+            .arg(&self.config)
+            .env(SUPERVISOR_PID_ENV, std::process::id().to_string());
         if let Some(prefix) = &self.prefix {
             command.arg("--prefix").arg(prefix);
         }

@@ -639,4 +639,13 @@ fn actor_command_runs_this_binary_as_the_actor() {
         args,
         ["actor", "learner", "--config", "/run/robrl/config.toml"]
     );
+    let me = std::process::id().to_string();
+    let envs: Vec<_> = std.get_envs().collect();
+    assert_eq!(
+        envs,
+        [(
+            std::ffi::OsStr::new(SUPERVISOR_PID_ENV),
+            Some(std::ffi::OsStr::new(&me))
+        )]
+    );
 }
