@@ -425,3 +425,95 @@ fn bad_configs_exit_2_with_one_line_naming_the_key() {
     assert_eq!(stderr.trim().lines().count(), 1, "one line: {stderr}");
     assert!(stderr.contains("missing.toml"));
 }
+
+/// Waits until `out`'s run journaled `steps` steps (or `child` ended); false if it ended first.
+fn wait_steps(child: &mut std::process::Child, out: &Path, steps: usize) -> bool {
+    let started = Instant::now();
+    while started.elapsed() < RUN_LIMIT {
+        if child.try_wait().expect("waitable").is_some() {
+            return false;
+        }
+        if journal_records(out) >= steps {
+            return true;
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    false
+}
+
+fn spawn_up(config: &Path) -> std::process::Child {
+    robrl()
+        .args(["up", "--quiet", "--config"])
+        .arg(config)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("robrl up starts")
+}
+
+#[test]
+fn sigkill_of_up_leaves_no_actor_of_its_run() {
+    let setup = Setup::new();
+    let (config, out) = setup.config("killed-up", 3, 200);
+    let config_arg = out.join("config.toml").display().to_string();
+    let mut child = spawn_up(&config);
+    assert!(wait_steps(&mut child, &out, 5), "the run got going");
+    let actors = pids_with(&["actor ", &config_arg]);
+    assert_eq!(actors.len(), 5, "five actors run: {actors:?}");
+    child.kill().expect("SIGKILL robrl up");
+    let _ = child.wait();
+    let started = Instant::now();
+    let mut left = pids_with(&["actor ", &config_arg]);
+    while !left.is_empty() && started.elapsed() < Duration::from_secs(2) {
+        std::thread::sleep(Duration::from_millis(20));
+        left = pids_with(&["actor ", &config_arg]);
+    }
+    // A zombie is gone for this purpose (its parent, init, reaps it).
+    left.retain(|pid| {
+        std::fs::read_to_string(format!("/proc/{pid}/stat"))
+            .ok()
+            .and_then(|s| {
+                s.rfind(')')
+                    .map(|at| s[at + 1..].trim_start().starts_with('Z'))
+            })
+            == Some(false)
+    });
+    assert!(
+        left.is_empty(),
+        "actors outlived their supervisor: {left:?}"
+    );
+}
+
+#[test]
+fn a_stopped_planner_is_detected_and_replaced_with_identical_returns() {
+    let setup = Setup::new();
+    let expected = setup.experiment(2, 200);
+    let (config, out) = setup.config("stopped-planner", 2, 200);
+    let config_arg = out.join("config.toml").display().to_string();
+    let mut child = spawn_up(&config);
+    assert!(wait_steps(&mut child, &out, 8), "the run got going");
+    let planner = pids_with(&["actor planner --config", &config_arg]);
+    let [pid] = planner[..] else {
+        panic!("one planner: {planner:?}");
+    };
+    // Longer than the test config's heartbeat timeout (8 s).
+    let stop = Command::new("kill")
+        .args(["-STOP", &pid.to_string()])
+        .status()
+        .expect("kill runs");
+    assert!(stop.success());
+    let output = finish(child);
+    assert_success(&output, "robrl up with a stopped planner");
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    let missed: Vec<&str> = stderr
+        .lines()
+        .filter(|l| l.contains("heartbeat missed"))
+        .collect();
+    assert_eq!(missed.len(), 1, "one hang detected:\n{stderr}");
+    assert!(missed[0].contains("actor=planner"), "{}", missed[0]);
+    assert_eq!(
+        returns(&out.join("results.json")),
+        expected,
+        "a replaced planner changed the returns"
+    );
+}
