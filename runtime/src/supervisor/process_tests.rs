@@ -595,10 +595,11 @@ async fn a_learner_without_progress_is_restarted_then_escalated() {
             "finished Failed(RestartIntensity { actor: Learner, restarts: 2, window: 60s, exit: Signal(9) })",
         ]
     );
-    // The first stall counts from the last new step (3, at about 300 ms), not from the spawn.
+    // The first stall counts from the last new step (3, sent 300 ms after step 0, which may
+    // precede the spawn a little), not from the spawn (that would be at about `bound`).
     let spawned = time_of(&journal, "spawned learner", 0);
     let stalled = time_of(&journal, "no progress learner", 0);
-    assert!(stalled - spawned > Duration::from_millis(300) + bound);
+    assert!(stalled - spawned > Duration::from_millis(200) + bound);
     // A restarted learner has the bound from its spawn.
     let respawned = time_of(&journal, "spawned learner", 1);
     let again = time_of(&journal, "no progress learner", 1);
