@@ -425,7 +425,14 @@ fn main() -> ExitCode {
         Command::Bench(args) => bench_command(args),
         Command::Report(args) => report(args),
         Command::Up(args) => up(args),
-        Command::Actor(args) => actor(args),
+        Command::Actor(args) => match actor(args) {
+            // Damaged stored data: a distinct status, so the supervisor does not retry.
+            Err(error) if robrl_runtime::supervisor::permanent::is_permanent(error.as_ref()) => {
+                eprintln!("robrl: error: {error:#}");
+                return ExitCode::from(robrl_runtime::supervisor::permanent::PERMANENT_EXIT as u8);
+            }
+            other => other,
+        },
         Command::Chaos(args) => return robrl_runtime::chaos::command(args),
     };
     match outcome {

@@ -21,6 +21,7 @@
 pub mod monitor;
 pub mod observe;
 pub mod orphans;
+pub mod permanent;
 pub mod policy;
 pub mod process;
 

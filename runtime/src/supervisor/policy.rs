@@ -15,6 +15,9 @@
 //!   spawn to its exit); a crash of a process younger than `stable` doubles the next delay.
 //!   Restart intensity is separate: it counts restarts within `window`, however long each
 //!   process lived;
+//! - **permanent failures**: an actor exiting with [`PERMANENT_EXIT`] (65: its stored data is
+//!   damaged, [`super::permanent`]) is not restarted: the policy escalates at once
+//!   ([`Reason::Permanent`]);
 //! - **hangs**: a missed heartbeat kills the actor; its exit then counts as a crash;
 //! - **no progress**: a learner that made no progress within the bound is killed the same way
 //!   ([`Event::NoProgress`]); its exit counts as a crash (so repeated stalls escalate under the
@@ -27,6 +30,7 @@ use std::collections::VecDeque;
 use std::fmt;
 use std::time::Duration;
 
+use super::permanent::PERMANENT_EXIT;
 use crate::config::SupervisorSettings;
 use crate::wire::Actor;
 
@@ -99,6 +103,11 @@ pub enum Reason {
         /// The last crash.
         exit: Exit,
     },
+    /// `actor` exited with [`PERMANENT_EXIT`]: its stored data is damaged.
+    Permanent {
+        /// Which.
+        actor: Actor,
+    },
 }
 
 impl fmt::Display for Reason {
@@ -113,6 +122,10 @@ impl fmt::Display for Reason {
                 f,
                 "{actor} crashed ({exit}) after {restarts} restart(s) within {} s",
                 window.as_secs()
+            ),
+            Reason::Permanent { actor } => write!(
+                f,
+                "{actor} cannot run: its stored data is damaged (exit status {PERMANENT_EXIT}; its error line says which file)"
             ),
         }
     }
@@ -352,6 +365,12 @@ impl Policy {
         if exit == Exit::Code(0) && !hung {
             slot.life = Life::Exited;
             return self.begin_stopping(now, Outcome::Completed { by: actor }, Vec::new());
+        }
+        if exit == Exit::Code(PERMANENT_EXIT) && !hung {
+            slot.life = Life::Exited;
+            let reason = Reason::Permanent { actor };
+            let first = vec![Decision::Escalate { reason }];
+            return self.begin_stopping(now, Outcome::Failed(reason), first);
         }
         if since.is_some_and(|since| now.saturating_sub(since) >= settings.stable) {
             slot.streak = 0;

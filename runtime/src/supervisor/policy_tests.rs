@@ -277,6 +277,30 @@ fn decision_table() {
             ],
         ),
         scenario(
+            "damaged stored data (exit 65) escalates at once, without a restart",
+            &[W, L],
+            vec![
+                (0, started(W), vec![Ignore]),
+                (0, started(L), vec![Ignore]),
+                (
+                    50,
+                    exited(L, Exit::Code(65)),
+                    vec![
+                        Decision::Escalate {
+                            reason: Reason::Permanent { actor: L },
+                        },
+                        StopAll { order: vec![W] },
+                        Terminate { actor: W },
+                    ],
+                ),
+                (
+                    60,
+                    exited(W, Exit::Signal(15)),
+                    vec![exit(Outcome::Failed(Reason::Permanent { actor: L }))],
+                ),
+            ],
+        ),
+        scenario(
             "no progress kills the learner; repeated stalls escalate as crashes",
             &[W, L],
             vec![
