@@ -7,7 +7,8 @@
 //! signals children and executes the decisions; [`monitor`] turns what the actors publish
 //! (heartbeats, plan requests, episode summaries) into the supervisor's [`Input`]s and holds the
 //! pure rules that judge them (the per-process hang rule and the no-progress rule, fed by
-//! [`process`] with every spawn); [`observe`] is what it reports.
+//! [`process`] with every spawn); [`observe`] is what it reports; [`input`] is the plain data
+//! they pass each other.
 //!
 //! [`crate::up`] wires it as (sketch):
 //! ```ignore
@@ -18,6 +19,7 @@
 //! let outcome = supervisor.run(inputs_rx, stop_signals()?).await;
 //! ```
 
+pub mod input;
 pub mod monitor;
 pub mod observe;
 pub mod orphans;
@@ -25,10 +27,10 @@ pub mod permanent;
 pub mod policy;
 pub mod process;
 
-pub use monitor::{HeartbeatWatch, ProgressWatch, Stall, overdue, spawn_monitor};
-pub use observe::{Console, EpisodeStatus, Observer, Record, status_line};
+pub use input::{EpisodeStatus, Input, Stall};
+pub use monitor::{HeartbeatWatch, ProgressWatch, overdue, spawn_monitor};
+pub use observe::{Console, Observer, Record, status_line};
 pub use policy::{Decision, Event, Exit, Outcome, Policy, Reason};
 pub use process::{
-    ActorCommand, BeforeRespawn, CommandBuilder, HookError, Input, NoCleanup, Supervisor,
-    stop_signals,
+    ActorCommand, BeforeRespawn, CommandBuilder, HookError, NoCleanup, Supervisor, stop_signals,
 };

@@ -34,8 +34,7 @@ use std::time::Duration;
 
 use tokio::sync::mpsc;
 
-use super::observe::EpisodeStatus;
-use super::process::Input;
+use super::input::{EpisodeStatus, Input, Stall};
 use crate::transport::iceoryx2::Iceoryx2Transport;
 use crate::transport::{Transport, TransportError};
 use crate::wire::{Actor, EpisodeDone, Heartbeat, PayloadKind, PlanRequest, RunPrefix, Stream};
@@ -147,15 +146,6 @@ impl HeartbeatWatch {
         }
         hung
     }
-}
-
-/// A learner that made no progress within the bound.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub struct Stall {
-    /// The last `(episode, step)` requested, if any since the supervisor started.
-    pub at: Option<(u32, u32)>,
-    /// How long nothing moved (since the last progress or the learner's spawn).
-    pub silent: Duration,
 }
 
 /// The learner's progress; see the module's rule.

@@ -7,24 +7,9 @@
 
 use std::time::Duration;
 
-use super::monitor::Stall;
+pub use super::input::{EpisodeStatus, Stall};
 use super::policy::{Exit, Outcome, Reason};
 use crate::wire::Actor;
-
-/// A finished episode, as reported by the learner.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct EpisodeStatus {
-    /// The episode, from 0.
-    pub episode: u64,
-    /// Steps taken.
-    pub steps: u64,
-    /// The discounted return.
-    pub ret: f64,
-    /// Planner simulations over the episode.
-    pub simulations: u64,
-    /// Planning steps whose action came after the deadline.
-    pub deadline_misses: u32,
-}
 
 /// One thing the supervisor did or saw.
 #[derive(Clone, Debug, PartialEq)]

@@ -33,8 +33,9 @@ use tokio::process::{Child, Command};
 use tokio::sync::mpsc;
 use tokio::time::{Instant, sleep_until};
 
+pub use super::input::Input;
 use super::monitor::{Beat, HeartbeatWatch, ProgressWatch};
-use super::observe::{Console, EpisodeStatus, Observer, Record};
+use super::observe::{Console, Observer, Record};
 use super::policy::{Decision, Event, Exit, Outcome, Policy};
 use crate::actors::parent::SUPERVISOR_PID_ENV;
 use crate::config::{Config, SupervisorSettings};
@@ -136,27 +137,6 @@ impl BeforeRespawn for NoCleanup {
     fn before_respawn(&mut self, _actor: Actor) -> Result<(), HookError> {
         Ok(())
     }
-}
-
-/// What the rest of the runtime (the [`super::monitor`]) tells the supervisor while it runs.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub enum Input {
-    /// A heartbeat of `actor`'s process `pid`.
-    Heartbeat {
-        /// Which actor.
-        actor: Actor,
-        /// Which process.
-        pid: u32,
-    },
-    /// The learner requested the plan of `(episode, step)` (its progress).
-    Progress {
-        /// The episode.
-        episode: u32,
-        /// The step within it.
-        step: u32,
-    },
-    /// The learner finished an episode.
-    EpisodeDone(EpisodeStatus),
 }
 
 /// A future that resolves on the first SIGTERM or SIGINT. Later ones are absorbed: the stop

@@ -10,6 +10,7 @@ use tokio::sync::{mpsc, oneshot};
 use tokio::task::JoinHandle;
 
 use super::*;
+use crate::supervisor::input::EpisodeStatus;
 use crate::supervisor::policy::Reason;
 use Actor::{Controller, Learner, World};
 
