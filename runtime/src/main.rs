@@ -394,6 +394,23 @@ fn is_usage(error: &anyhow::Error) -> bool {
 }
 
 /// Parses the command line; a bad argument gets one line naming it and exit code 2.
+/// clap's message as one line: its first line, and when that ends in a colon (as "the
+/// following required arguments were not provided:" does) the indented lines it introduces,
+/// so the line names the argument.
+fn one_line(rendered: &str) -> String {
+    let mut lines = rendered.lines();
+    let first = lines.next().unwrap_or("invalid arguments");
+    let first = first.strip_prefix("error: ").unwrap_or(first);
+    if !first.ends_with(':') {
+        return first.to_owned();
+    }
+    let named: Vec<&str> = lines
+        .take_while(|line| line.starts_with(' '))
+        .map(str::trim)
+        .collect();
+    format!("{} {}", first, named.join(", "))
+}
+
 fn parse_cli() -> Result<Cli, ExitCode> {
     Cli::try_parse().map_err(|error| {
         use clap::error::ErrorKind;
@@ -407,9 +424,7 @@ fn parse_cli() -> Result<Cli, ExitCode> {
             return ExitCode::SUCCESS;
         }
         let rendered = error.render().to_string();
-        let first = rendered.lines().next().unwrap_or("invalid arguments");
-        let first = first.strip_prefix("error: ").unwrap_or(first);
-        eprintln!("robrl: error: {first} (see robrl --help)");
+        eprintln!("robrl: error: {} (see robrl --help)", one_line(&rendered));
         ExitCode::from(USAGE)
     })
 }

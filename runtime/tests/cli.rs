@@ -29,6 +29,8 @@ fn bad_arguments_exit_2_with_one_line_and_write_nothing() {
         "--domain",
         &out,
     );
+    // A missing required argument is named on the one line.
+    assert_usage_error(&["chaos", "--seed", "1", "--out", o], "--kills", &out);
     assert_usage_error(
         &["experiment", "--truth", "0,1,1", "--out", o],
         "--truth",
