@@ -6,48 +6,26 @@
 //! freezes today's runtime (issue 12), which the campaign reports as "frozen".
 
 use std::path::Path;
-use std::process::{Command, Output};
+use std::process::Output;
 
-fn robrl() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_robrl"))
-}
+mod support;
+use support::{SmallRun, robrl};
 
 /// The small configuration of runtime/tests/up.rs: hidden 16, a 400-sample prior of 150 epochs
 /// in a private cache.
 fn small_config(dir: &Path) -> std::path::PathBuf {
     let path = dir.join("small.toml");
-    let text = format!(
-        r#"
-[run]
-domain = "otd"
-truth = [0, 2, 1]
-episodes = 2
-seed = 3
-
-[planner]
-sims = 64
-deadline_ms = 4000
-exploration = 300.0
-
-[supervisor]
-heartbeat_timeout_ms = 8000
-
-[learner]
-particles = 48
-attempts = 32
-prior_cache = "{cache}"
-
-[learner.prior]
-epochs = 150
-samples = 400
-lr = 0.1
-hidden = 16
-dropout = 0.1
-seed = 0
-"#,
-        cache = dir.join("priors").display()
-    );
-    std::fs::write(&path, text).expect("config written");
+    SmallRun {
+        domain: "otd",
+        truth: "0, 2, 1",
+        episodes: 2,
+        sims: 64,
+        seed: 3,
+        out: None,
+        cache: &dir.join("priors"),
+        extra: "",
+    }
+    .write(&path);
     path
 }
 

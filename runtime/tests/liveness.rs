@@ -10,107 +10,36 @@
 //! finish with the returns of the undisturbed run (`robrl experiment`, same seed and budget).
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Command;
 use std::time::{Duration, Instant};
 
 use robrl_runtime::store::journal::scan;
 
-fn robrl() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_robrl"))
-}
-
-/// A run stalled this long fails the test (the freeze) instead of hanging it.
-const RUN_LIMIT: Duration = Duration::from_secs(120);
+mod support;
+use support::{RUN_LIMIT, SmallRun, assert_success, finish, returns, robrl};
 
 /// The small learning configuration of `tests/up.rs`, on OTD with truth 0,2,1.
 fn config(dir: &Path, episodes: u64, sims: u64) -> (PathBuf, PathBuf) {
     let out = dir.join("up");
     let path = dir.join("up.toml");
-    let text = format!(
-        r#"
-[run]
-domain = "otd"
-truth = [0, 2, 1]
-episodes = {episodes}
-seed = 3
-out = "{out}"
-
-[planner]
-sims = {sims}
-deadline_ms = 4000
-exploration = 300.0
-
-[supervisor]
-heartbeat_timeout_ms = 8000
-
-[learner]
-particles = 48
-attempts = 32
-prior_cache = "{cache}"
-
-[learner.prior]
-epochs = 150
-samples = 400
-lr = 0.1
-hidden = 16
-dropout = 0.1
-seed = 0
-"#,
-        out = out.display(),
-        cache = dir.join("priors").display(),
-    );
-    std::fs::write(&path, text).expect("config written");
+    SmallRun {
+        domain: "otd",
+        truth: "0, 2, 1",
+        episodes,
+        sims,
+        seed: 3,
+        out: Some(&out),
+        cache: &dir.join("priors"),
+        extra: "",
+    }
+    .write(&path);
     (path, out)
-}
-
-fn assert_success(output: &Output, what: &str) {
-    assert!(
-        output.status.success(),
-        "{what} failed ({:?}):\n{}\n{}",
-        output.status,
-        String::from_utf8_lossy(&output.stdout),
-        String::from_utf8_lossy(&output.stderr)
-    );
-}
-
-fn returns(results: &Path) -> Vec<f64> {
-    let text = std::fs::read_to_string(results).expect("results.json written");
-    let json: serde_json::Value = serde_json::from_str(&text).expect("results.json is JSON");
-    json["runs"][0]["returns"]
-        .as_array()
-        .expect("returns")
-        .iter()
-        .map(|v| v.as_f64().expect("a number"))
-        .collect()
 }
 
 /// The returns of `robrl experiment` with the configuration of [`config`].
 fn experiment(dir: &Path, episodes: u64, sims: u64) -> Vec<f64> {
-    let out = dir.join("experiment");
-    let output = robrl()
-        .args(["experiment", "--domain", "otd", "--truth", "0,2,1"])
-        .args(["--agent", "factored", "--runs", "1", "--seed", "3"])
-        .args(["--episodes", &episodes.to_string()])
-        .args(["--sims", &sims.to_string(), "--particles", "48"])
-        .args(["--attempts", "32", "--exploration", "300"])
-        .args(["--prior-epochs", "150", "--prior-samples", "400"])
-        .args([
-            "--prior-lr",
-            "0.1",
-            "--prior-hidden",
-            "16",
-            "--prior-seed",
-            "0",
-        ])
-        .arg("--prior-cache")
-        .arg(dir.join("priors"))
-        .arg("--out")
-        .arg(&out)
-        .arg("--quiet")
-        .output()
-        .expect("robrl experiment runs");
-    assert_success(&output, "robrl experiment");
-    returns(&out.join("results.json"))
+    let (cache, out) = (dir.join("priors"), dir.join("experiment"));
+    support::experiment(("otd", "0,2,1"), episodes, sims, &cache, &out, &[])
 }
 
 /// The `(episode, step)` of every journaled step.
@@ -289,31 +218,4 @@ fn the_learner_and_perception_killed_together_freeze_nothing() {
         expected,
         "the double kill changed the returns"
     );
-}
-
-/// Waits for `child` at most [`RUN_LIMIT`]; a run still going then (the freeze) is stopped
-/// (SIGTERM: the supervisor stops its actors) and the test fails with its output.
-fn finish(child: std::process::Child) -> Output {
-    let pid = child.id().to_string();
-    let (done, finished) = std::sync::mpsc::channel::<()>();
-    let watchdog = std::thread::spawn(move || {
-        let stalled = matches!(
-            finished.recv_timeout(RUN_LIMIT),
-            Err(std::sync::mpsc::RecvTimeoutError::Timeout)
-        );
-        if stalled {
-            let _ = Command::new("kill").args(["-TERM", &pid]).status();
-        }
-        stalled
-    });
-    let output = child.wait_with_output().expect("robrl up ends");
-    drop(done);
-    let stalled = watchdog.join().expect("the watchdog ends");
-    assert!(
-        !stalled,
-        "robrl up stalled for {RUN_LIMIT:?} (the freeze):\n{}\n{}",
-        String::from_utf8_lossy(&output.stdout),
-        String::from_utf8_lossy(&output.stderr)
-    );
-    output
 }

@@ -10,12 +10,8 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
-fn robrl() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_robrl"))
-}
-
-/// Longest a test run may take.
-const RUN_LIMIT: Duration = Duration::from_secs(120);
+mod support;
+use support::{RUN_LIMIT, SmallRun, assert_success, finish, returns, robrl};
 
 struct Setup {
     dir: tempfile::TempDir,
@@ -39,43 +35,17 @@ impl Setup {
             .dir
             .path()
             .join(format!("{name}-{episodes}-{seed}.toml"));
-        let text = format!(
-            r#"
-[run]
-domain = "otd"
-truth = [0, 2, 1]
-episodes = {episodes}
-seed = {seed}
-out = "{out}"
-
-[planner]
-sims = 64
-deadline_ms = 4000
-exploration = 300.0
-
-[supervisor]
-heartbeat_timeout_ms = 8000
-
-[learner]
-particles = 48
-attempts = 32
-prior_cache = "{cache}"
-
-[learner.prior]
-epochs = 150
-samples = 400
-lr = 0.1
-hidden = 16
-dropout = 0.1
-seed = 0
-
-[world]
-observations = "ground-truth"
-"#,
-            out = out.display(),
-            cache = self.cache().display(),
-        );
-        std::fs::write(&path, text).expect("config written");
+        SmallRun {
+            domain: "otd",
+            truth: "0, 2, 1",
+            episodes,
+            sims: 64,
+            seed,
+            out: Some(&out),
+            cache: &self.cache(),
+            extra: "\n[world]\nobservations = \"ground-truth\"\n",
+        }
+        .write(&path);
         (path, out)
     }
 }
@@ -91,23 +61,6 @@ fn start(config: &Path, extra: &[&str]) -> Child {
         .expect("robrl up starts")
 }
 
-/// Waits for `child` at most [`RUN_LIMIT`] (then SIGTERM, and the test fails).
-fn finish(mut child: Child) -> Output {
-    let started = Instant::now();
-    while child.try_wait().expect("waitable").is_none() {
-        if started.elapsed() > RUN_LIMIT {
-            signal("TERM", child.id());
-            let output = child.wait_with_output().expect("ends");
-            panic!(
-                "robrl up stalled:\n{}",
-                String::from_utf8_lossy(&output.stderr)
-            );
-        }
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    child.wait_with_output().expect("robrl up ends")
-}
-
 fn up(config: &Path, extra: &[&str]) -> Output {
     finish(start(config, extra))
 }
@@ -116,27 +69,6 @@ fn signal(name: &str, pid: u32) {
     let _ = Command::new("kill")
         .args([&format!("-{name}"), &pid.to_string()])
         .status();
-}
-
-fn assert_success(output: &Output, what: &str) {
-    assert!(
-        output.status.success(),
-        "{what} failed ({:?}):\n{}\n{}",
-        output.status,
-        String::from_utf8_lossy(&output.stdout),
-        String::from_utf8_lossy(&output.stderr)
-    );
-}
-
-fn returns(out: &Path) -> Vec<f64> {
-    let text = std::fs::read_to_string(out.join("results.json")).expect("results.json written");
-    let json: serde_json::Value = serde_json::from_str(&text).expect("results.json is JSON");
-    json["runs"][0]["returns"]
-        .as_array()
-        .expect("returns")
-        .iter()
-        .map(|v| v.as_f64().expect("a number"))
-        .collect()
 }
 
 /// Journaled steps (20-byte header, then length-prefixed records).
@@ -194,7 +126,7 @@ fn run_until(config: &Path, out: &Path, steps: usize) -> Child {
 fn undisturbed(setup: &Setup, episodes: u64) -> Vec<f64> {
     let (config, out) = setup.config("undisturbed", episodes, 3);
     assert_success(&up(&config, &[]), "the undisturbed run");
-    returns(&out)
+    returns(&out.join("results.json"))
 }
 
 #[test]
@@ -218,7 +150,11 @@ fn a_run_killed_whole_resumes_with_the_undisturbed_returns() {
     assert_success(&output, "the same command again");
     let stdout = String::from_utf8_lossy(&output.stdout);
     assert!(stdout.contains("resumed from the journal"), "{stdout}");
-    assert_eq!(returns(&out), expected, "the resumed run's returns");
+    assert_eq!(
+        returns(&out.join("results.json")),
+        expected,
+        "the resumed run's returns"
+    );
 }
 
 #[test]
@@ -227,14 +163,18 @@ fn a_finished_run_continued_equals_the_longer_run() {
     let expected = undisturbed(&setup, 4);
     let (two, out) = setup.config("continued", 2, 3);
     assert_success(&up(&two, &[]), "2 episodes");
-    assert_eq!(returns(&out), expected[..2]);
+    assert_eq!(returns(&out.join("results.json")), expected[..2]);
     let (four, _) = setup.config("continued", 4, 3);
     assert_success(&up(&four, &[]), "continued to 4 episodes");
-    assert_eq!(returns(&out), expected, "continued = the 4-episode run");
+    assert_eq!(
+        returns(&out.join("results.json")),
+        expected,
+        "continued = the 4-episode run"
+    );
     // The journal holds the whole run: a rerun only writes the results again.
     std::fs::remove_file(out.join("results.json")).expect("removed");
     assert_success(&up(&four, &[]), "a rerun of the finished run");
-    assert_eq!(returns(&out), expected);
+    assert_eq!(returns(&out.join("results.json")), expected);
 }
 
 #[test]
@@ -252,7 +192,7 @@ fn a_changed_config_is_refused_naming_the_key_until_fresh() {
         "{stderr}"
     );
     assert_success(&up(&other, &["--fresh"]), "--fresh starts over");
-    assert_eq!(returns(&out).len(), 1);
+    assert_eq!(returns(&out.join("results.json")).len(), 1);
     let aside = std::fs::read_dir(&out)
         .expect("lists")
         .flatten()

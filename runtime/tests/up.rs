@@ -8,9 +8,8 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 use std::time::{Duration, Instant};
 
-fn robrl() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_robrl"))
-}
+mod support;
+use support::{RUN_LIMIT, SmallRun, assert_success, finish, returns, robrl};
 
 /// A small but learning configuration: hidden 16, a 400-sample prior of 150 epochs.
 struct Setup {
@@ -45,42 +44,17 @@ impl Setup {
     fn config_with(&self, name: &str, episodes: u64, sims: u64, extra: &str) -> (PathBuf, PathBuf) {
         let out = self.dir.path().join(name);
         let path = self.dir.path().join(format!("{name}.toml"));
-        let text = format!(
-            r#"
-[run]
-domain = "{domain}"
-truth = [{truth}]
-episodes = {episodes}
-seed = 3
-out = "{out}"
-
-[planner]
-sims = {sims}
-deadline_ms = 4000
-exploration = 300.0
-
-[supervisor]
-heartbeat_timeout_ms = 8000
-
-[learner]
-particles = 48
-attempts = 32
-prior_cache = "{cache}"
-
-[learner.prior]
-epochs = 150
-samples = 400
-lr = 0.1
-hidden = 16
-dropout = 0.1
-seed = 0
-{extra}"#,
-            out = out.display(),
-            cache = self.cache().display(),
-            domain = self.domain,
-            truth = self.truth,
-        );
-        std::fs::write(&path, text).expect("config written");
+        SmallRun {
+            domain: self.domain,
+            truth: self.truth,
+            episodes,
+            sims,
+            seed: 3,
+            out: Some(&out),
+            cache: &self.cache(),
+            extra,
+        }
+        .write(&path);
         (path, out)
     }
 
@@ -91,62 +65,15 @@ seed = 0
     /// [`Setup::experiment`] with `extra` arguments.
     fn experiment_with(&self, episodes: u64, sims: u64, extra: &[&str]) -> Vec<f64> {
         let out = self.dir.path().join("experiment");
-        let sims = sims.to_string();
-        let episodes = episodes.to_string();
-        let cache = self.cache();
-        let output = robrl()
-            .args(["experiment", "--domain", self.domain, "--truth", self.truth])
-            .args(["--agent", "factored", "--runs", "1", "--seed", "3"])
-            .args([
-                "--episodes",
-                &episodes,
-                "--sims",
-                &sims,
-                "--particles",
-                "48",
-            ])
-            .args(["--attempts", "32", "--exploration", "300"])
-            .args(["--prior-epochs", "150", "--prior-samples", "400"])
-            .args([
-                "--prior-lr",
-                "0.1",
-                "--prior-hidden",
-                "16",
-                "--prior-seed",
-                "0",
-            ])
-            .arg("--prior-cache")
-            .arg(&cache)
-            .arg("--out")
-            .arg(&out)
-            .arg("--quiet")
-            .args(extra)
-            .output()
-            .expect("robrl experiment runs");
-        assert_success(&output, "robrl experiment");
-        returns(&out.join("results.json"))
+        support::experiment(
+            (self.domain, self.truth),
+            episodes,
+            sims,
+            &self.cache(),
+            &out,
+            extra,
+        )
     }
-}
-
-fn assert_success(output: &Output, what: &str) {
-    assert!(
-        output.status.success(),
-        "{what} failed ({:?}):\n{}\n{}",
-        output.status,
-        String::from_utf8_lossy(&output.stdout),
-        String::from_utf8_lossy(&output.stderr)
-    );
-}
-
-fn returns(results: &Path) -> Vec<f64> {
-    let text = std::fs::read_to_string(results).expect("results.json written");
-    let json: serde_json::Value = serde_json::from_str(&text).expect("results.json is JSON");
-    json["runs"][0]["returns"]
-        .as_array()
-        .expect("returns")
-        .iter()
-        .map(|v| v.as_f64().expect("a number"))
-        .collect()
 }
 
 fn up(config: &Path) -> Output {
@@ -164,36 +91,6 @@ fn up_with(config: &Path, extra: &[&str]) -> Output {
         .spawn()
         .expect("robrl up starts");
     finish(child)
-}
-
-/// Longest a test run of `robrl up` may take: a stalled run fails its test instead of hanging.
-const RUN_LIMIT: Duration = Duration::from_secs(120);
-
-/// Waits for `child` at most [`RUN_LIMIT`]; a run still going then is stopped (SIGTERM: the
-/// supervisor stops its actors) and the test fails with its output.
-fn finish(child: std::process::Child) -> Output {
-    let pid = child.id().to_string();
-    let (done, finished) = std::sync::mpsc::channel::<()>();
-    let watchdog = std::thread::spawn(move || {
-        let stalled = matches!(
-            finished.recv_timeout(RUN_LIMIT),
-            Err(std::sync::mpsc::RecvTimeoutError::Timeout)
-        );
-        if stalled {
-            let _ = Command::new("kill").args(["-TERM", &pid]).status();
-        }
-        stalled
-    });
-    let output = child.wait_with_output().expect("robrl up ends");
-    drop(done);
-    let stalled = watchdog.join().expect("the watchdog ends");
-    assert!(
-        !stalled,
-        "robrl up stalled for {RUN_LIMIT:?}:\n{}\n{}",
-        String::from_utf8_lossy(&output.stdout),
-        String::from_utf8_lossy(&output.stderr)
-    );
-    output
 }
 
 #[test]

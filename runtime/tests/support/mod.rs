@@ -1,0 +1,172 @@
+//! What the end-to-end tests of `robrl up` share: the binary, the small learning configuration
+//! (hidden 16, a 400-sample prior of 150 epochs in a private cache, 48 particles), the matching
+//! `robrl experiment` run, and a bounded wait for a run (a stalled run fails its test).
+// Each test binary uses its own subset of these helpers.
+#![allow(dead_code)]
+
+use std::path::Path;
+use std::process::{Child, Command, Output};
+use std::time::Duration;
+
+/// The `robrl` binary under test.
+pub fn robrl() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_robrl"))
+}
+
+/// Longest a test run of `robrl up` may take: a stalled run fails its test instead of hanging.
+pub const RUN_LIMIT: Duration = Duration::from_secs(120);
+
+/// One small run: what differs between the tests' configurations.
+pub struct SmallRun<'a> {
+    /// `run.domain`.
+    pub domain: &'a str,
+    /// `run.truth`, comma-separated.
+    pub truth: &'a str,
+    /// `run.episodes`.
+    pub episodes: u64,
+    /// `planner.sims`.
+    pub sims: u64,
+    /// `run.seed`.
+    pub seed: u64,
+    /// `run.out` (left to the command line when `None`).
+    pub out: Option<&'a Path>,
+    /// `learner.prior_cache`.
+    pub cache: &'a Path,
+    /// TOML tables appended.
+    pub extra: &'a str,
+}
+
+impl SmallRun<'_> {
+    /// Writes the configuration to `path`.
+    pub fn write(&self, path: &Path) {
+        let out = self
+            .out
+            .map(|out| format!("out = \"{}\"\n", out.display()))
+            .unwrap_or_default();
+        let text = format!(
+            r#"
+[run]
+domain = "{domain}"
+truth = [{truth}]
+episodes = {episodes}
+seed = {seed}
+{out}
+[planner]
+sims = {sims}
+deadline_ms = 4000
+exploration = 300.0
+
+[supervisor]
+heartbeat_timeout_ms = 8000
+
+[learner]
+particles = 48
+attempts = 32
+prior_cache = "{cache}"
+
+[learner.prior]
+epochs = 150
+samples = 400
+lr = 0.1
+hidden = 16
+dropout = 0.1
+seed = 0
+{extra}"#,
+            domain = self.domain,
+            truth = self.truth,
+            episodes = self.episodes,
+            seed = self.seed,
+            sims = self.sims,
+            cache = self.cache.display(),
+            extra = self.extra,
+        );
+        std::fs::write(path, text).expect("config written");
+    }
+}
+
+/// The returns of `robrl experiment` with the small configuration (seed 3) into `out`, with
+/// `extra` arguments.
+pub fn experiment(
+    run: (&str, &str),
+    episodes: u64,
+    sims: u64,
+    cache: &Path,
+    out: &Path,
+    extra: &[&str],
+) -> Vec<f64> {
+    let output = robrl()
+        .args(["experiment", "--domain", run.0, "--truth", run.1])
+        .args(["--agent", "factored", "--runs", "1", "--seed", "3"])
+        .args(["--episodes", &episodes.to_string()])
+        .args(["--sims", &sims.to_string(), "--particles", "48"])
+        .args(["--attempts", "32", "--exploration", "300"])
+        .args(["--prior-epochs", "150", "--prior-samples", "400"])
+        .args([
+            "--prior-lr",
+            "0.1",
+            "--prior-hidden",
+            "16",
+            "--prior-seed",
+            "0",
+        ])
+        .arg("--prior-cache")
+        .arg(cache)
+        .arg("--out")
+        .arg(out)
+        .arg("--quiet")
+        .args(extra)
+        .output()
+        .expect("robrl experiment runs");
+    assert_success(&output, "robrl experiment");
+    returns(&out.join("results.json"))
+}
+
+/// Fails the test with the output of a command that did not succeed.
+pub fn assert_success(output: &Output, what: &str) {
+    assert!(
+        output.status.success(),
+        "{what} failed ({:?}):\n{}\n{}",
+        output.status,
+        String::from_utf8_lossy(&output.stdout),
+        String::from_utf8_lossy(&output.stderr)
+    );
+}
+
+/// The per-episode returns of run 0 in a `results.json`.
+pub fn returns(results: &Path) -> Vec<f64> {
+    let text = std::fs::read_to_string(results).expect("results.json written");
+    let json: serde_json::Value = serde_json::from_str(&text).expect("results.json is JSON");
+    json["runs"][0]["returns"]
+        .as_array()
+        .expect("returns")
+        .iter()
+        .map(|v| v.as_f64().expect("a number"))
+        .collect()
+}
+
+/// Waits for `child` at most [`RUN_LIMIT`]; a run still going then is stopped (SIGTERM: the
+/// supervisor stops its actors) and the test fails with its output.
+pub fn finish(child: Child) -> Output {
+    let pid = child.id().to_string();
+    let (done, finished) = std::sync::mpsc::channel::<()>();
+    let watchdog = std::thread::spawn(move || {
+        let stalled = matches!(
+            finished.recv_timeout(RUN_LIMIT),
+            Err(std::sync::mpsc::RecvTimeoutError::Timeout)
+        );
+        if stalled {
+            let _ = Command::new("kill").args(["-TERM", &pid]).status();
+        }
+        stalled
+    });
+    let output = child.wait_with_output().expect("robrl up ends");
+    drop(done);
+    let stalled = watchdog.join().expect("the watchdog ends");
+    assert!(
+        !stalled,
+        "robrl up stalled for {RUN_LIMIT:?}:\n{}\n{}",
+        String::from_utf8_lossy(&output.stdout),
+        String::from_utf8_lossy(&output.stderr)
+    );
+    output
+}
