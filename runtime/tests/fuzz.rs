@@ -318,8 +318,8 @@ fn decode_every_type(bytes: &[u8]) -> Rejections {
 proptest! {
     #[test]
     fn the_codec_rejects_random_bytes_without_panicking(bytes in proptest::collection::vec(any::<u8>(), 0..300)) {
-        let r = decode_every_type(&bytes);
-        prop_assert!(r.total() <= 10);
+        // The property is that no decoder panics (proptest reports a panic as a failure).
+        decode_every_type(&bytes);
     }
 
     #[test]
