@@ -60,11 +60,14 @@ impl Time for RealTime {
     }
 }
 
-/// Time set by hand (tests): it moves only when told to.
+/// Time set by hand (tests): it moves only when told to ([`ManualTime::advance`], or by a
+/// fixed amount at every reading once [`ManualTime::tick_per_read`] is set).
 #[derive(Debug, Default)]
 pub struct ManualTime {
     now: Cell<Duration>,
     wall_ns: Cell<u64>,
+    /// How far each reading of the clock moves it on (zero: only [`Self::advance`] does).
+    per_read: Cell<Duration>,
 }
 
 impl ManualTime {
@@ -78,11 +81,19 @@ impl ManualTime {
         self.now.set(self.now.get() + by);
         self.wall_ns.set(self.wall_ns.get() + by.as_nanos() as u64);
     }
+
+    /// From now on every reading of the monotonic clock moves both clocks on by `by`: work
+    /// between two readings (a belief update) takes time, as it does on a real clock.
+    pub fn tick_per_read(&self, by: Duration) {
+        self.per_read.set(by);
+    }
 }
 
 impl Time for ManualTime {
     fn now(&self) -> Duration {
-        self.now.get()
+        let now = self.now.get();
+        self.advance(self.per_read.get());
+        now
     }
 
     fn wall_ns(&self) -> u64 {

@@ -105,6 +105,8 @@ pub struct LearnerActor<D: FactoredPomdp> {
     replay: std::collections::VecDeque<StepRecord>,
     /// Records replayed so far.
     replayed: usize,
+    /// The journal replay began and is not done: inputs are deferred, nothing is asked for.
+    replaying: bool,
     /// Messages that came during the replay, handed over once it is done.
     deferred: Vec<Msg>,
     action: Option<ActionMsg>,
@@ -172,6 +174,7 @@ impl<D: FactoredPomdp> LearnerActor<D> {
             journal,
             replay: replay.into(),
             replayed: 0,
+            replaying: false,
             deferred: Vec::new(),
             action: None,
             pending_obs: None,
@@ -448,6 +451,7 @@ impl<D: FactoredPomdp, B> ActorCore<B> for LearnerActor<D> {
             out.then(LearnerJob::Request);
             return Ok(Flow::Continue);
         }
+        self.replaying = true;
         Ok(Flow::Busy)
     }
 
@@ -459,7 +463,7 @@ impl<D: FactoredPomdp, B> ActorCore<B> for LearnerActor<D> {
         time: &dyn Time,
         out: &mut Outbox<LearnerJob>,
     ) -> Result<Flow, ActorError> {
-        if self.replay.is_empty() {
+        if !self.replaying {
             return self.ask_again(time, out);
         }
         let began = time.now();
@@ -478,13 +482,18 @@ impl<D: FactoredPomdp, B> ActorCore<B> for LearnerActor<D> {
             if self.core.complete() {
                 tracing::info!("the journal holds the complete run");
                 self.replay.clear();
+                self.replaying = false;
                 out.then(LearnerJob::WriteResults);
                 return Ok(Flow::Done);
             }
-            if time.now().saturating_sub(began) >= REPLAY_SLICE {
+            // A slice that runs out with records left yields; one that ends with the last
+            // record goes on to ask for the next step (yielding there would leave nothing to
+            // finish the replay: the freeze of a restart whose last update is slow).
+            if !self.replay.is_empty() && time.now().saturating_sub(began) >= REPLAY_SLICE {
                 return Ok(Flow::Busy);
             }
         }
+        self.replaying = false;
         let at = self.core.cursor();
         tracing::info!(
             steps = self.replayed,
@@ -506,7 +515,7 @@ impl<D: FactoredPomdp, B> ActorCore<B> for LearnerActor<D> {
         time: &dyn Time,
         _: &mut Outbox<LearnerJob>,
     ) -> Result<(), ActorError> {
-        if !self.replay.is_empty() {
+        if self.replaying {
             if let Input::Message(msg) = input {
                 self.deferred.push(msg);
             }

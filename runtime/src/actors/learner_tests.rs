@@ -220,6 +220,37 @@ fn a_restarted_learner_replays_its_journal_into_the_same_belief_and_asks_for_the
     assert_eq!(digest(&learned), digest(&replayed), "the same belief");
 }
 
+/// The freeze of a learner restarted right after it journaled a step: the replay's only
+/// record takes longer than a slice to learn, and the slice that ends with it must still
+/// finish the replay (ask for the next step, hand over what came meanwhile), not yield with
+/// nothing left to do.
+#[test]
+fn a_replay_whose_last_record_outlasts_its_slice_still_asks_for_the_next_step() {
+    let r = run("learn-slow-replay", 2);
+    let run_id = r.setup.run;
+    let mut first = learner(&r);
+    first.start::<NoBelief>().expect("starts");
+    first
+        .messages::<NoBelief>([action(run_id, 0, 0), observation(run_id, 0, 0, false)])
+        .expect("learns");
+    drop(first);
+    let mut second = learner(&r);
+    let (flow, _) = second.start::<NoBelief>().expect("starts replaying");
+    assert_eq!(flow, Flow::Busy);
+    second
+        .messages::<NoBelief>([action(run_id, 0, 1)])
+        .expect("deferred");
+    // Every clock reading now takes longer than a slice: the update of the one record does.
+    second.time.tick_per_read(REPLAY_SLICE * 2);
+    let (flow, replayed) = second.tick::<NoBelief>().expect("replays");
+    assert_eq!(flow, Flow::Continue, "the replay is done");
+    assert_eq!(requests(&replayed), vec![((0, 1), true)]);
+    let (_, after) = second
+        .messages::<NoBelief>([observation(run_id, 0, 1, false)])
+        .expect("completes the step with the deferred action");
+    assert_eq!(requests(&after), vec![((0, 2), true)]);
+}
+
 /// A re-request as sent: the repeated plan request's step, the step request's step, and the
 /// status line.
 type AskSent = ((u32, u32), (u32, u32), String);
