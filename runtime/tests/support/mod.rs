@@ -170,3 +170,73 @@ pub fn finish(child: Child) -> Output {
     );
     output
 }
+
+/// Journaled steps in `out/journal.bin` (a 20-byte header, then records of a 4-byte length, a
+/// 4-byte checksum and the payload); a torn last record is not counted.
+pub fn journal_records(out: &Path) -> usize {
+    let Ok(bytes) = std::fs::read(out.join("journal.bin")) else {
+        return 0;
+    };
+    let (mut at, mut n) = (20, 0);
+    while let Some(len) = bytes.get(at..at + 4) {
+        let len = u32::from_le_bytes(len.try_into().expect("4 bytes")) as usize;
+        if bytes.len() < at + 8 + len {
+            break;
+        }
+        at += 8 + len;
+        n += 1;
+    }
+    n
+}
+
+/// The top-level `belief_digest` of a `results.json`, when it has one.
+pub fn belief_digest(results: &Path) -> Option<serde_json::Value> {
+    let text = std::fs::read_to_string(results).expect("results.json written");
+    let json: serde_json::Value = serde_json::from_str(&text).expect("results.json is JSON");
+    json.get("belief_digest").cloned()
+}
+
+/// Whether `pid` is gone or a zombie (a zombie runs nothing; whoever adopted it reaps it).
+pub fn gone(pid: u32) -> bool {
+    let Ok(stat) = std::fs::read_to_string(format!("/proc/{pid}/stat")) else {
+        return true;
+    };
+    // `pid (comm) state ...`: comm may hold spaces and parentheses, the last ')' ends it.
+    stat.rfind(')')
+        .and_then(|at| stat[at + 1..].trim_start().bytes().next())
+        .is_none_or(|state| state == b'Z' || state == b'X')
+}
+
+/// Live processes (not this one, not zombies) whose command line or environment names `dir`
+/// (an argument or a variable's value that is `dir` or a path below it).
+pub fn processes_naming(dir: &Path) -> Vec<u32> {
+    let dir = dir.display().to_string();
+    let below = format!("{dir}/");
+    let names = |field: &[u8]| {
+        let field = String::from_utf8_lossy(field);
+        let value = field.split_once('=').map_or(&*field, |(_, v)| v);
+        [&*field, value]
+            .iter()
+            .any(|s| *s == dir || s.starts_with(&below))
+    };
+    let me = std::process::id();
+    let mut pids = Vec::new();
+    for entry in std::fs::read_dir("/proc").expect("/proc lists").flatten() {
+        let Some(pid) = entry.file_name().to_str().and_then(|p| p.parse().ok()) else {
+            continue;
+        };
+        if pid == me || gone(pid) {
+            continue;
+        }
+        let read = |file: &str| std::fs::read(entry.path().join(file)).unwrap_or_default();
+        let (cmdline, environ) = (read("cmdline"), read("environ"));
+        let named = cmdline
+            .split(|&b| b == 0)
+            .chain(environ.split(|&b| b == 0))
+            .any(names);
+        if named && !gone(pid) {
+            pids.push(pid);
+        }
+    }
+    pids
+}
