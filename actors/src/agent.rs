@@ -31,6 +31,11 @@ pub trait Agent {
         obs: &FeatureVec,
         reward: f64,
     ) -> Option<FilterStats>;
+    /// The digest of the learned belief ([`crate::learner::Belief::digest`]), for an agent that
+    /// learns one; `None` otherwise.
+    fn belief_digest(&self) -> Option<u64> {
+        None
+    }
 }
 
 /// One step of an episode, as recorded.

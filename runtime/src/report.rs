@@ -168,6 +168,7 @@ mod tests {
                 .map(|(i, r)| RunResult {
                     seed: i as u64,
                     returns: r.to_vec(),
+                    belief_digest: None,
                 })
                 .collect(),
         )

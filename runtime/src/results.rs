@@ -12,7 +12,10 @@
 //!
 //! `mean[e]` and `stderr[e]` are the mean and standard error (sample
 //! standard deviation with `n - 1` over `sqrt(n)`, `0` for a single run)
-//! of `runs[*].returns[e]`.
+//! of `runs[*].returns[e]`. A learning agent's run also carries its final belief digest
+//! (`"runs": [{"seed": 1, "returns": [..], "belief_digest": "<16 hex digits>"}]`). The results
+//! of `robrl up` add top-level `"belief_digest"` and `"complete"` (false until the last
+//! episode's results), which reading ignores.
 
 use std::fs::{self, File};
 use std::io::Write as _;
@@ -128,6 +131,10 @@ pub struct RunResult {
     pub seed: u64,
     /// Discounted return of each episode, in episode order.
     pub returns: Vec<f64>,
+    /// The learner's final belief digest (16 hex digits, `Belief::digest`), for a learning
+    /// agent; absent from the file otherwise.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub belief_digest: Option<String>,
 }
 
 /// All runs of one agent on one domain, with per-episode statistics.
@@ -147,6 +154,13 @@ pub struct ExperimentResults {
     pub mean: Vec<f64>,
     /// Per-episode standard error over runs.
     pub stderr: Vec<f64>,
+    /// `robrl up`: the final (or, while the run goes on, the latest) belief digest.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub belief_digest: Option<String>,
+    /// `robrl up`: whether every episode of the run is in (false for the results of the
+    /// episodes finished so far).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub complete: Option<bool>,
 }
 
 /// Mean and standard error of `values`.
@@ -197,6 +211,8 @@ impl ExperimentResults {
             runs,
             mean,
             stderr,
+            belief_digest: None,
+            complete: None,
         })
     }
 
@@ -359,6 +375,7 @@ mod tests {
         RunResult {
             seed,
             returns: returns.to_vec(),
+            belief_digest: None,
         }
     }
 

@@ -66,6 +66,7 @@ fn a_reduced_campaign_of_single_kills_completes_with_the_undisturbed_returns() {
     .expect("JSON");
     assert_eq!(json["passed"], true);
     assert_eq!(json["returns_matched"], true);
+    assert_eq!(json["belief_digest_status"], "matched");
     assert_eq!(json["completed"], true);
     assert!(json["frozen"].is_null());
     assert_eq!(json["reference_returns"].as_array().map(Vec::len), Some(2));

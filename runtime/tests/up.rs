@@ -101,6 +101,22 @@ fn up_and_experiment_give_identical_returns() {
     let output = up(&config);
     assert_success(&output, "robrl up");
     assert_eq!(returns(&out.join("results.json")), expected);
+    let json = |path: PathBuf| -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(&path).expect("results written"))
+            .expect("JSON")
+    };
+    let up_results = json(out.join("results.json"));
+    let experiment_results = json(setup.dir.path().join("experiment/results.json"));
+    let digest = up_results["belief_digest"]
+        .as_str()
+        .expect("a belief digest");
+    assert_eq!(digest.len(), 16, "16 hex digits: {digest}");
+    assert_eq!(up_results["complete"], true);
+    assert_eq!(
+        experiment_results["runs"][0]["belief_digest"].as_str(),
+        Some(digest),
+        "robrl experiment ends in the same belief"
+    );
     let stdout = String::from_utf8_lossy(&output.stdout);
     let status: Vec<&str> = stdout
         .lines()

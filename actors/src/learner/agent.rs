@@ -178,4 +178,8 @@ impl<D: FactoredPomdp> Agent for BaAgent<D> {
             fallback: stats.fallback_resampled || stats.fallback_unmatched,
         })
     }
+
+    fn belief_digest(&self) -> Option<u64> {
+        self.tracker.belief().map(Belief::digest)
+    }
 }

@@ -121,6 +121,11 @@ impl Belief {
         Self { particles }
     }
 
+    /// The belief of `particles`, in that order (a belief restored from a snapshot).
+    pub fn from_particles(particles: Vec<Particle>) -> Self {
+        Self { particles }
+    }
+
     /// The particles.
     pub fn particles(&self) -> &[Particle] {
         &self.particles

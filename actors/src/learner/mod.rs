@@ -4,6 +4,7 @@
 
 pub mod agent;
 pub mod belief;
+pub mod digest;
 pub mod mlp;
 pub mod model;
 pub mod online;

@@ -1,6 +1,7 @@
 //! The learner actor: journals every real step, feeds it to the run's [`LearnerCore`] (the
 //! belief and the episodes' bookkeeping), publishes the belief as a weight arena for the
-//! planner, asks for the next step, and writes the run's results at the end.
+//! planner, asks for the next step, and writes the results of the finished episodes at every
+//! episode end (`complete: true` after the last), with the belief's digest.
 //!
 //! Guarantees:
 //! - The episode loop is the one of `robrl experiment`: the [`LearnerCore`] that
@@ -51,7 +52,8 @@ pub enum LearnerJob {
     /// Lays the belief of the step awaited out into the loaned belief sample, then asks the
     /// planner for the step's action.
     Request,
-    /// Writes the run's results (once the last episode's summary is out).
+    /// Writes the results of the episodes finished so far (after an episode's summary is
+    /// out, after a replay, and at the end of the run).
     WriteResults,
 }
 
@@ -325,6 +327,9 @@ impl<D: FactoredPomdp> LearnerActor<D> {
             return Ok(Flow::Done);
         }
         self.unpublished = Some(timing);
+        if report.ended.is_some() {
+            out.then(LearnerJob::WriteResults);
+        }
         out.then(LearnerJob::Request);
         Ok(Flow::Continue)
     }
@@ -394,9 +399,19 @@ impl<D: FactoredPomdp> LearnerActor<D> {
         Ok(Flow::Continue)
     }
 
+    /// Writes the results of the episodes finished so far: `results.json` (the schema of
+    /// `robrl experiment`, plus `"belief_digest"` of the belief now and `"complete"`, true once
+    /// every episode is in) and `timings.json`, each atomically (temp file, fsync, rename,
+    /// directory fsync). The one place the learner writes results: at every episode end, when
+    /// a replay ends, and when the run is complete, so a stop or a crash always leaves the
+    /// results of the finished episodes.
     fn write_results(&self) -> Result<(), ActorError> {
+        if self.core.returns().is_empty() {
+            return Ok(());
+        }
         let meta = self.meta.clone();
-        let results = ExperimentResults::from_runs(
+        let digest = self.core.belief().digest_hex();
+        let mut results = ExperimentResults::from_runs(
             meta.domain,
             "factored",
             meta.truth,
@@ -404,8 +419,11 @@ impl<D: FactoredPomdp> LearnerActor<D> {
             vec![RunResult {
                 seed: self.seed,
                 returns: self.core.returns().to_vec(),
+                belief_digest: Some(digest.clone()),
             }],
         )?;
+        results.belief_digest = Some(digest);
+        results.complete = Some(self.core.complete());
         results.write_json(self.out.join("results.json"))?;
         let timings = serde_json::to_vec_pretty(&serde_json::json!({
             "summary": TimingSummary::of(&self.timings),
@@ -413,9 +431,15 @@ impl<D: FactoredPomdp> LearnerActor<D> {
         }))
         .map_err(ActorError::Timings)?;
         crate::store::write_atomic(&self.out.join("timings.json"), "json", |tmp| {
-            std::fs::write(tmp, &timings)
+            let mut file = std::fs::File::create(tmp)?;
+            std::io::Write::write_all(&mut file, &timings)?;
+            file.sync_all()
         })?;
-        tracing::info!(returns = ?self.core.returns(), "results written");
+        tracing::info!(
+            returns = ?self.core.returns(),
+            complete = self.core.complete(),
+            "results written"
+        );
         Ok(())
     }
 }
@@ -501,6 +525,7 @@ impl<D: FactoredPomdp, B> ActorCore<B> for LearnerActor<D> {
             step = at.step,
             "belief rebuilt from the journal"
         );
+        out.then(LearnerJob::WriteResults);
         out.then(LearnerJob::Request);
         for msg in std::mem::take(&mut self.deferred) {
             ActorCore::<B>::on_input(self, Input::Message(msg), time, out)?;

@@ -85,6 +85,11 @@ fn journal(run: &Run) -> Vec<StepRecord> {
     records
 }
 
+fn results_json(run: &Run) -> serde_json::Value {
+    let bytes = std::fs::read(run.setup.out().join("results.json")).expect("results written");
+    serde_json::from_slice(&bytes).expect("JSON")
+}
+
 #[test]
 fn the_learner_starts_by_publishing_the_belief_and_asking_for_step_0() {
     let r = run("learn-start", 2);
@@ -163,6 +168,12 @@ fn the_last_episode_ends_the_run_with_its_summary_and_results() {
         (0, 1, -1.0, false)
     );
     assert_eq!(requests(&sent), vec![((1, 0), true)], "episode 1 begins");
+    let partial = results_json(&r);
+    assert_eq!(partial["complete"], false, "episode 0 of 2 is in");
+    assert_eq!(partial["runs"][0]["returns"], serde_json::json!([-1.0]));
+    let digest_after_0 = h.core.core().belief().digest_hex();
+    assert_eq!(partial["belief_digest"], digest_after_0.as_str());
+    assert_eq!(partial["runs"][0]["belief_digest"], digest_after_0.as_str());
     let (flow, sent) = h
         .messages::<NoBelief>([action(run_id, 1, 0), observation(run_id, 1, 0, true)])
         .expect("ends the run");
@@ -174,6 +185,11 @@ fn the_last_episode_ends_the_run_with_its_summary_and_results() {
     let results = crate::results::ExperimentResults::read_json(r.setup.out().join("results.json"))
         .expect("results written");
     assert_eq!(results.runs[0].returns, vec![-1.0, -1.0]);
+    assert_eq!(results.complete, Some(true));
+    assert_eq!(
+        results.belief_digest,
+        Some(h.core.core().belief().digest_hex())
+    );
     assert!(r.setup.out().join("timings.json").exists());
 }
 

@@ -30,7 +30,7 @@
 //!   SIGINT/SIGTERM ([`child::UpChild`]); actors that outlive a finished `robrl up` are killed
 //!   and reported as orphans.
 //! - Exit code: 0 only if the disturbed run completed, never froze, left no orphan, and its
-//!   returns (and final belief digests, when both runs have one) equal the reference's; 3 when
+//!   returns and final belief digest equal the reference's (a missing digest fails); 3 when
 //!   it froze; 1 for any other failure or mismatch; 2 for a bad argument or config (one line
 //!   naming it); 130 when interrupted.
 

@@ -4,7 +4,7 @@
 //! Guarantees: the table and `chaos.json` are rendered from one [`CampaignReport`], so they
 //! always show the same figures; [`CampaignReport::passed`] is true only when the disturbed run
 //! completed, was never frozen, left no orphan, its returns equal the reference's bit for bit,
-//! and its final belief digest is equal or absent from both runs.
+//! and both runs wrote the same final belief digest (a digest missing from either run fails).
 
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
@@ -107,7 +107,7 @@ pub struct ReferenceSummary {
     pub median_step_ms: u64,
 }
 
-/// The final belief digests, when the runs wrote one.
+/// The final belief digests the runs wrote (`None`: the run wrote none).
 #[derive(Clone, Debug, PartialEq, Eq, Serialize)]
 pub struct DigestCheck {
     /// The reference's.
@@ -117,17 +117,20 @@ pub struct DigestCheck {
 }
 
 impl DigestCheck {
-    /// `matched`, `differ`, or `not available` (neither run wrote one).
+    /// `matched`, `differ`, or which run has none (`missing from the reference`, `missing from
+    /// the disturbed run`, `missing from both runs`): a missing digest is never a match.
     pub fn status(&self) -> &'static str {
         match (&self.reference, &self.chaos) {
-            (None, None) => "not available",
+            (None, None) => "missing from both runs",
+            (None, Some(_)) => "missing from the reference",
+            (Some(_), None) => "missing from the disturbed run",
             (Some(a), Some(b)) if a == b => "matched",
             _ => "differ",
         }
     }
 
     fn ok(&self) -> bool {
-        self.status() != "differ"
+        self.status() == "matched"
     }
 }
 
@@ -444,8 +447,8 @@ mod tests {
             reference_returns: vec![1.5, -2.0],
             chaos_returns: Some(vec![1.5, -2.0]),
             belief_digest: DigestCheck {
-                reference: None,
-                chaos: None,
+                reference: Some("00000000000000a1".into()),
+                chaos: Some("00000000000000a1".into()),
             },
         }
     }
@@ -471,7 +474,7 @@ mod tests {
         assert!(ok.passed());
         let json = ok.to_json().expect("JSON");
         assert_eq!(json["passed"], true);
-        assert_eq!(json["belief_digest_status"], "not available");
+        assert_eq!(json["belief_digest_status"], "matched");
         assert_eq!(json["recovery"]["median_ms"], 100);
         assert!(ok.table().contains("verdict: everything matched"));
         let mut differ = report();
@@ -492,6 +495,18 @@ mod tests {
         assert!(!digest.passed());
         digest.belief_digest.reference = Some("1".into());
         assert!(digest.passed());
+        for (reference, chaos, status) in [
+            (None, Some("1"), "missing from the reference"),
+            (Some("1"), None, "missing from the disturbed run"),
+            (None, None, "missing from both runs"),
+        ] {
+            digest.belief_digest = DigestCheck {
+                reference: reference.map(Into::into),
+                chaos: chaos.map(Into::into),
+            };
+            assert_eq!(digest.belief_digest.status(), status);
+            assert!(!digest.passed(), "{status} is not a match");
+        }
         let mut missing = report();
         missing.chaos_returns = None;
         assert!(!missing.returns_matched());

@@ -202,8 +202,13 @@ fn run_agent<D: FactoredPomdp + Sync + 'static>(
                             record.discounted_return
                         })
                         .collect();
+                    let belief_digest = agent.belief_digest().map(|d| format!("{d:016x}"));
                     let mut runs = runs.lock().expect("no worker panicked");
-                    runs[r] = Some(RunResult { seed, returns });
+                    runs[r] = Some(RunResult {
+                        seed,
+                        returns,
+                        belief_digest,
+                    });
                 }
             });
         }
