@@ -75,8 +75,9 @@ pub fn run(
         plan.faults.len(),
         spec.out.join("chaos").display()
     ));
-    let disturbed = Disturbed::run(spec, exe, &config, &plan, &reference.summary, interrupt)?;
+    let mut disturbed = Disturbed::run(spec, exe, &config, &plan, &reference.summary, interrupt)?;
     let chaos_dir = spec.out.join("chaos");
+    back_up(&mut disturbed.outcomes, &chaos_dir);
     let chaos_returns = returns(&chaos_dir.join("results.json"));
     let measured = |f: fn(&FaultOutcome) -> Option<u64>, hangs: bool| -> Vec<u64> {
         disturbed
@@ -93,6 +94,7 @@ pub fn run(
         recovery_measure: RECOVERY_MEASURE,
         recovery: Stats::of(&measured(|o| o.flow_ms, false)),
         respawn: Stats::of(&measured(|o| o.respawn_ms, false)),
+        back_up: Stats::of(&measured(|o| o.back_up_ms, false)),
         hang_detection: Stats::of(&measured(|o| o.detected_ms, true)),
         hang_recovery: Stats::of(&measured(|o| o.flow_ms, true)),
         per_actor: per_actor(&disturbed.outcomes, &actors),
@@ -112,6 +114,45 @@ pub fn run(
             chaos: final_digest(&chaos_dir),
         },
     })
+}
+
+/// The wall clock in nanoseconds since the Unix epoch (the event log's stamps).
+fn wall_ns() -> u64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_nanos() as u64)
+}
+
+/// Fills every struck fault's [`FaultOutcome::back_up_ms`] from the disturbed run's event log:
+/// the first signal to the latest of its victims' replacements' first heartbeat (a `ready`
+/// event of the victim's role from another pid, after the signal).
+fn back_up(outcomes: &mut [FaultOutcome], run: &Path) {
+    let log = run.join(crate::supervisor::events::EVENTS);
+    let Ok(events) = crate::supervisor::events::read(&log) else {
+        return;
+    };
+    for outcome in outcomes
+        .iter_mut()
+        .filter(|o| o.struck_at_records.is_some())
+    {
+        let since = outcome.struck_wall_ns;
+        let ready = |victim: &Victim| {
+            events
+                .iter()
+                .find(|e| {
+                    e.kind == "ready"
+                        && e.wall_ns >= since
+                        && e.actor.as_deref() == Some(victim.role.as_str())
+                        && e.pid
+                            .is_some_and(|pid| i64::from(pid) != i64::from(victim.pid))
+                })
+                .map(|e| e.wall_ns)
+        };
+        let latest: Option<Vec<u64>> = outcome.victims.iter().map(ready).collect();
+        outcome.back_up_ms = latest
+            .and_then(|all| all.into_iter().max())
+            .map(|at| at.saturating_sub(since) / 1_000_000);
+    }
 }
 
 /// Prints a progress line (stdout; a closed pipe is not an error).
@@ -350,6 +391,8 @@ impl Disturbed {
                 victims: Vec::new(),
                 flow_ms: None,
                 respawn_ms: None,
+                struck_wall_ns: 0,
+                back_up_ms: None,
                 detected_ms: None,
                 continued: false,
             })
@@ -410,6 +453,7 @@ impl Disturbed {
                     let outcome = &mut outcomes[next];
                     outcome.struck_at_records = Some(watcher.records());
                     outcome.at_s = started.elapsed().as_secs_f64();
+                    outcome.struck_wall_ns = wall_ns();
                     outcome.victims = o
                         .victims
                         .iter()

@@ -77,6 +77,11 @@ pub struct FaultOutcome {
     pub flow_ms: Option<u64>,
     /// Kill to a new process of every victim's role.
     pub respawn_ms: Option<u64>,
+    /// Wall clock of the first signal, nanoseconds since the Unix epoch.
+    pub struck_wall_ns: u64,
+    /// First signal to the first heartbeat of the replacement of every victim (the
+    /// supervisor's `ready` events): the restarted actors subscribed and publishing again.
+    pub back_up_ms: Option<u64>,
     /// Hangs: SIGSTOP to the stopped process gone (the supervisor killed it).
     pub detected_ms: Option<u64>,
     /// Hangs: the campaign had to SIGCONT it (the supervisor did not replace it in time).
@@ -162,6 +167,8 @@ pub struct CampaignReport {
     pub recovery: Stats,
     /// Kill to a new process of the role.
     pub respawn: Stats,
+    /// Kill to the replacements' first heartbeat (see [`FaultOutcome::back_up_ms`]).
+    pub back_up: Stats,
     /// Hangs: SIGSTOP to the supervisor's kill of the stopped process.
     pub hang_detection: Stats,
     /// Hangs: SIGSTOP to data flowing again through the replacement.
@@ -274,6 +281,11 @@ impl CampaignReport {
             t,
             "respawn (kill to a new process of the role): {}",
             self.respawn.show()
+        );
+        let _ = writeln!(
+            t,
+            "back up (kill to the replacement's first heartbeat: subscribed and publishing): {}",
+            self.back_up.show()
         );
         if self
             .faults
@@ -395,6 +407,8 @@ mod tests {
                 .collect(),
             flow_ms: Some(100),
             respawn_ms: Some(50),
+            struck_wall_ns: 0,
+            back_up_ms: Some(60),
             detected_ms: None,
             continued: false,
         }
@@ -436,6 +450,7 @@ mod tests {
             per_actor: per_actor(&faults, &actors),
             faults,
             recovery_measure: RECOVERY_MEASURE,
+            back_up: Stats::of(&[60]),
             recovery: Stats::of(&[100, 100]),
             respawn: Stats::of(&[50, 50]),
             hang_detection: Stats::of(&[]),

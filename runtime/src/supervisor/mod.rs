@@ -19,6 +19,7 @@
 //! let outcome = supervisor.run(inputs_rx, stop_signals()?).await;
 //! ```
 
+pub mod events;
 pub mod input;
 pub mod monitor;
 pub mod observe;

@@ -49,6 +49,10 @@ pub struct Watched {
     pub pid: u32,
     /// Its last counted beat, or its spawn.
     pub last: Duration,
+    /// When it was spawned.
+    pub spawned: Duration,
+    /// A beat of it was counted (it is up: subscribed and publishing).
+    pub ready: bool,
 }
 
 /// The watched actors whose last beat (or spawn) is more than `timeout` before `now`, in actor
@@ -68,7 +72,13 @@ pub fn overdue(
 /// What a beat was.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Beat {
-    /// From the watched process of its actor: counted.
+    /// The first beat of the watched process of its actor: counted, and the process is up
+    /// `after` its spawn.
+    First {
+        /// Spawn to first beat.
+        after: Duration,
+    },
+    /// A later beat of the watched process of its actor: counted.
     Counted,
     /// From another process (an earlier one of the actor, or one not spawned by this
     /// supervisor), or from an actor not watched (exited, or already reported hung): ignored.
@@ -97,7 +107,15 @@ impl HeartbeatWatch {
     /// The supervisor spawned `actor` as `pid` at `now`: its watch starts (replacing any earlier
     /// process of the actor).
     pub fn spawned(&mut self, actor: Actor, pid: u32, now: Duration) {
-        self.watched.insert(actor, Watched { pid, last: now });
+        self.watched.insert(
+            actor,
+            Watched {
+                pid,
+                last: now,
+                spawned: now,
+                ready: false,
+            },
+        );
     }
 
     /// `actor`'s process ended: its watch ends.
@@ -110,7 +128,13 @@ impl HeartbeatWatch {
         match self.watched.get_mut(&actor) {
             Some(w) if w.pid == pid => {
                 w.last = w.last.max(now);
-                Beat::Counted
+                if std::mem::replace(&mut w.ready, true) {
+                    Beat::Counted
+                } else {
+                    Beat::First {
+                        after: now.saturating_sub(w.spawned),
+                    }
+                }
             }
             _ => {
                 self.ignored = self.ignored.saturating_add(1);

@@ -29,7 +29,15 @@ fn overdue_is_strictly_past_the_timeout() {
     for &(watched, now, want) in table {
         let watched: BTreeMap<Actor, Watched> = watched
             .iter()
-            .map(|&(a, pid, at)| (a, Watched { pid, last: ms(at) }))
+            .map(|&(a, pid, at)| {
+                let w = Watched {
+                    pid,
+                    last: ms(at),
+                    spawned: ms(0),
+                    ready: true,
+                };
+                (a, w)
+            })
             .collect();
         assert_eq!(
             overdue(&watched, ms(now), timeout),
@@ -51,7 +59,10 @@ enum Step {
 
 #[test]
 fn heartbeats_are_watched_per_process_from_its_spawn() {
-    use Beat::{Counted, Ignored};
+    use Beat::{Counted, First, Ignored};
+    const UP_20: Duration = Duration::from_millis(20);
+    const UP_50: Duration = Duration::from_millis(50);
+    const UP_90: Duration = Duration::from_millis(90);
     use Step::{Beat as B, Exited, Hung, Spawned};
     /// (what the table shows, [(at ms, step)], beats ignored at the end)
     type Row = (&'static str, &'static [(u64, Step)], u64);
@@ -72,10 +83,10 @@ fn heartbeats_are_watched_per_process_from_its_spawn() {
             1,
         ),
         (
-            "a fresh replacement is not killed for its predecessor's silence",
+            "a fresh replacement is not killed for its predecessor's silence; its first beat tells how long it took to come up",
             &[
                 (0, Spawned(C, 10)),
-                (20, B(C, 10, Counted)),
+                (20, B(C, 10, First { after: UP_20 })),
                 (90, Exited(C)),
                 (115, Spawned(C, 11)),
                 // The predecessor's last beat (20) is 101 ms old: no matter.
@@ -100,7 +111,7 @@ fn heartbeats_are_watched_per_process_from_its_spawn() {
             "counted beats keep the process alive; a silence is reported once",
             &[
                 (0, Spawned(L, 10)),
-                (90, B(L, 10, Counted)),
+                (90, B(L, 10, First { after: UP_90 })),
                 (180, B(L, 10, Counted)),
                 (280, Hung(&[])),
                 (281, Hung(&[(L, 10)])),
@@ -119,7 +130,7 @@ fn heartbeats_are_watched_per_process_from_its_spawn() {
             &[
                 (0, Spawned(W, 10)),
                 (10, Spawned(C, 11)),
-                (60, B(C, 11, Counted)),
+                (60, B(C, 11, First { after: UP_50 })),
                 (101, Hung(&[(W, 10)])),
                 (161, Hung(&[(C, 11)])),
             ],

@@ -21,6 +21,16 @@ pub enum Record {
         /// Its process id.
         pid: Option<u32>,
     },
+    /// `actor`'s process `pid` sent its first heartbeat `after` its spawn: it is up
+    /// (subscribed and publishing).
+    Ready {
+        /// Which.
+        actor: Actor,
+        /// Its process id.
+        pid: u32,
+        /// Spawn to first heartbeat.
+        after: Duration,
+    },
     /// Could not spawn `actor`.
     SpawnFailed {
         /// Which.
@@ -139,6 +149,9 @@ impl Observer for Console {
             }
             Record::Spawned { actor, pid } => {
                 tracing::info!(t, %actor, pid = pid.unwrap_or(0), "spawned");
+            }
+            Record::Ready { actor, pid, after } => {
+                tracing::info!(t, %actor, pid, after_ms = after.as_millis() as u64, "up");
             }
             Record::SpawnFailed { actor, error } => {
                 tracing::warn!(t, %actor, %error, "spawn failed");

@@ -33,6 +33,7 @@ use tokio::process::{Child, Command};
 use tokio::sync::mpsc;
 use tokio::time::{Instant, sleep_until};
 
+use super::events::EventLog;
 pub use super::input::Input;
 use super::monitor::{Beat, HeartbeatWatch, ProgressWatch};
 use super::observe::{Console, Observer, Record};
@@ -180,11 +181,14 @@ impl Supervisor {
         }
     }
 
-    /// Supervises the config's actors under its `[supervisor]` settings.
+    /// Supervises the config's actors under its `[supervisor]` settings, reporting to the
+    /// console and the run's event log ([`super::events`]).
     pub fn from_config(config: &Config, commands: impl CommandBuilder + 'static) -> Self {
-        Self::new(&config.supervisor, &config.actors.start, commands).with_observer(Console {
+        let console = Console {
             episodes: config.run.episodes,
-        })
+        };
+        Self::new(&config.supervisor, &config.actors.start, commands)
+            .with_observer(EventLog::new(&config.run.out, console))
     }
 
     /// Runs `hook` before every respawn.
@@ -415,9 +419,13 @@ impl Shell {
         match input {
             Input::Heartbeat { actor, pid } => {
                 let now = self.now();
-                if self.sup.beats.beat(actor, pid, now) == Beat::Ignored {
-                    let ignored = self.sup.beats.ignored();
-                    tracing::debug!(%actor, pid, ignored, "heartbeat of a process not watched");
+                match self.sup.beats.beat(actor, pid, now) {
+                    Beat::First { after } => self.record(Record::Ready { actor, pid, after }),
+                    Beat::Counted => {}
+                    Beat::Ignored => {
+                        let ignored = self.sup.beats.ignored();
+                        tracing::debug!(%actor, pid, ignored, "heartbeat of a process not watched");
+                    }
                 }
             }
             Input::Progress { episode, step } => {

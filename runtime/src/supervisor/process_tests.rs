@@ -135,11 +135,14 @@ async fn wait_file(path: &Path) {
     assert!(found.is_ok(), "{} never appeared", path.display());
 }
 
-/// A one-line summary of each record, for order assertions.
+/// A one-line summary of each record, for order assertions (a first heartbeat's `Ready`
+/// left out: when it comes relative to the others depends on the actor's start-up time).
 fn brief(journal: &[(Duration, Record)]) -> Vec<String> {
     journal
         .iter()
+        .filter(|(_, record)| !matches!(record, Record::Ready { .. }))
         .map(|(_, record)| match record {
+            Record::Ready { actor, .. } => format!("ready {actor}"),
             Record::Spawned { actor, .. } => format!("spawned {actor}"),
             Record::SpawnFailed { actor, .. } => format!("spawn failed {actor}"),
             Record::Exited { actor, exit } => format!("exited {actor} {exit}"),
@@ -172,9 +175,12 @@ fn brief(journal: &[(Duration, Record)]) -> Vec<String> {
 /// The time of the `n`-th record equal (in brief) to `what`.
 fn time_of(journal: &[(Duration, Record)], what: &str, n: usize) -> Duration {
     let briefs = brief(journal);
+    let ordered = journal
+        .iter()
+        .filter(|(_, record)| !matches!(record, Record::Ready { .. }));
     briefs
         .iter()
-        .zip(journal)
+        .zip(ordered)
         .filter(|(b, _)| b.as_str() == what)
         .nth(n)
         .map(|(_, (at, _))| *at)
