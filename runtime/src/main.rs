@@ -289,7 +289,9 @@ fn init_logs() {
         .try_init();
 }
 
-fn up(args: &UpArgs) -> anyhow::Result<()> {
+/// `robrl up`; its exit status: 0 completed, 143/130 stopped by SIGTERM/SIGINT, 1 escalated,
+/// 65 damaged stored data, 74 a full or unwritable store (see `UpReport::exit_code`).
+fn up(args: &UpArgs) -> anyhow::Result<u8> {
     init_logs();
     let overrides = args.overrides()?;
     let config = robrl_runtime::config::Config::load(args.config.as_deref(), &overrides)
@@ -323,16 +325,17 @@ fn up(args: &UpArgs) -> anyhow::Result<()> {
                 say(&format!("timing: {timing}\n"));
             }
             say(&format!("results: {}\n", report.results.display()));
-            Ok(())
         }
         robrl_runtime::supervisor::Outcome::Stopped => {
-            say("stopped\n");
-            Ok(())
+            say(&format!("{}\n", report.stop_line()));
         }
-        robrl_runtime::supervisor::Outcome::Failed(reason) => {
-            anyhow::bail!("the run failed: {reason}")
+        robrl_runtime::supervisor::Outcome::Failed(_) => {
+            if let Some(line) = report.failure_line() {
+                eprintln!("robrl: error: {line}");
+            }
         }
     }
+    Ok(report.exit_code())
 }
 
 /// What `robrl up` did with the journal it found (empty for a new run).
@@ -359,7 +362,7 @@ fn journal_line(plan: &robrl_runtime::resume::JournalPlan) -> String {
     }
 }
 
-fn actor(args: &ActorArgs) -> anyhow::Result<()> {
+fn actor(args: &ActorArgs) -> anyhow::Result<robrl_runtime::actors::Ended> {
     // First of all: an actor of a supervisor dies with it (and ends now if it is gone already).
     robrl_runtime::actors::parent::die_with_supervisor()?;
     init_logs();
@@ -375,8 +378,19 @@ fn actor(args: &ActorArgs) -> anyhow::Result<()> {
     let prefix = robrl_runtime::wire::RunPrefix::new(&args.prefix)
         .map_err(|e| UsageError::new("prefix", e.to_string()))?;
     let setup = robrl_runtime::actors::RunSetup::new(config, prefix)?;
-    robrl_runtime::actors::run_actor(actor, setup)?;
-    Ok(())
+    Ok(robrl_runtime::actors::run_actor(actor, setup)?)
+}
+
+/// The exit status of an actor stopped by SIGTERM or SIGINT (128 + SIGTERM).
+const STOPPED: u8 = 143;
+
+/// A full disk or an unwritable store in `error`: its one line (the file, the cause, what to
+/// do) printed, and exit status 74.
+fn storage_exit(error: &anyhow::Error) -> Option<ExitCode> {
+    use robrl_runtime::supervisor::storage::{STORAGE_EXIT, storage_failure};
+    let failure = storage_failure(error.as_ref())?;
+    eprintln!("robrl: error: {failure}");
+    Some(ExitCode::from(STORAGE_EXIT as u8))
 }
 
 /// Whether `error` is the user's: a bad argument, config or file given (exit code 2).
@@ -439,14 +453,28 @@ fn main() -> ExitCode {
         Command::Prior(args) => prior(args),
         Command::Bench(args) => bench_command(args),
         Command::Report(args) => report(args),
-        Command::Up(args) => up(args),
+        Command::Up(args) => match up(args) {
+            Ok(code) => return ExitCode::from(code),
+            Err(error) => match storage_exit(&error) {
+                Some(code) => return code,
+                None => Err(error),
+            },
+        },
         Command::Actor(args) => match actor(args) {
             // Damaged stored data: a distinct status, so the supervisor does not retry.
             Err(error) if robrl_runtime::supervisor::permanent::is_permanent(error.as_ref()) => {
                 eprintln!("robrl: error: {error:#}");
                 return ExitCode::from(robrl_runtime::supervisor::permanent::PERMANENT_EXIT as u8);
             }
-            other => other,
+            // A full or unwritable store: no restart mends it either.
+            Err(error) => match storage_exit(&error) {
+                Some(code) => return code,
+                None => Err(error),
+            },
+            // Stopped by a signal: not a finished run (the supervisor restarts an actor an
+            // outsider stopped, and takes it as stopped when it stops the run itself).
+            Ok(robrl_runtime::actors::Ended::Stopped) => return ExitCode::from(STOPPED),
+            Ok(_) => Ok(()),
         },
         Command::Chaos(args) => return robrl_runtime::chaos::command(args),
     };

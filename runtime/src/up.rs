@@ -17,6 +17,15 @@
 //! - Before an actor is respawned, dead iceoryx2 nodes of its crashed predecessor are cleaned.
 //! - Every failure is an [`UpError`] naming what was being done, with its cause as the source;
 //!   the config the actors read is the checked config written back, or an error (no fallback).
+//! - **A stop signal is a clean stop** (SIGTERM or SIGINT; a second one is absorbed): the
+//!   supervisor stops the actors in reverse start order (SIGTERM, SIGKILL after the grace
+//!   period), no stored data is removed, this run's shared memory goes and the lock is
+//!   released; [`UpReport::stop_line`] says where the run stopped and [`UpReport::exit_code`]
+//!   is 128 + the signal's number (143, 130). The same command again resumes.
+//! - **A full disk or an unwritable store** (before the actors start, or in an actor:
+//!   [`crate::supervisor::storage`]) stops the run at once with one line naming the file and the
+//!   cause and exit status 74, the stored data as it was; the same command again, once there is
+//!   space, resumes.
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -34,7 +43,8 @@ use crate::resume::{JournalPlan, ResumeError};
 use crate::store::prior::{PriorStoreError, Provenance, load_or_train};
 use crate::store::{LockError, RunLock, WriteError, write_atomic};
 use crate::supervisor::{
-    ActorCommand, BeforeRespawn, HookError, Outcome, Supervisor, spawn_monitor, stop_signals,
+    ActorCommand, BeforeRespawn, HookError, Outcome, Reason, StopSignal, Supervisor, spawn_monitor,
+    stop_signal,
 };
 use crate::transport::TransportError;
 use crate::transport::iceoryx2::Iceoryx2Transport;
@@ -47,6 +57,15 @@ pub enum UpError {
     /// The output directory is not usable (the user's `run.out`).
     #[error(transparent)]
     OutDir(UsageError),
+    /// The output directory cannot be written (a full disk, a read-only or unwritable store).
+    #[error("{}: {source}", path.display())]
+    Store {
+        /// The file or directory.
+        path: PathBuf,
+        /// The cause.
+        #[source]
+        source: std::io::Error,
+    },
     /// Another run holds the output directory.
     #[error(transparent)]
     Lock(#[from] LockError),
@@ -122,6 +141,17 @@ pub trait PriorProgress: Sync {
 pub struct UpReport {
     /// The supervisor's outcome.
     pub outcome: Outcome,
+    /// The signal that stopped the run ([`Outcome::Stopped`]).
+    pub stopped_by: Option<StopSignal>,
+    /// The run's episode count.
+    pub episodes: u64,
+    /// Episodes finished when the run ended (from the learner's reports and the journal taken
+    /// up at start).
+    pub episodes_done: u64,
+    /// The journal (kept, whatever happened).
+    pub journal_path: PathBuf,
+    /// Per actor, the last error line it wrote (see [`crate::supervisor::Ending`]).
+    pub error_lines: std::collections::BTreeMap<Actor, String>,
     /// Where the results are (when the run completed).
     pub results: PathBuf,
     /// Stale files of earlier runs removed at start.
@@ -130,6 +160,78 @@ pub struct UpReport {
     pub timing: Option<crate::actors::timing::TimingSummary>,
     /// What was done with the journal found in the output directory.
     pub journal: JournalPlan,
+}
+
+impl UpReport {
+    /// The exit status of `robrl up`: 0 for a completed run, 128 + the signal's number when a
+    /// signal stopped it (143 SIGTERM, 130 SIGINT), else the outcome's (1, 65, 74).
+    pub fn exit_code(&self) -> u8 {
+        match (self.outcome, self.stopped_by) {
+            (Outcome::Stopped, Some(signal)) => (128 + signal.number()) as u8,
+            (outcome, _) => outcome.exit_code(),
+        }
+    }
+
+    /// Where a stopped run stopped and how to go on (one line).
+    pub fn stop_line(&self) -> String {
+        let by = match self.stopped_by {
+            Some(StopSignal::Term) => "SIGTERM",
+            Some(StopSignal::Int) => "SIGINT",
+            None => "request",
+        };
+        let results = if self.results.exists() {
+            format!(
+                ", results of the finished episodes in {}",
+                self.results.display()
+            )
+        } else {
+            String::new()
+        };
+        format!(
+            "stopped by {by} after {} of {} episode(s){results}; the journal {} is kept: run the same command again to resume",
+            self.episodes_done,
+            self.episodes,
+            self.journal_path.display()
+        )
+    }
+
+    /// Why a failed run failed (one line): a storage failure names the file from the failing
+    /// actor's own error line.
+    pub fn failure_line(&self) -> Option<String> {
+        let Outcome::Failed(reason) = self.outcome else {
+            return None;
+        };
+        let actor_line = match reason {
+            Reason::Storage { actor } | Reason::Permanent { actor } => {
+                self.error_lines.get(&actor).map(|line| (actor, line))
+            }
+            Reason::RestartIntensity { .. } => None,
+        };
+        Some(match actor_line {
+            Some((actor, line)) => format!("the run stopped: {actor}: {line}"),
+            None => format!("the run failed: {reason}"),
+        })
+    }
+}
+
+/// Fails with [`UpError::Store`] unless `out` can be made and a file written in it (a full
+/// disk, a read-only or unwritable store); a path that is not a directory is left to
+/// [`crate::experiment::output::prepare_out_dir`], which names it.
+fn probe_store(out: &Path) -> Result<(), UpError> {
+    if out.exists() && !out.is_dir() {
+        return Ok(());
+    }
+    let failed = |source| UpError::Store {
+        path: out.to_path_buf(),
+        source,
+    };
+    std::fs::create_dir_all(out).map_err(failed)?;
+    let probe = out.join(format!(".robrl-store-probe-{}", std::process::id()));
+    std::fs::write(&probe, b"probe").map_err(|e| {
+        let _ = std::fs::remove_file(&probe);
+        failed(e)
+    })?;
+    std::fs::remove_file(&probe).map_err(failed)
 }
 
 /// Ends the actors an earlier supervisor of `out` left running, before anything of the run's
@@ -157,6 +259,7 @@ fn end_orphans_of(out: &Path) -> Result<(), UpError> {
 /// is refused.
 pub fn up(config: &Config, fresh: bool, progress: &dyn PriorProgress) -> Result<UpReport, UpError> {
     let out = config.run.out.clone();
+    probe_store(&out)?;
     crate::experiment::output::prepare_out_dir(&out).map_err(UpError::OutDir)?;
     let lock = RunLock::acquire(&out)?;
     if let Some(pid) = lock.took_over() {
@@ -196,9 +299,21 @@ pub fn up(config: &Config, fresh: bool, progress: &dyn PriorProgress) -> Result<
     let (inputs_tx, inputs_rx) = mpsc::unbounded_channel();
     let quit = Arc::new(AtomicBool::new(false));
     let monitor = spawn_monitor(prefix.clone(), inputs_tx, Arc::clone(&quit));
-    let outcome = runtime.block_on(async {
-        let stop = stop_signals().map_err(UpError::Signals)?;
-        Ok::<_, UpError>(supervisor.run(inputs_rx, stop).await)
+    let stopped_by = Arc::new(std::sync::Mutex::new(None));
+    let ending = runtime.block_on(async {
+        let stop = stop_signal().map_err(UpError::Signals)?;
+        let received = Arc::clone(&stopped_by);
+        let stop = async move {
+            let signal = stop.await;
+            tracing::info!(
+                ?signal,
+                "stopping on signal: the actors stop in reverse order"
+            );
+            if let Ok(mut slot) = received.lock() {
+                *slot = Some(signal);
+            }
+        };
+        Ok::<_, UpError>(supervisor.run_to_end(inputs_rx, stop).await)
     });
     // The monitor goes and the run's files are removed however the supervisor ended.
     quit.store(true, Ordering::Relaxed);
@@ -209,8 +324,19 @@ pub fn up(config: &Config, fresh: bool, progress: &dyn PriorProgress) -> Result<
         tracing::warn!(error = %e, "could not remove this run's shared memory files");
     }
     drop(lock);
+    let ending = ending?;
+    let resumed = match &journal {
+        JournalPlan::Resumed { episodes, .. } => *episodes,
+        JournalPlan::New | JournalPlan::SetAside { .. } => 0,
+    };
+    let stopped_by = *stopped_by.lock().unwrap_or_else(|e| e.into_inner());
     Ok(UpReport {
-        outcome: outcome?,
+        outcome: ending.outcome,
+        stopped_by,
+        episodes: config.run.episodes,
+        episodes_done: ending.episodes_done.unwrap_or(0).max(resumed),
+        journal_path: out.join(crate::resume::JOURNAL),
+        error_lines: ending.error_lines,
         results: out.join("results.json"),
         stale_removed,
         timing: read_timing(&out.join("timings.json")),

@@ -5,7 +5,10 @@
 //! any failure the temporary is removed and the target is left as it was. The rename is made
 //! durable with a best-effort directory fsync; the content is as durable as the `write`
 //! closure makes it (it flushes/fsyncs the file itself). Missing parent directories are
-//! created.
+//! created. A failure names the file the caller asked for (or its directory), never the
+//! temporary, with the I/O error kept as the source, so a full disk or a read-only store is
+//! reported as "writing out/results.json: No space left on device"
+//! ([`crate::supervisor::storage`] classifies it).
 
 use std::fs::{self, File};
 use std::path::{Path, PathBuf};
@@ -15,7 +18,7 @@ use std::sync::atomic::{AtomicU64, Ordering};
 #[derive(Debug, thiserror::Error)]
 #[error("{}: {source}", path.display())]
 pub struct WriteError {
-    /// The file involved (the target, its directory, or the temporary).
+    /// The file involved (the target, or its directory when that could not be made).
     pub path: PathBuf,
     /// The cause.
     #[source]
@@ -59,7 +62,7 @@ pub fn write_atomic(
         COUNTER.fetch_add(1, Ordering::Relaxed)
     ));
     let result = write(&tmp)
-        .map_err(WriteError::at(&tmp))
+        .map_err(WriteError::at(path))
         .and_then(|()| fs::rename(&tmp, path).map_err(WriteError::at(path)));
     if result.is_err() {
         let _ = fs::remove_file(&tmp);
@@ -87,6 +90,10 @@ mod tests {
         })
         .expect_err("fails");
         assert_eq!(err.source.to_string(), "boom");
+        assert_eq!(
+            err.path, path,
+            "the error names the target, not the temporary"
+        );
         assert_eq!(fs::read(&path).expect("reads"), b"old");
         let names: Vec<_> = fs::read_dir(dir.path())
             .expect("lists")

@@ -8,7 +8,8 @@
 //! (heartbeats, plan requests, episode summaries) into the supervisor's [`Input`]s and holds the
 //! pure rules that judge them (the per-process hang rule and the no-progress rule, fed by
 //! [`process`] with every spawn); [`observe`] is what it reports; [`input`] is the plain data
-//! they pass each other.
+//! they pass each other; [`permanent`] and [`storage`] classify the failures no restart mends
+//! (damaged stored data, exit 65; a full or unwritable store, exit 74).
 //!
 //! [`crate::up`] wires it as (sketch):
 //! ```ignore
@@ -27,11 +28,14 @@ pub mod orphans;
 pub mod permanent;
 pub mod policy;
 pub mod process;
+pub mod stderr;
+pub mod storage;
 
 pub use input::{EpisodeStatus, Input, Stall};
 pub use monitor::{HeartbeatWatch, ProgressWatch, overdue, spawn_monitor};
 pub use observe::{Console, Observer, Record, status_line};
 pub use policy::{Decision, Event, Exit, Outcome, Policy, Reason};
 pub use process::{
-    ActorCommand, BeforeRespawn, CommandBuilder, HookError, NoCleanup, Supervisor, stop_signals,
+    ActorCommand, BeforeRespawn, CommandBuilder, Ending, HookError, NoCleanup, StopSignal,
+    Supervisor, stop_signal, stop_signals,
 };

@@ -5,8 +5,10 @@
 //! sysexits.h) after printing its one-line reason, and the policy escalates at once instead of
 //! crash-looping to the restart-intensity limit (see [`super::policy`]).
 //!
-//! Guarantees: [`is_permanent`] looks at the error and every source below it, and says yes only
-//! for the kinds above (an I/O error, a full disk, a failed append are worth a restart).
+//! Guarantees: [`is_permanent`] looks at the error, every source below it and the inner error of
+//! every transparent wrapper ([`super::storage::links`]; the actor's error wraps the stores'
+//! transparently), and says yes only for the kinds above (an I/O error or a failed append is
+//! worth a restart; a full disk or an unwritable store is a [`super::storage`] failure).
 
 use crate::store::{JournalError, StateFileError};
 
@@ -15,8 +17,7 @@ pub const PERMANENT_EXIT: i32 = 65;
 
 /// Whether `error` (or one of its sources) is damaged stored data that no restart can mend.
 pub fn is_permanent(error: &(dyn std::error::Error + 'static)) -> bool {
-    let mut next = Some(error);
-    while let Some(e) = next {
+    for e in super::storage::links(error) {
         if let Some(j) = e.downcast_ref::<JournalError>() {
             if matches!(
                 j,
@@ -35,7 +36,6 @@ pub fn is_permanent(error: &(dyn std::error::Error + 'static)) -> bool {
                 return true;
             }
         }
-        next = e.source();
     }
     false
 }
@@ -113,5 +113,28 @@ mod tests {
             let wrapped = Wrapped(error);
             assert_eq!(is_permanent(&wrapped), want, "{what}, wrapped");
         }
+    }
+
+    #[test]
+    fn damaged_data_inside_the_actors_transparent_error_is_permanent() {
+        use crate::actors::{ActorError, LaunchError};
+        let path = PathBuf::from("/o/journal.bin");
+        let launch = |error: ActorError| LaunchError::Actor {
+            actor: crate::wire::Actor::Learner,
+            source: error,
+        };
+        let damaged = launch(ActorError::Journal(JournalError::Format {
+            path: path.clone(),
+        }));
+        assert!(is_permanent(&damaged));
+        let state = launch(ActorError::State(StateFileError::Format {
+            path: path.clone(),
+        }));
+        assert!(is_permanent(&state));
+        let io = launch(ActorError::Journal(JournalError::Io {
+            path,
+            source: std::io::Error::other("disk"),
+        }));
+        assert!(!is_permanent(&io));
     }
 }

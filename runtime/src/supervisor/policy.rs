@@ -18,6 +18,9 @@
 //! - **permanent failures**: an actor exiting with [`PERMANENT_EXIT`] (65: its stored data is
 //!   damaged, [`super::permanent`]) is not restarted: the policy escalates at once
 //!   ([`Reason::Permanent`]);
+//! - **storage failures**: an actor exiting with [`STORAGE_EXIT`] (74: a full disk or an
+//!   unwritable store, [`super::storage`]) is not restarted either: the run stops at once
+//!   ([`Reason::Storage`]), the stored data as it was;
 //! - **hangs**: a missed heartbeat kills the actor; its exit then counts as a crash;
 //! - **no progress**: a learner that made no progress within the bound is killed the same way
 //!   ([`Event::NoProgress`]); its exit counts as a crash (so repeated stalls escalate under the
@@ -31,6 +34,7 @@ use std::fmt;
 use std::time::Duration;
 
 use super::permanent::PERMANENT_EXIT;
+use super::storage::STORAGE_EXIT;
 use crate::config::SupervisorSettings;
 use crate::wire::Actor;
 
@@ -108,6 +112,12 @@ pub enum Reason {
         /// Which.
         actor: Actor,
     },
+    /// `actor` exited with [`STORAGE_EXIT`]: it cannot write its stored data (a full disk, a
+    /// read-only or unwritable store).
+    Storage {
+        /// Which.
+        actor: Actor,
+    },
 }
 
 impl fmt::Display for Reason {
@@ -126,6 +136,10 @@ impl fmt::Display for Reason {
             Reason::Permanent { actor } => write!(
                 f,
                 "{actor} cannot run: its stored data is damaged (exit status {PERMANENT_EXIT}; its error line says which file)"
+            ),
+            Reason::Storage { actor } => write!(
+                f,
+                "{actor} cannot write its stored data: a full disk or an unwritable store (exit status {STORAGE_EXIT}; its error line says which file); free space or make it writable and run the same command again"
             ),
         }
     }
@@ -146,11 +160,15 @@ pub enum Outcome {
 }
 
 impl Outcome {
-    /// The supervisor's exit status: 0, or 1 when it escalated.
+    /// The supervisor's exit status: 0; when it escalated, 65 for damaged stored data, 74 for
+    /// a full or unwritable store ([`STORAGE_EXIT`]), else 1. (`robrl up` stopped by a signal
+    /// exits with 128 + the signal's number: [`crate::up::UpReport::exit_code`].)
     pub fn exit_code(&self) -> u8 {
         match self {
             Outcome::Completed { .. } | Outcome::Stopped => 0,
-            Outcome::Failed(_) => 1,
+            Outcome::Failed(Reason::Permanent { .. }) => PERMANENT_EXIT as u8,
+            Outcome::Failed(Reason::Storage { .. }) => STORAGE_EXIT as u8,
+            Outcome::Failed(Reason::RestartIntensity { .. }) => 1,
         }
     }
 }
@@ -366,9 +384,13 @@ impl Policy {
             slot.life = Life::Exited;
             return self.begin_stopping(now, Outcome::Completed { by: actor }, Vec::new());
         }
-        if exit == Exit::Code(PERMANENT_EXIT) && !hung {
+        let no_restart_mends = match exit {
+            Exit::Code(PERMANENT_EXIT) => Some(Reason::Permanent { actor }),
+            Exit::Code(STORAGE_EXIT) => Some(Reason::Storage { actor }),
+            _ => None,
+        };
+        if let (Some(reason), false) = (no_restart_mends, hung) {
             slot.life = Life::Exited;
-            let reason = Reason::Permanent { actor };
             let first = vec![Decision::Escalate { reason }];
             return self.begin_stopping(now, Outcome::Failed(reason), first);
         }

@@ -301,6 +301,45 @@ fn decision_table() {
             ],
         ),
         scenario(
+            "a full or unwritable store (exit 74) stops the run at once, without a restart",
+            &[W, C, L],
+            vec![
+                (0, started(W), vec![Ignore]),
+                (0, started(C), vec![Ignore]),
+                (0, started(L), vec![Ignore]),
+                (
+                    40,
+                    exited(L, Exit::Code(74)),
+                    vec![
+                        Decision::Escalate {
+                            reason: Reason::Storage { actor: L },
+                        },
+                        StopAll { order: vec![C, W] },
+                        Terminate { actor: C },
+                    ],
+                ),
+                (
+                    45,
+                    exited(C, Exit::Signal(15)),
+                    vec![Terminate { actor: W }],
+                ),
+                (
+                    50,
+                    exited(W, Exit::Code(143)),
+                    vec![exit(Outcome::Failed(Reason::Storage { actor: L }))],
+                ),
+            ],
+        ),
+        scenario(
+            "a storage exit of an actor killed as hung is a crash: it is restarted",
+            &[W],
+            vec![
+                (0, started(W), vec![Ignore]),
+                (100, HeartbeatMissed { actor: W }, vec![Kill { actor: W }]),
+                (110, exited(W, Exit::Code(74)), vec![restart(W, 100)]),
+            ],
+        ),
+        scenario(
             "no progress kills the learner; repeated stalls escalate as crashes",
             &[W, L],
             vec![
@@ -489,5 +528,17 @@ fn outcomes_map_to_exit_codes_and_reasons_read_well() {
     assert_eq!(
         reason.to_string(),
         "controller crashed (signal 11) after 2 restart(s) within 10 s"
+    );
+    assert_eq!(
+        Outcome::Failed(Reason::Permanent { actor: L }).exit_code(),
+        65
+    );
+    let storage = Reason::Storage { actor: L };
+    assert_eq!(Outcome::Failed(storage).exit_code(), 74);
+    assert!(
+        storage
+            .to_string()
+            .starts_with("learner cannot write its stored data"),
+        "{storage}"
     );
 }

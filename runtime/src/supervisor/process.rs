@@ -11,6 +11,9 @@
 //! - the [`BeforeRespawn`] hook runs before every restart (not before the first start), so dead
 //!   iceoryx2 nodes of the crashed process are cleaned before its successor opens its ports;
 //! - [`Supervisor::run`] returns only once every child it spawned has been reaped;
+//! - a child's stderr is passed through to the supervisor's ([`super::stderr`]) and its last
+//!   error line is kept ([`Ending::error_lines`]), so the supervisor's own last line can say why
+//!   an actor stopped the run (the file a full disk failed on);
 //! - the hang and no-progress rules ([`HeartbeatWatch`], [`ProgressWatch`]) are fed here, where
 //!   spawns are known: a child's heartbeat watch starts at its spawn with its pid, and ends at
 //!   its exit; the learner's progress bound starts at its spawn. A hung child is killed
@@ -38,6 +41,7 @@ pub use super::input::Input;
 use super::monitor::{Beat, HeartbeatWatch, ProgressWatch};
 use super::observe::{Console, Observer, Record};
 use super::policy::{Decision, Event, Exit, Outcome, Policy};
+use super::stderr::{LastError, pass_through};
 use crate::actors::parent::SUPERVISOR_PID_ENV;
 use crate::config::{Config, SupervisorSettings};
 use crate::wire::Actor;
@@ -140,17 +144,45 @@ impl BeforeRespawn for NoCleanup {
     }
 }
 
-/// A future that resolves on the first SIGTERM or SIGINT. Later ones are absorbed: the stop
-/// sequence runs to its end (bounded by the grace period per actor).
-pub fn stop_signals() -> io::Result<impl Future<Output = ()> + Send + 'static> {
+/// The signal that asked the supervisor to stop.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum StopSignal {
+    /// SIGTERM (systemd, `kill`).
+    Term,
+    /// SIGINT (Ctrl-C).
+    Int,
+}
+
+impl StopSignal {
+    /// The signal's number (15 or 2): `robrl up` stopped by it exits with 128 + this.
+    pub fn number(self) -> i32 {
+        match self {
+            StopSignal::Term => 15,
+            StopSignal::Int => 2,
+        }
+    }
+}
+
+/// A future that resolves on the first SIGTERM or SIGINT, with which one it was. Later ones
+/// are absorbed (the handlers stay installed): the stop sequence runs to its end, bounded by
+/// the grace period per actor.
+pub fn stop_signal() -> io::Result<impl Future<Output = StopSignal> + Send + 'static> {
     use tokio::signal::unix::{SignalKind, signal};
     let mut term = signal(SignalKind::terminate())?;
     let mut int = signal(SignalKind::interrupt())?;
     Ok(async move {
         tokio::select! {
-            _ = term.recv() => {}
-            _ = int.recv() => {}
+            _ = term.recv() => StopSignal::Term,
+            _ = int.recv() => StopSignal::Int,
         }
+    })
+}
+
+/// [`stop_signal`], without saying which.
+pub fn stop_signals() -> io::Result<impl Future<Output = ()> + Send + 'static> {
+    let stop = stop_signal()?;
+    Ok(async move {
+        stop.await;
     })
 }
 
@@ -208,9 +240,18 @@ impl Supervisor {
     /// there is nothing to report; a resolved `stop` is acted on once.
     pub async fn run(
         self,
-        mut inputs: mpsc::UnboundedReceiver<Input>,
+        inputs: mpsc::UnboundedReceiver<Input>,
         stop: impl Future<Output = ()> + Send,
     ) -> Outcome {
+        self.run_to_end(inputs, stop).await.outcome
+    }
+
+    /// [`Supervisor::run`], also returning the actors' last error lines.
+    pub async fn run_to_end(
+        self,
+        mut inputs: mpsc::UnboundedReceiver<Input>,
+        stop: impl Future<Output = ()> + Send,
+    ) -> Ending {
         let (ended_tx, mut ended_rx) = mpsc::unbounded_channel();
         let mut shell = Shell {
             sup: self,
@@ -222,6 +263,8 @@ impl Supervisor {
             restarts: 0,
             stopping: false,
             outcome: None,
+            error_lines: BTreeMap::new(),
+            episodes_done: None,
         };
         for actor in shell.sup.policy.start_order() {
             if shell.stopping {
@@ -234,7 +277,11 @@ impl Supervisor {
         let mut inputs_open = true;
         loop {
             if let (Some(outcome), true) = (shell.outcome, shell.children.is_empty()) {
-                return outcome;
+                return Ending {
+                    outcome,
+                    error_lines: shell.error_lines,
+                    episodes_done: shell.episodes_done,
+                };
             }
             let wake = shell.next_wake();
             let far = Instant::now() + Duration::from_secs(86_400);
@@ -254,6 +301,23 @@ impl Supervisor {
     }
 }
 
+/// How a supervised run ended ([`Supervisor::run_to_end`]).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Ending {
+    /// The policy's outcome.
+    pub outcome: Outcome,
+    /// Per actor, the last error line (`robrl: error: ...`, without the prefix) one of its
+    /// processes wrote before it ended, if any.
+    pub error_lines: BTreeMap<Actor, String>,
+    /// Episodes of the run finished so far, as the learner last reported (episode index + 1),
+    /// if it reported one during this run.
+    pub episodes_done: Option<u64>,
+}
+
+/// How long a child's stderr may stay open after its exit before its error line is given up
+/// (only a process the child left behind can hold it open).
+const STDERR_DRAIN: Duration = Duration::from_secs(2);
+
 /// A signal for a child's task.
 #[derive(Clone, Copy, Debug)]
 enum Sig {
@@ -272,6 +336,7 @@ struct Ended {
     actor: Actor,
     generation: u64,
     exit: Exit,
+    error_line: Option<String>,
 }
 
 /// The running supervisor's state.
@@ -286,6 +351,8 @@ struct Shell {
     restarts: u32,
     stopping: bool,
     outcome: Option<Outcome>,
+    error_lines: BTreeMap<Actor, String>,
+    episodes_done: Option<u64>,
 }
 
 impl Shell {
@@ -352,10 +419,12 @@ impl Shell {
         let mut command = self.sup.commands.command(actor);
         command
             .stdin(Stdio::null())
+            .stderr(Stdio::piped())
             .kill_on_drop(true)
             .process_group(0);
         match command.spawn() {
-            Ok(child) => {
+            Ok(mut child) => {
+                let last_error = child.stderr.take().and_then(pass_through);
                 self.generation += 1;
                 let generation = self.generation;
                 let pid = child.id();
@@ -368,7 +437,7 @@ impl Shell {
                     },
                 );
                 let ended = self.ended_tx.clone();
-                tokio::spawn(watch(child, actor, generation, rx, ended));
+                tokio::spawn(watch(child, actor, generation, rx, ended, last_error));
                 let now = self.now();
                 if let Some(pid) = pid {
                     self.sup.beats.spawned(actor, pid, now);
@@ -401,6 +470,9 @@ impl Shell {
             return;
         }
         self.children.remove(&ended.actor);
+        if let Some(line) = ended.error_line {
+            self.error_lines.insert(ended.actor, line);
+        }
         self.sup.beats.exited(ended.actor);
         if ended.actor == Actor::Learner {
             self.sup.progress.exited();
@@ -433,6 +505,8 @@ impl Shell {
                 self.sup.progress.requested((episode, step), now);
             }
             Input::EpisodeDone(status) => {
+                let done = status.episode.saturating_add(1);
+                self.episodes_done = Some(self.episodes_done.map_or(done, |d| d.max(done)));
                 let restarts = self.restarts;
                 self.record(Record::EpisodeDone { status, restarts });
             }
@@ -505,6 +579,7 @@ async fn watch(
     generation: u64,
     mut signals: mpsc::UnboundedReceiver<Sig>,
     ended: mpsc::UnboundedSender<Ended>,
+    last_error: Option<LastError>,
 ) {
     let pid = child.id();
     let exit = loop {
@@ -524,10 +599,19 @@ async fn watch(
             },
         }
     };
+    let error_line = match last_error {
+        Some(line) => tokio::time::timeout(STDERR_DRAIN, line)
+            .await
+            .ok()
+            .and_then(Result::ok)
+            .flatten(),
+        None => None,
+    };
     let _ = ended.send(Ended {
         actor,
         generation,
         exit,
+        error_line,
     });
 }
 

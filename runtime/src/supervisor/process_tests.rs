@@ -657,3 +657,40 @@ fn actor_command_runs_this_binary_as_the_actor() {
         )]
     );
 }
+
+#[tokio::test]
+async fn a_storage_exit_stops_the_run_at_once_keeping_the_actors_error_line() {
+    let line = "disk full writing out/journal.bin: No space left on device (os error 28); free space and run the same command again";
+    let learner = format!("echo 'INFO journaling' >&2; echo 'robrl: error: {line}' >&2; exit 74");
+    let journal = Journal::default();
+    let supervisor = Supervisor::new(
+        &settings(),
+        &[World, Learner],
+        scripts(&[(World, "exec sleep 100".to_owned()), (Learner, learner)]),
+    )
+    .with_observer(Recorder(Arc::clone(&journal)));
+    let (inputs, inputs_rx) = mpsc::unbounded_channel::<Input>();
+    drop(inputs);
+    let ending = tokio::time::timeout(
+        GUARD,
+        supervisor.run_to_end(inputs_rx, std::future::pending()),
+    )
+    .await
+    .expect("the supervisor finishes");
+    assert_eq!(
+        ending.outcome,
+        Outcome::Failed(Reason::Storage { actor: Learner })
+    );
+    assert_eq!(ending.outcome.exit_code(), 74);
+    assert_eq!(
+        ending.error_lines.get(&Learner).map(String::as_str),
+        Some(line)
+    );
+    let journal = journal.lock().expect("journal").clone();
+    let briefs = brief(&journal);
+    assert!(
+        !briefs.iter().any(|b| b.starts_with("restart")),
+        "no restart: {briefs:?}"
+    );
+    assert!(briefs.contains(&"escalated".to_owned()), "{briefs:?}");
+}

@@ -240,3 +240,64 @@ pub fn processes_naming(dir: &Path) -> Vec<u32> {
     }
     pids
 }
+
+/// Sends signal `name` (`TERM`, `KILL`, ...) to `pid` (a negative `pid`: to its process group).
+pub fn send_signal(name: &str, pid: i64) {
+    let _ = Command::new("kill")
+        .args([&format!("-{name}"), "--", &pid.to_string()])
+        .status();
+}
+
+/// The journal's bytes, split as its 20-byte header and whole records: the number of whole
+/// records and whether they end exactly at the end of the file (no torn or extra bytes).
+pub fn journal_shape(out: &Path) -> (usize, bool) {
+    let Ok(bytes) = std::fs::read(out.join("journal.bin")) else {
+        return (0, false);
+    };
+    let (mut at, mut n) = (20, 0);
+    while let Some(len) = bytes.get(at..at + 4) {
+        let len = u32::from_le_bytes(len.try_into().expect("4 bytes")) as usize;
+        if bytes.len() < at + 8 + len {
+            break;
+        }
+        at += 8 + len;
+        n += 1;
+    }
+    (n, at == bytes.len())
+}
+
+/// The actor processes of the run whose resolved config is `out/config.toml`, with their
+/// actor names.
+pub fn actors_of(out: &Path) -> Vec<(u32, String)> {
+    let config = out.join("config.toml").display().to_string();
+    let mut found = Vec::new();
+    for entry in std::fs::read_dir("/proc").expect("/proc").flatten() {
+        let Some(pid) = entry.file_name().to_str().and_then(|p| p.parse().ok()) else {
+            continue;
+        };
+        let Ok(cmdline) = std::fs::read(entry.path().join("cmdline")) else {
+            continue;
+        };
+        let args: Vec<String> = String::from_utf8_lossy(&cmdline)
+            .split('\0')
+            .map(str::to_owned)
+            .collect();
+        let actor_at = args.iter().position(|a| a == "actor");
+        if let (true, Some(i)) = (args.contains(&config), actor_at) {
+            found.push((pid, args.get(i + 1).cloned().unwrap_or_default()));
+        }
+    }
+    found
+}
+
+/// Whether the tests run as root (mounting a small tmpfs needs it).
+pub fn is_root() -> bool {
+    std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("Uid:"))
+                .map(|l| l.split_whitespace().nth(1) == Some("0"))
+        })
+        .unwrap_or(false)
+}
