@@ -145,9 +145,11 @@ pub struct UpReport {
     pub stopped_by: Option<StopSignal>,
     /// The run's episode count.
     pub episodes: u64,
-    /// Episodes finished when the run ended (from the learner's reports and the journal taken
-    /// up at start).
+    /// Episodes finished when the run ended: the most of the learner's reports, the journal
+    /// taken up at start and the results it wrote during this run.
     pub episodes_done: u64,
+    /// The learner wrote `results` during this run (the results of the finished episodes).
+    pub results_written: bool,
     /// The journal (kept, whatever happened).
     pub journal_path: PathBuf,
     /// Per actor, the last error line it wrote (see [`crate::supervisor::Ending`]).
@@ -179,7 +181,7 @@ impl UpReport {
             Some(StopSignal::Int) => "SIGINT",
             None => "request",
         };
-        let results = if self.results.exists() {
+        let results = if self.results_written {
             format!(
                 ", results of the finished episodes in {}",
                 self.results.display()
@@ -259,6 +261,7 @@ fn end_orphans_of(out: &Path) -> Result<(), UpError> {
 /// is refused.
 pub fn up(config: &Config, fresh: bool, progress: &dyn PriorProgress) -> Result<UpReport, UpError> {
     let out = config.run.out.clone();
+    let started = std::time::SystemTime::now();
     probe_store(&out)?;
     crate::experiment::output::prepare_out_dir(&out).map_err(UpError::OutDir)?;
     let lock = RunLock::acquire(&out)?;
@@ -330,11 +333,17 @@ pub fn up(config: &Config, fresh: bool, progress: &dyn PriorProgress) -> Result<
         JournalPlan::New | JournalPlan::SetAside { .. } => 0,
     };
     let stopped_by = *stopped_by.lock().unwrap_or_else(|e| e.into_inner());
+    let written = episodes_written(&out.join("results.json"), started);
     Ok(UpReport {
         outcome: ending.outcome,
         stopped_by,
         episodes: config.run.episodes,
-        episodes_done: ending.episodes_done.unwrap_or(0).max(resumed),
+        episodes_done: ending
+            .episodes_done
+            .unwrap_or(0)
+            .max(resumed)
+            .max(written.unwrap_or(0)),
+        results_written: written.is_some(),
         journal_path: out.join(crate::resume::JOURNAL),
         error_lines: ending.error_lines,
         results: out.join("results.json"),
@@ -342,6 +351,17 @@ pub fn up(config: &Config, fresh: bool, progress: &dyn PriorProgress) -> Result<
         timing: read_timing(&out.join("timings.json")),
         journal,
     })
+}
+
+/// The episodes in the results at `path` if they were written at or after `since` (by this
+/// run's learner; a file of an earlier run is not this run's word).
+fn episodes_written(path: &Path, since: std::time::SystemTime) -> Option<u64> {
+    let modified = std::fs::metadata(path).and_then(|m| m.modified()).ok()?;
+    if modified < since {
+        return None;
+    }
+    let results = crate::results::ExperimentResults::read_json(path).ok()?;
+    results.runs.first().map(|run| run.returns.len() as u64)
 }
 
 /// The learner's timing summary in `path`: `None` when the run wrote none (it did not

@@ -145,14 +145,28 @@ fn assert_clean_stop(output: &Output, pid: u32, out: &Path, code: i32, signal: &
         .filter(|n| n.contains(".tmp"))
         .collect();
     assert!(temporaries.is_empty(), "{temporaries:?}");
+    // The learner writes the results of the finished episodes at every episode end.
+    let episodes_done: usize = line
+        .strip_prefix(&format!("stopped by {signal} after "))
+        .and_then(|rest| rest.split(' ').next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("episodes done in {line}"));
     let results = out.join("results.json");
-    if results.exists() {
+    if episodes_done > 0 {
+        assert!(
+            line.contains("results of the finished episodes in "),
+            "{line}"
+        );
         let done = returns(&results);
         assert_eq!(
             done,
-            expected()[..done.len()],
-            "results of finished episodes"
+            expected()[..episodes_done],
+            "results of the finished episodes"
         );
+        let json: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&results).expect("results read"))
+                .expect("results.json is JSON");
+        assert_eq!(json["complete"], serde_json::Value::Bool(false), "{json}");
     }
 }
 
