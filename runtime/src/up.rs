@@ -43,11 +43,8 @@ use crate::resume::{JournalPlan, ResumeError};
 use crate::store::prior::{PriorStoreError, Provenance, load_or_train};
 use crate::store::{LockError, RunLock, WriteError, write_atomic};
 use crate::supervisor::{
-    ActorCommand, BeforeRespawn, HookError, Outcome, Reason, StopSignal, Supervisor, spawn_monitor,
-    stop_signal,
+    ActorCommand, Outcome, Reason, StopSignal, Supervisor, spawn_monitor, stop_signal,
 };
-use crate::transport::TransportError;
-use crate::transport::iceoryx2::Iceoryx2Transport;
 use crate::wire::services::{qos, remove_run_files, remove_stale_runs};
 use crate::wire::{Actor, RunPrefix, ServiceError, Stream};
 
@@ -296,9 +293,10 @@ pub fn up(config: &Config, fresh: bool, progress: &dyn PriorProgress) -> Result<
         .enable_all()
         .build()
         .map_err(UpError::Runtime)?;
-    let supervisor = Supervisor::from_config(config, commands).with_hook(DeadNodeCleanup {
-        prefix: prefix.clone(),
-    });
+    // No respawn hook: a respawned actor's own node creation cleans the dead nodes of the
+    // run (`cleanup_dead_nodes_on_creation` in its iceoryx2 config), so the supervisor does
+    // not open a node of its own in the way of every restart (it cost 100-600 ms each).
+    let supervisor = Supervisor::from_config(config, commands);
     let (inputs_tx, inputs_rx) = mpsc::unbounded_channel();
     let quit = Arc::new(AtomicBool::new(false));
     let monitor = spawn_monitor(prefix.clone(), inputs_tx, Arc::clone(&quit));
@@ -455,27 +453,4 @@ fn prepare_journal(out: &Path, config: &Config, fresh: bool) -> Result<JournalPl
         }
     }
     Ok(plan)
-}
-
-/// Dead nodes could not be cleaned before `actor` was respawned.
-#[derive(Debug, thiserror::Error)]
-#[error("cleaning dead nodes before {actor}")]
-struct CleanupError {
-    actor: Actor,
-    #[source]
-    source: TransportError,
-}
-
-/// Cleans dead iceoryx2 nodes: creating a node of the run does it (the run's iceoryx2 config
-/// cleans dead nodes on creation).
-struct DeadNodeCleanup {
-    prefix: RunPrefix,
-}
-
-impl BeforeRespawn for DeadNodeCleanup {
-    fn before_respawn(&mut self, actor: Actor) -> Result<(), HookError> {
-        Iceoryx2Transport::open(&self.prefix, "cleanup")
-            .map(drop)
-            .map_err(|source| CleanupError { actor, source }.into())
-    }
 }

@@ -41,7 +41,7 @@
 //! | `supervisor.window_s` | `60` | restart-intensity window | 1..=86400 |
 //! | `supervisor.backoff_initial_ms` | `100` | delay before the first restart; doubles per quick crash | 1..=60000 |
 //! | `supervisor.backoff_max_ms` | `5000` | cap of the restart delay | `backoff_initial_ms`..=600000 |
-//! | `supervisor.stable_s` | `30` | an actor up this long has its backoff reset | 1..=86400 |
+//! | `supervisor.stable_s` | `30` | a process that crashes after its first heartbeat (and not as hung), or after running this long, resets its backoff to `backoff_initial` | 1..=86400 |
 //! | `supervisor.heartbeat_timeout_ms` | `5000` | silence after which an actor counts as hung and is killed | > `planner.deadline_ms`, <= 600000 |
 //! | `supervisor.progress_timeout_s` | `60` | the learner requesting no new step for this long, while every heartbeat is fine, is a stall: the learner is restarted (a crash for the restart-intensity rule) | 1..=86400, > `heartbeat_timeout_ms` |
 //! | `supervisor.grace_ms` | `3000` | SIGTERM-to-SIGKILL delay per actor at stop | 1..=5000 (the unit's `TimeoutStopSec=30` covers 5 actors) |

@@ -10,9 +10,12 @@
 //!   since the actor was last up for `stable`;
 //! - **a finished run**: an actor exiting with status 0 on its own (not killed as hung) ends the
 //!   run: everything else is stopped and the outcome is [`Outcome::Completed`];
-//! - **backoff reset** (`stable`): an actor's crash streak (the exponent `k`) goes back to 0
-//!   when the process that crashed had been running for at least `stable` (measured from its
-//!   spawn to its exit); a crash of a process younger than `stable` doubles the next delay.
+//! - **backoff reset**: an actor's crash streak (the exponent `k`) goes back to 0 when the
+//!   process that crashed had come up ([`Event::Ready`]: its first heartbeat, so it had
+//!   subscribed and published) and was not killed as hung, or had been running for at least
+//!   `stable` (measured from its spawn to its exit). So a process killed while working is
+//!   replaced after `backoff_initial` however often it happens, while one that dies before it
+//!   comes up (a start-up crash loop) or hangs doubles the next delay.
 //!   Restart intensity is separate: it counts restarts within `window`, however long each
 //!   process lived;
 //! - **permanent failures**: an actor exiting with [`PERMANENT_EXIT`] (65: its stored data is
@@ -76,6 +79,11 @@ pub enum Event {
         actor: Actor,
         /// How.
         exit: Exit,
+    },
+    /// An actor's current process sent its first heartbeat: it is up.
+    Ready {
+        /// Which.
+        actor: Actor,
     },
     /// An actor's heartbeat is overdue.
     HeartbeatMissed {
@@ -218,8 +226,8 @@ pub enum Decision {
 enum Life {
     /// Not spawned yet (the initial start is pending).
     NotStarted,
-    /// Running since.
-    Running { since: Duration },
+    /// Running since; `ready` once its first heartbeat came.
+    Running { since: Duration, ready: bool },
     /// Killed for a missed heartbeat; its exit is a crash.
     Hung { since: Duration },
     /// Crashed; a restart is pending.
@@ -320,6 +328,16 @@ impl Policy {
     pub fn decide(&mut self, now: Duration, event: Event) -> Vec<Decision> {
         let decisions = match event {
             Event::Started { actor } => self.started(now, actor),
+            Event::Ready { actor } => {
+                if let Some(Slot {
+                    life: Life::Running { ready, .. },
+                    ..
+                }) = self.slot(actor)
+                {
+                    *ready = true;
+                }
+                Vec::new()
+            }
             Event::ChildExited { actor, exit } => self.exited(now, actor, exit),
             Event::HeartbeatMissed { actor } => self.hung(actor),
             Event::NoProgress { actor } => match self.phase {
@@ -347,7 +365,10 @@ impl Policy {
         let Some(slot) = self.slot(actor) else {
             return Vec::new();
         };
-        slot.life = Life::Running { since: now };
+        slot.life = Life::Running {
+            since: now,
+            ready: false,
+        };
         match &mut self.phase {
             Phase::Supervising => Vec::new(),
             // Not expected (pending restarts are cancelled by StopAll), but a process that
@@ -375,10 +396,10 @@ impl Policy {
             slot.life = Life::Exited;
             return self.advance_after_exit(now, actor);
         }
-        let (hung, since) = match slot.life {
-            Life::Running { since } => (false, Some(since)),
-            Life::Hung { since } => (true, Some(since)),
-            _ => (false, None),
+        let (hung, since, ready) = match slot.life {
+            Life::Running { since, ready } => (false, Some(since), ready),
+            Life::Hung { since } => (true, Some(since), false),
+            _ => (false, None, false),
         };
         if exit == Exit::Code(0) && !hung {
             slot.life = Life::Exited;
@@ -394,7 +415,7 @@ impl Policy {
             let first = vec![Decision::Escalate { reason }];
             return self.begin_stopping(now, Outcome::Failed(reason), first);
         }
-        if since.is_some_and(|since| now.saturating_sub(since) >= settings.stable) {
+        if ready || since.is_some_and(|since| now.saturating_sub(since) >= settings.stable) {
             slot.streak = 0;
         }
         while slot
@@ -431,7 +452,7 @@ impl Policy {
         if matches!(self.phase, Phase::Supervising) {
             return match self.slot(actor) {
                 Some(slot) => match slot.life {
-                    Life::Running { since } => {
+                    Life::Running { since, .. } => {
                         slot.life = Life::Hung { since };
                         vec![Decision::Kill { actor }]
                     }

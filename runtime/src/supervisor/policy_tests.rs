@@ -29,6 +29,10 @@ fn started(actor: Actor) -> Event {
     Event::Started { actor }
 }
 
+fn ready(actor: Actor) -> Event {
+    Event::Ready { actor }
+}
+
 fn exited(actor: Actor, exit: Exit) -> Event {
     Event::ChildExited { actor, exit }
 }
@@ -99,7 +103,7 @@ fn decision_table() {
     };
     let scenarios = vec![
         Scenario {
-            settings: roomy,
+            settings: roomy.clone(),
             ..scenario(
                 "backoff doubles per quick crash and is capped",
                 &[W],
@@ -112,6 +116,34 @@ fn decision_table() {
                     (330, crash(W), vec![restart(W, 400)]),
                     (730, started(W), vec![Ignore]),
                     (740, crash(W), vec![restart(W, 400)]),
+                ],
+            )
+        },
+        Scenario {
+            settings: roomy.clone(),
+            ..scenario(
+                "a process killed after it came up is replaced after the initial backoff every time; one killed before, or as hung, doubles it",
+                &[L],
+                vec![
+                    (0, started(L), vec![Ignore]),
+                    (50, ready(L), vec![Ignore]),
+                    (300, exited(L, Exit::Signal(9)), vec![restart(L, 100)]),
+                    (400, started(L), vec![Ignore]),
+                    (450, ready(L), vec![Ignore]),
+                    (600, exited(L, Exit::Signal(9)), vec![restart(L, 100)]),
+                    (700, started(L), vec![Ignore]),
+                    // Dies before its first heartbeat: a start-up crash, the streak grows.
+                    (710, crash(L), vec![restart(L, 200)]),
+                    (910, started(L), vec![Ignore]),
+                    (920, crash(L), vec![restart(L, 400)]),
+                    (1_320, started(L), vec![Ignore]),
+                    (1_400, ready(L), vec![Ignore]),
+                    (4_400, HeartbeatMissed { actor: L }, vec![Kill { actor: L }]),
+                    // Came up, then hung: killed as hung, not reset.
+                    (4_410, exited(L, Exit::Signal(9)), vec![restart(L, 400)]),
+                    (4_810, started(L), vec![Ignore]),
+                    (4_900, ready(L), vec![Ignore]),
+                    (5_000, exited(L, Exit::Signal(9)), vec![restart(L, 100)]),
                 ],
             )
         },

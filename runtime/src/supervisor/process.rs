@@ -492,7 +492,10 @@ impl Shell {
             Input::Heartbeat { actor, pid } => {
                 let now = self.now();
                 match self.sup.beats.beat(actor, pid, now) {
-                    Beat::First { after } => self.record(Record::Ready { actor, pid, after }),
+                    Beat::First { after } => {
+                        self.record(Record::Ready { actor, pid, after });
+                        self.feed(Event::Ready { actor });
+                    }
                     Beat::Counted => {}
                     Beat::Ignored => {
                         let ignored = self.sup.beats.ignored();
