@@ -79,7 +79,7 @@ fn sigkill_of_up_at_seeded_moments_then_the_same_command_ends_as_undisturbed() {
                 Moment {
                     steps: 0,
                     more: false,
-                    delay: Duration::from_millis(100 + draws.below(500)),
+                    delay: Duration::from_millis(30 + draws.below(270)),
                 },
             )),
         },

@@ -8,6 +8,10 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
 use std::time::{Duration, Instant};
 
+use robrl_domains::Pomdp;
+use robrl_runtime::config::{Config, Overrides};
+use robrl_runtime::domain::World;
+
 use crate::support::{
     RUN_LIMIT, SmallRun, assert_success, belief_digest, finish, gone, journal_records,
     processes_naming, returns, robrl,
@@ -123,6 +127,9 @@ pub struct Done {
     pub shm_deleted: usize,
     /// Bytes cut off the journal's last record after a [`Blow::Reboot`].
     pub torn: usize,
+    /// The journal's complete steps when the start began, and the steps it said it took up
+    /// (`resumed from the journal: E episode(s), S step(s)`, printed by a start that ends).
+    pub taken_up: (usize, Option<usize>),
     /// Whether the bystander run was still going when this start ended.
     pub bystander_running: Option<bool>,
 }
@@ -168,6 +175,15 @@ impl Setup {
         }
         .write(&path);
         (path, out)
+    }
+
+    /// The horizon (the longest episode) of the run of `config`.
+    fn horizon(&self, config: &Path) -> usize {
+        let config = Config::load(Some(config), &Overrides::default()).expect("the config loads");
+        match config.run.world() {
+            World::Otd(domain) => domain.horizon(),
+            World::Std(domain) => domain.horizon(),
+        }
     }
 
     /// The undisturbed run of `episodes` (in `undisturbed/`).
@@ -405,6 +421,7 @@ fn run_start(setup: &Setup, config: &Path, out: &Path, start: Start, what: &str)
         Some((_, moment)) => moment.steps,
         None => 0,
     };
+    let before = journal_records(out);
     let mut child = spawn_up(config, start.episodes);
     let mut done = Done {
         pid: child.id(),
@@ -413,12 +430,14 @@ fn run_start(setup: &Setup, config: &Path, out: &Path, start: Start, what: &str)
         in_training: false,
         shm_deleted: 0,
         torn: 0,
+        taken_up: (before, None),
         bystander_running: None,
     };
     let Some((blow, moment)) = start.blow else {
         let output = finish(child);
         assert_success(&output, what);
         done.status = output.status;
+        done.taken_up.1 = taken_up(&output.stdout, before, setup.horizon(config), what);
         return done;
     };
     let began = Instant::now();
@@ -506,6 +525,26 @@ fn run_start(setup: &Setup, config: &Path, out: &Path, start: Start, what: &str)
         );
     }
     done
+}
+
+/// The steps a start that found `before` journaled steps says it took up; fails unless it took
+/// them all up but those of one interrupted episode (fewer than `horizon`): the belief was
+/// rebuilt from the journal, not learned again from scratch.
+fn taken_up(stdout: &[u8], before: usize, horizon: usize, what: &str) -> Option<usize> {
+    let stdout = String::from_utf8_lossy(stdout);
+    let steps = stdout.lines().find_map(|line| {
+        let rest = line.strip_prefix("resumed from the journal: ")?;
+        let steps = rest.split(", ").nth(1)?.split(' ').next()?;
+        steps.parse::<usize>().ok()
+    });
+    if before >= horizon {
+        let steps = steps.unwrap_or_else(|| panic!("{what}: no journal taken up:\n{stdout}"));
+        assert!(
+            steps <= before && steps + horizon > before,
+            "{what}: took up {steps} of {before} journaled steps (horizon {horizon})"
+        );
+    }
+    steps
 }
 
 /// Whether the prior cache holds a prior.
