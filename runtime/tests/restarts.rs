@@ -15,7 +15,7 @@
 //! every interrupted start; `ROBRL_RESTARTS_SEED=S` draws other moments, for a soak).
 //!
 //! The small config of `tests/support` (OTD, hidden 16, a 400-sample prior, 48 particles, 64
-//! simulations; a run of 3 episodes takes about a second). CI runs the blows on 3 episodes
+//! simulations; a run of 3 episodes takes about a second). CI runs the blows on 3 episodes (OTD; STD mixed)
 //! and a continuation to 8 episodes over 4 starts; the acceptance campaign of 50 episodes over
 //! 5 continuing starts and 5 SIGKILLs is
 //! `cargo test --release -p robrl-runtime --test restarts -- --ignored --nocapture`.
@@ -41,7 +41,8 @@ fn sigkill_of_up_at_seeded_moments_then_the_same_command_ends_as_undisturbed() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let setup = Setup::new("ground-truth");
     let expected = setup.undisturbed(EPISODES);
-    let mut bystander = setup.bystander("bystander", EPISODES);
+    // Four times as long as the campaign's run: live through its first starts.
+    let mut bystander = setup.bystander("bystander", 4 * EPISODES);
     bystander.wait_for(3);
     let steps = expected.steps;
     let kills = blows(
@@ -59,12 +60,13 @@ fn sigkill_of_up_at_seeded_moments_then_the_same_command_ends_as_undisturbed() {
         done.iter().filter(|d| d.struck_at.is_some()).count() >= 4,
         "the blows landed: {done:#?}"
     );
-    assert_eq!(
-        done[0].bystander_running,
-        Some(true),
-        "the bystander was live through a start"
+    assert!(
+        done[..2].iter().all(|d| d.bystander_running == Some(true)),
+        "the bystander was live through the first starts: {done:#?}"
     );
-    bystander.finish().assert_is(&expected, "bystander", &done);
+    // Its first episodes are the undisturbed run's (a longer run begins the same way).
+    let beside = bystander.finish();
+    assert_eq!(beside.returns[..expected.returns.len()], expected.returns);
 
     // While the first start trains the prior (a cache of its own).
     let fresh = Setup::new("ground-truth");
@@ -226,4 +228,37 @@ fn fifty_episodes_over_five_continuing_starts_and_five_kills_equal_the_uninterru
         took.as_secs_f64()
     );
     assert_eq!(struck, 5, "every kill landed mid-run: {done:#?}");
+}
+
+/// STD (the human's speeds are the hidden truth; perception through the cameras): SIGKILLs,
+/// SIGTERMs then SIGKILLs and reboot-like losses, mixed.
+#[test]
+fn std_mixed_blows_then_the_same_command_ends_as_undisturbed() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let setup = Setup::of(("std", "10, 20"), "cameras");
+    let expected = setup.undisturbed(EPISODES);
+    let steps = expected.steps;
+    let mixed = blows(
+        31,
+        6,
+        EPISODES,
+        |d| d.moment(steps),
+        |d| match d.below(3) {
+            0 => Blow::Kill {
+                rerun_at_once: d.below(2) == 0,
+            },
+            1 => Blow::TermThenKill {
+                after: Duration::from_millis(d.below(50)),
+            },
+            _ => Blow::Reboot {
+                tear: (d.below(2) == 0).then(|| d.below(u64::MAX)),
+            },
+        },
+    );
+    let (done, got) = campaign(&setup, "std", &mixed, None);
+    got.assert_is(&expected, "std", &done);
+    assert!(
+        done.iter().filter(|d| d.struck_at.is_some()).count() >= 4,
+        "the blows landed: {done:#?}"
+    );
 }

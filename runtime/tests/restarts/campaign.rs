@@ -138,15 +138,22 @@ pub struct Done {
 pub struct Setup {
     dir: tempfile::TempDir,
     observations: &'static str,
+    run: (&'static str, &'static str),
 }
 
 impl Setup {
     /// `observations`: `"ground-truth"` (the world reads them off its state) or `"cameras"`
     /// (perception, whose detectors' working state lives in `/dev/shm`).
     pub fn new(observations: &'static str) -> Self {
+        Self::of(("otd", "0, 2, 1"), observations)
+    }
+
+    /// [`Setup::new`] of `run`: its domain and truth (comma-separated).
+    pub fn of(run: (&'static str, &'static str), observations: &'static str) -> Self {
         Self {
             dir: tempfile::tempdir().expect("a temp dir"),
             observations,
+            run,
         }
     }
 
@@ -155,7 +162,7 @@ impl Setup {
         self.dir.path().join("priors")
     }
 
-    /// The config `name` (output directory `name`): OTD (0,2,1), seed 3, 64 simulations.
+    /// The config `name` (output directory `name`) of its run: seed 3, 64 simulations.
     pub fn config(&self, name: &str, episodes: u64) -> (PathBuf, PathBuf) {
         let out = self.dir.path().join(name);
         let path = self.dir.path().join(format!("{name}.toml"));
@@ -164,8 +171,8 @@ impl Setup {
             _ => "",
         };
         SmallRun {
-            domain: "otd",
-            truth: "0, 2, 1",
+            domain: self.run.0,
+            truth: self.run.1,
             episodes,
             sims: 64,
             seed: 3,
