@@ -12,6 +12,8 @@
 //! - A journal left in the output directory by an earlier run of the same config is taken up
 //!   (resumed, or continued for more episodes); one of another config is refused unless
 //!   `--fresh` moves it aside ([`crate::resume`]). No journal is ever deleted.
+//! - Temporaries of atomic writes that killed processes left in the output directory are
+//!   removed at start ([`crate::store::remove_stale_temporaries`]).
 //! - One run per output directory: its lock ([`RunLock`], `OUT/robrl.lock`) is held for the
 //!   whole run, and a second `robrl up` on it is refused naming the holder's pid.
 //! - Before an actor is respawned, dead iceoryx2 nodes of its crashed predecessor are cleaned.
@@ -269,6 +271,7 @@ pub fn up(config: &Config, fresh: bool, progress: &dyn PriorProgress) -> Result<
         );
     }
     end_orphans_of(&out)?;
+    remove_stale_temporaries_of(&out);
     let journal = prepare_journal(&out, config, fresh)?;
     let stale_removed = remove_stale_runs(RUN_TAG).map_err(UpError::StaleRuns)?;
     if stale_removed > 0 {
@@ -423,6 +426,18 @@ fn check_shm(need: usize) -> Result<(), UpError> {
         });
     }
     Ok(())
+}
+
+/// Removes the temporaries of atomic writes that killed processes left in `out` (once no
+/// earlier actor of `out` is alive: after [`end_orphans_of`]); a failure is only logged.
+fn remove_stale_temporaries_of(out: &Path) {
+    match crate::store::remove_stale_temporaries(out) {
+        Ok(removed) if !removed.is_empty() => {
+            tracing::info!(files = ?removed, "removed temporaries of killed writers");
+        }
+        Ok(_) => {}
+        Err(e) => tracing::warn!(error = %e, "could not remove stale temporaries"),
+    }
 }
 
 /// Takes up, rewinds, sets aside or refuses the journal in `out` ([`crate::resume`]).

@@ -51,14 +51,33 @@ fn config_for(out: &Path) -> PathBuf {
     path
 }
 
+/// [`config_for`] with 600 particles: a belief update of about 10 ms, so a restarted
+/// learner's replay of 40 steps lasts a few hundred ms.
+fn slow_replay_config_for(out: &Path) -> PathBuf {
+    let path = config_for(out);
+    let text = std::fs::read_to_string(&path).expect("config read");
+    assert!(text.contains("particles = 48\n"), "{text}");
+    std::fs::write(&path, text.replace("particles = 48\n", "particles = 600\n"))
+        .expect("config written");
+    path
+}
+
 /// The undisturbed run's returns (run once for all tests).
 fn expected() -> &'static [f64] {
     static RETURNS: OnceLock<Vec<f64>> = OnceLock::new();
-    RETURNS.get_or_init(|| {
-        let out = shared().join("reference");
-        assert_success(&up(&config_for(&out)), "the undisturbed run");
-        returns(&out.join("results.json"))
-    })
+    RETURNS.get_or_init(|| reference("reference", config_for))
+}
+
+/// The same of the slow-replay config.
+fn expected_slow() -> &'static [f64] {
+    static RETURNS: OnceLock<Vec<f64>> = OnceLock::new();
+    RETURNS.get_or_init(|| reference("reference-slow", slow_replay_config_for))
+}
+
+fn reference(name: &str, config: fn(&Path) -> PathBuf) -> Vec<f64> {
+    let out = shared().join(name);
+    assert_success(&up(&config(&out)), "the undisturbed run");
+    returns(&out.join("results.json"))
 }
 
 /// `robrl up` of `config`, its own process group (as a shell's foreground job).
@@ -113,6 +132,25 @@ fn shm_of(pid: u32) -> Vec<String> {
 /// run, the journal whole, no temporary file, and (once written at episode ends) results of
 /// finished episodes that are a prefix of the undisturbed returns.
 fn assert_clean_stop(output: &Output, pid: u32, out: &Path, code: i32, signal: &str) {
+    assert_clean_stop_of(
+        output,
+        pid,
+        out,
+        (code, signal),
+        expected(),
+        "no SIGKILLed writer",
+    );
+}
+
+/// [`assert_clean_stop`] of a run whose undisturbed returns are `expected`.
+fn assert_clean_stop_of(
+    output: &Output,
+    pid: u32,
+    out: &Path,
+    (code, signal): (i32, &str),
+    expected: &[f64],
+    killed_writer: &str,
+) {
     let (stdout, stderr) = (text(&output.stdout), text(&output.stderr));
     assert_eq!(output.status.code(), Some(code), "{stdout}\n{stderr}");
     let line = stdout
@@ -138,11 +176,9 @@ fn assert_clean_stop(output: &Output, pid: u32, out: &Path, code: i32, signal: &
     );
     let (records, whole) = journal_shape(out);
     assert!(records > 0 && whole, "{records} records, whole: {whole}");
-    let temporaries: Vec<String> = std::fs::read_dir(out)
-        .expect("out lists")
-        .flatten()
-        .map(|e| e.file_name().to_string_lossy().into_owned())
-        .filter(|n| n.contains(".tmp"))
+    let temporaries: Vec<String> = temporaries_in(out)
+        .into_iter()
+        .filter(|n| !n.contains(killed_writer))
         .collect();
     assert!(temporaries.is_empty(), "{temporaries:?}");
     // The learner writes the results of the finished episodes at every episode end.
@@ -157,10 +193,17 @@ fn assert_clean_stop(output: &Output, pid: u32, out: &Path, code: i32, signal: &
             line.contains("results of the finished episodes in "),
             "{line}"
         );
+        // As many as the line says; one fewer when a learner was SIGKILLed between reporting an
+        // episode's end and writing its results (its successor writes them after its replay).
         let done = returns(&results);
+        assert!(
+            (episodes_done.saturating_sub(1).max(1)..=episodes_done).contains(&done.len()),
+            "{} results, {line}",
+            done.len()
+        );
         assert_eq!(
             done,
-            expected()[..episodes_done],
+            expected[..done.len()],
             "results of the finished episodes"
         );
         let json: serde_json::Value =
@@ -172,11 +215,16 @@ fn assert_clean_stop(output: &Output, pid: u32, out: &Path, code: i32, signal: &
 
 /// The same command again ends with the undisturbed returns, resuming the journal.
 fn assert_resumes(config: &Path, out: &Path) {
+    assert_resumes_to(config, out, expected());
+}
+
+/// [`assert_resumes`] of a run whose undisturbed returns are `expected`.
+fn assert_resumes_to(config: &Path, out: &Path, expected: &[f64]) {
     let output = up(config);
     assert_success(&output, "the same command again");
     let stdout = text(&output.stdout);
     assert!(stdout.contains("resumed from the journal"), "{stdout}");
-    assert_eq!(returns(&out.join("results.json")), expected(), "{stdout}");
+    assert_eq!(returns(&out.join("results.json")), expected, "{stdout}");
 }
 
 #[test]
@@ -225,27 +273,110 @@ fn ctrl_c_twice_to_the_process_group_and_sigterm_twice_stop_cleanly() {
 
 #[test]
 fn sigterm_while_a_restarted_learner_replays_its_journal_stops_cleanly() {
+    let expected = expected_slow();
     let dir = tempfile::tempdir().expect("a temp dir");
     let out = dir.path().join("replay");
-    let config = config_for(&out);
-    let mut child = start(&config);
-    wait_for(&mut child, "20 steps", || journal_shape(&out).0 >= 20);
-    let learner = |out: &Path| {
-        actors_of(out)
-            .into_iter()
-            .find(|(_, name)| name == "learner")
-            .map(|(pid, _)| pid)
+    let config = slow_replay_config_for(&out);
+    // Logs at info: the learner's "started" (its replay begins) and "belief rebuilt from the
+    // journal" (it ends), read as they come.
+    let mut child = {
+        use std::os::unix::process::CommandExt;
+        robrl()
+            .args(["up", "--quiet", "--config"])
+            .arg(&config)
+            .env("RUST_LOG", "info")
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .process_group(0)
+            .spawn()
+            .expect("robrl up starts")
     };
-    let first = learner(&out).expect("a learner");
-    send_signal("KILL", i64::from(first));
-    // Its successor replays 20 steps (about 0.1 s each) before it asks for the next one.
-    wait_for(&mut child, "a new learner", || {
-        learner(&out).is_some_and(|pid| pid != first)
-    });
+    let (lines, log) = read_lines(child.stderr.take().expect("stderr"));
+    wait_for(&mut child, "40 steps", || journal_shape(&out).0 >= 40);
+    let learner = actors_of(&out)
+        .into_iter()
+        .find(|(_, name)| name == "learner")
+        .map(|(pid, _)| pid)
+        .expect("a learner");
+    send_signal("KILL", i64::from(learner));
+    // Its successor starts, then replays 40 steps (about 10 ms each): SIGTERM then.
+    let started = Instant::now();
+    let successor = loop {
+        let line = lines
+            .recv_timeout(RUN_LIMIT.saturating_sub(started.elapsed()))
+            .expect("a restarted learner");
+        if let Some(pid) = learner_started(&line).filter(|&p| p != learner) {
+            break pid;
+        }
+    };
     let pid = child.id();
     send_signal("TERM", i64::from(pid));
-    assert_clean_stop(&finish(child), pid, &out, 143, "SIGTERM");
-    assert_resumes(&config, &out);
+    let output = finish(child);
+    let stderr = log.join().expect("stderr read");
+    let output = Output {
+        stderr: stderr.clone().into_bytes(),
+        ..output
+    };
+    // The SIGKILLed learner may have left the temporary of a results file it was writing.
+    let killed = format!(".tmp-{learner}-");
+    assert_clean_stop_of(&output, pid, &out, (143, "SIGTERM"), expected, &killed);
+    // The successor was stopped in its replay: it never finished it.
+    let of_successor: Vec<&str> = stderr
+        .lines()
+        .filter(|l| l.contains(&format!("pid={successor}")) || l.contains("learner"))
+        .collect();
+    assert!(
+        !stderr.contains("belief rebuilt from the journal"),
+        "{of_successor:#?}"
+    );
+    assert_resumes_to(&config, &out, expected);
+    let temporaries = temporaries_in(&out);
+    assert!(temporaries.is_empty(), "removed at start: {temporaries:?}");
+}
+
+/// Files in `out` that look like temporaries of atomic writes.
+fn temporaries_in(out: &Path) -> Vec<String> {
+    std::fs::read_dir(out)
+        .expect("out lists")
+        .flatten()
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .filter(|n| n.contains(".tmp"))
+        .collect()
+}
+
+/// The pid in a learner's "started" log line.
+fn learner_started(line: &str) -> Option<u32> {
+    if !(line.contains("actor{name=\"learner\"}") && line.contains(" started pid=")) {
+        return None;
+    }
+    line.split("pid=")
+        .nth(1)?
+        .split(|c: char| !c.is_ascii_digit())
+        .next()?
+        .parse()
+        .ok()
+}
+
+/// The lines of `stderr` as they come, and all of it once it ends.
+fn read_lines(
+    stderr: std::process::ChildStderr,
+) -> (
+    std::sync::mpsc::Receiver<String>,
+    std::thread::JoinHandle<String>,
+) {
+    use std::io::BufRead;
+    let (tx, rx) = std::sync::mpsc::channel();
+    let all = std::thread::spawn(move || {
+        let mut all = String::new();
+        for line in std::io::BufReader::new(stderr).lines() {
+            let Ok(line) = line else { break };
+            all.push_str(&line);
+            all.push('\n');
+            let _ = tx.send(line);
+        }
+        all
+    });
+    (rx, all)
 }
 
 /// A tmpfs of `size` mounted at `at` (root only), unmounted when dropped.

@@ -9,6 +9,10 @@
 //! temporary, with the I/O error kept as the source, so a full disk or a read-only store is
 //! reported as "writing out/results.json: No space left on device"
 //! ([`crate::supervisor::storage`] classifies it).
+//!
+//! A process killed mid-write leaves its temporary (`.{name}.tmp-{pid}-{n}.{ext}`) behind;
+//! [`remove_stale_temporaries`] removes those of processes that are gone (`robrl up` does at
+//! start), never one of a live process.
 
 use std::fs::{self, File};
 use std::path::{Path, PathBuf};
@@ -75,9 +79,64 @@ pub fn write_atomic(
     Ok(())
 }
 
+/// The pid in the name of a temporary of [`write_atomic`] (`.{name}.tmp-{pid}-{n}.{ext}`).
+fn temporary_pid(name: &str) -> Option<i32> {
+    let rest = name.strip_prefix('.')?;
+    let (_, after) = rest.rsplit_once(".tmp-")?;
+    let (pid, counter) = after.split_once('-')?;
+    let counter_digits = counter.split('.').next()?;
+    let all_digits = |s: &str| !s.is_empty() && s.bytes().all(|b| b.is_ascii_digit());
+    if !(all_digits(pid) && all_digits(counter_digits)) {
+        return None;
+    }
+    pid.parse().ok()
+}
+
+/// Removes the temporaries [`write_atomic`] left in `dir` when their writer was killed (its
+/// pid is gone); returns the files removed. A missing `dir` has none.
+pub fn remove_stale_temporaries(dir: &Path) -> std::io::Result<Vec<PathBuf>> {
+    let entries = match fs::read_dir(dir) {
+        Ok(entries) => entries,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Vec::new()),
+        Err(e) => return Err(e),
+    };
+    let mut removed = Vec::new();
+    for entry in entries {
+        let entry = entry?;
+        let Some(pid) = temporary_pid(&entry.file_name().to_string_lossy()) else {
+            continue;
+        };
+        let alive = Path::new(&format!("/proc/{pid}")).exists();
+        if !alive && entry.file_type()?.is_file() {
+            fs::remove_file(entry.path())?;
+            removed.push(entry.path());
+        }
+    }
+    Ok(removed)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn temporaries_of_dead_writers_are_removed_and_nothing_else() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let mine = format!(".results.json.tmp-{}-0.json", std::process::id());
+        // Above the kernel's largest pid (4194304): never a live process.
+        let dead = ".results.json.tmp-4194305-3.json";
+        let names = [mine.as_str(), dead, "results.json", ".tmp-x", "a.tmp-1-2"];
+        for name in names {
+            fs::write(dir.path().join(name), b"x").expect("writes");
+        }
+        let removed = remove_stale_temporaries(dir.path()).expect("removes");
+        assert_eq!(removed, vec![dir.path().join(dead)]);
+        for name in names.iter().filter(|n| **n != dead) {
+            assert!(dir.path().join(name).exists(), "{name} kept");
+        }
+        assert_eq!(temporary_pid(".journal.bin.tmp-12-7.bin"), Some(12));
+        assert_eq!(temporary_pid(".x.tmp-12-a.bin"), None);
+    }
 
     #[test]
     fn a_failed_write_leaves_the_old_file_and_no_temporary() {

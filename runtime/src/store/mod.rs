@@ -20,7 +20,7 @@ pub mod prior;
 pub mod state_file;
 
 pub use aside::{copy_aside, move_aside};
-pub use atomic::{WriteError, write_atomic};
+pub use atomic::{WriteError, remove_stale_temporaries, write_atomic};
 pub use journal::{Journal, JournalError, StepRecord};
 pub use lock::{LockError, RunLock};
 pub use prior::{PriorStoreError, Provenance};
