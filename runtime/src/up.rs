@@ -82,7 +82,7 @@ pub enum UpError {
     },
     /// Shared memory of killed runs could not be removed.
     #[error("removing stale shared memory")]
-    StaleRuns(#[source] std::io::Error),
+    StaleRuns(#[source] crate::wire::services::RunFilesError),
     /// The prior could not be loaded or trained.
     #[error(transparent)]
     Prior(#[from] PriorStoreError),
@@ -120,6 +120,9 @@ pub enum UpError {
     /// SIGTERM/SIGINT handlers could not be installed.
     #[error("installing signal handlers")]
     Signals(#[source] std::io::Error),
+    /// The output directory or the iceoryx2 root cannot be private to this user.
+    #[error(transparent)]
+    Private(#[from] crate::store::private::PrivateError),
 }
 
 /// The tag of `robrl up` run prefixes.
@@ -260,8 +263,10 @@ fn end_orphans_of(out: &Path) -> Result<(), UpError> {
 /// is refused.
 pub fn up(config: &Config, fresh: bool, progress: &dyn PriorProgress) -> Result<UpReport, UpError> {
     let out = config.run.out.clone();
+    crate::store::private::restrict_umask();
     let started = std::time::SystemTime::now();
     probe_store(&out)?;
+    crate::store::private::prepare_run(&out)?;
     crate::experiment::output::prepare_out_dir(&out).map_err(UpError::OutDir)?;
     let lock = RunLock::acquire(&out)?;
     if let Some(pid) = lock.took_over() {

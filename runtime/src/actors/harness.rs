@@ -8,7 +8,7 @@ use robrl_actors::learner::Variant;
 use robrl_actors::learner::prior::{PriorEnsemble, PriorTraining, train_ensemble};
 
 use super::io::{Input, Loan, ManualTime, Msg, Outbox, Outlet};
-use super::shell::{ActorCore, ActorError, Flow, deliver, settle};
+use super::shell::{ActorCore, ActorError, Flow, OtherRunDrops, deliver, settle};
 use crate::transport::{BeliefSample, TransportError};
 use crate::wire::{ArenaInput, BeliefHeader, DepthFrame, Frame, RgbFrame, arena::write_arena};
 
@@ -106,6 +106,8 @@ pub struct Harness<C> {
     pub core: C,
     /// Its time (advance it by hand).
     pub time: ManualTime,
+    /// Messages of another run dropped so far.
+    pub other_run: OtherRunDrops,
 }
 
 impl<C> Harness<C> {
@@ -114,6 +116,7 @@ impl<C> Harness<C> {
         Self {
             core,
             time: ManualTime::new(),
+            other_run: OtherRunDrops::default(),
         }
     }
 
@@ -141,7 +144,13 @@ impl<C> Harness<C> {
         let mut rec = Recorder::default();
         let mut taken = Ok(());
         for input in inputs {
-            taken = deliver(&mut self.core, input, &self.time, &mut out);
+            taken = deliver(
+                &mut self.core,
+                input,
+                &self.time,
+                &mut out,
+                &mut self.other_run,
+            );
             if taken.is_err() {
                 break;
             }

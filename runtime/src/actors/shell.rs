@@ -3,7 +3,8 @@
 //!
 //! **The contract** (copper-rs style `process(ctx, input, &mut output)`, the shell deciding):
 //! the shell owns the transport. It receives every subscribed stream, decodes control messages,
-//! drops those of another run (logged), and hands the core typed [`Input`]s, one at a time and
+//! drops those of another run (logged and counted per stream in [`OtherRunDrops`], the total
+//! logged again when the actor ends), and hands the core typed [`Input`]s, one at a time and
 //! in [`ActorCore::subscriptions`] order, then calls [`ActorCore::after_inputs`]; at most every
 //! [`ShellSettings::stop_check`] it calls [`ActorCore::on_tick`]. Every call gets the injected
 //! [`Time`] (cores never read a clock) and an [`Outbox`] the core fills with what to publish;
@@ -179,18 +180,50 @@ pub fn settle<B, C: ActorCore<B> + ?Sized, O: Outlet, R>(
     Ok(value)
 }
 
-/// Hands `core` one input, drops a message of another run.
+/// Messages of another run the shell dropped, per stream (they never reach the core).
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct OtherRunDrops {
+    counts: [u64; Stream::COUNT],
+}
+
+impl OtherRunDrops {
+    /// Counts one dropped message of `stream`; returns the total so far.
+    fn record(&mut self, stream: Stream) -> u64 {
+        self.counts[stream.index()] += 1;
+        self.total()
+    }
+
+    /// Dropped messages of `stream`.
+    pub fn on(&self, stream: Stream) -> u64 {
+        self.counts[stream.index()]
+    }
+
+    /// Dropped messages of every stream.
+    pub fn total(&self) -> u64 {
+        self.counts.iter().sum()
+    }
+}
+
+/// Hands `core` one input; a message of another run is dropped, logged and counted in `drops`.
 pub fn deliver<B, C: ActorCore<B> + ?Sized>(
     core: &mut C,
     input: Input<'_, B>,
     time: &dyn Time,
     out: &mut Outbox<C::Job>,
+    drops: &mut OtherRunDrops,
 ) -> Result<(), ActorError> {
     if let Input::Message(msg) = &input
         && let Some(run) = msg.run()
         && run != core.run()
     {
-        tracing::warn!(stream = %msg.stream(), run, "message of another run: dropped");
+        let dropped = drops.record(msg.stream());
+        tracing::warn!(
+            stream = %msg.stream(),
+            run,
+            ours = core.run(),
+            dropped,
+            "message of another run: dropped"
+        );
         return Ok(());
     }
     core.on_input(input, time, out)
@@ -203,6 +236,7 @@ fn take_inputs<T: Transport, C: ActorCore<T::Belief>>(
     wake: Wake,
     time: &dyn Time,
     out: &mut Outbox<C::Job>,
+    drops: &mut OtherRunDrops,
 ) -> Result<(), ActorError> {
     for &stream in core.subscriptions() {
         let mut result = Ok(());
@@ -211,20 +245,20 @@ fn take_inputs<T: Transport, C: ActorCore<T::Belief>>(
                 let mut messages = Vec::new();
                 Msg::receive_from(transport, stream, |m| messages.push(m))?;
                 for msg in messages {
-                    deliver(core, Input::Message(msg), time, out)?;
+                    deliver(core, Input::Message(msg), time, out, drops)?;
                 }
             }
             PayloadKind::Frame if stream == Stream::DepthFrame => {
                 transport.receive_frames(|f: &crate::wire::DepthFrame| {
                     if result.is_ok() {
-                        result = deliver(core, Input::Depth(f), time, out);
+                        result = deliver(core, Input::Depth(f), time, out, drops);
                     }
                 })?;
             }
             PayloadKind::Frame => {
                 transport.receive_frames(|f: &crate::wire::RgbFrame| {
                     if result.is_ok() {
-                        result = deliver(core, Input::Rgb(f), time, out);
+                        result = deliver(core, Input::Rgb(f), time, out, drops);
                     }
                 })?;
             }
@@ -232,7 +266,7 @@ fn take_inputs<T: Transport, C: ActorCore<T::Belief>>(
                 if wake.contains(stream)
                     && let Some(belief) = transport.receive_belief()?
                 {
-                    deliver(core, Input::Belief(belief), time, out)?;
+                    deliver(core, Input::Belief(belief), time, out, drops)?;
                 }
             }
         }
@@ -242,20 +276,33 @@ fn take_inputs<T: Transport, C: ActorCore<T::Belief>>(
 }
 
 /// One wake of `core` over `transport`, as [`run`] handles it: the inputs `wake` brought,
-/// [`ActorCore::after_inputs`], then the outbox sent.
+/// [`ActorCore::after_inputs`], then the outbox sent (messages of another run are dropped
+/// uncounted: [`run`] counts them).
 pub fn wake_once<T: Transport, C: ActorCore<T::Belief>>(
     transport: &mut T,
     core: &mut C,
     wake: Wake,
     time: &dyn Time,
 ) -> Result<Flow, ActorError> {
+    wake_counting(transport, core, wake, time, &mut OtherRunDrops::default())
+}
+
+/// [`wake_once`], counting dropped messages of another run in `drops`.
+fn wake_counting<T: Transport, C: ActorCore<T::Belief>>(
+    transport: &mut T,
+    core: &mut C,
+    wake: Wake,
+    time: &dyn Time,
+    drops: &mut OtherRunDrops,
+) -> Result<Flow, ActorError> {
     let mut out = Outbox::new();
-    let taken = take_inputs(transport, core, wake, time, &mut out)
+    let taken = take_inputs(transport, core, wake, time, &mut out, drops)
         .and_then(|()| core.after_inputs(time, &mut out));
     settle(core, taken, &mut out, transport, time)
 }
 
-/// Runs `core` on `transport` until it is done, `stop` is set, or an error.
+/// Runs `core` on `transport` until it is done, `stop` is set, or an error; the messages of
+/// another run it dropped are logged when it ends, however it ends.
 pub fn run<T: Transport, C: ActorCore<T::Belief>>(
     transport: &mut T,
     core: &mut C,
@@ -265,6 +312,25 @@ pub fn run<T: Transport, C: ActorCore<T::Belief>>(
     let actor = core.actor();
     let span = tracing::info_span!("actor", name = actor.name());
     let _entered = span.enter();
+    let mut drops = OtherRunDrops::default();
+    let ended = run_counting(transport, core, stop, settings, &mut drops);
+    if drops.total() > 0 {
+        tracing::warn!(
+            dropped = drops.total(),
+            "ended: messages of another run were dropped"
+        );
+    }
+    ended
+}
+
+fn run_counting<T: Transport, C: ActorCore<T::Belief>>(
+    transport: &mut T,
+    core: &mut C,
+    stop: &AtomicBool,
+    settings: ShellSettings,
+    drops: &mut OtherRunDrops,
+) -> Result<Ended, ActorError> {
+    let actor = core.actor();
     for &stream in core.subscriptions() {
         transport.subscribe(stream)?;
     }
@@ -300,7 +366,7 @@ pub fn run<T: Transport, C: ActorCore<T::Belief>>(
         if time.now() >= next_beat {
             next_beat = beat(transport)?;
         }
-        if !wake.is_timeout() && wake_once(transport, core, wake, &time)? == Flow::Done {
+        if !wake.is_timeout() && wake_counting(transport, core, wake, &time, drops)? == Flow::Done {
             tracing::info!("done");
             return Ok(Ended::Done);
         }
@@ -312,3 +378,7 @@ pub fn run<T: Transport, C: ActorCore<T::Belief>>(
         }
     }
 }
+
+#[cfg(test)]
+#[path = "shell_tests.rs"]
+mod tests;

@@ -5,7 +5,9 @@
 //! disabled (the actor handles SIGTERM itself); waits block in the WaitSet with a deadline and
 //! consume every notification in the callback, so nothing spins; publishers service "subscriber
 //! connected" events whenever they wait, handing late subscribers their history sample; every
-//! send is followed by a notification on the stream's `ready` event service.
+//! send is followed by a notification on the stream's `ready` event service. Before its node,
+//! an endpoint makes this user's iceoryx2 root private (refusing one another user owns); after
+//! it, the run's shared memory is `0600` ([`services::restrict_run_segments`]).
 //!
 //! A sample is delivered into the subscriber's queue at `send`, but the subscriber maps the
 //! publisher's memory only when it next receives or waits: samples of a publisher that is gone
@@ -216,6 +218,7 @@ impl Iceoryx2Transport {
         options: Iceoryx2Options,
     ) -> Result<Self, TransportError> {
         let cfg = iceoryx_config(prefix)?;
+        crate::store::private::private_dir(&services::ipc_root())?;
         let name = NodeName::new(actor).map_err(ServiceError::ipc(IpcOp::CreateNode, actor))?;
         let node = NodeBuilder::new()
             .name(&name)
@@ -223,6 +226,8 @@ impl Iceoryx2Transport {
             .signal_handling_mode(SignalHandlingMode::Disabled)
             .create::<Ipc>()
             .map_err(ServiceError::ipc(IpcOp::CreateNode, actor))?;
+        // The first node of a prefix creates its world-writable node counter.
+        services::restrict_run_segments(prefix)?;
         let waitset = WaitSetBuilder::new()
             .signal_handling_mode(SignalHandlingMode::Disabled)
             .create::<Ipc>()

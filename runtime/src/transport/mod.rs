@@ -60,6 +60,12 @@ pub enum TransportError {
     /// Another endpoint panicked while holding the in-process bus.
     #[error("the in-process bus was poisoned by a panicking endpoint")]
     Poisoned,
+    /// The iceoryx2 root cannot be made private to this user (e.g. another user owns it).
+    #[error("iceoryx2 root: {0}")]
+    PrivateRoot(#[from] crate::store::private::PrivateError),
+    /// The run's shared memory could not be made private to this user.
+    #[error("making the run's shared memory private: {0}")]
+    PrivateSegments(#[from] crate::wire::services::RunFilesError),
 }
 
 impl TransportError {

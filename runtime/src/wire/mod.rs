@@ -39,6 +39,7 @@ pub mod arena;
 pub mod codec;
 pub mod frames;
 pub mod messages;
+pub mod run_files;
 pub mod services;
 
 use std::fmt;

@@ -14,6 +14,8 @@
 //! defaults or a config file); [`iceoryx_config`] gives every run prefix its own file prefix
 //! (`/dev/shm/rb_<prefix>_*`) under a short root path, so parallel runs and tests cannot see each
 //! other's data.
+//!
+//! Privacy: the root is per user and the run's files are private to it ([`super::run_files`]).
 
 use std::fmt;
 use std::sync::atomic::{AtomicU32, Ordering};
@@ -25,10 +27,11 @@ use iceoryx2::service::builder::publish_subscribe::Builder as PubSubBuilder;
 use iceoryx2::service::port_factory::event::PortFactory as EventFactory;
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFactory;
 
+pub use super::run_files::{
+    IPC_ROOT_BASE, RunFilesError, ipc_root, ipc_root_of, remove_run_files, remove_stale_runs,
+    restrict_run_segments, run_files,
+};
 use super::{BeliefHeader, Frame, PayloadKind, Stream, WrongPayload};
-
-/// Root of iceoryx2's node and service files (short: Unix socket paths are limited).
-pub const IPC_ROOT: &str = "/tmp/robrl-iox2/";
 
 /// Initial loan size of a control publisher in bytes; larger messages grow it (power of two).
 pub const CONTROL_INITIAL_BYTES: usize = 256;
@@ -194,109 +197,28 @@ impl fmt::Display for RunPrefix {
     }
 }
 
-/// An explicit iceoryx2 config for `prefix`: its own file prefix, the short [`IPC_ROOT`], and
-/// dead-node cleanup when nodes come and go (so a respawned actor finds free ports).
+/// An explicit iceoryx2 config for `prefix`: its own file prefix, this user's short
+/// [`ipc_root`], and dead-node cleanup when nodes come and go (so a respawned actor finds free
+/// ports).
 pub fn iceoryx_config(prefix: &RunPrefix) -> Result<Config, ServiceError> {
+    iceoryx_config_at(prefix, &ipc_root())
+}
+
+/// [`iceoryx_config`] with the iceoryx2 root `root` (the test probe of `tests/privacy.rs` points
+/// it at another user's root).
+pub fn iceoryx_config_at(
+    prefix: &RunPrefix,
+    root: &std::path::Path,
+) -> Result<Config, ServiceError> {
     let mut cfg = Config::default();
     cfg.global.prefix = FileName::new(prefix.file_prefix().as_bytes())
         .map_err(ServiceError::ipc(IpcOp::Config, "global.prefix"))?;
-    let root =
-        Path::new(IPC_ROOT.as_bytes()).map_err(ServiceError::ipc(IpcOp::Config, IPC_ROOT))?;
+    let text = root.to_string_lossy();
+    let root = Path::new(text.as_bytes()).map_err(ServiceError::ipc(IpcOp::Config, &text))?;
     cfg.global.set_root_path(&root);
     cfg.global.node.cleanup_dead_nodes_on_creation = true;
     cfg.global.node.cleanup_dead_nodes_on_destruction = true;
     Ok(cfg)
-}
-
-/// Removes every file of the run `prefix` under `/dev/shm` and [`IPC_ROOT`]; returns how many.
-///
-/// iceoryx2 removes its services and nodes itself when the last port goes, but keeps one small
-/// per-prefix segment (`*.global_mgmt`, a node counter) for the life of the machine. Call this
-/// only when no process of the run is alive (the supervisor after its last child exited and its
-/// own endpoint was dropped, a test at its end); it also clears files left by crashed processes.
-pub fn remove_run_files(prefix: &RunPrefix) -> std::io::Result<usize> {
-    let file_prefix = prefix.file_prefix();
-    let mut removed = 0;
-    for dir in run_dirs() {
-        for path in files_under(&dir)? {
-            let ours = path
-                .file_name()
-                .is_some_and(|n| n.to_string_lossy().starts_with(&file_prefix));
-            if ours {
-                std::fs::remove_file(&path)?;
-                removed += 1;
-            }
-        }
-    }
-    Ok(removed)
-}
-
-/// Removes the files of every run of `tag` (prefixes made by [`RunPrefix::unique`]) whose
-/// process is gone: what a killed `robrl up` leaves behind. Files of live runs (their pid has
-/// a `/proc` entry) are kept. Returns how many files were removed.
-pub fn remove_stale_runs(tag: &str) -> std::io::Result<usize> {
-    let start = format!("rb_{tag}-");
-    let mut removed = 0;
-    for dir in run_dirs() {
-        for path in files_under(&dir)? {
-            let Some(name) = path.file_name().map(|n| n.to_string_lossy().into_owned()) else {
-                continue;
-            };
-            let Some(rest) = name.strip_prefix(&start) else {
-                continue;
-            };
-            let pid = rest.split('-').next().and_then(|p| p.parse::<u32>().ok());
-            let alive =
-                pid.is_some_and(|pid| std::path::Path::new(&format!("/proc/{pid}")).exists());
-            if pid.is_some() && !alive {
-                match std::fs::remove_file(&path) {
-                    Ok(()) => removed += 1,
-                    Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
-                    Err(e) => return Err(e),
-                }
-            }
-        }
-    }
-    Ok(removed)
-}
-
-/// Files of the run `prefix` that exist now (see [`remove_run_files`]).
-pub fn run_files(prefix: &RunPrefix) -> std::io::Result<Vec<std::path::PathBuf>> {
-    let file_prefix = prefix.file_prefix();
-    let mut found = Vec::new();
-    for dir in run_dirs() {
-        found.extend(files_under(&dir)?.into_iter().filter(|p| {
-            p.file_name()
-                .is_some_and(|n| n.to_string_lossy().starts_with(&file_prefix))
-        }));
-    }
-    Ok(found)
-}
-
-fn run_dirs() -> [std::path::PathBuf; 2] {
-    ["/dev/shm".into(), IPC_ROOT.into()]
-}
-
-/// Every file below `dir` (none if `dir` does not exist).
-fn files_under(dir: &std::path::Path) -> std::io::Result<Vec<std::path::PathBuf>> {
-    let mut files = Vec::new();
-    let mut dirs = vec![dir.to_path_buf()];
-    while let Some(dir) = dirs.pop() {
-        let entries = match std::fs::read_dir(&dir) {
-            Ok(entries) => entries,
-            Err(e) if e.kind() == std::io::ErrorKind::NotFound => continue,
-            Err(e) => return Err(e),
-        };
-        for entry in entries {
-            let entry = entry?;
-            if entry.file_type()?.is_dir() {
-                dirs.push(entry.path());
-            } else {
-                files.push(entry.path());
-            }
-        }
-    }
-    Ok(files)
 }
 
 /// Quality of service of a stream. Shared memory a publisher preallocates, in samples:

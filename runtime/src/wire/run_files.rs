@@ -1,0 +1,200 @@
+//! The files of a run outside its output directory, and who may touch them: the per-user
+//! iceoryx2 root and the run's shared memory under `/dev/shm`
+//! ([threat model](../../docs/threat-model.md)).
+//!
+//! Guarantees:
+//! - The iceoryx2 root is per user ([`ipc_root`]: `/tmp/robrl-iox2-<uid>/`, at most 27
+//!   characters, well under the Unix socket path limit); the transport makes it private before
+//!   its first node (`store::private`), so runs of different users never share a directory.
+//! - iceoryx2 creates its segments `0600` except one per-prefix node counter (`*.global_mgmt`)
+//!   it makes world-writable; [`restrict_run_segments`] takes it back to `0600`.
+//! - Files of a run are only ever removed by their owner: [`remove_stale_runs`] skips another
+//!   user's files, and a file that cannot be removed or changed is reported naming its path, and
+//!   its owner when that is another user ([`RunFilesError`]), never as a bare errno.
+
+use super::services::RunPrefix;
+
+/// Start of every user's iceoryx2 root ([`ipc_root`]): short, as Unix socket paths are limited.
+pub const IPC_ROOT_BASE: &str = "/tmp/robrl-iox2-";
+
+/// The iceoryx2 root of the user `uid`: `/tmp/robrl-iox2-<uid>/` (at most 27 characters).
+pub fn ipc_root_of(uid: u32) -> std::path::PathBuf {
+    format!("{IPC_ROOT_BASE}{uid}/").into()
+}
+
+/// This process's iceoryx2 root: [`ipc_root_of`] its effective uid, so runs of different users
+/// never share a directory (and one user cannot squat another's: the transport refuses a root
+/// another user owns).
+pub fn ipc_root() -> std::path::PathBuf {
+    ipc_root_of(nix::unistd::geteuid().as_raw())
+}
+
+/// A file of a run that could not be listed, removed or made private.
+#[derive(Debug, thiserror::Error)]
+pub enum RunFilesError {
+    /// The file belongs to another user: only they (or root) may remove or change it.
+    #[error(
+        "{}: owned by uid {owner}, not by this user (uid {me}): {source}",
+        path.display()
+    )]
+    Foreign {
+        /// The file.
+        path: std::path::PathBuf,
+        /// Its owner.
+        owner: u32,
+        /// This process's effective uid.
+        me: u32,
+        /// What the system said.
+        #[source]
+        source: std::io::Error,
+    },
+    /// Any other failure on `path`.
+    #[error("{}: {source}", path.display())]
+    Io {
+        /// The file or directory.
+        path: std::path::PathBuf,
+        /// What the system said.
+        #[source]
+        source: std::io::Error,
+    },
+}
+
+impl RunFilesError {
+    /// The error of `source` on `path`, naming the owner when it is another user.
+    fn on(path: &std::path::Path, source: std::io::Error) -> Self {
+        use std::os::unix::fs::MetadataExt;
+        let me = nix::unistd::geteuid().as_raw();
+        match std::fs::symlink_metadata(path) {
+            Ok(meta) if meta.uid() != me => Self::Foreign {
+                path: path.to_path_buf(),
+                owner: meta.uid(),
+                me,
+                source,
+            },
+            _ => Self::Io {
+                path: path.to_path_buf(),
+                source,
+            },
+        }
+    }
+}
+
+/// Removes every file of the run `prefix` under `/dev/shm` and [`ipc_root`]; returns how many.
+///
+/// iceoryx2 removes its services and nodes itself when the last port goes, but keeps one small
+/// per-prefix segment (`*.global_mgmt`, a node counter) for the life of the machine. Call this
+/// only when no process of the run is alive (the supervisor after its last child exited and its
+/// own endpoint was dropped, a test at its end); it also clears files left by crashed processes.
+/// A file that cannot be removed fails the call naming its path (and its owner, when another
+/// user squatted a name of the run).
+pub fn remove_run_files(prefix: &RunPrefix) -> Result<usize, RunFilesError> {
+    let mut removed = 0;
+    for path in run_files(prefix)? {
+        match std::fs::remove_file(&path) {
+            Ok(()) => removed += 1,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+            Err(e) => return Err(RunFilesError::on(&path, e)),
+        }
+    }
+    Ok(removed)
+}
+
+/// Removes this user's files of every run of `tag` (prefixes made by [`RunPrefix::unique`])
+/// whose process is gone: what a killed `robrl up` leaves behind. Files of live runs (their pid
+/// has a `/proc` entry) are kept, and so are other users' files (theirs to remove: a run of
+/// another user is none of this one's business). Returns how many files were removed.
+pub fn remove_stale_runs(tag: &str) -> Result<usize, RunFilesError> {
+    use std::os::unix::fs::MetadataExt;
+    let start = format!("rb_{tag}-");
+    let me = nix::unistd::geteuid().as_raw();
+    let mut removed = 0;
+    for dir in run_dirs() {
+        for path in files_under(&dir)? {
+            let Some(name) = path.file_name().map(|n| n.to_string_lossy().into_owned()) else {
+                continue;
+            };
+            let Some(rest) = name.strip_prefix(&start) else {
+                continue;
+            };
+            let pid = rest.split('-').next().and_then(|p| p.parse::<u32>().ok());
+            let alive =
+                pid.is_some_and(|pid| std::path::Path::new(&format!("/proc/{pid}")).exists());
+            let ours = std::fs::symlink_metadata(&path).is_ok_and(|m| m.uid() == me);
+            if pid.is_some() && !alive && ours {
+                match std::fs::remove_file(&path) {
+                    Ok(()) => removed += 1,
+                    Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+                    Err(e) => return Err(RunFilesError::on(&path, e)),
+                }
+            }
+        }
+    }
+    Ok(removed)
+}
+
+/// Takes group and other permissions off this user's shared-memory files of the run `prefix`
+/// (iceoryx2 makes its per-prefix node counter, `*.global_mgmt`, world-writable); returns how
+/// many files changed. The processes of the run are all of this user, so nothing they open is
+/// lost.
+pub fn restrict_run_segments(prefix: &RunPrefix) -> Result<usize, RunFilesError> {
+    use std::os::unix::fs::{MetadataExt, PermissionsExt};
+    let me = nix::unistd::geteuid().as_raw();
+    let mut changed = 0;
+    for path in run_files(prefix)? {
+        let meta = match std::fs::symlink_metadata(&path) {
+            Ok(meta) => meta,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => continue,
+            Err(e) => return Err(RunFilesError::on(&path, e)),
+        };
+        let mode = meta.mode() & 0o7777;
+        if meta.is_file() && meta.uid() == me && mode & 0o077 != 0 {
+            std::fs::set_permissions(&path, std::fs::Permissions::from_mode(mode & !0o077))
+                .map_err(|e| RunFilesError::on(&path, e))?;
+            changed += 1;
+        }
+    }
+    Ok(changed)
+}
+
+/// Files of the run `prefix` that exist now (see [`remove_run_files`]).
+pub fn run_files(prefix: &RunPrefix) -> Result<Vec<std::path::PathBuf>, RunFilesError> {
+    let file_prefix = prefix.file_prefix();
+    let mut found = Vec::new();
+    for dir in run_dirs() {
+        found.extend(files_under(&dir)?.into_iter().filter(|p| {
+            p.file_name()
+                .is_some_and(|n| n.to_string_lossy().starts_with(&file_prefix))
+        }));
+    }
+    Ok(found)
+}
+
+fn run_dirs() -> [std::path::PathBuf; 2] {
+    ["/dev/shm".into(), ipc_root()]
+}
+
+/// Every file below `dir` (none if `dir` does not exist).
+fn files_under(dir: &std::path::Path) -> Result<Vec<std::path::PathBuf>, RunFilesError> {
+    let mut files = Vec::new();
+    let mut dirs = vec![dir.to_path_buf()];
+    while let Some(dir) = dirs.pop() {
+        let entries = match std::fs::read_dir(&dir) {
+            Ok(entries) => entries,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => continue,
+            Err(e) => return Err(RunFilesError::on(&dir, e)),
+        };
+        for entry in entries {
+            let entry = entry.map_err(|e| RunFilesError::on(&dir, e))?;
+            let is_dir = entry
+                .file_type()
+                .map_err(|e| RunFilesError::on(&entry.path(), e))?
+                .is_dir();
+            if is_dir {
+                dirs.push(entry.path());
+            } else {
+                files.push(entry.path());
+            }
+        }
+    }
+    Ok(files)
+}
