@@ -69,7 +69,7 @@ fn the_harness_counts_messages_of_another_run_and_hands_over_the_others() {
         request(7, 2),
         request(OURS, 3),
     ]
-    .map(|r| Msg::StepRequest(r));
+    .map(Msg::StepRequest);
     let (_, sent): (Flow, Vec<Sent>) = h.messages::<NoBelief>(inputs).expect("handles");
     assert!(sent.is_empty());
     assert_eq!(h.core.steps, [0, 3]);

@@ -30,7 +30,7 @@ const OTHERS_BITS: u32 = 0o077;
 pub enum PrivateError {
     /// Owned by someone else: taking it would share the run with them.
     #[error(
-        "{}: owned by uid {owner}, not by this user (uid {me}); refusing to use it (remove it, or choose another path)",
+        "{}: owned by uid {owner}, not by this user (uid {me}); refusing to use it",
         path.display()
     )]
     Foreign {
@@ -248,7 +248,7 @@ mod tests {
         assert_eq!(
             e.to_string(),
             format!(
-                "{}: owned by uid 65534, not by this user (uid 0); refusing to use it (remove it, or choose another path)",
+                "{}: owned by uid 65534, not by this user (uid 0); refusing to use it",
                 dir.display()
             )
         );

@@ -104,12 +104,17 @@ pub fn remove_run_files(prefix: &RunPrefix) -> Result<usize, RunFilesError> {
 /// has a `/proc` entry) are kept, and so are other users' files (theirs to remove: a run of
 /// another user is none of this one's business). Returns how many files were removed.
 pub fn remove_stale_runs(tag: &str) -> Result<usize, RunFilesError> {
+    remove_stale_runs_in(&run_dirs(), tag)
+}
+
+/// [`remove_stale_runs`] in `dirs`.
+fn remove_stale_runs_in(dirs: &[std::path::PathBuf], tag: &str) -> Result<usize, RunFilesError> {
     use std::os::unix::fs::MetadataExt;
     let start = format!("rb_{tag}-");
     let me = nix::unistd::geteuid().as_raw();
     let mut removed = 0;
-    for dir in run_dirs() {
-        for path in files_under(&dir)? {
+    for dir in dirs {
+        for path in files_under(dir)? {
             let Some(name) = path.file_name().map(|n| n.to_string_lossy().into_owned()) else {
                 continue;
             };
@@ -197,4 +202,70 @@ fn files_under(dir: &std::path::Path) -> Result<Vec<std::path::PathBuf>, RunFile
         }
     }
     Ok(files)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_root_is_per_user_and_short() {
+        assert_eq!(ipc_root_of(0).to_string_lossy(), "/tmp/robrl-iox2-0/");
+        assert!(ipc_root_of(u32::MAX).to_string_lossy().len() <= 27);
+        assert_ne!(ipc_root_of(1000), ipc_root_of(1001));
+    }
+
+    #[test]
+    fn stale_files_of_this_user_go_and_every_other_file_stays() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let dead = (1_000_000..4_194_304u32)
+            .rev()
+            .find(|pid| !std::path::Path::new(&format!("/proc/{pid}")).exists())
+            .expect("a free pid");
+        let file = |name: String| {
+            let path = dir.path().join(name);
+            std::fs::write(&path, b"x").expect("writes");
+            path
+        };
+        let stale = file(format!("rb_t-{dead}-0-0_node"));
+        let alive = file(format!("rb_t-{}-0-0_node", std::process::id()));
+        let other_tag = file(format!("rb_u-{dead}-0-0_node"));
+        let foreign = nix::unistd::geteuid().is_root().then(|| {
+            let path = file(format!("rb_t-{dead}-1-0_node"));
+            std::os::unix::fs::chown(&path, Some(65532), Some(65532)).expect("chown");
+            path
+        });
+        let removed = remove_stale_runs_in(&[dir.path().to_path_buf()], "t").expect("removes");
+        assert_eq!(removed, 1);
+        assert!(!stale.exists());
+        assert!(alive.exists() && other_tag.exists());
+        if let Some(foreign) = foreign {
+            assert!(foreign.exists(), "another user's stale file is theirs");
+        }
+    }
+
+    #[test]
+    fn a_failure_names_the_path_and_another_owner() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let path = dir.path().join("rb_x_segment");
+        std::fs::write(&path, b"x").expect("writes");
+        let denied = || std::io::Error::from(std::io::ErrorKind::PermissionDenied);
+        let ours = RunFilesError::on(&path, denied());
+        assert_eq!(
+            ours.to_string(),
+            format!("{}: {}", path.display(), denied())
+        );
+        if nix::unistd::geteuid().is_root() {
+            std::os::unix::fs::chown(&path, Some(65532), Some(65532)).expect("chown");
+            let theirs = RunFilesError::on(&path, denied());
+            assert_eq!(
+                theirs.to_string(),
+                format!(
+                    "{}: owned by uid 65532, not by this user (uid 0): {}",
+                    path.display(),
+                    denied()
+                )
+            );
+        }
+    }
 }

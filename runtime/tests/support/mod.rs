@@ -290,7 +290,7 @@ pub fn actors_of(out: &Path) -> Vec<(u32, String)> {
     found
 }
 
-/// Whether the tests run as root (mounting a small tmpfs needs it).
+/// Whether the tests run as root (mounting a small tmpfs, or acting as another user, needs it).
 pub fn is_root() -> bool {
     std::fs::read_to_string("/proc/self/status")
         .ok()
@@ -300,4 +300,16 @@ pub fn is_root() -> bool {
                 .map(|l| l.split_whitespace().nth(1) == Some("0"))
         })
         .unwrap_or(false)
+}
+
+/// `program` run as the user and group `uid`, without supplementary groups (util-linux
+/// `setpriv`; the uid needs no entry in /etc/passwd).
+pub fn as_user(uid: u32, program: impl AsRef<std::ffi::OsStr>) -> Command {
+    let mut command = Command::new("setpriv");
+    command
+        .arg(format!("--reuid={uid}"))
+        .arg(format!("--regid={uid}"))
+        .arg("--clear-groups")
+        .arg(program);
+    command
 }
