@@ -17,9 +17,6 @@ use crate::support::{
     processes_naming, returns, robrl,
 };
 
-/// Root of iceoryx2's node and service files (`wire::services::IPC_ROOT`).
-const IPC_ROOT: &str = robrl_runtime::wire::services::IPC_ROOT;
-
 /// How long an interrupted `robrl up` and its actors may take to be gone.
 const GONE_WITHIN: Duration = Duration::from_secs(30);
 
@@ -346,7 +343,11 @@ pub fn assert_no_process_left(out: &Path, what: &str) {
 pub fn run_files_of(pid: u32) -> Vec<PathBuf> {
     let start = format!("rb_up-{pid}-");
     let mut found = Vec::new();
-    let mut dirs = vec![PathBuf::from("/dev/shm"), PathBuf::from(IPC_ROOT)];
+    // This user's iceoryx2 root (`wire::services::ipc_root`).
+    let mut dirs = vec![
+        PathBuf::from("/dev/shm"),
+        robrl_runtime::wire::services::ipc_root(),
+    ];
     while let Some(dir) = dirs.pop() {
         let Ok(entries) = std::fs::read_dir(&dir) else {
             continue;
