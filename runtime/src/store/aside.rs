@@ -5,6 +5,9 @@
 //! wall-clock time in nanoseconds, the process id and a counter, and it is claimed with an
 //! operation that fails if the name exists (`O_EXCL` for a copy, `link(2)` for a move), trying
 //! the next counter then. The directory is synced afterwards, so the new name survives a crash.
+//! A copy is made once per content: when a copy with the same tag and the same bytes is already
+//! there (a damaged journal met again by every restart), that one is returned and nothing new is
+//! written, so retries never fill the disk with copies.
 
 use std::fs::{File, OpenOptions};
 use std::io::{self, ErrorKind};
@@ -16,8 +19,12 @@ const ATTEMPTS: u64 = 1000;
 
 static COUNTER: AtomicU64 = AtomicU64::new(0);
 
-/// Copies `path` to a new name beside it tagged `tag`; the original is left untouched.
+/// Copies `path` to a new name beside it tagged `tag` (or returns the copy tagged `tag` that
+/// already holds the same bytes); the original is left untouched.
 pub fn copy_aside(path: &Path, tag: &str) -> io::Result<PathBuf> {
+    if let Some(copy) = identical_copy(path, tag)? {
+        return Ok(copy);
+    }
     claim(path, tag, |to| {
         let mut target = OpenOptions::new().write(true).create_new(true).open(to)?;
         let mut source = File::open(path)?;
@@ -32,6 +39,34 @@ pub fn move_aside(path: &Path, tag: &str) -> io::Result<PathBuf> {
     std::fs::remove_file(path)?;
     sync_parent(path)?;
     Ok(to)
+}
+
+/// A copy of `path` tagged `tag` beside it with the same bytes, if there is one.
+fn identical_copy(path: &Path, tag: &str) -> io::Result<Option<PathBuf>> {
+    let (Some(dir), Some(stem)) = (path.parent(), path.file_stem()) else {
+        return Ok(None);
+    };
+    let dir = if dir.as_os_str().is_empty() {
+        Path::new(".")
+    } else {
+        dir
+    };
+    let prefix = format!("{}.{tag}-", stem.to_string_lossy());
+    let content = std::fs::read(path)?;
+    for entry in std::fs::read_dir(dir)?.flatten() {
+        let candidate = entry.path();
+        let named = candidate
+            .file_name()
+            .is_some_and(|n| n.to_string_lossy().starts_with(&prefix))
+            && candidate.extension() == path.extension();
+        let same_size = entry
+            .metadata()
+            .is_ok_and(|m| m.is_file() && m.len() == content.len() as u64);
+        if named && same_size && std::fs::read(&candidate).is_ok_and(|b| b == content) {
+            return Ok(Some(candidate));
+        }
+    }
+    Ok(None)
 }
 
 /// Runs `create` on fresh names until one does not exist yet.
@@ -110,6 +145,25 @@ mod tests {
             .flat_map(|(c, m, _)| [c.clone(), m.clone()])
             .collect();
         assert_eq!(names.len(), 10);
+    }
+
+    #[test]
+    fn the_same_damage_met_again_is_copied_once_and_new_damage_gets_its_own_copy() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let path = dir.path().join("journal.bin");
+        std::fs::write(&path, b"damaged once").expect("writes");
+        let first = copy_aside(&path, "damaged").expect("copies");
+        let again = copy_aside(&path, "damaged").expect("copies");
+        assert_eq!(first, again, "the retry finds the copy already there");
+        let other_tag = copy_aside(&path, "interrupted").expect("copies");
+        assert_ne!(other_tag, first);
+        std::fs::write(&path, b"damaged twice").expect("writes");
+        let second = copy_aside(&path, "damaged").expect("copies");
+        assert_ne!(second, first);
+        assert_eq!(std::fs::read(&first).expect("kept"), b"damaged once");
+        assert_eq!(std::fs::read(&second).expect("kept"), b"damaged twice");
+        let files = std::fs::read_dir(dir.path()).expect("lists").count();
+        assert_eq!(files, 4, "the journal and three copies");
     }
 
     #[test]
