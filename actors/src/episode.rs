@@ -88,6 +88,35 @@ pub enum BookError {
     Complete(u64),
 }
 
+/// A book read back from elsewhere (a snapshot) that does not fit the run.
+#[derive(Clone, Copy, Debug, PartialEq, thiserror::Error)]
+pub enum BookMismatch {
+    /// Another run seed.
+    #[error("a book of run seed {found}, expected {expected}")]
+    RunSeed {
+        /// The book's.
+        found: u64,
+        /// The run's.
+        expected: u64,
+    },
+    /// Another horizon or discount.
+    #[error("a book of horizon {horizon} and discount {discount}, not the domain's")]
+    Domain {
+        /// The book's horizon.
+        horizon: usize,
+        /// The book's discount.
+        discount: f64,
+    },
+    /// A cursor that disagrees with the rewards and returns held.
+    #[error("a book at episode {episode} step {step} whose rewards or returns disagree")]
+    Inconsistent {
+        /// Its episode.
+        episode: u64,
+        /// Its step.
+        step: u64,
+    },
+}
+
 /// The episode bookkeeping of one run of `episodes` episodes.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct EpisodeBook {
@@ -157,6 +186,47 @@ impl EpisodeBook {
     /// The episodes of the run.
     pub fn episodes(&self) -> u64 {
         self.episodes
+    }
+
+    /// The same book for a run of `episodes` episodes (a finished run continued for more).
+    pub fn with_episodes(mut self, episodes: u64) -> Self {
+        self.episodes = episodes;
+        self
+    }
+
+    /// Checks that this book (read back from a snapshot) belongs to a run seeded by `run_seed`
+    /// with this `horizon` and `discount`, and is consistent with itself: the step awaited is
+    /// within the horizon, one reward is held per step taken in the episode, one return per
+    /// episode ended.
+    pub fn check(&self, run_seed: u64, horizon: usize, discount: f64) -> Result<(), BookMismatch> {
+        if self.run_seed != run_seed {
+            return Err(BookMismatch::RunSeed {
+                found: self.run_seed,
+                expected: run_seed,
+            });
+        }
+        if self.horizon != horizon || self.discount.to_bits() != discount.to_bits() {
+            return Err(BookMismatch::Domain {
+                horizon: self.horizon,
+                discount: self.discount,
+            });
+        }
+        let steps_ok = (self.at.step as usize) < horizon.max(1)
+            && self.rewards.len() as u64 == self.at.step
+            && self.returns.len() as u64 == self.at.episode;
+        if !steps_ok
+            || self
+                .rewards
+                .iter()
+                .chain(&self.returns)
+                .any(|v| !v.is_finite())
+        {
+            return Err(BookMismatch::Inconsistent {
+                episode: self.at.episode,
+                step: self.at.step,
+            });
+        }
+        Ok(())
     }
 
     /// Records the awaited step and says what follows it.

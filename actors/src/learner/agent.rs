@@ -56,6 +56,12 @@ impl<D: FactoredPomdp> BeliefTracker<D> {
         &self.model
     }
 
+    /// Takes `belief` as the current one (a learner restored from a snapshot); a later
+    /// [`Self::begin_episode`] resets its states instead of drawing from the prior.
+    pub fn restore(&mut self, belief: Belief) {
+        self.belief = Some(belief);
+    }
+
     /// An episode starts: the first draws the initial belief from the prior (seeded by
     /// `(run, episode, 0, EpisodeStart)`), later ones reset the particle states to `s0`.
     pub fn begin_episode(&mut self, run_seed: u64, episode: u64) -> &Belief {

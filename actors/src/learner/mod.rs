@@ -5,6 +5,7 @@
 pub mod agent;
 pub mod belief;
 pub mod digest;
+pub mod image;
 pub mod mlp;
 pub mod model;
 pub mod online;
@@ -13,6 +14,7 @@ pub mod sets;
 pub mod variant;
 
 pub use belief::{Belief, BeliefSettings, Evidence, UpdateStats};
+pub use image::{ImageError, LearnerImage, ParticleImage};
 pub use model::{BaModel, BaState, NetsRef, ParticleNets};
 pub use online::{LearnerCore, StepReport};
 pub use sets::{BeliefSets, BeliefView, SetModel, SetState, plan_on};

@@ -10,11 +10,15 @@
 //!   update seeded by that step's `(run, episode, step, Belief)`.
 //! - Replaying the same steps into a fresh learner gives the same belief: the learner is a pure
 //!   function of the prior, the settings and the steps.
+//! - [`LearnerCore::image`] and [`LearnerCore::restore`] round-trip: a learner restored from the
+//!   image of another after step `n`, then given steps `n+1..`, ends exactly where the other
+//!   does given them (same belief digest, same returns).
 
 use robrl_domains::{Action, FactoredPomdp, FeatureVec};
 
 use super::agent::BeliefTracker;
 use super::belief::{Belief, BeliefSettings, UpdateStats};
+use super::image::{ImageError, ImageFit, LearnerImage};
 use super::prior::PriorEnsemble;
 use crate::episode::{AfterStep, BookError, Cursor, EpisodeBook, EpisodeSummary, StepResult};
 
@@ -53,6 +57,52 @@ impl<D: FactoredPomdp> LearnerCore<D> {
             book,
             run_seed,
         }
+    }
+
+    /// The learner of [`Self::new`]'s run, restored from `image` (taken after some step of the
+    /// same run, or of the same run with fewer episodes: the book takes `episodes`), checked
+    /// against the run first. At an episode's start the particle states are at their `s0`.
+    pub fn restore(
+        domain: D,
+        prior: &PriorEnsemble,
+        settings: BeliefSettings,
+        run_seed: u64,
+        episodes: u64,
+        image: &LearnerImage,
+    ) -> Result<Self, ImageError> {
+        image
+            .book
+            .check(run_seed, domain.horizon(), domain.discount())?;
+        let at = image.book.cursor();
+        if at.episode > episodes || (at.episode == episodes && at.step > 0) {
+            return Err(ImageError::BeyondRun {
+                episode: at.episode,
+                episodes,
+            });
+        }
+        image.check(&ImageFit {
+            particles: settings.particles,
+            transition: &prior.header.transition_shape,
+            observation: &prior.header.observation_shape,
+            schema: domain.state_schema(),
+        })?;
+        let belief = image.belief()?;
+        let book = image.book.clone().with_episodes(episodes);
+        let mut tracker = BeliefTracker::new(domain, prior, settings);
+        tracker.restore(belief);
+        if at.step == 0 && !book.complete() {
+            tracker.begin_episode(run_seed, at.episode);
+        }
+        Ok(Self {
+            tracker,
+            book,
+            run_seed,
+        })
+    }
+
+    /// The image of the learner now (no weights copied; see [`LearnerImage`]).
+    pub fn image(&self) -> LearnerImage {
+        LearnerImage::of(self.belief(), &self.book)
     }
 
     /// The step awaited.

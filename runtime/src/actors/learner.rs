@@ -40,6 +40,7 @@ use super::io::{Input, Loan, Msg, Outbox, Time};
 use super::rerequest::StepWatch;
 use super::setup::RunSetup;
 use super::shell::{ActorCore, ActorError, Flow};
+use super::snapshots::SnapshotKeeper;
 use super::timing::{StepTiming, TimingSummary};
 use crate::results::{ExperimentResults, RunResult};
 use crate::store::{Journal, StepRecord};
@@ -103,8 +104,11 @@ pub struct LearnerActor<D: FactoredPomdp> {
     run: u64,
     seed: u64,
     journal: Journal,
-    /// Journal records still to replay (at start, in slices of [`REPLAY_SLICE`]).
+    /// Journal records still to replay (at start, in slices of [`REPLAY_SLICE`]): those after
+    /// the snapshot restored, if one was.
     replay: std::collections::VecDeque<StepRecord>,
+    /// The belief snapshots.
+    snapshots: SnapshotKeeper,
     /// Records replayed so far.
     replayed: usize,
     /// The journal replay began and is not done: inputs are deferred, nothing is asked for.
@@ -139,13 +143,39 @@ impl<D: FactoredPomdp> LearnerActor<D> {
             path: setup.out().to_path_buf(),
             source,
         })?;
-        let (journal, replay, torn) = Journal::open(
-            &setup.out().join("journal.bin"),
-            journal_fingerprint(setup)?,
-        )?;
+        let fingerprint = journal_fingerprint(setup)?;
+        let (journal, records, torn) =
+            Journal::open(&setup.out().join("journal.bin"), fingerprint)?;
         if torn {
             tracing::warn!("the journal had a torn last record: cut off");
         }
+        let mut snapshots = SnapshotKeeper::new(
+            setup.out(),
+            fingerprint,
+            cfg.learner.snapshot_every,
+            &records,
+        );
+        let (seed, episodes) = (cfg.run.seed, cfg.run.episodes);
+        let restored = snapshots.restore(&records, |image| {
+            LearnerCore::restore(
+                domain.clone(),
+                prior,
+                settings.clone(),
+                seed,
+                episodes,
+                image,
+            )
+        });
+        let (core, covered) = match restored {
+            Some(restored) => restored,
+            None => (
+                LearnerCore::new(domain.clone(), prior, settings.clone(), seed, episodes),
+                0,
+            ),
+        };
+        let replay: std::collections::VecDeque<StepRecord> =
+            records.into_iter().skip(covered).collect();
+        snapshots.pending(replay.len() as u64);
         let config = serde_json::json!({
             "runtime": "robrl up",
             "prior": setup.prior_path(&domain).display().to_string(),
@@ -170,11 +200,12 @@ impl<D: FactoredPomdp> LearnerActor<D> {
         Ok(Self {
             horizon: domain.horizon(),
             obs_limits: domain.obs_schema().iter().map(|f| f.cardinality).collect(),
-            core: LearnerCore::new(domain, prior, settings, cfg.run.seed, cfg.run.episodes),
+            core,
             run: setup.run,
             seed: cfg.run.seed,
             journal,
-            replay: replay.into(),
+            replay,
+            snapshots,
             replayed: 0,
             replaying: false,
             deferred: Vec::new(),
@@ -194,6 +225,17 @@ impl<D: FactoredPomdp> LearnerActor<D> {
     /// The run's learner core (belief, cursor, returns).
     pub fn core(&self) -> &LearnerCore<D> {
         &self.core
+    }
+
+    /// Waits for the belief snapshot being written, if any; returns the snapshots written.
+    pub fn settle_snapshots(&mut self) -> u64 {
+        self.snapshots.settle();
+        self.snapshots.written()
+    }
+
+    /// Journal records replayed at start (those after the snapshot restored, if one was).
+    pub fn replayed(&self) -> usize {
+        self.replayed
     }
 
     /// Observations rejected so far.
@@ -290,8 +332,12 @@ impl<D: FactoredPomdp> LearnerActor<D> {
             .map_or(0, |s| received.saturating_sub(s).as_micros() as u64);
         self.watch.settled();
         self.journal.append(&record)?;
+        self.snapshots.journaled(&record);
         let journaled = time.now();
         let report = self.learn(&record)?;
+        if self.snapshots.due(report.ended.is_some()) {
+            self.snapshots.take(self.core.image());
+        }
         let update_us = match report.update {
             Some(_) => time.now().saturating_sub(journaled).as_micros() as u64,
             None => 0,
@@ -405,7 +451,10 @@ impl<D: FactoredPomdp> LearnerActor<D> {
     /// directory fsync). The one place the learner writes results: at every episode end, when
     /// a replay ends, and when the run is complete, so a stop or a crash always leaves the
     /// results of the finished episodes.
-    fn write_results(&self) -> Result<(), ActorError> {
+    fn write_results(&mut self) -> Result<(), ActorError> {
+        if self.core.complete() {
+            self.snapshots.settle();
+        }
         if self.core.returns().is_empty() {
             return Ok(());
         }
@@ -471,6 +520,11 @@ impl<D: FactoredPomdp, B> ActorCore<B> for LearnerActor<D> {
     /// Starts the replay of the journal (in slices, see [`Self::on_tick`]), or asks for the
     /// first step of a new run.
     fn start(&mut self, _: &dyn Time, out: &mut Outbox<LearnerJob>) -> Result<Flow, ActorError> {
+        if self.replay.is_empty() && self.core.complete() {
+            tracing::info!("the snapshot holds the complete run");
+            out.then(LearnerJob::WriteResults);
+            return Ok(Flow::Done);
+        }
         if self.replay.is_empty() {
             out.then(LearnerJob::Request);
             return Ok(Flow::Continue);
@@ -506,6 +560,9 @@ impl<D: FactoredPomdp, B> ActorCore<B> for LearnerActor<D> {
             if self.core.complete() {
                 tracing::info!("the journal holds the complete run");
                 self.replay.clear();
+                if self.snapshots.due(true) {
+                    self.snapshots.take(self.core.image());
+                }
                 self.replaying = false;
                 out.then(LearnerJob::WriteResults);
                 return Ok(Flow::Done);
@@ -525,6 +582,9 @@ impl<D: FactoredPomdp, B> ActorCore<B> for LearnerActor<D> {
             step = at.step,
             "belief rebuilt from the journal"
         );
+        if self.snapshots.due(false) {
+            self.snapshots.take(self.core.image());
+        }
         out.then(LearnerJob::WriteResults);
         out.then(LearnerJob::Request);
         for msg in std::mem::take(&mut self.deferred) {

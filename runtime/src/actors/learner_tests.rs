@@ -349,3 +349,125 @@ fn a_missing_observation_is_asked_for_again_two_seconds_after_the_action() {
     );
     assert_eq!(h.core.re_requests(), 1);
 }
+
+/// Feeds `steps` (episode, step, terminal) to a started learner.
+fn feed(h: &mut Harness<LearnerActor<Otd>>, run_id: u64, steps: &[(u32, u32, bool)]) {
+    for &(episode, step, terminal) in steps {
+        h.messages::<NoBelief>([
+            action(run_id, episode, step),
+            observation(run_id, episode, step, terminal),
+        ])
+        .expect("learns");
+    }
+}
+
+/// A learner started on `r`'s directory, its replay done: (belief digest, returns, records
+/// replayed).
+fn restarted(r: &Run) -> (u64, Vec<f64>, usize) {
+    let mut h = learner(r);
+    if h.start::<NoBelief>().expect("starts").0 == Flow::Busy {
+        assert_eq!(h.tick::<NoBelief>().expect("replays").0, Flow::Continue);
+    }
+    let core = h.core.core();
+    (
+        core.belief().digest(),
+        core.returns().to_vec(),
+        h.core.replayed(),
+    )
+}
+
+fn snapshot_files(r: &Run) -> Vec<std::path::PathBuf> {
+    [
+        crate::store::snapshot::CURRENT,
+        crate::store::snapshot::PREVIOUS,
+    ]
+    .iter()
+    .map(|name| r.setup.out().join(name))
+    .collect()
+}
+
+/// Six steps: episode 0 of four (a snapshot after record 3, every 3, and after record 4, its
+/// end), then two of episode 1 (no snapshot: the tail).
+fn six_steps(r: &Run) -> (u64, Vec<f64>) {
+    let mut h = learner(r);
+    h.start::<NoBelief>().expect("starts");
+    let steps = [
+        (0, 0, false),
+        (0, 1, false),
+        (0, 2, false),
+        (0, 3, true),
+        (1, 0, false),
+        (1, 1, false),
+    ];
+    feed(&mut h, r.setup.run, &steps);
+    assert_eq!(h.core.settle_snapshots(), 2, "after records 3 and 4");
+    let core = h.core.core();
+    (core.belief().digest(), core.returns().to_vec())
+}
+
+fn snapshot_run(tag: &str) -> Run {
+    let mut r = run(tag, 3);
+    r.setup.config.learner.snapshot_every = 3;
+    r
+}
+
+#[test]
+fn a_learner_restored_from_a_snapshot_and_the_tail_equals_a_full_replay() {
+    let r = snapshot_run("learn-snap");
+    let (digest, returns) = six_steps(&r);
+    assert_eq!(returns.len(), 1);
+    let from_snapshot = restarted(&r);
+    assert_eq!(
+        from_snapshot,
+        (digest, returns.clone(), 2),
+        "the snapshot after record 4, then records 5 and 6"
+    );
+    for file in snapshot_files(&r) {
+        std::fs::remove_file(file).expect("removes");
+    }
+    assert_eq!(restarted(&r), (digest, returns, 6), "the whole journal");
+}
+
+#[test]
+fn a_snapshot_beyond_a_rewound_journal_is_passed_over_for_the_older_one() {
+    let r = snapshot_run("learn-snaprew");
+    six_steps(&r);
+    // The journal rewound to its first three records (as a resume's rewind would).
+    let path = r.setup.out().join("journal.bin");
+    let kept = journal(&r)[..3].to_vec();
+    std::fs::remove_file(&path).expect("removes");
+    let fingerprint = journal_fingerprint(&r.setup).expect("fingerprints");
+    let (mut j, _, _) = Journal::open(&path, fingerprint).expect("opens");
+    for record in &kept {
+        j.append(record).expect("appends");
+    }
+    drop(j);
+    let (digest, returns, replayed) = restarted(&r);
+    assert_eq!(replayed, 0, "the older snapshot, after record 3, fits");
+    for file in snapshot_files(&r) {
+        std::fs::remove_file(file).expect("removes");
+    }
+    assert_eq!(restarted(&r), (digest, returns, 3), "as a full replay");
+}
+
+#[test]
+fn a_damaged_snapshot_is_kept_aside_and_the_belief_is_still_exact() {
+    let r = snapshot_run("learn-snapbad");
+    let (digest, returns) = six_steps(&r);
+    let current = &snapshot_files(&r)[0];
+    let mut bytes = std::fs::read(current).expect("reads");
+    let last = bytes.len() - 1;
+    bytes[last] ^= 0x40;
+    std::fs::write(current, &bytes).expect("writes");
+    assert_eq!(
+        restarted(&r),
+        (digest, returns, 3),
+        "the older snapshot (after record 3) and three records"
+    );
+    let aside = std::fs::read_dir(r.setup.out())
+        .expect("lists")
+        .flatten()
+        .filter(|e| e.file_name().to_string_lossy().contains("damaged"))
+        .count();
+    assert_eq!(aside, 1, "the damaged snapshot is kept aside");
+}

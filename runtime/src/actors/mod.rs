@@ -39,6 +39,7 @@ pub mod rerequest;
 pub mod setup;
 pub mod shell;
 pub mod sim_camera;
+pub mod snapshots;
 pub mod timing;
 pub mod world;
 

@@ -10,6 +10,7 @@
 //! | `run.out` | where the run is, not what it learns |
 //! | `run.episodes` | a finished run may be continued for more episodes |
 //! | `learner.prior_cache` | where priors are cached (the prior itself is `learner.prior.*`) |
+//! | `learner.snapshot_every` | how often the belief is saved, not what it is |
 //! | `world.mode`, `world.time_scale` | pacing only (lockstep and realtime see the same steps) |
 //! | `supervisor.*`, `actors.*` | how the processes are run |
 //!
@@ -27,6 +28,7 @@ const NOT_BELIEF: &[&str] = &[
     "run.out",
     "run.episodes",
     "learner.prior_cache",
+    "learner.snapshot_every",
     "world.mode",
     "world.time_scale",
     "supervisor",
@@ -152,6 +154,15 @@ mod tests {
                 .expect("keys")
                 .fingerprint(),
             a.fingerprint()
+        );
+        let with_snapshots = toml.replace("snapshot_every = 50", "snapshot_every = 7");
+        assert_ne!(toml, with_snapshots, "the default has snapshot_every = 50");
+        assert_eq!(
+            BeliefKeys::from_toml(&with_snapshots)
+                .expect("keys")
+                .fingerprint(),
+            a.fingerprint(),
+            "how often the belief is saved does not change it"
         );
     }
 

@@ -85,6 +85,7 @@ pub(crate) struct RawLearner {
     pub particles: u64,
     pub attempts: u64,
     pub prior_cache: PathBuf,
+    pub snapshot_every: u64,
     pub prior: RawPrior,
 }
 
@@ -94,6 +95,7 @@ impl Default for RawLearner {
             particles: 1024,
             attempts: 32,
             prior_cache: "out/priors".into(),
+            snapshot_every: 50,
             prior: RawPrior::default(),
         }
     }

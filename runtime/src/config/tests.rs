@@ -132,6 +132,10 @@ fn bad_values_name_file_line_and_key() {
             "robrl.toml:2: supervisor.progress_timeout_s: must exceed supervisor.heartbeat_timeout_ms (5000), or a hang looks like a stall (got 5 s)",
         ),
         (
+            "[learner]\nsnapshot_every = 0\n",
+            "robrl.toml:2: learner.snapshot_every: must be >= 1 (got 0)",
+        ),
+        (
             "[supervisor]\nprogress_timeout_s = 0\n",
             "robrl.toml:2: supervisor.progress_timeout_s: must be >= 1 (got 0)",
         ),
@@ -369,7 +373,7 @@ fn the_doc_table_has_a_row_for_every_key() {
     let table: toml::Table = config.to_toml().expect("toml").parse().expect("parses");
     let mut all = Vec::new();
     keys("", &table, &mut all);
-    assert_eq!(all.len(), 54, "{all:?}");
+    assert_eq!(all.len(), 55, "{all:?}");
     let doc = include_str!("mod.rs");
     for key in all {
         assert!(

@@ -33,6 +33,8 @@ pub enum Field {
     OnlineLr,
     /// `learner.prior_cache`, `--prior-cache`.
     PriorCache,
+    /// `learner.snapshot_every`.
+    SnapshotEvery,
     /// `learner.prior.epochs`, `--prior-epochs`.
     PriorEpochs,
     /// `learner.prior.samples`, `--prior-samples`.
@@ -93,6 +95,7 @@ impl Field {
             Field::Particles => "learner.particles",
             Field::Attempts => "learner.attempts",
             Field::PriorCache => "learner.prior_cache",
+            Field::SnapshotEvery => "learner.snapshot_every",
             Field::PriorEpochs => "learner.prior.epochs",
             Field::PriorSamples => "learner.prior.samples",
             Field::PriorLr => "learner.prior.lr",

@@ -19,6 +19,7 @@ fn every_field_has_a_key_or_a_flag() {
         Attempts,
         OnlineLr,
         PriorCache,
+        SnapshotEvery,
         PriorEpochs,
         PriorSamples,
         PriorLr,

@@ -9,6 +9,7 @@
 //! | [`lock`] | one run per output directory (`robrl.lock`, `flock(2)`) | at start | released by the kernel when the holder dies |
 //! | [`state_file`] | an actor's small working state (world, controller, perception) | temp file, rename, no fsync | a kill (a power loss falls back on the journal) |
 //! | [`private`] | the output directory and the iceoryx2 root private to the service's user (umask 077, `0700`, owner checked) | at the start of `robrl up` | - |
+//! | [`snapshot`] | the learner's belief snapshots (`belief.snap`, `belief.snap.prev`): the state after journal record `n` | temp file, fsync, rename (two generations), directory fsync | a kill or a power loss (a damaged one is kept aside, the older one or the journal used) |
 //! | [`prior`] | trained prior ensembles, cached by the checksum of their header | [`write_atomic`] with fsync | anything: checked against the wanted header on read |
 //!
 //! Nothing here knows about actors, transports or the supervisor: the store sits below them.
@@ -19,6 +20,7 @@ pub mod journal;
 pub mod lock;
 pub mod prior;
 pub mod private;
+pub mod snapshot;
 pub mod state_file;
 
 pub use aside::{copy_aside, move_aside};

@@ -1,0 +1,245 @@
+//! The image of a learner: everything a [`super::LearnerCore`] holds that decides what it does
+//! next, as plain data, so it can be written to disk (the runtime's belief snapshots) and a
+//! learner rebuilt from it without replaying the steps that led there.
+//!
+//! What it holds: the episodes' bookkeeping ([`EpisodeBook`]: cursor, returns, the running
+//! episode's rewards, simulations and deadline misses), the particles in order (each its state,
+//! its `initial` state and the index of its network set) and the distinct network sets, each
+//! once, in first-use order (particles sharing networks in the belief share one set in the
+//! image). Nothing else of the core decides anything: the model and the settings come from
+//! the prior and the config, the update's randomness from `(run, episode, step)`.
+//!
+//! Guarantees: [`LearnerImage::of`] borrows nothing and copies no weights (the sets are the
+//! belief's own `Arc`s); [`LearnerImage::check`] refuses, with a typed [`ImageError`], an image
+//! whose particle count, set indices, network shapes, state lengths or feature values do not
+//! fit the run, so a learner restored from a checked image never indexes out of bounds.
+
+use std::collections::HashMap;
+use std::sync::Arc;
+
+use robrl_domains::{FeatureSpec, FeatureVec};
+
+use super::belief::{Belief, Particle};
+use super::mlp::MlpShape;
+use super::model::{BaState, ParticleNets};
+use crate::episode::{BookMismatch, EpisodeBook};
+
+/// One particle of an image: its state, its `s0`, and which network set it holds.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ParticleImage {
+    /// Index into [`LearnerImage::sets`].
+    pub set: u32,
+    /// The state features.
+    pub state: FeatureVec,
+    /// The state it resets to at an episode start.
+    pub initial: FeatureVec,
+}
+
+/// The whole state of a learner (see the module doc).
+#[derive(Clone, Debug)]
+pub struct LearnerImage {
+    /// The episodes' bookkeeping.
+    pub book: EpisodeBook,
+    /// The distinct network sets, in first-use order.
+    pub sets: Vec<Arc<ParticleNets>>,
+    /// The particles, in belief order.
+    pub particles: Vec<ParticleImage>,
+}
+
+/// An image that does not fit the run it is restored into.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum ImageError {
+    /// Another particle count than the run's.
+    #[error("{found} particles, the run has {expected}")]
+    Particles {
+        /// The image's.
+        found: usize,
+        /// The run's.
+        expected: usize,
+    },
+    /// A particle naming a network set that is not there.
+    #[error("particle {particle} holds network set {set} of {sets}")]
+    Set {
+        /// The particle.
+        particle: usize,
+        /// Its set index.
+        set: u32,
+        /// Sets in the image.
+        sets: usize,
+    },
+    /// A network of another shape than the prior's.
+    #[error("network set {set}: a {role} network of another shape than the prior's")]
+    Shape {
+        /// The set.
+        set: usize,
+        /// `transition` or `observation`.
+        role: &'static str,
+    },
+    /// A state of another length than the domain's.
+    #[error("particle {particle}: {found} state features, the domain has {expected}")]
+    StateLength {
+        /// The particle.
+        particle: usize,
+        /// Its features.
+        found: usize,
+        /// The domain's.
+        expected: usize,
+    },
+    /// A feature value out of its range.
+    #[error("particle {particle}: feature {index} is {value}, must be below {limit}")]
+    StateRange {
+        /// The particle.
+        particle: usize,
+        /// The feature.
+        index: usize,
+        /// Its value.
+        value: u16,
+        /// Its cardinality.
+        limit: u16,
+    },
+    /// The bookkeeping is of another run or inconsistent.
+    #[error(transparent)]
+    Book(#[from] BookMismatch),
+    /// The image is further on than the run's episodes.
+    #[error("the image is at episode {episode}, the run has {episodes}")]
+    BeyondRun {
+        /// The episode awaited in the image.
+        episode: u64,
+        /// The run's episodes.
+        episodes: u64,
+    },
+}
+
+/// What an image is checked against: the run's particle count, the prior's network shapes and
+/// the domain's state schema.
+#[derive(Clone, Copy, Debug)]
+pub struct ImageFit<'a> {
+    /// Particles of the run.
+    pub particles: usize,
+    /// The transition network's shape.
+    pub transition: &'a MlpShape,
+    /// The observation network's shape.
+    pub observation: &'a MlpShape,
+    /// The domain's state features.
+    pub schema: &'a [FeatureSpec],
+}
+
+impl LearnerImage {
+    /// The image of `belief` and `book` (the belief's network sets shared, not copied).
+    pub fn of(belief: &Belief, book: &EpisodeBook) -> Self {
+        let mut index: HashMap<*const ParticleNets, u32> = HashMap::new();
+        let mut sets = Vec::new();
+        let particles = belief
+            .particles()
+            .iter()
+            .map(|p| {
+                let set = *index.entry(Arc::as_ptr(&p.state.nets)).or_insert_with(|| {
+                    sets.push(p.state.nets.clone());
+                    (sets.len() - 1) as u32
+                });
+                ParticleImage {
+                    set,
+                    state: p.state.features,
+                    initial: p.initial,
+                }
+            })
+            .collect();
+        Self {
+            book: book.clone(),
+            sets,
+            particles,
+        }
+    }
+
+    /// Checks that the image fits the run (see [`ImageFit`]); the book is checked by the
+    /// caller, who knows the run's seed and domain.
+    pub fn check(&self, fit: &ImageFit<'_>) -> Result<(), ImageError> {
+        if self.particles.len() != fit.particles {
+            return Err(ImageError::Particles {
+                found: self.particles.len(),
+                expected: fit.particles,
+            });
+        }
+        for (set, nets) in self.sets.iter().enumerate() {
+            if nets.transition.shape() != fit.transition {
+                return Err(ImageError::Shape {
+                    set,
+                    role: "transition",
+                });
+            }
+            if nets.observation.shape() != fit.observation {
+                return Err(ImageError::Shape {
+                    set,
+                    role: "observation",
+                });
+            }
+        }
+        for (particle, p) in self.particles.iter().enumerate() {
+            if p.set as usize >= self.sets.len() {
+                return Err(ImageError::Set {
+                    particle,
+                    set: p.set,
+                    sets: self.sets.len(),
+                });
+            }
+            for features in [&p.state, &p.initial] {
+                check_features(particle, features, fit.schema)?;
+            }
+        }
+        Ok(())
+    }
+
+    /// The belief of the image (particles sharing a set share its networks again); a
+    /// particle naming a missing set is refused.
+    pub fn belief(&self) -> Result<Belief, ImageError> {
+        let particles = self
+            .particles
+            .iter()
+            .enumerate()
+            .map(|(particle, p)| {
+                let nets = self.sets.get(p.set as usize).ok_or(ImageError::Set {
+                    particle,
+                    set: p.set,
+                    sets: self.sets.len(),
+                })?;
+                Ok(Particle {
+                    state: BaState {
+                        features: p.state,
+                        nets: nets.clone(),
+                    },
+                    initial: p.initial,
+                })
+            })
+            .collect::<Result<_, ImageError>>()?;
+        Ok(Belief::from_particles(particles))
+    }
+}
+
+fn check_features(
+    particle: usize,
+    features: &FeatureVec,
+    schema: &[FeatureSpec],
+) -> Result<(), ImageError> {
+    if features.len() != schema.len() {
+        return Err(ImageError::StateLength {
+            particle,
+            found: features.len(),
+            expected: schema.len(),
+        });
+    }
+    match features
+        .as_slice()
+        .iter()
+        .zip(schema)
+        .enumerate()
+        .find(|(_, (value, spec))| **value >= spec.cardinality)
+    {
+        Some((index, (&value, spec))) => Err(ImageError::StateRange {
+            particle,
+            index,
+            value,
+            limit: spec.cardinality,
+        }),
+        None => Ok(()),
+    }
+}
