@@ -177,3 +177,85 @@ pub fn learner_figures(
     });
     figures
 }
+
+/// Belief snapshot figures at `P = particles` on the factored OTD model ([`crate::store::snapshot`]):
+/// the learner after one real step (every accepted particle holds its own networks, the worst
+/// case for the file's size), its snapshot written into `dir` (temp file, fsync, rename,
+/// directory fsync) and restored (read, checked, fitted to the journal, rebuilt into a
+/// `LearnerCore`), with whether the restored belief's digest is the original's.
+pub fn snapshot_figures(
+    prior: &robrl_actors::learner::prior::PriorEnsemble,
+    particles: usize,
+    dir: &std::path::Path,
+) -> Result<Vec<Figure>, crate::store::snapshot::SnapshotError> {
+    use robrl_actors::episode::StepResult;
+    use robrl_actors::learner::{BeliefSettings, LearnerCore};
+
+    use crate::store::snapshot::{self, CURRENT, Generation, JournalChain, read_generation};
+
+    let io = |source| snapshot::SnapshotError::Io {
+        path: dir.to_path_buf(),
+        source,
+    };
+    std::fs::create_dir_all(dir).map_err(io)?;
+    let otd = Otd::with_order([0, 1, 2]);
+    let settings = BeliefSettings {
+        particles,
+        ..BeliefSettings::default()
+    };
+    let new_core = || LearnerCore::new(otd.clone(), prior, settings.clone(), 0, 5);
+    let mut core = new_core();
+    let step = StepResult {
+        reward: -1.0,
+        terminal: false,
+        simulations: 0,
+        missed_deadline: false,
+    };
+    // A real first step: Get-Tool(0) from the start, observed in the tool room with tool 0.
+    let _ = core.step(0, &FeatureVec::from_slice(&[0, 1, 0, 0, 0]), &step);
+    let image = core.image();
+    let chain = JournalChain::default();
+    let started = Instant::now();
+    let path = snapshot::write(dir, 1, &chain, &image)?;
+    let write_s = started.elapsed().as_secs_f64();
+    let bytes = std::fs::metadata(&path).map_err(io)?.len();
+    let started = Instant::now();
+    let restored = match read_generation(dir, CURRENT) {
+        Generation::Read(snap) if snap.fits(1, &[]).is_ok() => {
+            LearnerCore::restore(otd.clone(), prior, settings.clone(), 0, 5, &snap.image).ok()
+        }
+        _ => None,
+    };
+    let restore_s = started.elapsed().as_secs_f64();
+    let matches = restored
+        .as_ref()
+        .is_some_and(|r| r.belief().digest() == core.belief().digest());
+    let _ = std::fs::remove_dir_all(dir);
+    Ok(vec![
+        Figure {
+            name: format!("snapshot, P = {particles}: distinct network sets"),
+            value: image.sets.len() as f64,
+            unit: "sets",
+        },
+        Figure {
+            name: "snapshot file size".into(),
+            value: bytes as f64 / (1024.0 * 1024.0),
+            unit: "MiB",
+        },
+        Figure {
+            name: "snapshot write (encode, fsync, rename, dir fsync)".into(),
+            value: write_s * 1e3,
+            unit: "ms",
+        },
+        Figure {
+            name: "snapshot restore (read, CRC, decode, check, rebuild)".into(),
+            value: restore_s * 1e3,
+            unit: "ms",
+        },
+        Figure {
+            name: "restored belief digest equals the original (1 = yes)".into(),
+            value: f64::from(u8::from(matches)),
+            unit: "",
+        },
+    ])
+}

@@ -293,7 +293,7 @@ pub struct ReportArgs {
 /// Arguments of `robrl bench`.
 #[derive(Debug, Args, Clone)]
 pub struct BenchArgs {
-    /// What to measure: planner or learner.
+    /// What to measure: planner, learner or snapshot (belief snapshot write and restore).
     pub target: String,
     /// Particles of the belief (learner).
     #[arg(long, default_value_t = 1024)]
@@ -301,9 +301,13 @@ pub struct BenchArgs {
     /// Prior training settings (learner: the factored OTD prior, cached like experiments').
     #[command(flatten)]
     pub prior: PriorArgs,
-    /// Directory of cached priors (learner).
+    /// Directory of cached priors (learner, snapshot).
     #[arg(long, default_value = "out/priors")]
     pub prior_cache: PathBuf,
+    /// Scratch directory the snapshot bench writes into (removed afterwards; on the disk to
+    /// measure, not a tmpfs).
+    #[arg(long, default_value = "out/bench-snapshot")]
+    pub dir: PathBuf,
     /// Simulations per search.
     #[arg(long, default_value_t = 1024)]
     pub sims: u64,

@@ -226,7 +226,7 @@ fn bench_command(args: &BenchArgs) -> anyhow::Result<()> {
             )));
             Ok(())
         }
-        "learner" => {
+        "learner" | "snapshot" => {
             let training = args.prior.validate(DomainKind::Otd)?;
             robrl_runtime::params::count(
                 robrl_runtime::params::Field::Particles,
@@ -248,17 +248,17 @@ fn bench_command(args: &BenchArgs) -> anyhow::Result<()> {
                 &|| bars.prior_epoch(),
             )?;
             bars.prior_ready(&path, provenance);
-            say(&bench::render(&bench::learner_figures(
-                &training,
-                &prior,
-                args.particles,
-                args.sims,
-            )));
+            let figures = if args.target == "snapshot" {
+                bench::snapshot_figures(&prior, args.particles, &args.dir)?
+            } else {
+                bench::learner_figures(&training, &prior, args.particles, args.sims)
+            };
+            say(&bench::render(&figures));
             Ok(())
         }
         other => Err(UsageError::new(
             "target",
-            format!("unknown bench '{other}' (expected planner or learner)"),
+            format!("unknown bench '{other}' (expected planner, learner or snapshot)"),
         )
         .into()),
     }

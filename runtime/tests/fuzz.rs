@@ -1,12 +1,14 @@
 //! Every decoder of outside bytes, fed random and mutated inputs: the control codec (each
-//! message type), the belief-arena reader, the journal reader, the state-file reader and the
-//! config loader. Each must return a value or a typed rejection and never panic; an arena it
+//! message type), the belief-arena reader, the journal reader, the belief-snapshot reader, the
+//! state-file reader and the config loader. Each must return a value or a typed rejection and never panic; an arena it
 //! accepts must be readable everywhere it says it is (no index out of bounds).
 //!
 //! Cases per property: proptest's default (256) in CI; the campaign is
 //! `PROPTEST_CASES=100000 cargo test --release -p robrl-runtime --test fuzz` (README).
-//! Mutations start from valid inputs (an encoded message, a written arena, a journal, a saved
-//! state file, the default config), so they reach past the first checks.
+//! Mutations start from valid inputs (an encoded message, a written arena, a journal, a
+//! snapshot, a saved state file, the default config), so they reach past the first checks; a
+//! snapshot's mutated body is also sealed again under fresh checksums, so its structural
+//! decoder is fuzzed too.
 
 use std::sync::OnceLock;
 
@@ -14,6 +16,7 @@ use proptest::prelude::*;
 use robrl_runtime::config::{Config, DEFAULT_TOML, Origin, Overrides};
 use robrl_runtime::store::StateFile;
 use robrl_runtime::store::journal::{self, Journal, StepRecord};
+use robrl_runtime::store::snapshot::{self, JournalChain};
 use robrl_runtime::wire::arena::{read_arena, write_arena};
 use robrl_runtime::wire::{
     ActionMsg, ArenaInput, ArenaShape, BeliefHeader, EpisodeDone, Heartbeat, Message, Observation,
@@ -294,6 +297,62 @@ fn journal_bytes() -> &'static Vec<u8> {
     })
 }
 
+/// A small valid snapshot: three particles, two sharing one of two network sets.
+fn snapshot_bytes() -> &'static Vec<u8> {
+    use std::sync::Arc;
+
+    use rand::SeedableRng;
+    use robrl_actors::episode::EpisodeBook;
+    use robrl_actors::learner::mlp::{Mlp, MlpShape};
+    use robrl_actors::learner::{LearnerImage, ParticleImage, ParticleNets};
+    use robrl_domains::FeatureVec;
+    static SNAPSHOT: OnceLock<Vec<u8>> = OnceLock::new();
+    SNAPSHOT.get_or_init(|| {
+        let shape = MlpShape {
+            input: 2,
+            hidden: 2,
+            heads: vec![2, 3],
+            dropout: 0.1,
+        };
+        let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(3);
+        let mut nets = || {
+            Arc::new(ParticleNets {
+                transition: Mlp::new(shape.clone(), &mut rng).expect("valid"),
+                observation: Mlp::new(shape.clone(), &mut rng).expect("valid"),
+            })
+        };
+        let particle = |set, state: &[u16]| ParticleImage {
+            set,
+            state: FeatureVec::from_slice(state),
+            initial: FeatureVec::from_slice(&[0, 0, 0]),
+        };
+        let image = LearnerImage {
+            book: EpisodeBook::new(5, 10, 0.95, 2),
+            sets: vec![nets(), nets()],
+            particles: vec![
+                particle(0, &[1, 2, 0]),
+                particle(1, &[0, 1, 1]),
+                particle(0, &[2, 2, 2]),
+            ],
+        };
+        let dir = tempfile::tempdir().expect("tempdir");
+        let path =
+            snapshot::write(dir.path(), 5, &JournalChain::default(), &image).expect("writes");
+        std::fs::read(path).expect("reads")
+    })
+}
+
+/// `header` with the body length and both checksums made right for `body`, then `body`.
+fn sealed(header: &[u8], body: &[u8]) -> Vec<u8> {
+    let mut h = header.to_vec();
+    h[32..40].copy_from_slice(&(body.len() as u64).to_le_bytes());
+    h[40..44].copy_from_slice(&crc32fast::hash(body).to_le_bytes());
+    let crc = crc32fast::hash(&h[..44]);
+    h[44..48].copy_from_slice(&crc.to_le_bytes());
+    h.extend_from_slice(body);
+    h
+}
+
 fn rejects_or_decodes<M: Message>(bytes: &[u8], rejections: &mut Rejections) {
     if let Err(e) = decode::<M>(bytes) {
         rejections.record(M::STREAM, &e);
@@ -380,6 +439,23 @@ proptest! {
         let original = journal::scan(&journal_bytes()[20..], 20);
         prop_assert!(scan.records.len() <= original.records.len());
         prop_assert_eq!(&scan.records[..], &original.records[..scan.records.len()]);
+    }
+
+    #[test]
+    fn the_snapshot_reader_refuses_every_damaged_snapshot_without_panicking(
+        edits in proptest::collection::vec(edit(), 1..5),
+        random in proptest::collection::vec(any::<u8>(), 0..300),
+    ) {
+        prop_assert!(snapshot::decode(&random).is_err(), "random bytes are no snapshot");
+        let valid = snapshot_bytes();
+        let mutated = mutate(valid.clone(), &edits);
+        prop_assert!(snapshot::decode(&mutated).is_err() || mutated == *valid);
+        // Past the checksums: the body mutated, then sealed again. Whatever it decodes to is
+        // a whole image or a rejection, never a panic.
+        let body = mutate(valid[snapshot::HEADER_LEN..].to_vec(), &edits);
+        if let Ok(snap) = snapshot::decode(&sealed(&valid[..snapshot::HEADER_LEN], &body)) {
+            let _ = snap.image.belief();
+        }
     }
 
     #[test]

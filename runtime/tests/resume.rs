@@ -145,7 +145,16 @@ fn a_run_killed_whole_resumes_with_the_undisturbed_returns() {
     while !actor_pids(&out).is_empty() && Instant::now() < deadline {
         std::thread::sleep(Duration::from_millis(20));
     }
-    assert!(!out.join("results.json").exists(), "killed before the end");
+    let partial: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(out.join("results.json")).expect("the finished episodes' results"),
+    )
+    .expect("JSON");
+    assert_eq!(partial["complete"], false, "killed before the end");
+    let finished = partial["runs"][0]["returns"].as_array().map_or(0, Vec::len);
+    assert!(
+        (1..3).contains(&finished),
+        "30 steps in: the results of the finished episodes are there ({finished})"
+    );
     let output = up(&config, &[]);
     assert_success(&output, "the same command again");
     let stdout = String::from_utf8_lossy(&output.stdout);
