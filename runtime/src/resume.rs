@@ -181,7 +181,7 @@ pub fn complete_episodes(records: &[StepRecord], horizon: usize) -> (u64, usize)
 }
 
 /// Replaces the journal at `path` by one holding `records`: written whole to a new file,
-/// synced record by record, then renamed over it.
+/// synced once, then renamed over it.
 fn rewrite(path: &Path, fingerprint: u64, records: &[StepRecord]) -> Result<(), ResumeError> {
     let tmp = path.with_extension("rewind.tmp");
     if tmp.exists() {
@@ -192,9 +192,7 @@ fn rewrite(path: &Path, fingerprint: u64, records: &[StepRecord]) -> Result<(), 
     }
     {
         let (mut journal, _, _) = Journal::open(&tmp, fingerprint)?;
-        for record in records {
-            journal.append(record)?;
-        }
+        journal.append_all(records)?;
     }
     let io = |source| ResumeError::Io {
         path: path.to_owned(),

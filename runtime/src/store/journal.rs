@@ -396,22 +396,30 @@ impl Journal {
     /// `fsync`, e.g. a full disk) the journal refuses every later append: a failed `fsync` is
     /// never retried as if nothing happened; reopening the file finds what is really there.
     pub fn append(&mut self, record: &StepRecord) -> Result<(), JournalError> {
+        self.append_all(std::slice::from_ref(record))
+    }
+
+    /// Appends `records` with one write and one `fsync` (a journal rewritten whole); the same
+    /// failure rule as [`Self::append`].
+    pub fn append_all(&mut self, records: &[StepRecord]) -> Result<(), JournalError> {
         if self.failed {
             return Err(JournalError::Failed {
                 path: self.path.clone(),
             });
         }
-        let payload = rmp_serde::to_vec(record).map_err(|source| JournalError::Encode {
-            path: self.path.clone(),
-            source,
-        })?;
-        let mut frame = Vec::with_capacity(8 + payload.len());
-        frame.extend_from_slice(&(payload.len() as u32).to_le_bytes());
-        frame.extend_from_slice(&crc32fast::hash(&payload).to_le_bytes());
-        frame.extend_from_slice(&payload);
+        let mut frames = Vec::new();
+        for record in records {
+            let payload = rmp_serde::to_vec(record).map_err(|source| JournalError::Encode {
+                path: self.path.clone(),
+                source,
+            })?;
+            frames.extend_from_slice(&(payload.len() as u32).to_le_bytes());
+            frames.extend_from_slice(&crc32fast::hash(&payload).to_le_bytes());
+            frames.extend_from_slice(&payload);
+        }
         let written = self
             .file
-            .write_all(&frame)
+            .write_all(&frames)
             .and_then(|()| self.file.sync_data());
         written.map_err(|source| {
             self.failed = true;
@@ -461,6 +469,23 @@ mod tests {
         let (_, records, torn) = Journal::open(&path, 7).expect("opens");
         assert_eq!(records, vec![record(0), record(1)]);
         assert!(!torn);
+    }
+
+    #[test]
+    fn appending_many_at_once_writes_the_bytes_of_appending_them_one_by_one() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let (one, all) = (dir.path().join("one.bin"), dir.path().join("all.bin"));
+        let (mut j, _, _) = Journal::open(&one, 7).expect("opens");
+        for s in 0..5 {
+            j.append(&record(s)).expect("appends");
+        }
+        let (mut j, _, _) = Journal::open(&all, 7).expect("opens");
+        let records: Vec<StepRecord> = (0..5).map(record).collect();
+        j.append_all(&records).expect("appends");
+        assert_eq!(
+            std::fs::read(&one).expect("reads"),
+            std::fs::read(&all).expect("reads")
+        );
     }
 
     #[test]
