@@ -53,8 +53,10 @@ pub enum LaunchError {
     },
 }
 
-/// Runs `actor` of `setup` over iceoryx2 until it is done or stopped.
+/// Runs `actor` of `setup` over iceoryx2 until it is done or stopped; what it creates is
+/// private to its user (umask 077, also when started by hand rather than by `robrl up`).
 pub fn run_actor(actor: Actor, setup: RunSetup) -> Result<Ended, LaunchError> {
+    crate::store::private::restrict_umask();
     let stop = shell::stop_flag().map_err(LaunchError::Signals)?;
     match setup.world.clone() {
         World::Otd(domain) => run_on(actor, setup, domain, &stop),
