@@ -220,7 +220,9 @@ pub fn snapshot_figures(
     let write_s = started.elapsed().as_secs_f64();
     let bytes = std::fs::metadata(&path).map_err(io)?.len();
     let started = Instant::now();
-    let restored = match read_generation(dir, CURRENT) {
+    let generation = read_generation(dir, CURRENT);
+    let read_s = started.elapsed().as_secs_f64();
+    let restored = match generation {
         Generation::Read(snap) if snap.fits(1, &[]).is_ok() => {
             LearnerCore::restore(otd.clone(), prior, settings.clone(), 0, 5, &snap.image).ok()
         }
@@ -250,6 +252,11 @@ pub fn snapshot_figures(
         Figure {
             name: "snapshot restore (read, CRC, decode, check, rebuild)".into(),
             value: restore_s * 1e3,
+            unit: "ms",
+        },
+        Figure {
+            name: "  of which read, CRC and decode".into(),
+            value: read_s * 1e3,
             unit: "ms",
         },
         Figure {

@@ -8,6 +8,7 @@
 //!   is written by one background thread, so neither a step nor a heartbeat waits for the
 //!   disk; at most one write is in flight (the next waits for it). A failed write is logged and
 //!   changes nothing else: the journal stays the truth, and the older generation stays.
+//! - A snapshot's temporary left by a killed learner is removed when the next one starts.
 //! - At start, [`SnapshotKeeper::restore`] tries the generations newest first and takes the
 //!   first that is whole, fits the journal (the fit rule of [`crate::store::snapshot`]) and
 //!   restores into the run's learner; each one passed over is logged with its reason (a
@@ -39,7 +40,15 @@ pub struct SnapshotKeeper {
 impl SnapshotKeeper {
     /// The snapshots in `dir` of the run `fingerprint`, one every `every` records; `journal`:
     /// the records the journal holds at start.
+    /// Temporaries of a killed writer (an earlier learner's, whose pid is gone) are removed.
     pub fn new(dir: &Path, fingerprint: u64, every: u64, journal: &[StepRecord]) -> Self {
+        match crate::store::remove_stale_temporaries(dir) {
+            Ok(removed) if !removed.is_empty() => {
+                tracing::info!(?removed, "removed the temporaries of killed writers");
+            }
+            Ok(_) => {}
+            Err(e) => tracing::warn!("looking for stale temporaries in {}: {e}", dir.display()),
+        }
         Self {
             dir: dir.to_path_buf(),
             fingerprint,

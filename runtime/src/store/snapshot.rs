@@ -250,7 +250,9 @@ pub fn write(
     image: &LearnerImage,
 ) -> Result<PathBuf, SnapshotError> {
     let target = dir.join(CURRENT);
-    let tmp = dir.join(format!(".{CURRENT}.tmp-{}", std::process::id()));
+    // The temporaries' pattern of `write_atomic`, so a killed writer's is found and removed
+    // (`super::remove_stale_temporaries`).
+    let tmp = dir.join(format!(".{CURRENT}.tmp-{}-0", std::process::id()));
     let io = |path: &Path| {
         let path = path.to_path_buf();
         move |source| SnapshotError::Io { path, source }
