@@ -57,8 +57,10 @@ fn slow_replay_config_for(out: &Path) -> PathBuf {
     let path = config_for(out);
     let text = std::fs::read_to_string(&path).expect("config read");
     assert!(text.contains("particles = 48\n"), "{text}");
-    std::fs::write(&path, text.replace("particles = 48\n", "particles = 600\n"))
-        .expect("config written");
+    // No belief snapshots: a restarted learner replays the whole journal, which is what the
+    // tests of a stop during a replay need.
+    let slow = text.replace("particles = 48\n", "particles = 600\nsnapshot_every = 0\n");
+    std::fs::write(&path, slow).expect("config written");
     path
 }
 

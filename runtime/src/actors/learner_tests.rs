@@ -471,3 +471,25 @@ fn a_damaged_snapshot_is_kept_aside_and_the_belief_is_still_exact() {
         .count();
     assert_eq!(aside, 1, "the damaged snapshot is kept aside");
 }
+
+#[test]
+fn snapshot_every_0_takes_no_snapshot_and_a_restart_replays_everything() {
+    let mut r = run("learn-nosnap", 3);
+    r.setup.config.learner.snapshot_every = 0;
+    let mut h = learner(&r);
+    h.start::<NoBelief>().expect("starts");
+    feed(
+        &mut h,
+        r.setup.run,
+        &[(0, 0, false), (0, 1, true), (1, 0, false)],
+    );
+    assert_eq!(h.core.settle_snapshots(), 0);
+    assert!(snapshot_files(&r).iter().all(|f| !f.exists()));
+    let (digest, returns) = (
+        h.core.core().belief().digest(),
+        h.core.core().returns().to_vec(),
+    );
+    assert_eq!(returns.len(), 1);
+    drop(h);
+    assert_eq!(restarted(&r), (digest, returns, 3));
+}

@@ -3,7 +3,7 @@
 //!
 //! Guarantees:
 //! - A snapshot is taken after every episode end and after every `learner.snapshot_every`
-//!   journal records since the last one, of the learner's state right after the record it
+//!   journal records since the last one (none at all with `learner.snapshot_every = 0`), of the learner's state right after the record it
 //!   covers. Taking one copies no weights (the image shares the belief's `Arc`s) and the file
 //!   is written by one background thread, so neither a step nor a heartbeat waits for the
 //!   disk; at most one write is in flight (the next waits for it). A failed write is logged and
@@ -52,7 +52,7 @@ impl SnapshotKeeper {
         Self {
             dir: dir.to_path_buf(),
             fingerprint,
-            every: every.max(1),
+            every,
             chain: JournalChain::of(journal),
             since: 0,
             writing: None,
@@ -118,9 +118,10 @@ impl SnapshotKeeper {
         self.since += 1;
     }
 
-    /// Whether a snapshot is due now: after an episode end, or `every` records since the last.
+    /// Whether a snapshot is due now: after an episode end, or `every` records since the last
+    /// (never with `every == 0`: snapshots off).
     pub fn due(&self, episode_ended: bool) -> bool {
-        self.since > 0 && (episode_ended || self.since >= self.every)
+        self.every > 0 && self.since > 0 && (episode_ended || self.since >= self.every)
     }
 
     /// Takes a snapshot of `image` (the learner's state after the records journaled so far),

@@ -27,7 +27,7 @@
 //! | `learner.particles` | `1024` | belief particles | >= 1 |
 //! | `learner.attempts` | `32` | belief-update attempt cap, per particle | >= 1 |
 //! | `learner.prior_cache` | `out/priors` | directory of cached prior ensembles | non-empty path |
-//! | `learner.snapshot_every` | `50` | journal steps between two belief snapshots (also one at every episode end); bounds a restarted learner's replay | >= 1 |
+//! | `learner.snapshot_every` | `50` | journal steps between two belief snapshots (also one at every episode end); bounds a restarted learner's replay; `0`: no snapshots (every restart replays the whole journal) | any u64 |
 //! | `learner.prior.epochs` | `2000` | full-batch epochs per prior member | >= 1 |
 //! | `learner.prior.samples` | `3000` (otd), `10000` (std) | random-policy transitions per prior member | >= 1 |
 //! | `learner.prior.lr` | `0.1` | prior training learning rate | > 0, finite |
@@ -237,7 +237,7 @@ pub struct LearnerSettings {
     pub attempts_per_particle: u64,
     /// Directory of cached priors.
     pub prior_cache: PathBuf,
-    /// Steps between two belief snapshots (one is also taken at every episode end).
+    /// Steps between two belief snapshots (one is also taken at every episode end); 0: none.
     pub snapshot_every: u64,
     /// Prior ensemble training.
     pub prior: PriorTraining,

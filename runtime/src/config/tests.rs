@@ -132,8 +132,8 @@ fn bad_values_name_file_line_and_key() {
             "robrl.toml:2: supervisor.progress_timeout_s: must exceed supervisor.heartbeat_timeout_ms (5000), or a hang looks like a stall (got 5 s)",
         ),
         (
-            "[learner]\nsnapshot_every = 0\n",
-            "robrl.toml:2: learner.snapshot_every: must be >= 1 (got 0)",
+            "[learner]\nsnapshot_every = -1\n",
+            "robrl.toml:2: learner.snapshot_every: invalid value: integer `-1`, expected u64",
         ),
         (
             "[supervisor]\nprogress_timeout_s = 0\n",

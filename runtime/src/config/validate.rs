@@ -20,8 +20,8 @@ use super::{
 use crate::domain::{DomainKind, WorldParams};
 use crate::names::parse_name;
 use crate::params::{
-    BeliefParams, Field, ParamError, PlannerParams, PriorParams, Problem, RunParams, at_least_one,
-    non_empty, positive_finite, within,
+    BeliefParams, Field, ParamError, PlannerParams, PriorParams, Problem, RunParams, non_empty,
+    positive_finite, within,
 };
 use crate::wire::Actor;
 
@@ -130,7 +130,7 @@ impl RawLearner {
             particles: belief.particles,
             attempts_per_particle: belief.attempts_per_particle,
             prior_cache: self.prior_cache.clone(),
-            snapshot_every: at_least_one(Field::SnapshotEvery, self.snapshot_every)?,
+            snapshot_every: self.snapshot_every,
             prior: self.prior.params().check(domain)?,
         })
     }
