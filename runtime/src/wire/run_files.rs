@@ -8,11 +8,19 @@
 //!   its first node (`store::private`), so runs of different users never share a directory.
 //! - iceoryx2 creates its segments `0600` except one per-prefix node counter (`*.global_mgmt`)
 //!   it makes world-writable; [`restrict_run_segments`] takes it back to `0600`.
+//! - No empty directory is left behind: a node directory emptied by removing a run's files is
+//!   removed with them, and [`remove_stale_runs`] also removes this user's node directories
+//!   that have been empty for [`EMPTY_NODE_AGE`] (what runs before this rule leaked: each one
+//!   cost every later node creation its scan, thousands of `stat`s per actor start).
 //! - Files of a run are only ever removed by their owner: [`remove_stale_runs`] skips another
 //!   user's files, and a file that cannot be removed or changed is reported naming its path, and
 //!   its owner when that is another user ([`RunFilesError`]), never as a bare errno.
 
 use super::services::RunPrefix;
+
+/// How long a node directory stays empty before [`remove_stale_runs`] takes it for a leak (a
+/// node being created fills its directory within milliseconds).
+pub const EMPTY_NODE_AGE: std::time::Duration = std::time::Duration::from_secs(60);
 
 /// Start of every user's iceoryx2 root ([`ipc_root`]): short, as Unix socket paths are limited.
 pub const IPC_ROOT_BASE: &str = "/tmp/robrl-iox2-";
@@ -91,12 +99,58 @@ pub fn remove_run_files(prefix: &RunPrefix) -> Result<usize, RunFilesError> {
     let mut removed = 0;
     for path in run_files(prefix)? {
         match std::fs::remove_file(&path) {
-            Ok(()) => removed += 1,
+            Ok(()) => {
+                removed += 1;
+                remove_emptied_parent(&path);
+            }
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
             Err(e) => return Err(RunFilesError::on(&path, e)),
         }
     }
     Ok(removed)
+}
+
+/// Removes the directory of a just-removed run file if that left it empty and it is not one
+/// of the roots (a node's directory under `<root>/nodes/`); anything else is left alone.
+fn remove_emptied_parent(path: &std::path::Path) {
+    let Some(parent) = path.parent() else {
+        return;
+    };
+    let is_root = run_dirs()
+        .iter()
+        .any(|root| root.components().eq(parent.components()));
+    if !is_root && parent.ancestors().any(|a| a.ends_with("nodes")) {
+        // Not empty (another file of the node) or gone already: nothing to do.
+        let _ = std::fs::remove_dir(parent);
+    }
+}
+
+/// Removes this user's directories directly under `<dir>/nodes/` that are empty and were last
+/// changed more than `age` ago; returns how many.
+fn remove_empty_node_dirs(dir: &std::path::Path, age: std::time::Duration) -> usize {
+    use std::os::unix::fs::MetadataExt;
+    let me = nix::unistd::geteuid().as_raw();
+    let Ok(entries) = std::fs::read_dir(dir.join("nodes")) else {
+        return 0;
+    };
+    let now = std::time::SystemTime::now();
+    let mut removed = 0;
+    for entry in entries.flatten() {
+        let old_empty_ours = entry.metadata().is_ok_and(|m| {
+            m.is_dir()
+                && m.uid() == me
+                && m.modified()
+                    .ok()
+                    .and_then(|t| now.duration_since(t).ok())
+                    .is_some_and(|d| d >= age)
+        }) && std::fs::read_dir(entry.path())
+            .is_ok_and(|mut d| d.next().is_none());
+        // remove_dir refuses a directory that got a file meanwhile.
+        if old_empty_ours && std::fs::remove_dir(entry.path()).is_ok() {
+            removed += 1;
+        }
+    }
+    removed
 }
 
 /// Removes this user's files of every run of `tag` (prefixes made by [`RunPrefix::unique`])
@@ -127,11 +181,18 @@ fn remove_stale_runs_in(dirs: &[std::path::PathBuf], tag: &str) -> Result<usize,
             let ours = std::fs::symlink_metadata(&path).is_ok_and(|m| m.uid() == me);
             if pid.is_some() && !alive && ours {
                 match std::fs::remove_file(&path) {
-                    Ok(()) => removed += 1,
+                    Ok(()) => {
+                        removed += 1;
+                        remove_emptied_parent(&path);
+                    }
                     Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
                     Err(e) => return Err(RunFilesError::on(&path, e)),
                 }
             }
+        }
+        let dirs = remove_empty_node_dirs(dir, EMPTY_NODE_AGE);
+        if dirs > 0 {
+            tracing::info!(dirs, root = %dir.display(), "removed empty node directories of dead runs");
         }
     }
     Ok(removed)
@@ -213,6 +274,42 @@ mod tests {
         assert_eq!(ipc_root_of(0).to_string_lossy(), "/tmp/robrl-iox2-0/");
         assert!(ipc_root_of(u32::MAX).to_string_lossy().len() <= 27);
         assert_ne!(ipc_root_of(1000), ipc_root_of(1001));
+    }
+
+    #[test]
+    fn node_directories_emptied_or_left_empty_go_and_live_ones_stay() {
+        let root = tempfile::tempdir().expect("tempdir");
+        let dead = (1_000_000..4_194_304u32)
+            .rev()
+            .find(|pid| !std::path::Path::new(&format!("/proc/{pid}")).exists())
+            .expect("a free pid");
+        let node = |id: &str| {
+            let dir = root.path().join("nodes").join(id);
+            std::fs::create_dir_all(&dir).expect("creates");
+            dir
+        };
+        let stale = node("1");
+        std::fs::write(stale.join(format!("rb_t-{dead}-0-0.details")), b"x").expect("writes");
+        let live = node("2");
+        let live_file = live.join(format!("rb_t-{}-0-0.details", std::process::id()));
+        std::fs::write(&live_file, b"x").expect("writes");
+        let leaked = node("3");
+        let removed = remove_stale_runs_in(&[root.path().to_path_buf()], "t").expect("removes");
+        assert_eq!(removed, 1);
+        assert!(
+            !stale.exists(),
+            "emptied by removing the run's file: removed"
+        );
+        assert!(live_file.exists());
+        assert!(
+            leaked.exists(),
+            "empty for less than the age: could be a node being made"
+        );
+        assert_eq!(
+            remove_empty_node_dirs(root.path(), std::time::Duration::ZERO),
+            1
+        );
+        assert!(!leaked.exists() && live.exists());
     }
 
     #[test]
