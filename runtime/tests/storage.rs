@@ -9,7 +9,8 @@
 //!   stops at once with one line naming the file and the cause (exit 74), the journal whole, no
 //!   crash loop; with the filler deleted the same command resumes to the undisturbed returns.
 //!   A read-only store (a tmpfs remounted read-only as root, a directory of mode 0500
-//!   otherwise) is refused the same way and resumes once writable.
+//!   otherwise) is refused the same way and resumes once writable. At the journal's level: an
+//!   append that fails part way on a full 16 KiB tmpfs leaves only whole records, at once.
 //!
 //! The small OTD config of `tests/support` (ground-truth observations, 64 simulations).
 
@@ -544,4 +545,76 @@ fn a_read_only_store_is_refused_naming_it_and_the_run_resumes_once_writable() {
         "the journal is untouched"
     );
     assert_resumes(&config, &out);
+}
+
+/// A step record for the journal-level tests.
+fn step(step: u32) -> robrl_runtime::store::StepRecord {
+    robrl_runtime::store::StepRecord {
+        episode: 0,
+        step,
+        action: step % 7,
+        obs: vec![1, 2, 3],
+        reward: -1.0,
+        terminal: false,
+        simulations: 64,
+        hit_deadline: false,
+        missed_deadline: false,
+        belief_digest: step,
+    }
+}
+
+#[test]
+fn a_journal_append_on_a_full_disk_leaves_only_whole_records_and_takes_no_more() {
+    use robrl_runtime::store::{Journal, JournalError};
+    use robrl_runtime::supervisor::storage::{StorageCause, storage_failure};
+    if !is_root() {
+        eprintln!("skipped: mounting a small tmpfs needs root (CI runs as root)");
+        return;
+    }
+    let dir = tempfile::tempdir().expect("a temp dir");
+    let disk = Tmpfs::mount(&dir.path().join("disk"), "16k");
+    let out = disk.at.join("out");
+    std::fs::create_dir_all(&out).expect("out made");
+    let path = out.join("journal.bin");
+    let (mut journal, _, _) = Journal::open(&path, 7).expect("a new journal");
+    let filler = disk.fill();
+    // The journal's page fills up; the record that needs the next page fails part way.
+    let mut appended = 0;
+    let error = loop {
+        match journal.append(&step(appended)) {
+            Ok(()) => appended += 1,
+            Err(error) => break error,
+        }
+        assert!(appended < 10_000, "a 16 KiB file system never filled");
+    };
+    assert!(appended > 0, "some records fit in the journal's first page");
+    let failure = storage_failure(&error).expect("a storage failure");
+    assert_eq!(failure.cause, StorageCause::Full, "{error}");
+    assert_eq!(failure.path.as_deref(), Some(path.as_path()));
+    assert_eq!(
+        journal_shape(&out),
+        (appended as usize, true),
+        "only whole records in the file, at once"
+    );
+    assert!(matches!(
+        journal.append(&step(appended)),
+        Err(JournalError::Failed { .. })
+    ));
+    drop(journal);
+    std::fs::remove_file(&filler).expect("filler removed");
+    let (mut journal, records, torn) = Journal::open(&path, 7).expect("reopens");
+    assert_eq!(records.len(), appended as usize);
+    assert!(!torn, "nothing to cut");
+    journal.append(&step(appended)).expect("space is back");
+    // A journal begun on a full disk: a storage failure, and begun again once there is space.
+    let filler = disk.fill();
+    let begun = out.join("begun.bin");
+    let error = Journal::open(&begun, 7).expect_err("no space for the header");
+    assert_eq!(
+        storage_failure(&error).map(|f| f.cause),
+        Some(StorageCause::Full)
+    );
+    std::fs::remove_file(&filler).expect("filler removed");
+    let (_, records, _) = Journal::open(&begun, 7).expect("begun again");
+    assert!(records.is_empty());
 }

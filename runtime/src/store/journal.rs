@@ -17,7 +17,10 @@
 //! - A file of another format or run fingerprint is refused with a typed error, untouched.
 //! - [`Journal::append`] returns only after the record is on disk (`fsync`); after a failed
 //!   append the journal takes no more records (a failed `fsync` is never retried as if the data
-//!   were safe).
+//!   were safe). A write that fails part way (a full disk: the bytes that fit, then `ENOSPC`)
+//!   is cut back to the last whole record at once, so the file holds only whole records; a
+//!   header that could not be written whole leaves an empty file (the next open writes it
+//!   again), never one refused as another format.
 //! - [`scan`] reads any bytes without panicking.
 
 use std::fs::{File, OpenOptions};
@@ -302,6 +305,8 @@ fn intact_frame_within(bytes: &[u8]) -> bool {
 pub struct Journal {
     path: PathBuf,
     file: File,
+    /// Where the last whole record ends.
+    end: u64,
     /// An append failed: the file's end is unknown, so nothing more is appended.
     failed: bool,
 }
@@ -329,9 +334,10 @@ impl Journal {
             .map_err(io)?;
         let mut bytes = Vec::new();
         file.read_to_end(&mut bytes).map_err(io)?;
-        let journal = |file| Journal {
+        let journal = |file, end| Journal {
             path: path.to_owned(),
             file,
+            end,
             failed: false,
         };
         if bytes.is_empty() {
@@ -339,10 +345,14 @@ impl Journal {
             header.extend_from_slice(&JOURNAL_MAGIC);
             header.extend_from_slice(&JOURNAL_VERSION.to_le_bytes());
             header.extend_from_slice(&fingerprint.to_le_bytes());
-            file.write_all(&header).map_err(io)?;
-            file.sync_all().map_err(io)?;
+            let written = file.write_all(&header).and_then(|()| file.sync_all());
+            if let Err(e) = written {
+                // Best effort: an empty file is a journal not begun, a part of a header is not.
+                let _ = file.set_len(0);
+                return Err(io(e));
+            }
             sync_dir(path).map_err(io)?;
-            return Ok((journal(file), Vec::new(), false));
+            return Ok((journal(file, HEADER_LEN), Vec::new(), false));
         }
         let header = &bytes[..bytes.len().min(HEADER_LEN as usize)];
         if header.len() < HEADER_LEN as usize
@@ -389,7 +399,7 @@ impl Journal {
             }
         };
         file.seek(SeekFrom::Start(end)).map_err(io)?;
-        Ok((journal(file), scan.records, torn))
+        Ok((journal(file, end), scan.records, torn))
     }
 
     /// Appends `record` and syncs it to disk. After a failed append (a failed write or
@@ -417,17 +427,24 @@ impl Journal {
             frames.extend_from_slice(&crc32fast::hash(&payload).to_le_bytes());
             frames.extend_from_slice(&payload);
         }
-        let written = self
-            .file
-            .write_all(&frames)
-            .and_then(|()| self.file.sync_data());
-        written.map_err(|source| {
-            self.failed = true;
+        let io = |journal: &mut Self, source| {
+            journal.failed = true;
             JournalError::Io {
-                path: self.path.clone(),
+                path: journal.path.clone(),
                 source,
             }
-        })
+        };
+        if let Err(source) = self.file.write_all(&frames) {
+            // Best effort: cut the part of the records that was written (the next open would
+            // cut it as a torn tail anyway).
+            let _ = self.file.set_len(self.end);
+            return Err(io(self, source));
+        }
+        if let Err(source) = self.file.sync_data() {
+            return Err(io(self, source));
+        }
+        self.end += frames.len() as u64;
+        Ok(())
     }
 }
 
