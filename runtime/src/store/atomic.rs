@@ -10,9 +10,9 @@
 //! reported as "writing out/results.json: No space left on device"
 //! ([`crate::supervisor::storage`] classifies it).
 //!
-//! A process killed mid-write leaves its temporary (`.{name}.tmp-{pid}-{n}.{ext}`) behind;
-//! [`remove_stale_temporaries`] removes those of processes that are gone (`robrl up` does at
-//! start), never one of a live process.
+//! A process killed mid-write leaves its temporary (`.{name}.tmp-{pid}-{n}.{ext}`, or the
+//! snapshot writer's `.{name}.tmp-{pid}`) behind; [`remove_stale_temporaries`] removes those
+//! of processes that are gone (`robrl up` does at start), never one of a live process.
 
 use std::fs::{self, File};
 use std::path::{Path, PathBuf};
@@ -79,14 +79,20 @@ pub fn write_atomic(
     Ok(())
 }
 
-/// The pid in the name of a temporary of [`write_atomic`] (`.{name}.tmp-{pid}-{n}.{ext}`).
+/// The pid in the name of a temporary of [`write_atomic`] (`.{name}.tmp-{pid}-{n}.{ext}`) or
+/// of the snapshot writer (`.{name}.tmp-{pid}`).
 fn temporary_pid(name: &str) -> Option<i32> {
     let rest = name.strip_prefix('.')?;
     let (_, after) = rest.rsplit_once(".tmp-")?;
-    let (pid, counter) = after.split_once('-')?;
-    let counter_digits = counter.split('.').next()?;
     let all_digits = |s: &str| !s.is_empty() && s.bytes().all(|b| b.is_ascii_digit());
-    if !(all_digits(pid) && all_digits(counter_digits)) {
+    let pid = match after.split_once('-') {
+        Some((pid, counter)) => {
+            let counter_digits = counter.split('.').next()?;
+            all_digits(counter_digits).then_some(pid)?
+        }
+        None => after,
+    };
+    if !all_digits(pid) {
         return None;
     }
     pid.parse().ok()
@@ -135,7 +141,9 @@ mod tests {
             assert!(dir.path().join(name).exists(), "{name} kept");
         }
         assert_eq!(temporary_pid(".journal.bin.tmp-12-7.bin"), Some(12));
+        assert_eq!(temporary_pid(".belief.snap.tmp-12"), Some(12));
         assert_eq!(temporary_pid(".x.tmp-12-a.bin"), None);
+        assert_eq!(temporary_pid(".x.tmp-12a"), None);
     }
 
     #[test]
