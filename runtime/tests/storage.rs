@@ -212,7 +212,13 @@ fn assert_clean_stop_of(
         let json: serde_json::Value =
             serde_json::from_str(&std::fs::read_to_string(&results).expect("results read"))
                 .expect("results.json is JSON");
-        assert_eq!(json["complete"], serde_json::Value::Bool(false), "{json}");
+        // A stop that came after the last episode's results finds them complete.
+        let complete = done.len() == EPISODES as usize;
+        assert_eq!(
+            json["complete"],
+            serde_json::Value::Bool(complete),
+            "{json}"
+        );
     }
 }
 
@@ -264,8 +270,8 @@ fn ctrl_c_twice_to_the_process_group_and_sigterm_twice_stop_cleanly() {
     // SIGTERM twice, quickly, later in the run.
     let mut child = start(&config);
     let before = journal_shape(&out).0;
-    wait_for(&mut child, "5 more steps", || {
-        journal_shape(&out).0 >= before + 5
+    wait_for(&mut child, "2 more steps", || {
+        journal_shape(&out).0 >= before + 2
     });
     let pid = child.id();
     send_signal("TERM", i64::from(pid));
