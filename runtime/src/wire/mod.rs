@@ -34,6 +34,7 @@
 //! Any change to a payload layout, a field of a control message or a QoS value that another
 //! process must agree on bumps [`WIRE_VERSION`] (and the `.vN` suffix of the type names).
 
+pub mod abandoned;
 pub mod actor;
 pub mod arena;
 pub mod codec;

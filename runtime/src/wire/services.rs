@@ -23,10 +23,15 @@ use std::time::{SystemTime, UNIX_EPOCH};
 
 use iceoryx2::port::event_id::EventId;
 use iceoryx2::prelude::*;
+use iceoryx2::service::builder::event::{EventOpenError, EventOpenOrCreateError};
 use iceoryx2::service::builder::publish_subscribe::Builder as PubSubBuilder;
+use iceoryx2::service::builder::publish_subscribe::{
+    PublishSubscribeOpenError, PublishSubscribeOpenOrCreateError,
+};
 use iceoryx2::service::port_factory::event::PortFactory as EventFactory;
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFactory;
 
+use super::abandoned::open_healing;
 pub use super::run_files::{
     IPC_ROOT_BASE, RunFilesError, ipc_root, ipc_root_of, remove_run_files, remove_stale_runs,
     restrict_run_segments, run_files,
@@ -328,6 +333,24 @@ where
         .enable_safe_overflow(true)
 }
 
+/// A pub/sub service that hangs in creation (its creator died half way: [`super::abandoned`]).
+fn pubsub_hangs(e: &PublishSubscribeOpenOrCreateError) -> bool {
+    matches!(
+        e,
+        PublishSubscribeOpenOrCreateError::PublishSubscribeOpenError(
+            PublishSubscribeOpenError::HangsInCreation
+        )
+    )
+}
+
+/// An event service that hangs in creation.
+fn event_hangs(e: &EventOpenOrCreateError) -> bool {
+    matches!(
+        e,
+        EventOpenOrCreateError::EventOpenError(EventOpenError::HangsInCreation)
+    )
+}
+
 fn service_name(name: &str) -> Result<ServiceName, ServiceError> {
     ServiceName::new(name).map_err(ServiceError::ipc(IpcOp::OpenService, name))
 }
@@ -340,12 +363,12 @@ pub fn open_control(
 ) -> Result<PubSub<[u8]>, ServiceError> {
     stream.expect_payload(PayloadKind::Bytes)?;
     let name = prefix.service_name(stream);
-    let builder = node
-        .service_builder(&service_name(&name)?)
-        .publish_subscribe::<[u8]>();
-    with_qos(builder, qos(stream))
-        .open_or_create()
-        .map_err(ServiceError::ipc(IpcOp::OpenService, name))
+    let service = service_name(&name)?;
+    open_healing(&prefix.file_prefix(), pubsub_hangs, || {
+        let builder = node.service_builder(&service).publish_subscribe::<[u8]>();
+        with_qos(builder, qos(stream)).open_or_create()
+    })
+    .map_err(ServiceError::ipc(IpcOp::OpenService, name))
 }
 
 /// Opens the pub/sub service of frames `F`.
@@ -354,12 +377,12 @@ pub fn open_frames<F: Frame>(
     prefix: &RunPrefix,
 ) -> Result<PubSub<F>, ServiceError> {
     let name = prefix.service_name(F::STREAM);
-    let builder = node
-        .service_builder(&service_name(&name)?)
-        .publish_subscribe::<F>();
-    with_qos(builder, qos(F::STREAM))
-        .open_or_create()
-        .map_err(ServiceError::ipc(IpcOp::OpenService, name))
+    let service = service_name(&name)?;
+    open_healing(&prefix.file_prefix(), pubsub_hangs, || {
+        let builder = node.service_builder(&service).publish_subscribe::<F>();
+        with_qos(builder, qos(F::STREAM)).open_or_create()
+    })
+    .map_err(ServiceError::ipc(IpcOp::OpenService, name))
 }
 
 /// Opens the belief service: `[f32]` arena payload under a [`BeliefHeader`].
@@ -368,13 +391,15 @@ pub fn open_belief(
     prefix: &RunPrefix,
 ) -> Result<PubSub<[f32], BeliefHeader>, ServiceError> {
     let name = prefix.service_name(Stream::Belief);
-    let builder = node
-        .service_builder(&service_name(&name)?)
-        .publish_subscribe::<[f32]>()
-        .user_header::<BeliefHeader>();
-    with_qos(builder, qos(Stream::Belief))
-        .open_or_create()
-        .map_err(ServiceError::ipc(IpcOp::OpenService, name))
+    let service = service_name(&name)?;
+    open_healing(&prefix.file_prefix(), pubsub_hangs, || {
+        let builder = node
+            .service_builder(&service)
+            .publish_subscribe::<[f32]>()
+            .user_header::<BeliefHeader>();
+        with_qos(builder, qos(Stream::Belief)).open_or_create()
+    })
+    .map_err(ServiceError::ipc(IpcOp::OpenService, name))
 }
 
 /// Opens `<stream>/ready`: notified by publishers, listened to by subscribers.
@@ -385,17 +410,20 @@ pub fn open_ready(
 ) -> Result<Event, ServiceError> {
     let q = qos(stream);
     let name = prefix.ready_name(stream);
-    node.service_builder(&service_name(&name)?)
-        .event()
-        .max_notifiers(q.max_publishers)
-        .max_listeners(q.max_subscribers)
-        .max_nodes(q.max_nodes)
-        .event_id_max_value(CONNECTED_EVENT)
-        .disable_notifier_created_event()
-        .disable_notifier_dropped_event()
-        .disable_notifier_dead_event()
-        .open_or_create()
-        .map_err(ServiceError::ipc(IpcOp::OpenService, name))
+    let service = service_name(&name)?;
+    open_healing(&prefix.file_prefix(), event_hangs, || {
+        node.service_builder(&service)
+            .event()
+            .max_notifiers(q.max_publishers)
+            .max_listeners(q.max_subscribers)
+            .max_nodes(q.max_nodes)
+            .event_id_max_value(CONNECTED_EVENT)
+            .disable_notifier_created_event()
+            .disable_notifier_dropped_event()
+            .disable_notifier_dead_event()
+            .open_or_create()
+    })
+    .map_err(ServiceError::ipc(IpcOp::OpenService, name))
 }
 
 /// Opens `<stream>/connected`: a subscriber's notifier announces itself on creation, the
@@ -407,17 +435,20 @@ pub fn open_connected(
 ) -> Result<Event, ServiceError> {
     let q = qos(stream);
     let name = prefix.connected_name(stream);
-    node.service_builder(&service_name(&name)?)
-        .event()
-        .max_notifiers(q.max_subscribers)
-        .max_listeners(q.max_publishers)
-        .max_nodes(q.max_nodes)
-        .event_id_max_value(CONNECTED_EVENT)
-        .notifier_created_event(EventId::new(CONNECTED_EVENT))
-        .disable_notifier_dropped_event()
-        .disable_notifier_dead_event()
-        .open_or_create()
-        .map_err(ServiceError::ipc(IpcOp::OpenService, name))
+    let service = service_name(&name)?;
+    open_healing(&prefix.file_prefix(), event_hangs, || {
+        node.service_builder(&service)
+            .event()
+            .max_notifiers(q.max_subscribers)
+            .max_listeners(q.max_publishers)
+            .max_nodes(q.max_nodes)
+            .event_id_max_value(CONNECTED_EVENT)
+            .notifier_created_event(EventId::new(CONNECTED_EVENT))
+            .disable_notifier_dropped_event()
+            .disable_notifier_dead_event()
+            .open_or_create()
+    })
+    .map_err(ServiceError::ipc(IpcOp::OpenService, name))
 }
 
 #[cfg(test)]
