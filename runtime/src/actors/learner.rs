@@ -356,6 +356,11 @@ impl<D: FactoredPomdp> LearnerActor<D> {
             update_us,
             publish_us: 0,
         };
+        // The results of the finished episodes are on disk before the episode is reported, so
+        // a kill in between never leaves results.json an episode behind the status line.
+        if report.ended.is_some() {
+            out.then(LearnerJob::WriteResults);
+        }
         if let Some(summary) = report.ended {
             out.send(EpisodeDone {
                 run: self.run,
@@ -369,13 +374,9 @@ impl<D: FactoredPomdp> LearnerActor<D> {
         }
         if self.core.complete() {
             self.timings.push(timing);
-            out.then(LearnerJob::WriteResults);
             return Ok(Flow::Done);
         }
         self.unpublished = Some(timing);
-        if report.ended.is_some() {
-            out.then(LearnerJob::WriteResults);
-        }
         out.then(LearnerJob::Request);
         Ok(Flow::Continue)
     }
