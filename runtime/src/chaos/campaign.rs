@@ -224,42 +224,15 @@ pub fn returns(path: &Path) -> Option<Vec<f64>> {
         .collect()
 }
 
-/// A final belief digest, where a run writes one: `belief_digest` (or `final_belief_digest`)
-/// at the top of results.json or of its first run, or at the top or in the summary of
-/// timings.json (not in its per-step entries).
+/// The final belief digest a run wrote: `belief_digest` of its `results.json` (top level, or
+/// `runs/0` as `robrl experiment` writes it), as the 16 hex digits it holds.
 pub fn final_digest(dir: &Path) -> Option<String> {
-    let places: [(&str, &[&str]); 2] = [
-        (
-            "results.json",
-            &[
-                "/belief_digest",
-                "/final_belief_digest",
-                "/runs/0/belief_digest",
-                "/runs/0/final_belief_digest",
-            ],
-        ),
-        (
-            "timings.json",
-            &[
-                "/belief_digest",
-                "/final_belief_digest",
-                "/summary/belief_digest",
-                "/summary/final_belief_digest",
-            ],
-        ),
-    ];
-    for (file, pointers) in places {
-        let Some(json) = std::fs::read(dir.join(file))
-            .ok()
-            .and_then(|b| serde_json::from_slice::<serde_json::Value>(&b).ok())
-        else {
-            continue;
-        };
-        if let Some(value) = pointers.iter().find_map(|p| json.pointer(p)) {
-            return Some(value.to_string());
-        }
-    }
-    None
+    let json: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.join("results.json")).ok()?).ok()?;
+    ["/belief_digest", "/runs/0/belief_digest"]
+        .iter()
+        .find_map(|p| json.pointer(p))
+        .map(|v| v.as_str().map_or_else(|| v.to_string(), str::to_owned))
 }
 
 /// The undisturbed run.

@@ -334,7 +334,14 @@ impl CampaignReport {
                 .as_ref()
                 .map_or("none".to_owned(), |r| format!("{r:?}"))
         );
-        let _ = writeln!(t, "final belief digest: {}", self.belief_digest.status());
+        let shown = |d: &Option<String>| d.as_deref().unwrap_or("none").to_owned();
+        let _ = writeln!(
+            t,
+            "final belief digest: {} (reference {}, chaos {})",
+            self.belief_digest.status(),
+            shown(&self.belief_digest.reference),
+            shown(&self.belief_digest.chaos)
+        );
         let _ = writeln!(
             t,
             "verdict: {}",
