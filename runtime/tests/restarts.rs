@@ -68,31 +68,45 @@ fn sigkill_of_up_at_seeded_moments_then_the_same_command_ends_as_undisturbed() {
     let beside = bystander.finish();
     assert_eq!(beside.returns[..expected.returns.len()], expected.returns);
 
-    // While the first start trains the prior (a cache of its own).
-    let fresh = Setup::new("ground-truth");
+    // While the first start trains the prior (a cache of its own). How long the small test
+    // prior trains depends on the machine's load (tens to hundreds of ms), so a blow that came
+    // after the training is tried again, sooner, on a new cache, until one lands in it.
     let mut draws = Draws(seed(14));
-    let in_training = [
-        Start {
-            episodes: EPISODES,
-            blow: Some((
-                Blow::Kill {
-                    rerun_at_once: false,
-                },
-                Moment {
-                    steps: 0,
-                    more: false,
-                    delay: Duration::from_millis(30 + draws.below(270)),
-                },
-            )),
-        },
-        Start {
-            episodes: EPISODES,
-            blow: None,
-        },
-    ];
-    let (done, got) = campaign(&fresh, "in-training", &in_training, None);
-    got.assert_is(&expected, "in-training", &done);
-    assert!(done[0].in_training, "killed while training: {done:#?}");
+    let mut delay_ms = 30 + draws.below(270);
+    let mut tries = Vec::new();
+    loop {
+        let fresh = Setup::new("ground-truth");
+        let in_training = [
+            Start {
+                episodes: EPISODES,
+                blow: Some((
+                    Blow::Kill {
+                        rerun_at_once: false,
+                    },
+                    Moment {
+                        steps: 0,
+                        more: false,
+                        delay: Duration::from_millis(delay_ms),
+                    },
+                )),
+            },
+            Start {
+                episodes: EPISODES,
+                blow: None,
+            },
+        ];
+        let (done, got) = campaign(&fresh, "in-training", &in_training, None);
+        got.assert_is(&expected, "in-training", &done);
+        tries.push((delay_ms, done[0].in_training));
+        if done[0].in_training {
+            break;
+        }
+        assert!(
+            delay_ms > 0,
+            "no kill landed while the prior trained: {tries:?} (delay ms, in training)"
+        );
+        delay_ms /= 4;
+    }
 }
 
 #[test]
