@@ -149,6 +149,7 @@ impl<D: FactoredPomdp> LearnerActor<D> {
         if torn {
             tracing::warn!("the journal had a torn last record: cut off");
         }
+        let earlier = earlier_timings(setup.out(), &records);
         let mut snapshots = SnapshotKeeper::new(
             setup.out(),
             fingerprint,
@@ -213,7 +214,7 @@ impl<D: FactoredPomdp> LearnerActor<D> {
             pending_obs: None,
             request_sent: None,
             unpublished: None,
-            timings: Vec::new(),
+            timings: earlier,
             rejected: 0,
             last_digest: 0,
             watch: StepWatch::new(cfg.planner.deadline),
@@ -475,9 +476,16 @@ impl<D: FactoredPomdp> LearnerActor<D> {
         results.belief_digest = Some(digest);
         results.complete = Some(self.core.complete());
         results.write_json(self.out.join("results.json"))?;
+        // The step just learned is timed but its belief not yet published: in, as it stands.
+        let steps: Vec<StepTiming> = self
+            .timings
+            .iter()
+            .chain(&self.unpublished)
+            .cloned()
+            .collect();
         let timings = serde_json::to_vec_pretty(&serde_json::json!({
-            "summary": TimingSummary::of(&self.timings),
-            "steps": &self.timings,
+            "summary": TimingSummary::of(&steps),
+            "steps": &steps,
         }))
         .map_err(ActorError::Timings)?;
         crate::store::write_atomic(&self.out.join("timings.json"), "json", |tmp| {
@@ -492,6 +500,29 @@ impl<D: FactoredPomdp> LearnerActor<D> {
         );
         Ok(())
     }
+}
+
+/// The step timings an earlier start of this run wrote to `timings.json` for steps the journal
+/// still holds (a rewound episode's are dropped: it runs again and is timed again), so the file
+/// covers every journaled step however many starts the run took. A missing or unreadable file
+/// gives none: timings are figures, never a reason to refuse a start.
+fn earlier_timings(out: &std::path::Path, records: &[StepRecord]) -> Vec<StepTiming> {
+    #[derive(serde::Deserialize)]
+    struct Written {
+        steps: Vec<StepTiming>,
+    }
+    let journaled: std::collections::BTreeSet<(u32, u32)> =
+        records.iter().map(|r| (r.episode, r.step)).collect();
+    std::fs::read(out.join("timings.json"))
+        .ok()
+        .and_then(|bytes| serde_json::from_slice::<Written>(&bytes).ok())
+        .map(|w| {
+            w.steps
+                .into_iter()
+                .filter(|t| journaled.contains(&(t.episode, t.step)))
+                .collect()
+        })
+        .unwrap_or_default()
 }
 
 /// The journal belongs to the config keys that decide the belief

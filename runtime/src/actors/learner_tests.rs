@@ -267,6 +267,45 @@ fn a_replay_whose_last_record_outlasts_its_slice_still_asks_for_the_next_step() 
     assert_eq!(requests(&after), vec![((0, 2), true)]);
 }
 
+#[test]
+fn timings_json_covers_the_steps_of_every_start_of_the_run() {
+    let r = run("learn-timings", 2);
+    let run_id = r.setup.run;
+    let mut first = learner(&r);
+    first.start::<NoBelief>().expect("starts");
+    first
+        .messages::<NoBelief>([action(run_id, 0, 0), observation(run_id, 0, 0, true)])
+        .expect("ends episode 0");
+    drop(first);
+    let mut second = learner(&r);
+    second.start::<NoBelief>().expect("starts replaying");
+    second.tick::<NoBelief>().expect("replays");
+    let (flow, _) = second
+        .messages::<NoBelief>([action(run_id, 1, 0), observation(run_id, 1, 0, true)])
+        .expect("ends the run");
+    assert_eq!(flow, Flow::Done);
+    let timings: serde_json::Value = serde_json::from_slice(
+        &std::fs::read(r.setup.out().join("timings.json")).expect("timings.json"),
+    )
+    .expect("json");
+    let steps: Vec<(u64, u64)> = timings["steps"]
+        .as_array()
+        .expect("steps")
+        .iter()
+        .map(|t| {
+            (
+                t["episode"].as_u64().expect("episode"),
+                t["step"].as_u64().expect("step"),
+            )
+        })
+        .collect();
+    assert_eq!(
+        steps,
+        [(0, 0), (1, 0)],
+        "the first start's step and the second's"
+    );
+}
+
 /// A re-request as sent: the repeated plan request's step, the step request's step, and the
 /// status line.
 type AskSent = ((u32, u32), (u32, u32), String);
