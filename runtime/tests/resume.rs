@@ -11,7 +11,14 @@ use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
 mod support;
-use support::{RUN_LIMIT, SmallRun, assert_success, finish, returns, robrl};
+use support::{
+    RUN_LIMIT, SmallRun, assert_success, finish, journal_records, pids_with, returns, robrl,
+};
+
+/// The actor processes of the run whose resolved config is `out/config.toml`.
+fn actor_pids(out: &Path) -> Vec<u32> {
+    pids_with(&[" actor ", &out.join("config.toml").display().to_string()])
+}
 
 struct Setup {
     dir: tempfile::TempDir,
@@ -69,42 +76,6 @@ fn signal(name: &str, pid: u32) {
     let _ = Command::new("kill")
         .args([&format!("-{name}"), &pid.to_string()])
         .status();
-}
-
-/// Journaled steps (20-byte header, then length-prefixed records).
-fn journal_records(out: &Path) -> usize {
-    let Ok(bytes) = std::fs::read(out.join("journal.bin")) else {
-        return 0;
-    };
-    let (mut at, mut n) = (20, 0);
-    while let Some(len) = bytes.get(at..at + 4) {
-        let len = u32::from_le_bytes(len.try_into().expect("4 bytes")) as usize;
-        if bytes.len() < at + 8 + len {
-            break;
-        }
-        at += 8 + len;
-        n += 1;
-    }
-    n
-}
-
-/// The actor processes of the run whose resolved config is `out/config.toml`.
-fn actor_pids(out: &Path) -> Vec<u32> {
-    let config = out.join("config.toml").display().to_string();
-    let mut pids = Vec::new();
-    for entry in std::fs::read_dir("/proc").expect("/proc").flatten() {
-        let Some(pid) = entry.file_name().to_str().and_then(|p| p.parse().ok()) else {
-            continue;
-        };
-        let Ok(cmdline) = std::fs::read(entry.path().join("cmdline")) else {
-            continue;
-        };
-        let cmdline = String::from_utf8_lossy(&cmdline).replace('\0', " ");
-        if cmdline.contains(" actor ") && cmdline.contains(&config) {
-            pids.push(pid);
-        }
-    }
-    pids
 }
 
 /// Starts `config` and waits until its journal holds `steps` records (the run still going).

@@ -9,7 +9,9 @@ use std::process::{Command, Output};
 use std::time::{Duration, Instant};
 
 mod support;
-use support::{RUN_LIMIT, SmallRun, assert_success, finish, returns, robrl};
+use support::{
+    RUN_LIMIT, SmallRun, assert_success, finish, journal_records, pids_with, returns, robrl,
+};
 
 /// A small but learning configuration: hidden 16, a 400-sample prior of 150 epochs.
 struct Setup {
@@ -194,42 +196,6 @@ const GROUND_TRUTH: &str = r#"
 [world]
 observations = "ground-truth"
 "#;
-
-/// The pids of the processes whose command line contains every one of `needles`.
-fn pids_with(needles: &[&str]) -> Vec<u32> {
-    let mut pids = Vec::new();
-    for entry in std::fs::read_dir("/proc").expect("/proc").flatten() {
-        let Some(pid) = entry.file_name().to_str().and_then(|p| p.parse().ok()) else {
-            continue;
-        };
-        let Ok(cmdline) = std::fs::read(entry.path().join("cmdline")) else {
-            continue;
-        };
-        let cmdline = String::from_utf8_lossy(&cmdline).replace('\0', " ");
-        if needles.iter().all(|n| cmdline.contains(n)) {
-            pids.push(pid);
-        }
-    }
-    pids
-}
-
-fn journal_records(out: &Path) -> usize {
-    // Header 20 bytes, then length-prefixed records: count them.
-    let Ok(bytes) = std::fs::read(out.join("journal.bin")) else {
-        return 0;
-    };
-    let mut at = 20;
-    let mut n = 0;
-    while let Some(len) = bytes.get(at..at + 4) {
-        let len = u32::from_le_bytes(len.try_into().expect("4 bytes")) as usize;
-        if bytes.len() < at + 8 + len {
-            break;
-        }
-        at += 8 + len;
-        n += 1;
-    }
-    n
-}
 
 /// Journaled steps before the kill: episode 4, step 6, when the basket, the table and the
 /// human's stage all carry state from earlier steps.

@@ -171,6 +171,25 @@ pub fn finish(child: Child) -> Output {
     output
 }
 
+/// The pids of the processes whose command line (arguments joined by spaces) contains every
+/// one of `needles`.
+pub fn pids_with(needles: &[&str]) -> Vec<u32> {
+    let mut pids = Vec::new();
+    for entry in std::fs::read_dir("/proc").expect("/proc").flatten() {
+        let Some(pid) = entry.file_name().to_str().and_then(|p| p.parse().ok()) else {
+            continue;
+        };
+        let Ok(cmdline) = std::fs::read(entry.path().join("cmdline")) else {
+            continue;
+        };
+        let cmdline = String::from_utf8_lossy(&cmdline).replace('\0', " ");
+        if needles.iter().all(|n| cmdline.contains(n)) {
+            pids.push(pid);
+        }
+    }
+    pids
+}
+
 /// Journaled steps in `out/journal.bin` (a 20-byte header, then records of a 4-byte length, a
 /// 4-byte checksum and the payload); a torn last record is not counted.
 pub fn journal_records(out: &Path) -> usize {
