@@ -124,6 +124,8 @@ fn describe(
 /// An observer that logs every record to the event log, then hands it to `inner`.
 pub struct EventLog<O> {
     path: PathBuf,
+    /// A write failed: the log is quiet from then on.
+    quiet: bool,
     file: Option<File>,
     written: u64,
     rotate_at: u64,
@@ -136,6 +138,7 @@ impl<O: Observer> EventLog<O> {
     pub fn new(dir: &Path, inner: O) -> Self {
         Self {
             path: dir.join(EVENTS),
+            quiet: false,
             file: None,
             written: 0,
             rotate_at: ROTATE_BYTES,
@@ -173,7 +176,7 @@ impl<O: Observer> EventLog<O> {
 
 impl<O: Observer> Observer for EventLog<O> {
     fn record(&mut self, at: Duration, record: &Record) {
-        if !self.path.as_os_str().is_empty() {
+        if !self.quiet {
             let event = Event::of(at, SystemTime::now(), record);
             let line = serde_json::to_vec(&event).map(|mut l| {
                 l.push(b'\n');
@@ -185,7 +188,7 @@ impl<O: Observer> Observer for EventLog<O> {
             };
             if let Err(error) = written {
                 tracing::warn!(path = %self.path.display(), %error, "event log stopped");
-                self.path = PathBuf::new();
+                self.quiet = true;
                 self.file = None;
             }
         }
@@ -300,6 +303,6 @@ mod tests {
             );
         }
         assert_eq!(log.inner.0, 3);
-        assert!(log.path.as_os_str().is_empty(), "the log went quiet");
+        assert!(log.quiet, "the log went quiet");
     }
 }

@@ -98,16 +98,22 @@ impl RunFilesError {
 pub fn remove_run_files(prefix: &RunPrefix) -> Result<usize, RunFilesError> {
     let mut removed = 0;
     for path in run_files(prefix)? {
-        match std::fs::remove_file(&path) {
-            Ok(()) => {
-                removed += 1;
-                remove_emptied_parent(&path);
-            }
-            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
-            Err(e) => return Err(RunFilesError::on(&path, e)),
-        }
+        removed += usize::from(remove_run_file(&path)?);
     }
     Ok(removed)
+}
+
+/// Removes one file of a run and the node directory it leaves empty; `false` if it was gone
+/// already. A file that cannot be removed is an error naming it.
+fn remove_run_file(path: &std::path::Path) -> Result<bool, RunFilesError> {
+    match std::fs::remove_file(path) {
+        Ok(()) => {
+            remove_emptied_parent(path);
+            Ok(true)
+        }
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(false),
+        Err(e) => Err(RunFilesError::on(path, e)),
+    }
 }
 
 /// Removes the directory of a just-removed run file if that left it empty and it is not one
@@ -180,14 +186,7 @@ fn remove_stale_runs_in(dirs: &[std::path::PathBuf], tag: &str) -> Result<usize,
                 pid.is_some_and(|pid| std::path::Path::new(&format!("/proc/{pid}")).exists());
             let ours = std::fs::symlink_metadata(&path).is_ok_and(|m| m.uid() == me);
             if pid.is_some() && !alive && ours {
-                match std::fs::remove_file(&path) {
-                    Ok(()) => {
-                        removed += 1;
-                        remove_emptied_parent(&path);
-                    }
-                    Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
-                    Err(e) => return Err(RunFilesError::on(&path, e)),
-                }
+                removed += usize::from(remove_run_file(&path)?);
             }
         }
         let dirs = remove_empty_node_dirs(dir, EMPTY_NODE_AGE);
