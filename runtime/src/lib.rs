@@ -15,6 +15,7 @@
 //! | [`params`] | the parameter sets the CLI and the config share, each with its `check()` |
 //! | [`experiment`] | in-process experiments (`robrl run`) and their output directory |
 //! | [`plot`], [`report`], [`results`] | learning-curve plots, tables, the results file |
+//! | [`rundir`] | the runtime directory: control sockets and the iceoryx2 root of live runs |
 //! | [`store`] | everything on disk: atomic writes, the journal, state files, cached priors |
 //! | [`supervisor`] | starting, watching (heartbeats) and restarting the actor processes |
 //! | [`transport`] | publishing, receiving and waiting: iceoryx2 between processes, a twin in-process |
@@ -34,6 +35,7 @@ pub mod plot;
 pub mod report;
 pub mod results;
 pub mod resume;
+pub mod rundir;
 pub mod store;
 pub mod supervisor;
 pub mod transport;
