@@ -156,7 +156,7 @@ impl<D: FactoredPomdp> LearnerActor<D> {
             cfg.learner.snapshot_every,
             &records,
         );
-        let (seed, episodes) = (cfg.run.seed, cfg.run.episodes);
+        let (seed, episodes) = (cfg.run.seed, cfg.run.episodes.limit());
         let restored = snapshots.restore(&records, |image| {
             LearnerCore::restore(
                 domain.clone(),
@@ -374,7 +374,7 @@ impl<D: FactoredPomdp> LearnerActor<D> {
             });
         }
         if self.core.complete() {
-            self.timings.push(timing);
+            self.keep_timing(timing);
             return Ok(Flow::Done);
         }
         self.unpublished = Some(timing);
@@ -399,7 +399,7 @@ impl<D: FactoredPomdp> LearnerActor<D> {
         self.last_digest = header.digest;
         if let Some(mut timing) = self.unpublished.take() {
             timing.publish_us = published.saturating_sub(started).as_micros() as u64;
-            self.timings.push(timing);
+            self.keep_timing(timing);
         }
         // Stamped before the send: once it is out, the planner may take this core at once.
         self.request_sent = Some(published);
@@ -447,6 +447,14 @@ impl<D: FactoredPomdp> LearnerActor<D> {
         Ok(Flow::Continue)
     }
 
+    /// Keeps `timing`, and only the last [`TIMINGS_KEPT`] steps' (a lifelong run's timings
+    /// stay a bounded file written at every episode end).
+    fn keep_timing(&mut self, timing: StepTiming) {
+        self.timings.push(timing);
+        let excess = self.timings.len().saturating_sub(TIMINGS_KEPT);
+        self.timings.drain(..excess);
+    }
+
     /// Writes the results of the episodes finished so far: `results.json` (the schema of
     /// `robrl experiment`, plus `"belief_digest"` of the belief now and `"complete"`, true once
     /// every episode is in) and `timings.json`, each atomically (temp file, fsync, rename,
@@ -483,8 +491,9 @@ impl<D: FactoredPomdp> LearnerActor<D> {
             .chain(&self.unpublished)
             .cloned()
             .collect();
-        let timings = serde_json::to_vec_pretty(&serde_json::json!({
+        let timings = serde_json::to_vec(&serde_json::json!({
             "summary": TimingSummary::of(&steps),
+            "kept": TIMINGS_KEPT,
             "steps": &steps,
         }))
         .map_err(ActorError::Timings)?;
@@ -502,6 +511,10 @@ impl<D: FactoredPomdp> LearnerActor<D> {
     }
 }
 
+/// Steps whose timings `timings.json` holds: the last 5,000 (250 episodes of 20 steps, about
+/// 1 MB), so the file written at every episode end stays bounded however long the run.
+pub const TIMINGS_KEPT: usize = 5_000;
+
 /// The step timings an earlier start of this run wrote to `timings.json` for steps the journal
 /// still holds (a rewound episode's are dropped: it runs again and is timed again), so the file
 /// covers every journaled step however many starts the run took. A missing or unreadable file
@@ -517,10 +530,14 @@ fn earlier_timings(out: &std::path::Path, records: &[StepRecord]) -> Vec<StepTim
         .ok()
         .and_then(|bytes| serde_json::from_slice::<Written>(&bytes).ok())
         .map(|w| {
-            w.steps
+            let mut steps: Vec<StepTiming> = w
+                .steps
                 .into_iter()
                 .filter(|t| journaled.contains(&(t.episode, t.step)))
-                .collect()
+                .collect();
+            let excess = steps.len().saturating_sub(TIMINGS_KEPT);
+            steps.drain(..excess);
+            steps
         })
         .unwrap_or_default()
 }

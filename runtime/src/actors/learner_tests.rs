@@ -18,7 +18,7 @@ fn run(tag: &str, episodes: u64) -> Run {
     let (mut setup, files) = test_run(tag);
     let out = tempfile::tempdir().expect("a temp dir");
     setup.config.run.out = out.path().to_path_buf();
-    setup.config.run.episodes = episodes;
+    setup.config.run.episodes = crate::params::Episodes::Count(episodes);
     setup.config.learner.particles = 16;
     setup.config.learner.attempts_per_particle = 4;
     Run {
@@ -531,4 +531,38 @@ fn snapshot_every_0_takes_no_snapshot_and_a_restart_replays_everything() {
     assert_eq!(returns.len(), 1);
     drop(h);
     assert_eq!(restarted(&r), (digest, returns, 3));
+}
+
+#[test]
+fn the_timings_of_a_long_run_keep_only_the_last_steps() {
+    let out = tempfile::tempdir().expect("a temp dir");
+    let total = TIMINGS_KEPT + 700;
+    let steps: Vec<StepTiming> = (0..total)
+        .map(|i| StepTiming {
+            episode: (i / 20) as u32,
+            step: (i % 20) as u32,
+            ..StepTiming::default()
+        })
+        .collect();
+    let records: Vec<StepRecord> = steps
+        .iter()
+        .map(|t| StepRecord {
+            episode: t.episode,
+            step: t.step,
+            action: 0,
+            obs: Vec::new(),
+            reward: 0.0,
+            terminal: t.step == 19,
+            simulations: 0,
+            hit_deadline: false,
+            missed_deadline: false,
+            belief_digest: 0,
+        })
+        .collect();
+    let json = serde_json::json!({ "steps": steps });
+    std::fs::write(out.path().join("timings.json"), json.to_string()).expect("written");
+    let kept = earlier_timings(out.path(), &records);
+    assert_eq!(kept.len(), TIMINGS_KEPT);
+    assert_eq!(kept.first(), steps.get(700));
+    assert_eq!(kept.last(), steps.last());
 }
