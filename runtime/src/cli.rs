@@ -58,9 +58,9 @@ pub struct UpArgs {
     /// run.truth: a tool order (otd) or two speeds (std), comma-separated.
     #[arg(long)]
     pub truth: Option<String>,
-    /// run.episodes.
-    #[arg(long)]
-    pub episodes: Option<u64>,
+    /// run.episodes: a count, or `unbounded` (episodes until stopped: a lifelong service).
+    #[arg(long, value_name = "N|unbounded")]
+    pub episodes: Option<crate::params::Episodes>,
     /// run.seed.
     #[arg(long)]
     pub seed: Option<u64>,

@@ -298,10 +298,13 @@ fn up(args: &UpArgs) -> anyhow::Result<u8> {
         .map_err(|e| UsageError::new("config", e.to_string()))?;
     let bars = UpBars(Bars::new(0, args.quiet));
     say(&format!(
-        "robrl up: {} truth {:?}, {} episode(s), seed {}, actors {}\n",
+        "robrl up: {} truth {:?}, {}, seed {}, actors {}\n",
         config.run.domain.name(),
         config.run.truth,
-        config.run.episodes,
+        match config.run.episodes {
+            robrl_runtime::params::Episodes::Count(n) => format!("{n} episode(s)"),
+            robrl_runtime::params::Episodes::Unbounded => "episodes until stopped".to_owned(),
+        },
         config.run.seed,
         config
             .actors

@@ -17,7 +17,9 @@
 //!   those of the undisturbed run.
 //! - **Continue**: `run.episodes` is not in the fingerprint; a journal of a finished run is
 //!   replayed and the run goes on up to the new episode count (a journal holding the whole run
-//!   just has its results written again).
+//!   just has its results written again; `run.episodes = "unbounded"` goes on without an end).
+//!   A journal with more finished episodes than the run has is refused
+//!   ([`ResumeError::MoreThanTheRun`]): its results would be replaced by fewer.
 //! - **Refuse**: a journal of another config is refused ([`ResumeError::OtherConfig`]) with the
 //!   differing keys (read from the `config.toml` the earlier run left beside it) and the flag
 //!   that starts over, `--fresh`, which moves the old journal aside ([`move_aside`]).
@@ -81,6 +83,20 @@ pub enum ResumeError {
         /// The belief keys that differ (empty when the earlier config is unknown).
         keys: Vec<String>,
     },
+    /// The journal holds more finished episodes than the run has: taking it up would end the
+    /// run at once and replace its results with fewer episodes.
+    #[error(
+        "{}: the journal holds {done} finished episodes, more than run.episodes = {episodes}: give --episodes {done} or more (or unbounded) to go on, or --fresh to start over (the journal is kept aside)",
+        journal.display()
+    )]
+    MoreThanTheRun {
+        /// The journal.
+        journal: PathBuf,
+        /// Its finished episodes.
+        done: u64,
+        /// The run's episodes.
+        episodes: u64,
+    },
     /// The journal cannot be read (damaged, another format, I/O).
     #[error(transparent)]
     Journal(#[from] JournalError),
@@ -138,6 +154,13 @@ pub fn prepare_journal(
         Err(e) => return Err(e.into()),
     };
     let (episodes, kept) = complete_episodes(&records, horizon);
+    if let Some(count) = config.run.episodes.count().filter(|&n| episodes > n) {
+        return Err(ResumeError::MoreThanTheRun {
+            journal: path,
+            done: episodes,
+            episodes: count,
+        });
+    }
     let rewound = if kept < records.len() {
         let saved = copy_aside(&path, "interrupted").map_err(io(&path))?;
         rewrite(&path, fingerprint, &records[..kept])?;

@@ -145,8 +145,8 @@ pub struct UpReport {
     pub outcome: Outcome,
     /// The signal that stopped the run ([`Outcome::Stopped`]).
     pub stopped_by: Option<StopSignal>,
-    /// The run's episode count.
-    pub episodes: u64,
+    /// The run's episodes.
+    pub episodes: crate::params::Episodes,
     /// Episodes finished when the run ended: the most of the learner's reports, the journal
     /// taken up at start and the results it wrote during this run.
     pub episodes_done: u64,
@@ -191,10 +191,13 @@ impl UpReport {
         } else {
             String::new()
         };
+        let of = match self.episodes {
+            crate::params::Episodes::Count(n) => format!(" of {n}"),
+            crate::params::Episodes::Unbounded => String::new(),
+        };
         format!(
-            "stopped by {by} after {} of {} episode(s){results}; the journal {} is kept: run the same command again to resume",
+            "stopped by {by} after {}{of} episode(s){results}; the journal {} is kept: run the same command again to resume",
             self.episodes_done,
-            self.episodes,
             self.journal_path.display()
         )
     }

@@ -135,7 +135,7 @@ mod tests {
         let base = config(Overrides::default());
         let other = config(Overrides {
             out: Some("elsewhere/run".into()),
-            episodes: Some(50),
+            episodes: Some(crate::params::Episodes::Count(50)),
             mode: Some("realtime".into()),
             prior_cache: Some("elsewhere/priors".into()),
             ..Default::default()

@@ -17,7 +17,7 @@
 //! |---|---|---|---|
 //! | `run.domain` | `otd` | the problem | `otd`, `std` |
 //! | `run.truth` | `[0, 1, 2]` (otd), `[10, 20]` (std) | hidden truth: tool order (otd), two speeds (std) | a permutation of `0..n`, n in 1..=8 / two different speeds of {10, 20, 30} |
-//! | `run.episodes` | `5` | episodes of the run | 1..=10000 |
+//! | `run.episodes` | `5` | episodes of the run; `"unbounded"`: a lifelong service | 1..=10000 or `"unbounded"` |
 //! | `run.seed` | `0` | run seed (every random draw derives from it) | any u64 |
 //! | `run.out` | `out/run` | directory of journals, snapshots and results | non-empty path |
 //! | `run.human_clocks` | `false` | experimental, std only (not docs/spec.md section 3): the state carries each human's clock, steps since its stage began, which the networks read (README, "STD with the humans' clocks") | `true` with `run.domain = "std"` |
@@ -196,8 +196,8 @@ pub struct RunSettings {
     pub domain: DomainKind,
     /// The hidden truth, valid for `domain`.
     pub truth: Vec<u32>,
-    /// Episodes of the run.
-    pub episodes: u64,
+    /// Episodes of the run: a count, or unbounded (a lifelong service).
+    pub episodes: crate::params::Episodes,
     /// Run seed.
     pub seed: u64,
     /// Output directory.
@@ -343,7 +343,7 @@ pub struct Overrides {
     /// `run.truth`.
     pub truth: Option<Vec<u32>>,
     /// `run.episodes`.
-    pub episodes: Option<u64>,
+    pub episodes: Option<crate::params::Episodes>,
     /// `run.seed`.
     pub seed: Option<u64>,
     /// `run.out`.

@@ -38,7 +38,7 @@ pub(crate) struct RawRun {
     pub domain: String,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub truth: Option<Vec<u32>>,
-    pub episodes: u64,
+    pub episodes: crate::params::Episodes,
     pub seed: u64,
     pub out: PathBuf,
     pub human_clocks: bool,
@@ -49,7 +49,7 @@ impl Default for RawRun {
         Self {
             domain: "otd".into(),
             truth: None,
-            episodes: 5,
+            episodes: crate::params::Episodes::Count(5),
             seed: 0,
             out: "out/run".into(),
             human_clocks: false,

@@ -270,14 +270,14 @@ fn a_file_is_read() {
     )));
     std::fs::write(&path, "[run]\nepisodes = 7\n").expect("write");
     let c = Config::load(Some(&path), &Overrides::default()).expect("good file");
-    assert_eq!(c.run.episodes, 7);
+    assert_eq!(c.run.episodes, crate::params::Episodes::Count(7));
 }
 
 #[test]
 fn overrides_apply_on_top_and_are_checked_as_command_line() {
     let overrides = Overrides {
         domain: Some("std".into()),
-        episodes: Some(3),
+        episodes: Some(crate::params::Episodes::Count(3)),
         sims: Some(64),
         observations: Some("ground-truth".into()),
         actors: Some(vec!["world".into(), "learner".into()]),
@@ -286,7 +286,7 @@ fn overrides_apply_on_top_and_are_checked_as_command_line() {
     let c = Config::parse("[run]\nepisodes = 9\nseed = 4\n", &file(), &overrides).expect("ok");
     assert_eq!(c.run.domain, DomainKind::Std);
     assert_eq!(c.run.truth, vec![10, 20]);
-    assert_eq!(c.run.episodes, 3);
+    assert_eq!(c.run.episodes, crate::params::Episodes::Count(3));
     assert_eq!(c.run.seed, 4);
     assert_eq!(c.planner.sims, Some(64));
     assert_eq!(c.actors.start, vec![Actor::World, Actor::Learner]);

@@ -20,8 +20,8 @@ use super::{
 use crate::domain::{DomainKind, WorldParams};
 use crate::names::parse_name;
 use crate::params::{
-    BeliefParams, Field, ParamError, PlannerParams, PriorParams, Problem, RunParams, non_empty,
-    positive_finite, within,
+    BeliefParams, Episodes, Field, ParamError, PlannerParams, PriorParams, Problem, RunParams,
+    non_empty, positive_finite, within,
 };
 use crate::wire::Actor;
 
@@ -68,14 +68,18 @@ impl RawRun {
                 human_clocks: self.human_clocks,
                 ..WorldParams::new(domain)
             },
-            episodes: self.episodes,
+            // An unbounded run is checked as a run of one episode (the world is what matters).
+            episodes: self.episodes.count().unwrap_or(1),
         }
         .check()?;
         non_empty(Field::Out, &self.out)?;
         Ok(RunSettings {
             domain,
             truth: checked.truth,
-            episodes: checked.episodes,
+            episodes: match self.episodes {
+                Episodes::Count(_) => Episodes::Count(checked.episodes),
+                Episodes::Unbounded => Episodes::Unbounded,
+            },
             seed: self.seed,
             out: self.out.clone(),
             human_clocks: self.human_clocks,

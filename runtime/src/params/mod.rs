@@ -11,11 +11,13 @@
 //!   (`planner.deadline_ms`) and its command-line flag (`--deadline-ms`), so the config loader
 //!   and the CLI each report it in their own terms with the same reason.
 
+mod episodes;
 mod field;
 mod sets;
 
 use std::path::Path;
 
+pub use episodes::{BadEpisodes, Episodes, UNBOUNDED};
 pub use field::Field;
 pub use sets::{
     BeliefParams, CheckedRun, MAX_DEADLINE_MS, MAX_EPISODES, MAX_HIDDEN, PlannerParams,

@@ -9,6 +9,7 @@ use std::time::Duration;
 
 pub use super::input::{EpisodeStatus, Stall};
 use super::policy::{Exit, Outcome, Reason};
+use crate::params::Episodes;
 use crate::wire::Actor;
 
 /// One thing the supervisor did or saw.
@@ -119,9 +120,13 @@ pub trait Observer: Send {
 }
 
 /// The status line of a finished episode.
-pub fn status_line(status: &EpisodeStatus, episodes: u64, restarts: u32) -> String {
+pub fn status_line(status: &EpisodeStatus, episodes: Episodes, restarts: u32) -> String {
+    let of = match episodes {
+        Episodes::Count(n) => format!("/{n}"),
+        Episodes::Unbounded => " (unbounded run)".to_owned(),
+    };
     format!(
-        "episode {}/{episodes}: return {:.2}, {} steps, {} planner simulations, {} deadline miss(es), {restarts} restart(s)",
+        "episode {}{of}: return {:.2}, {} steps, {} planner simulations, {} deadline miss(es), {restarts} restart(s)",
         status.episode + 1,
         status.ret,
         status.steps,
@@ -134,7 +139,7 @@ pub fn status_line(status: &EpisodeStatus, episodes: u64, restarts: u32) -> Stri
 #[derive(Clone, Copy, Debug)]
 pub struct Console {
     /// Episodes of the run (the denominator of status lines).
-    pub episodes: u64,
+    pub episodes: Episodes,
 }
 
 impl Observer for Console {
@@ -206,7 +211,7 @@ mod tests {
             deadline_misses: 0,
         };
         assert_eq!(
-            status_line(&status, 5, 1),
+            status_line(&status, Episodes::Count(5), 1),
             "episode 3/5: return -12.50, 14 steps, 14336 planner simulations, 0 deadline miss(es), 1 restart(s)"
         );
     }

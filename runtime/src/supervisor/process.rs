@@ -209,7 +209,9 @@ impl Supervisor {
             progress: ProgressWatch::new(settings.progress_timeout),
             commands: Box::new(commands),
             hook: Box::new(NoCleanup),
-            observer: Box::new(Console { episodes: 0 }),
+            observer: Box::new(Console {
+                episodes: crate::params::Episodes::Count(0),
+            }),
         }
     }
 
