@@ -294,6 +294,7 @@ pub fn up(config: &Config, fresh: bool, progress: &dyn PriorProgress) -> Result<
         World::Std(d) => prepare_prior(config, world, d, progress)?,
     }
     let prefix = RunPrefix::unique(RUN_TAG)?;
+    crate::wire::services::announce_ipc_root(&prefix)?;
     let resolved = out.join("config.toml");
     let toml = config.to_toml().map_err(UpError::Resolve)?;
     write_atomic(&resolved, "toml", |tmp| std::fs::write(tmp, &toml))?;

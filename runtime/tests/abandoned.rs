@@ -15,7 +15,7 @@ use robrl_runtime::wire::{RunPrefix, Stream};
 
 /// The run's static service files under the iceoryx2 root, with their bytes.
 fn static_files(prefix: &RunPrefix) -> Vec<(PathBuf, Vec<u8>)> {
-    let dir = ipc_root().join("services");
+    let dir = ipc_root(prefix).expect("a root").path.join("services");
     let mut files: Vec<(PathBuf, Vec<u8>)> = std::fs::read_dir(&dir)
         .expect("the services directory")
         .flatten()

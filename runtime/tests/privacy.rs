@@ -3,8 +3,13 @@
 //! neither list the output directory, read or write its files, open the run's shared memory
 //! nor publish on its services, and the run still ends with the returns of the undisturbed
 //! in-process run. Another user's `robrl up` works on its own output directory (its own
-//! iceoryx2 root, root's stale shared memory no obstacle), and an iceoryx2 root squatted by another user
-//! is refused on one line naming the path and the owner.
+//! runtime directory and iceoryx2 root, root's stale shared memory no obstacle), after a
+//! SIGKILLed run of root and the other way round; a runtime directory squatted by another user
+//! is refused on one line naming the path and the owner; a systemd runtime directory
+//! (`$RUNTIME_DIRECTORY`) holds the iceoryx2 root and keeps its mode.
+//!
+//! Every `robrl up` here runs without `$RUNTIME_DIRECTORY` and `$XDG_RUNTIME_DIR` unless a test
+//! sets one, so its runtime directory is `/tmp/robrl-<uid>`.
 //!
 //! These tests need root (to act as other users); as any other user they say so on stderr and
 //! pass without checking anything.
@@ -15,14 +20,25 @@ use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
 mod support;
-use support::{SmallRun, as_user, assert_success, finish, is_root, returns, robrl};
+use support::{SmallRun, assert_success, finish, is_root, returns};
 
-use robrl_runtime::wire::services::ipc_root_of;
+use robrl_runtime::rundir::{RuntimeDir, SYSTEMD_RUNTIME_DIRECTORY, XDG_RUNTIME_DIR};
 
 /// The user that attacks the run, and runs its own.
 const NOBODY: u32 = 65534;
 /// A user whose iceoryx2 root root squats (no passwd entry needed).
 const SQUATTED: u32 = 65533;
+
+/// Held by every test for its whole length: each `robrl up` sweeps its user's stale files,
+/// which other tests here leave on purpose and check.
+static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+/// One test at a time (a failed test's poison is no reason to fail the others).
+fn serial() -> std::sync::MutexGuard<'static, ()> {
+    SERIAL
+        .lock()
+        .unwrap_or_else(|poisoned| poisoned.into_inner())
+}
 
 fn skipped(test: &str) -> bool {
     if is_root() {
@@ -30,6 +46,29 @@ fn skipped(test: &str) -> bool {
     }
     eprintln!("privacy::{test} skipped: needs root to act as another user");
     true
+}
+
+/// `command` without the environment that would choose another runtime directory.
+fn without_runtime_dirs(mut command: Command) -> Command {
+    command
+        .env_remove(SYSTEMD_RUNTIME_DIRECTORY)
+        .env_remove(XDG_RUNTIME_DIR);
+    command
+}
+
+/// `robrl` as root (see the module's note on the environment).
+fn robrl() -> Command {
+    without_runtime_dirs(support::robrl())
+}
+
+/// `program` as `uid` (see the module's note on the environment).
+fn as_user(uid: u32, program: impl AsRef<std::ffi::OsStr>) -> Command {
+    without_runtime_dirs(support::as_user(uid, program))
+}
+
+/// The iceoryx2 root of `uid`'s runs here: in its fallback runtime directory.
+fn ipc_root_of(uid: u32) -> PathBuf {
+    RuntimeDir::fallback(uid).ipc_dir()
 }
 
 /// The test probe (`runtime/src/bin/robrl-probe.rs`) run as `nobody`.
@@ -122,6 +161,7 @@ fn another_user_can_neither_read_open_nor_publish_on_a_run() {
     if skipped("another_user_can_neither_read_open_nor_publish_on_a_run") {
         return;
     }
+    let _serial = serial();
     let dir = open_tempdir();
     let (episodes, sims) = (12, 256);
     let path = config(dir.path(), episodes, sims);
@@ -148,11 +188,16 @@ fn another_user_can_neither_read_open_nor_publish_on_a_run() {
         out.join("config.toml"),
         out.join("robrl.lock"),
         dir.path().join("priors"),
+        RuntimeDir::fallback(0).path,
         root.clone(),
     ];
     targets.extend(segments.iter().cloned());
-    let files = targets.iter().filter(|p| !p.is_dir()).count();
-    let attempts = targets.len() + files; // a read and a write per file, a listing per directory
+    // A read and a write per file, a listing per directory; nobody cannot search root's
+    // runtime directory, so to nobody the iceoryx2 root in it is no directory either.
+    let attempts: usize = targets
+        .iter()
+        .map(|p| if p.is_dir() && *p != root { 1 } else { 2 })
+        .sum();
     let attacked = probe().args(&targets).output().expect("the probe runs");
     let published = probe()
         .arg("--publish")
@@ -228,8 +273,9 @@ fn another_user_runs_on_its_own_out_dir_past_roots_stale_files() {
     if skipped("another_user_runs_on_its_own_out_dir_past_roots_stale_files") {
         return;
     }
+    let _serial = serial();
     let stale = Removed(PathBuf::from(format!(
-        "/dev/shm/rb_up-{}-0-00000000_privacy-test",
+        "/dev/shm/rb_up-{}-u0-0-00000000_privacy-test",
         dead_pid()
     )));
     // What a killed run of root leaves: nobody may not remove it, and must not fail on it (any
@@ -250,14 +296,17 @@ fn another_user_runs_on_its_own_out_dir_past_roots_stale_files() {
     assert_eq!((meta.uid(), meta.mode() & 0o777), (NOBODY, 0o700));
     let meta = std::fs::metadata(ipc_root_of(NOBODY)).expect("nobody's iceoryx2 root");
     assert_eq!((meta.uid(), meta.mode() & 0o777), (NOBODY, 0o700));
+    let meta = std::fs::metadata(RuntimeDir::fallback(NOBODY).path).expect("its runtime dir");
+    assert_eq!((meta.uid(), meta.mode() & 0o777), (NOBODY, 0o700));
 }
 
 #[test]
-fn an_iceoryx2_root_squatted_by_another_user_is_refused_on_one_line() {
-    if skipped("an_iceoryx2_root_squatted_by_another_user_is_refused_on_one_line") {
+fn a_runtime_directory_squatted_by_another_user_is_refused_on_one_line() {
+    if skipped("a_runtime_directory_squatted_by_another_user_is_refused_on_one_line") {
         return;
     }
-    let root = ipc_root_of(SQUATTED);
+    let _serial = serial();
+    let root = RuntimeDir::fallback(SQUATTED).path;
     let _ = std::fs::remove_dir_all(&root);
     std::fs::create_dir(&root).expect("root squats the directory");
     let squatted = Removed(root);
@@ -282,5 +331,175 @@ fn an_iceoryx2_root_squatted_by_another_user_is_refused_on_one_line() {
     assert!(
         !own.join("out").join("journal.bin").exists(),
         "nothing of the run started"
+    );
+}
+
+/// A `robrl up` of `uid` (root when `None`) on `config`, SIGKILLed once its run is well under
+/// way; returns the run's files it left in `/dev/shm` (asserted not to be none).
+fn killed_run(uid: Option<u32>, config: &Path, out: &Path) -> Vec<PathBuf> {
+    let mut command = match uid {
+        Some(uid) => as_user(uid, env!("CARGO_BIN_EXE_robrl")),
+        None => robrl(),
+    };
+    let mut child = command
+        .args(["up", "--quiet", "--config"])
+        .arg(config)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("robrl up starts");
+    // setpriv execs robrl: the child's pid is the supervisor's, in the run's prefix.
+    let Some(prefix) = live_prefix(child.id(), out, &mut child) else {
+        let output = finish(child);
+        panic!(
+            "the run ended before it could be killed:\n{}",
+            String::from_utf8_lossy(&output.stderr)
+        );
+    };
+    child.kill().expect("SIGKILL");
+    child.wait().expect("reaped");
+    // The actors die with their supervisor (PR_SET_PDEATHSIG).
+    let actors = format!("--prefix {prefix}");
+    let deadline = Instant::now() + Duration::from_secs(10);
+    while !support::pids_with(&[&actors]).is_empty() && Instant::now() < deadline {
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let left = shm_files(&format!("rb_{prefix}_"));
+    assert!(!left.is_empty(), "a SIGKILLed run leaves shared memory");
+    let owner = uid.unwrap_or(0);
+    for file in &left {
+        let name = file.to_string_lossy();
+        assert!(
+            name.contains(&format!("-u{owner}-")),
+            "{name} names its user"
+        );
+    }
+    left
+}
+
+/// A one-episode `robrl up` of `uid` (root when `None`) in `base`, run to its end.
+fn complete_run(uid: Option<u32>, base: &Path) {
+    let path = config(base, 1, 64);
+    let mut command = match uid {
+        Some(uid) => as_user(uid, env!("CARGO_BIN_EXE_robrl")),
+        None => robrl(),
+    };
+    let output = command
+        .args(["up", "--quiet", "--config"])
+        .arg(&path)
+        .current_dir(base)
+        .output()
+        .expect("robrl up runs");
+    assert_success(&output, &format!("robrl up as uid {}", uid.unwrap_or(0)));
+    assert_eq!(returns(&base.join("out").join("results.json")).len(), 1);
+}
+
+/// `base/name`, made.
+fn subdir(base: &Path, name: &str) -> PathBuf {
+    let dir = base.join(name);
+    std::fs::create_dir(&dir).expect("mkdir");
+    dir
+}
+
+/// Removes files when dropped.
+struct RemovedAll(Vec<PathBuf>);
+
+impl Drop for RemovedAll {
+    fn drop(&mut self) {
+        for path in &self.0 {
+            let _ = std::fs::remove_file(path);
+        }
+    }
+}
+
+#[test]
+fn a_killed_run_of_one_user_never_blocks_the_next_run_of_another() {
+    if skipped("a_killed_run_of_one_user_never_blocks_the_next_run_of_another") {
+        return;
+    }
+    let _serial = serial();
+    let dir = open_tempdir();
+    // Root's run is killed; nobody's next run completes and leaves root's files alone.
+    let roots_base = subdir(dir.path(), "root-killed");
+    let roots_out = roots_base.join("out");
+    let roots_stale = RemovedAll(killed_run(None, &config(&roots_base, 12, 256), &roots_out));
+    complete_run(Some(NOBODY), &owned_dir(dir.path(), NOBODY));
+    assert!(
+        roots_stale.0.iter().all(|p| p.exists()),
+        "another user's run does not touch root's files"
+    );
+    // Nobody's run is killed; root's next run completes, removes root's own stale files and
+    // leaves nobody's alone.
+    let nobodys_base = owned_dir(&subdir(dir.path(), "n"), NOBODY);
+    let nobodys_stale = RemovedAll(killed_run(
+        Some(NOBODY),
+        &config(&nobodys_base, 12, 256),
+        &nobodys_base.join("out"),
+    ));
+    complete_run(None, &subdir(dir.path(), "root-next"));
+    assert!(
+        nobodys_stale.0.iter().all(|p| p.exists()),
+        "root's run does not touch nobody's files"
+    );
+    assert!(
+        roots_stale.0.iter().all(|p| !p.exists()),
+        "root's own stale files are removed by its next run"
+    );
+    // And nobody's next run removes nobody's.
+    complete_run(Some(NOBODY), &owned_dir(&subdir(dir.path(), "m"), NOBODY));
+    assert!(nobodys_stale.0.iter().all(|p| !p.exists()));
+}
+
+#[test]
+fn a_systemd_runtime_directory_holds_the_iceoryx2_root_and_keeps_its_mode() {
+    if skipped("a_systemd_runtime_directory_holds_the_iceoryx2_root_and_keeps_its_mode") {
+        return;
+    }
+    let _serial = serial();
+    let dir = open_tempdir();
+    // What `RuntimeDirectory=robrl` with `RuntimeDirectoryMode=0750` makes for `User=`.
+    // Short: under a longer path the sockets would not fit and the root would fall back.
+    let runtime = PathBuf::from(format!("/tmp/rsd{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&runtime);
+    std::fs::create_dir(&runtime).expect("mkdir");
+    let runtime = Removed(runtime);
+    let runtime = &runtime.0;
+    std::fs::set_permissions(runtime, std::fs::Permissions::from_mode(0o750)).expect("chmod");
+    std::os::unix::fs::chown(runtime, Some(NOBODY), Some(NOBODY)).expect("chown");
+    let own = owned_dir(dir.path(), NOBODY);
+    let path = config(&own, 1, 64);
+    let output = as_user(NOBODY, env!("CARGO_BIN_EXE_robrl"))
+        .env(SYSTEMD_RUNTIME_DIRECTORY, runtime)
+        .args(["up", "--quiet", "--config"])
+        .arg(&path)
+        .current_dir(&own)
+        .output()
+        .expect("robrl up runs");
+    assert_success(&output, "robrl up under a systemd runtime directory");
+    let mode_of = |p: &Path| {
+        let meta = std::fs::metadata(p).expect("stat");
+        (meta.uid(), meta.mode() & 0o777)
+    };
+    assert_eq!(mode_of(runtime), (NOBODY, 0o750), "kept as systemd made it");
+    assert_eq!(mode_of(&runtime.join("iox2")), (NOBODY, 0o700));
+    assert!(
+        runtime.join("iox2").join("nodes").is_dir(),
+        "iceoryx2 worked in it"
+    );
+    // Root's runs never take the service's directory: refused, naming the path and the owner.
+    let roots = subdir(dir.path(), "root");
+    let output = robrl()
+        .env(SYSTEMD_RUNTIME_DIRECTORY, runtime)
+        .args(["up", "--quiet", "--config"])
+        .arg(config(&roots, 1, 64))
+        .output()
+        .expect("robrl up runs");
+    assert!(!output.status.success());
+    assert_eq!(
+        String::from_utf8_lossy(&output.stderr).trim_end(),
+        format!(
+            "robrl: error: {}: owned by uid {NOBODY}, not by this user (uid 0); refusing to use it",
+            runtime.display()
+        )
     );
 }

@@ -272,7 +272,10 @@ fn killing_any_actor_mid_run_changes_no_return() {
 fn stale_shared_memory_of_a_killed_run_never_blocks_up() {
     let setup = Setup::new();
     // What a SIGKILLed run leaves: files of a prefix whose process is gone.
-    let stale = PathBuf::from("/dev/shm/rb_up-4199999-0-0badf00d_belief.data");
+    let uid = nix::unistd::geteuid().as_raw();
+    let stale = PathBuf::from(format!(
+        "/dev/shm/rb_up-4199999-u{uid}-0-0badf00d_belief.data"
+    ));
     std::fs::write(&stale, b"left over").expect("/dev/shm is writable");
     let (config, out) = setup.config("after-stale", 1, 16);
     let output = up(&config);

@@ -11,8 +11,16 @@
 //!   it (files lose their group and other bits; symbolic links are neither followed nor
 //!   changed). A directory owned by another user (a squatter in `/tmp`) or a path that is not a
 //!   directory is refused, naming the path and the owner; nothing of it is changed.
-//! - [`prepare_run`] does both for `robrl up`: the umask, the output directory, and the
-//!   per-user iceoryx2 root ([`ipc_root`]).
+//! - [`runtime_dir`] leaves the runtime directory ([`RuntimeDir`]) an existing directory owned
+//!   by this user that no one but this user may write: one systemd made
+//!   (`RuntimeDirectory=`, `RuntimeDirectoryMode=0750`) keeps its group's read and search bits
+//!   (the group may reach the control socket), never widened; any other is [`private_dir`]
+//!   (`0700`). The `/tmp` fallback must not be a symbolic link (another user could have made
+//!   it). Refusals name the path and the owner.
+//! - [`prepare_ipc_root`] does that for the runtime directory of an iceoryx2 root and makes the
+//!   root itself [`private_dir`], before a node is made in it.
+//! - [`prepare_run`] does it all for `robrl up`: the umask, the output directory, and the
+//!   runtime directory.
 
 use std::io;
 use std::os::unix::fs::{DirBuilderExt, MetadataExt, PermissionsExt};
@@ -20,7 +28,7 @@ use std::path::{Path, PathBuf};
 
 use nix::sys::stat::{Mode, umask};
 
-use crate::wire::services::ipc_root;
+use crate::rundir::{IpcRoot, Origin, RuntimeDir};
 
 /// Permission bits no one but the owner may have on what a run keeps.
 const OTHERS_BITS: u32 = 0o077;
@@ -46,6 +54,14 @@ pub enum PrivateError {
     NotADirectory {
         /// The path.
         path: PathBuf,
+    },
+    /// A symbolic link where a directory in a shared place (`/tmp`) must be.
+    #[error("{}: a symbolic link (to {}), not a directory; refusing to use it", path.display(), target.display())]
+    Symlink {
+        /// The path.
+        path: PathBuf,
+        /// Where it points.
+        target: PathBuf,
     },
     /// Creating, inspecting or tightening failed.
     #[error("{}: {source}", path.display())]
@@ -152,19 +168,85 @@ fn tighten_tree(dir: &Path) -> Result<usize, PrivateError> {
     Ok(changed)
 }
 
-/// Everything `robrl up` needs private before it writes anything: the umask, the output
-/// directory `out`, and this user's iceoryx2 root.
-pub fn prepare_run(out: &Path) -> Result<(), PrivateError> {
-    restrict_umask();
-    for dir in [out.to_path_buf(), ipc_root()] {
-        if let Privacy::Tightened(entries) = private_dir(&dir)? {
-            tracing::warn!(
-                dir = %dir.display(),
-                entries,
-                "other users could read or write this directory: made it private to this user"
-            );
+/// Bits a systemd runtime directory may keep: the owner's, and the group's read and search.
+const SYSTEMD_KEPT_BITS: u32 = 0o750;
+
+/// Makes the runtime directory `dir` fit for a run (see the module's guarantees).
+pub fn runtime_dir(dir: &RuntimeDir) -> Result<Privacy, PrivateError> {
+    let path = &dir.path;
+    let io_error = |source| PrivateError::Io {
+        path: path.clone(),
+        source,
+    };
+    match dir.origin {
+        Origin::Fallback => {
+            if let Ok(meta) = std::fs::symlink_metadata(path)
+                && meta.file_type().is_symlink()
+            {
+                return Err(PrivateError::Symlink {
+                    path: path.clone(),
+                    target: std::fs::read_link(path).map_err(io_error)?,
+                });
+            }
+            private_dir(path)
+        }
+        Origin::Session => private_dir(path),
+        Origin::Systemd => {
+            let meta = match std::fs::metadata(path) {
+                Ok(meta) => meta,
+                // Not made by systemd after all (set by hand): made as any other.
+                Err(e) if e.kind() == io::ErrorKind::NotFound => return private_dir(path),
+                Err(e) => return Err(io_error(e)),
+            };
+            if !meta.is_dir() {
+                return Err(PrivateError::NotADirectory { path: path.clone() });
+            }
+            let me = effective_uid();
+            if meta.uid() != me {
+                return Err(PrivateError::Foreign {
+                    path: path.clone(),
+                    owner: meta.uid(),
+                    me,
+                });
+            }
+            let mode = meta.mode() & 0o7777;
+            if mode & !SYSTEMD_KEPT_BITS & 0o777 == 0 {
+                return Ok(Privacy::Kept);
+            }
+            let kept = std::fs::Permissions::from_mode(mode & (SYSTEMD_KEPT_BITS | 0o7000));
+            std::fs::set_permissions(path, kept).map_err(io_error)?;
+            Ok(Privacy::Tightened(1))
         }
     }
+}
+
+/// Logs that `dir` was tightened, when it was.
+fn report(dir: &Path, privacy: Privacy) {
+    if let Privacy::Tightened(entries) = privacy {
+        tracing::warn!(
+            dir = %dir.display(),
+            entries,
+            "other users could read or write this directory: made it private to this user"
+        );
+    }
+}
+
+/// Makes the iceoryx2 root `root` and its runtime directory fit for a node (see the module's
+/// guarantees).
+pub fn prepare_ipc_root(root: &IpcRoot) -> Result<(), PrivateError> {
+    report(&root.dir.path, runtime_dir(&root.dir)?);
+    report(&root.path, private_dir(&root.path)?);
+    Ok(())
+}
+
+/// Everything `robrl up` needs private before it writes anything: the umask, the output
+/// directory `out`, and this process's runtime directory (the iceoryx2 root in it is made by
+/// the first endpoint, [`prepare_ipc_root`]).
+pub fn prepare_run(out: &Path) -> Result<(), PrivateError> {
+    restrict_umask();
+    report(out, private_dir(out)?);
+    let dir = RuntimeDir::resolve();
+    report(&dir.path, runtime_dir(&dir)?);
     Ok(())
 }
 
@@ -216,6 +298,91 @@ mod tests {
             before,
             "links are not followed"
         );
+    }
+
+    fn dir_of(path: &Path, origin: Origin) -> RuntimeDir {
+        RuntimeDir {
+            path: path.to_path_buf(),
+            origin,
+        }
+    }
+
+    #[test]
+    fn a_systemd_runtime_directory_keeps_its_group_bits_and_loses_any_wider() {
+        let tmp = tempfile::tempdir().expect("tempdir");
+        let dir = tmp.path().join("robrl");
+        std::fs::create_dir(&dir).expect("mkdir");
+        std::fs::set_permissions(&dir, std::fs::Permissions::from_mode(0o750)).expect("chmod");
+        let systemd = dir_of(&dir, Origin::Systemd);
+        assert_eq!(runtime_dir(&systemd).expect("kept"), Privacy::Kept);
+        assert_eq!(
+            mode(&dir),
+            0o750,
+            "never tightened below what systemd was told"
+        );
+        std::fs::set_permissions(&dir, std::fs::Permissions::from_mode(0o700)).expect("chmod");
+        assert_eq!(runtime_dir(&systemd).expect("kept"), Privacy::Kept);
+        assert_eq!(mode(&dir), 0o700, "never loosened");
+        std::fs::set_permissions(&dir, std::fs::Permissions::from_mode(0o777)).expect("chmod");
+        assert_eq!(
+            runtime_dir(&systemd).expect("tightened"),
+            Privacy::Tightened(1)
+        );
+        assert_eq!(mode(&dir), 0o750);
+        // Any other runtime directory is the user's alone.
+        let session = dir_of(&dir, Origin::Session);
+        assert_eq!(
+            runtime_dir(&session).expect("tightened"),
+            Privacy::Tightened(1)
+        );
+        assert_eq!(mode(&dir), 0o700);
+    }
+
+    #[test]
+    fn a_missing_runtime_directory_is_created_private() {
+        let tmp = tempfile::tempdir().expect("tempdir");
+        for (name, origin) in [
+            ("a", Origin::Systemd),
+            ("b", Origin::Session),
+            ("c", Origin::Fallback),
+        ] {
+            let dir = tmp.path().join(name);
+            assert_eq!(
+                runtime_dir(&dir_of(&dir, origin)).expect("made"),
+                Privacy::Created
+            );
+            assert_eq!(mode(&dir), 0o700, "{origin:?}");
+        }
+    }
+
+    #[test]
+    fn a_fallback_runtime_directory_that_is_a_link_is_refused() {
+        let tmp = tempfile::tempdir().expect("tempdir");
+        let target = tmp.path().join("elsewhere");
+        std::fs::create_dir(&target).expect("mkdir");
+        let link = tmp.path().join("robrl-1000");
+        std::os::unix::fs::symlink(&target, &link).expect("symlink");
+        let e = runtime_dir(&dir_of(&link, Origin::Fallback)).expect_err("refused");
+        assert_eq!(
+            e.to_string(),
+            format!(
+                "{}: a symbolic link (to {}), not a directory; refusing to use it",
+                link.display(),
+                target.display()
+            )
+        );
+    }
+
+    #[test]
+    fn an_ipc_root_is_made_private_inside_its_runtime_directory() {
+        let tmp = tempfile::tempdir().expect("tempdir");
+        let dir = tmp.path().join("run");
+        std::fs::create_dir(&dir).expect("mkdir");
+        std::fs::set_permissions(&dir, std::fs::Permissions::from_mode(0o750)).expect("chmod");
+        let systemd = dir_of(&dir, Origin::Systemd);
+        let root = systemd.ipc_root(effective_uid(), "rb_x_").expect("fits");
+        prepare_ipc_root(&root).expect("prepared");
+        assert_eq!((mode(&dir), mode(&root.path)), (0o750, 0o700));
     }
 
     #[test]

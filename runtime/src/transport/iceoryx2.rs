@@ -1,12 +1,14 @@
 //! The iceoryx2 transport: shared memory between the actor processes of one run.
 //!
-//! Guarantees: one node per endpoint with an explicit config ([`iceoryx_config`]: the run's own
-//! file prefix, a short root path, no config file lookup); a WaitSet with signal handling
+//! Guarantees: one node per endpoint with an explicit config ([`services::iceoryx_config_at`]:
+//! the run's own file prefix, the run's root in the runtime directory
+//! ([`services::ipc_root`]), no config file lookup); a WaitSet with signal handling
 //! disabled (the actor handles SIGTERM itself); waits block in the WaitSet with a deadline and
 //! consume every notification in the callback, so nothing spins; publishers service "subscriber
 //! connected" events whenever they wait, handing late subscribers their history sample; every
 //! send is followed by a notification on the stream's `ready` event service. Before its node,
-//! an endpoint makes this user's iceoryx2 root private (refusing one another user owns); after
+//! an endpoint makes the runtime directory and the iceoryx2 root in it fit for the run
+//! (`store::private::prepare_ipc_root`: refusing one another user owns); after
 //! it, the run's shared memory is `0600` ([`services::restrict_run_segments`]).
 //!
 //! A sample is delivered into the subscriber's queue at `send`, but the subscriber maps the
@@ -33,9 +35,7 @@ use ::iceoryx2::sample_mut::SampleMut;
 
 use super::{BeliefSample, Transport, TransportError, Wake};
 use crate::wire::arena::write_arena;
-use crate::wire::services::{
-    self, CONTROL_INITIAL_BYTES, IpcOp, ServiceError, iceoryx_config, qos,
-};
+use crate::wire::services::{self, CONTROL_INITIAL_BYTES, IpcOp, ServiceError, qos};
 use crate::wire::{
     ArenaInput, BeliefHeader, DepthFrame, Frame, PayloadKind, Rejections, RgbFrame, RunPrefix,
     Stream,
@@ -217,8 +217,9 @@ impl Iceoryx2Transport {
         actor: &str,
         options: Iceoryx2Options,
     ) -> Result<Self, TransportError> {
-        let cfg = iceoryx_config(prefix)?;
-        crate::store::private::private_dir(&services::ipc_root())?;
+        let root = services::ipc_root(prefix).map_err(ServiceError::from)?;
+        crate::store::private::prepare_ipc_root(&root)?;
+        let cfg = services::iceoryx_config_at(prefix, &root.path)?;
         let name = NodeName::new(actor).map_err(ServiceError::ipc(IpcOp::CreateNode, actor))?;
         let node = NodeBuilder::new()
             .name(&name)

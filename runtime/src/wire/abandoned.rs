@@ -7,7 +7,7 @@
 //! fails with `HangsInCreation`, and `open_or_create` never creates it again, so the actors of
 //! that service crash-loop until the run escalates.
 //!
-//! Guarantees: only files of the caller's run (its file prefix) under the user's own iceoryx2
+//! Guarantees: only files of the caller's run (its file prefix) under the run's own iceoryx2
 //! root are touched; a file is taken for abandoned only while it still has the creation mark and
 //! was last changed more than [`ABANDONED_AFTER`] ago (twice iceoryx2's own creation timeout,
 //! past which iceoryx2 itself calls the creation hung), so a creation in progress is never
@@ -18,8 +18,6 @@
 use std::os::unix::fs::{MetadataExt, PermissionsExt};
 use std::path::{Path, PathBuf};
 use std::time::{Duration, SystemTime};
-
-use super::run_files::ipc_root;
 
 /// Age past which a static config file still marked "being created" is abandoned.
 pub const ABANDONED_AFTER: Duration = Duration::from_secs(2);
@@ -72,22 +70,24 @@ pub fn remove_abandoned(
 }
 
 /// Runs `open`; if it fails because a service hangs in creation (`hangs`), removes the run's
-/// abandoned creations (waiting until a marked file is old enough to tell) and runs it once more.
+/// abandoned creations under the iceoryx2 root `root` (waiting until a marked file is old enough
+/// to tell) and runs it once more.
 pub fn open_healing<T, E>(
     file_prefix: &str,
+    root: &Path,
     hangs: impl Fn(&E) -> bool,
     mut open: impl FnMut() -> Result<T, E>,
 ) -> Result<T, E> {
     let first = open();
     match &first {
         Err(e) if hangs(e) => {
-            let (root, shm) = (ipc_root(), PathBuf::from("/dev/shm"));
-            let mut removed = remove_abandoned(file_prefix, &root, &shm, SystemTime::now());
+            let shm = PathBuf::from("/dev/shm");
+            let mut removed = remove_abandoned(file_prefix, root, &shm, SystemTime::now());
             if removed.is_empty() {
                 // iceoryx2 gave up after its creation timeout; the mark may be just younger
                 // than ours. One more look once it is surely old enough.
                 std::thread::sleep(ABANDONED_AFTER);
-                removed = remove_abandoned(file_prefix, &root, &shm, SystemTime::now());
+                removed = remove_abandoned(file_prefix, root, &shm, SystemTime::now());
             }
             if removed.is_empty() { first } else { open() }
         }
@@ -132,6 +132,7 @@ mod tests {
         let mut calls = 0;
         let got: Result<u8, &str> = open_healing(
             "rb_none_",
+            Path::new("/nonexistent"),
             |e: &&str| *e == "hangs",
             || {
                 calls += 1;

@@ -1,11 +1,16 @@
-//! The files of a run outside its output directory, and who may touch them: the per-user
-//! iceoryx2 root and the run's shared memory under `/dev/shm`
+//! The files of a run outside its output directory, and who may touch them: the iceoryx2 root
+//! in the runtime directory and the run's shared memory under `/dev/shm`
 //! ([threat model](../../docs/threat-model.md)).
 //!
 //! Guarantees:
-//! - The iceoryx2 root is per user ([`ipc_root`]: `/tmp/robrl-iox2-<uid>/`, at most 27
-//!   characters, well under the Unix socket path limit); the transport makes it private before
-//!   its first node (`store::private`), so runs of different users never share a directory.
+//! - The iceoryx2 root is the runtime directory's ([`ipc_root`]: `<runtime dir>/iox2/`, the
+//!   runtime directory of [`RuntimeDir::resolve`], owned by the service's or the session's user;
+//!   `/tmp/robrl-<uid>/iox2/` when that is too long for the run's sockets); the transport makes
+//!   it private before its first node (`store::private`), so runs of different users never
+//!   share a directory.
+//! - The names of a run's files carry the uid of its user (`rb_<tag>-<pid>-u<uid>-...`, made by
+//!   [`RunPrefix::unique`]), and [`remove_stale_runs`] only looks at names of this user's uid,
+//!   so the stale-run sweep of one user never touches (or even stats) another user's runs.
 //! - iceoryx2 creates its segments `0600` except one per-prefix node counter (`*.global_mgmt`)
 //!   it makes world-writable; [`restrict_run_segments`] takes it back to `0600`.
 //! - No empty directory is left behind: a node directory emptied by removing a run's files is
@@ -17,24 +22,29 @@
 //!   its owner when that is another user ([`RunFilesError`]), never as a bare errno.
 
 use super::services::RunPrefix;
+use crate::rundir::{IpcRoot, RootTooLong, RuntimeDir};
 
 /// How long a node directory stays empty before [`remove_stale_runs`] takes it for a leak (a
 /// node being created fills its directory within milliseconds).
 pub const EMPTY_NODE_AGE: std::time::Duration = std::time::Duration::from_secs(60);
 
-/// Start of every user's iceoryx2 root ([`ipc_root`]): short, as Unix socket paths are limited.
-pub const IPC_ROOT_BASE: &str = "/tmp/robrl-iox2-";
-
-/// The iceoryx2 root of the user `uid`: `/tmp/robrl-iox2-<uid>/` (at most 27 characters).
-pub fn ipc_root_of(uid: u32) -> std::path::PathBuf {
-    format!("{IPC_ROOT_BASE}{uid}/").into()
+/// The iceoryx2 root of the run `prefix` in this process: [`RuntimeDir::ipc_root`] of this
+/// process's runtime directory and effective uid, so runs of different users never share a
+/// directory (and one user cannot squat another's: the transport refuses a root, or a runtime
+/// directory, another user owns).
+pub fn ipc_root(prefix: &RunPrefix) -> Result<IpcRoot, RootTooLong> {
+    RuntimeDir::resolve().ipc_root(nix::unistd::geteuid().as_raw(), &prefix.file_prefix())
 }
 
-/// This process's iceoryx2 root: [`ipc_root_of`] its effective uid, so runs of different users
-/// never share a directory (and one user cannot squat another's: the transport refuses a root
-/// another user owns).
-pub fn ipc_root() -> std::path::PathBuf {
-    ipc_root_of(nix::unistd::geteuid().as_raw())
+/// Every iceoryx2 root a run of this user can have in this process: the runtime directory's
+/// and the fallback (`/tmp/robrl-<uid>/iox2/`), once each.
+pub fn ipc_roots() -> Vec<std::path::PathBuf> {
+    let mut roots = vec![
+        RuntimeDir::resolve().ipc_dir(),
+        RuntimeDir::fallback(nix::unistd::geteuid().as_raw()).ipc_dir(),
+    ];
+    roots.dedup();
+    roots
 }
 
 /// A file of a run that could not be listed, removed or made private.
@@ -87,7 +97,7 @@ impl RunFilesError {
     }
 }
 
-/// Removes every file of the run `prefix` under `/dev/shm` and [`ipc_root`]; returns how many.
+/// Removes every file of the run `prefix` under `/dev/shm` and [`ipc_roots`]; returns how many.
 ///
 /// iceoryx2 removes its services and nodes itself when the last port goes, but keeps one small
 /// per-prefix segment (`*.global_mgmt`, a node counter) for the life of the machine. Call this
@@ -160,17 +170,29 @@ fn remove_empty_node_dirs(dir: &std::path::Path, age: std::time::Duration) -> us
 }
 
 /// Removes this user's files of every run of `tag` (prefixes made by [`RunPrefix::unique`])
-/// whose process is gone: what a killed `robrl up` leaves behind. Files of live runs (their pid
-/// has a `/proc` entry) are kept, and so are other users' files (theirs to remove: a run of
-/// another user is none of this one's business). Returns how many files were removed.
+/// whose process is gone: what a killed `robrl up` leaves behind. Only names of this user's uid
+/// are looked at, and of those only files this user owns are removed; files of live runs (their
+/// pid has a `/proc` entry) are kept. Other users' files are theirs to remove: a run of another
+/// user is none of this one's business. Returns how many files were removed.
 pub fn remove_stale_runs(tag: &str) -> Result<usize, RunFilesError> {
     remove_stale_runs_in(&run_dirs(), tag)
+}
+
+/// The pid in the name of a file of a run of `tag` of the user `uid`
+/// (`rb_<tag>-<pid>-u<uid>-...`); `None` for any other name.
+fn stale_candidate_pid(name: &str, tag: &str, uid: u32) -> Option<u32> {
+    let rest = name
+        .strip_prefix("rb_")?
+        .strip_prefix(tag)?
+        .strip_prefix('-')?;
+    let mut fields = rest.split('-');
+    let pid = fields.next()?.parse::<u32>().ok()?;
+    (fields.next()? == format!("u{uid}")).then_some(pid)
 }
 
 /// [`remove_stale_runs`] in `dirs`.
 fn remove_stale_runs_in(dirs: &[std::path::PathBuf], tag: &str) -> Result<usize, RunFilesError> {
     use std::os::unix::fs::MetadataExt;
-    let start = format!("rb_{tag}-");
     let me = nix::unistd::geteuid().as_raw();
     let mut removed = 0;
     for dir in dirs {
@@ -178,14 +200,12 @@ fn remove_stale_runs_in(dirs: &[std::path::PathBuf], tag: &str) -> Result<usize,
             let Some(name) = path.file_name().map(|n| n.to_string_lossy().into_owned()) else {
                 continue;
             };
-            let Some(rest) = name.strip_prefix(&start) else {
+            let Some(pid) = stale_candidate_pid(&name, tag, me) else {
                 continue;
             };
-            let pid = rest.split('-').next().and_then(|p| p.parse::<u32>().ok());
-            let alive =
-                pid.is_some_and(|pid| std::path::Path::new(&format!("/proc/{pid}")).exists());
+            let alive = std::path::Path::new(&format!("/proc/{pid}")).exists();
             let ours = std::fs::symlink_metadata(&path).is_ok_and(|m| m.uid() == me);
-            if pid.is_some() && !alive && ours {
+            if !alive && ours {
                 removed += usize::from(remove_run_file(&path)?);
             }
         }
@@ -234,8 +254,11 @@ pub fn run_files(prefix: &RunPrefix) -> Result<Vec<std::path::PathBuf>, RunFiles
     Ok(found)
 }
 
-fn run_dirs() -> [std::path::PathBuf; 2] {
-    ["/dev/shm".into(), ipc_root()]
+/// `/dev/shm` and this user's [`ipc_roots`].
+fn run_dirs() -> Vec<std::path::PathBuf> {
+    let mut dirs = vec![std::path::PathBuf::from("/dev/shm")];
+    dirs.extend(ipc_roots());
+    dirs
 }
 
 /// Every file below `dir` (none if `dir` does not exist).
@@ -268,11 +291,53 @@ fn files_under(dir: &std::path::Path) -> Result<Vec<std::path::PathBuf>, RunFile
 mod tests {
     use super::*;
 
+    fn me() -> u32 {
+        nix::unistd::geteuid().as_raw()
+    }
+
     #[test]
-    fn the_root_is_per_user_and_short() {
-        assert_eq!(ipc_root_of(0).to_string_lossy(), "/tmp/robrl-iox2-0/");
-        assert!(ipc_root_of(u32::MAX).to_string_lossy().len() <= 27);
-        assert_ne!(ipc_root_of(1000), ipc_root_of(1001));
+    fn only_names_of_this_users_runs_of_the_tag_are_candidates() {
+        assert_eq!(
+            stale_candidate_pid("rb_up-42-u0-0-0badf00d_x", "up", 0),
+            Some(42)
+        );
+        assert_eq!(
+            stale_candidate_pid("rb_up-42-u1000-1f-0badf00d", "up", 1000),
+            Some(42)
+        );
+        for other in [
+            "rb_up-42-u1000-0-0badf00d_x", // another user's
+            "rb_up-42-0-0badf00d_x",       // no uid
+            "rb_upx-42-u0-0-0badf00d_x",   // another tag
+            "rb_up-x-u0-0-0badf00d_x",     // no pid
+            "up-42-u0-0-0badf00d_x",
+        ] {
+            assert_eq!(stale_candidate_pid(other, "up", 0), None, "{other}");
+        }
+    }
+
+    #[test]
+    fn unique_prefixes_carry_the_uid_the_sweep_looks_for() {
+        let prefix = RunPrefix::unique("up").expect("valid");
+        let name = format!("{}x.dynamic", prefix.file_prefix());
+        assert_eq!(
+            stale_candidate_pid(&name, "up", me()),
+            Some(std::process::id())
+        );
+        assert_eq!(stale_candidate_pid(&name, "up", me() + 1), None);
+    }
+
+    #[test]
+    fn the_roots_are_under_the_runtime_directory_and_the_fallback() {
+        let roots = ipc_roots();
+        assert_eq!(roots[0], RuntimeDir::resolve().ipc_dir());
+        assert_eq!(
+            roots.last(),
+            Some(&std::path::PathBuf::from(format!(
+                "/tmp/robrl-{}/iox2/",
+                me()
+            )))
+        );
     }
 
     #[test]
@@ -288,9 +353,10 @@ mod tests {
             dir
         };
         let stale = node("1");
-        std::fs::write(stale.join(format!("rb_t-{dead}-0-0.details")), b"x").expect("writes");
+        let me = me();
+        std::fs::write(stale.join(format!("rb_t-{dead}-u{me}-0-0.details")), b"x").expect("writes");
         let live = node("2");
-        let live_file = live.join(format!("rb_t-{}-0-0.details", std::process::id()));
+        let live_file = live.join(format!("rb_t-{}-u{me}-0-0.details", std::process::id()));
         std::fs::write(&live_file, b"x").expect("writes");
         let leaked = node("3");
         let removed = remove_stale_runs_in(&[root.path().to_path_buf()], "t").expect("removes");
@@ -323,18 +389,21 @@ mod tests {
             std::fs::write(&path, b"x").expect("writes");
             path
         };
-        let stale = file(format!("rb_t-{dead}-0-0_node"));
-        let alive = file(format!("rb_t-{}-0-0_node", std::process::id()));
-        let other_tag = file(format!("rb_u-{dead}-0-0_node"));
+        let me = me();
+        let stale = file(format!("rb_t-{dead}-u{me}-0-0_node"));
+        let alive = file(format!("rb_t-{}-u{me}-0-0_node", std::process::id()));
+        let other_tag = file(format!("rb_u-{dead}-u{me}-0-0_node"));
+        // Named for another user, though this user made it: not this user's run.
+        let other_uid = file(format!("rb_t-{dead}-u{}-0-0_node", me + 1));
         let foreign = nix::unistd::geteuid().is_root().then(|| {
-            let path = file(format!("rb_t-{dead}-1-0_node"));
+            let path = file(format!("rb_t-{dead}-u{me}-1-0_node"));
             std::os::unix::fs::chown(&path, Some(65532), Some(65532)).expect("chown");
             path
         });
         let removed = remove_stale_runs_in(&[dir.path().to_path_buf()], "t").expect("removes");
         assert_eq!(removed, 1);
         assert!(!stale.exists());
-        assert!(alive.exists() && other_tag.exists());
+        assert!(alive.exists() && other_tag.exists() && other_uid.exists());
         if let Some(foreign) = foreign {
             assert!(foreign.exists(), "another user's stale file is theirs");
         }

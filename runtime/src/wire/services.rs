@@ -33,8 +33,8 @@ use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFac
 
 use super::abandoned::open_healing;
 pub use super::run_files::{
-    IPC_ROOT_BASE, RunFilesError, ipc_root, ipc_root_of, remove_run_files, remove_stale_runs,
-    restrict_run_segments, run_files,
+    RunFilesError, ipc_root, ipc_roots, remove_run_files, remove_stale_runs, restrict_run_segments,
+    run_files,
 };
 use super::{BeliefHeader, Frame, PayloadKind, Stream, WrongPayload};
 
@@ -104,6 +104,9 @@ pub enum ServiceError {
     /// A stream used with the wrong payload kind.
     #[error(transparent)]
     WrongPayload(#[from] WrongPayload),
+    /// No iceoryx2 root fits the run's socket paths.
+    #[error(transparent)]
+    RootTooLong(#[from] crate::rundir::RootTooLong),
     /// An iceoryx2 call failed.
     #[error("iceoryx2 {op} ({what}): {source}")]
     Ipc {
@@ -131,13 +134,13 @@ impl ServiceError {
     }
 }
 
-/// A validated run prefix: 1 to 40 characters of `[A-Za-z0-9_-]`.
+/// A validated run prefix: 1 to 48 characters of `[A-Za-z0-9_-]`.
 #[derive(Clone, Debug, PartialEq, Eq, Hash)]
 pub struct RunPrefix(String);
 
 impl RunPrefix {
     /// Longest prefix accepted.
-    pub const MAX_LEN: usize = 40;
+    pub const MAX_LEN: usize = 48;
 
     /// Checks `prefix`.
     pub fn new(prefix: &str) -> Result<Self, ServiceError> {
@@ -146,7 +149,7 @@ impl RunPrefix {
             reason,
         };
         if prefix.is_empty() || prefix.len() > Self::MAX_LEN {
-            return Err(bad("needs 1 to 40 characters"));
+            return Err(bad("needs 1 to 48 characters"));
         }
         if !prefix
             .bytes()
@@ -157,17 +160,20 @@ impl RunPrefix {
         Ok(Self(prefix.to_owned()))
     }
 
-    /// A prefix unique to this process and call (`<tag>-<pid>-<counter>-<time>`), for tests and
-    /// ad-hoc runs; `tag` is cut to 12 characters and must itself be a valid prefix.
+    /// A prefix unique to this process and call (`<tag>-<pid>-u<uid>-<counter>-<time>`, the
+    /// effective uid in it so that the file names of different users' runs never meet, the
+    /// counter and the time's nanoseconds in hex), for `robrl up`, tests and ad-hoc runs; `tag`
+    /// is cut to 10 characters and must itself be a valid prefix.
     pub fn unique(tag: &str) -> Result<Self, ServiceError> {
         static COUNTER: AtomicU32 = AtomicU32::new(0);
         let tag = RunPrefix::new(tag)?;
-        let tag: String = tag.0.chars().take(12).collect();
+        let tag: String = tag.0.chars().take(10).collect();
         let n = COUNTER.fetch_add(1, Ordering::Relaxed);
         let nanos = SystemTime::now()
             .duration_since(UNIX_EPOCH)
             .map_or(0, |d| d.subsec_nanos());
-        Self::new(&format!("{tag}-{}-{n}-{nanos:08x}", std::process::id()))
+        let (pid, uid) = (std::process::id(), nix::unistd::geteuid().as_raw());
+        Self::new(&format!("{tag}-{pid}-u{uid}-{n:x}-{nanos:08x}"))
     }
 
     /// The prefix.
@@ -202,11 +208,24 @@ impl fmt::Display for RunPrefix {
     }
 }
 
-/// An explicit iceoryx2 config for `prefix`: its own file prefix, this user's short
-/// [`ipc_root`], and dead-node cleanup when nodes come and go (so a respawned actor finds free
-/// ports).
+/// An explicit iceoryx2 config for `prefix`: its own file prefix, the run's [`ipc_root`] in
+/// this user's runtime directory, and dead-node cleanup when nodes come and go (so a respawned
+/// actor finds free ports).
 pub fn iceoryx_config(prefix: &RunPrefix) -> Result<Config, ServiceError> {
-    iceoryx_config_at(prefix, &ipc_root())
+    iceoryx_config_at(prefix, &ipc_root(prefix)?.path)
+}
+
+/// The run's [`ipc_root`], checked before the run starts: the reason of a fallback to
+/// `/tmp/robrl-<uid>/iox2/` is logged (once, here, rather than by every actor), a root that fits
+/// no socket path is an error naming it.
+pub fn announce_ipc_root(prefix: &RunPrefix) -> Result<std::path::PathBuf, ServiceError> {
+    let root = ipc_root(prefix)?;
+    if let Some(reason) = &root.fallback {
+        tracing::warn!(root = %root.path.display(), %reason, "the runtime directory is too long for iceoryx2's sockets: using the fallback root");
+    } else {
+        tracing::debug!(root = %root.path.display(), "iceoryx2 root");
+    }
+    Ok(root.path)
 }
 
 /// [`iceoryx_config`] with the iceoryx2 root `root` (the test probe of `tests/privacy.rs` points
@@ -355,6 +374,13 @@ fn service_name(name: &str) -> Result<ServiceName, ServiceError> {
     ServiceName::new(name).map_err(ServiceError::ipc(IpcOp::OpenService, name))
 }
 
+/// The iceoryx2 root `node` was made with.
+fn root_of(node: &Node<ipc::Service>) -> std::path::PathBuf {
+    use std::os::unix::ffi::OsStrExt;
+    let root = node.config().global.root_path();
+    std::ffi::OsStr::from_bytes(root.as_bytes()).into()
+}
+
 /// Opens the pub/sub service of a control `stream` (`[u8]` payload).
 pub fn open_control(
     node: &Node<ipc::Service>,
@@ -364,7 +390,7 @@ pub fn open_control(
     stream.expect_payload(PayloadKind::Bytes)?;
     let name = prefix.service_name(stream);
     let service = service_name(&name)?;
-    open_healing(&prefix.file_prefix(), pubsub_hangs, || {
+    open_healing(&prefix.file_prefix(), &root_of(node), pubsub_hangs, || {
         let builder = node.service_builder(&service).publish_subscribe::<[u8]>();
         with_qos(builder, qos(stream)).open_or_create()
     })
@@ -378,7 +404,7 @@ pub fn open_frames<F: Frame>(
 ) -> Result<PubSub<F>, ServiceError> {
     let name = prefix.service_name(F::STREAM);
     let service = service_name(&name)?;
-    open_healing(&prefix.file_prefix(), pubsub_hangs, || {
+    open_healing(&prefix.file_prefix(), &root_of(node), pubsub_hangs, || {
         let builder = node.service_builder(&service).publish_subscribe::<F>();
         with_qos(builder, qos(F::STREAM)).open_or_create()
     })
@@ -392,7 +418,7 @@ pub fn open_belief(
 ) -> Result<PubSub<[f32], BeliefHeader>, ServiceError> {
     let name = prefix.service_name(Stream::Belief);
     let service = service_name(&name)?;
-    open_healing(&prefix.file_prefix(), pubsub_hangs, || {
+    open_healing(&prefix.file_prefix(), &root_of(node), pubsub_hangs, || {
         let builder = node
             .service_builder(&service)
             .publish_subscribe::<[f32]>()
@@ -411,7 +437,7 @@ pub fn open_ready(
     let q = qos(stream);
     let name = prefix.ready_name(stream);
     let service = service_name(&name)?;
-    open_healing(&prefix.file_prefix(), event_hangs, || {
+    open_healing(&prefix.file_prefix(), &root_of(node), event_hangs, || {
         node.service_builder(&service)
             .event()
             .max_notifiers(q.max_publishers)
@@ -436,7 +462,7 @@ pub fn open_connected(
     let q = qos(stream);
     let name = prefix.connected_name(stream);
     let service = service_name(&name)?;
-    open_healing(&prefix.file_prefix(), event_hangs, || {
+    open_healing(&prefix.file_prefix(), &root_of(node), event_hangs, || {
         node.service_builder(&service)
             .event()
             .max_notifiers(q.max_subscribers)
@@ -460,7 +486,8 @@ mod tests {
         assert!(RunPrefix::new("run-1_a").is_ok());
         assert!(RunPrefix::new("").is_err());
         assert!(RunPrefix::new("a/b").is_err());
-        assert!(RunPrefix::new(&"x".repeat(41)).is_err());
+        assert!(RunPrefix::new(&"x".repeat(48)).is_ok());
+        assert!(RunPrefix::new(&"x".repeat(49)).is_err());
         let a = RunPrefix::unique("test").expect("valid");
         let b = RunPrefix::unique("test").expect("valid");
         assert_ne!(a, b);

@@ -343,11 +343,9 @@ pub fn assert_no_process_left(out: &Path, what: &str) {
 pub fn run_files_of(pid: u32) -> Vec<PathBuf> {
     let start = format!("rb_up-{pid}-");
     let mut found = Vec::new();
-    // This user's iceoryx2 root (`wire::services::ipc_root`).
-    let mut dirs = vec![
-        PathBuf::from("/dev/shm"),
-        robrl_runtime::wire::services::ipc_root(),
-    ];
+    // This user's iceoryx2 roots (`wire::services::ipc_roots`).
+    let mut dirs = vec![PathBuf::from("/dev/shm")];
+    dirs.extend(robrl_runtime::wire::services::ipc_roots());
     while let Some(dir) = dirs.pop() {
         let Ok(entries) = std::fs::read_dir(&dir) else {
             continue;
@@ -399,8 +397,9 @@ pub struct Sentinel(PathBuf);
 impl Sentinel {
     pub fn new(tag: &str) -> Self {
         let path = PathBuf::from(format!(
-            "/dev/shm/rb_up-{}-0-5e471ae1_restarts-{tag}.data",
-            std::process::id()
+            "/dev/shm/rb_up-{}-u{}-0-5e471ae1_restarts-{tag}.data",
+            std::process::id(),
+            nix::unistd::geteuid().as_raw()
         ));
         std::fs::write(&path, b"a live process's shared memory").expect("/dev/shm writable");
         Self(path)
