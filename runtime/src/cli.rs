@@ -6,15 +6,16 @@ use clap::{Args, Parser, Subcommand};
 
 use robrl_actors::learner::prior::PriorTraining;
 
-use robrl_actors::learner::Variant;
-
+use crate::config::{ObservationMode, WorldMode};
 use crate::domain::{DomainKind, World, WorldParams};
-use crate::experiment::spec::{parse_list, positive};
+use crate::experiment::spec::positive;
 use crate::experiment::{AgentKind, ExperimentSpec, UsageError};
-use crate::names::{UnknownName, parse_name};
+use crate::names::VariantName;
 use crate::params::{
-    BeliefParams, Field, ParamError, PlannerParams, PriorParams, Problem, RunParams, check_world,
+    BeliefParams, Field, PlannerParams, PriorParams, RunParams, check_world, otd_only,
+    resolve_truth,
 };
+use crate::wire::Actor;
 
 /// robrl: on-robot Bayesian reinforcement learning for POMDPs.
 #[derive(Debug, Parser)]
@@ -39,6 +40,8 @@ pub enum Command {
     /// Runs the on-robot runtime: every actor as a process under a supervisor (the embedded
     /// default config unless --config is given).
     Up(UpArgs),
+    /// Checks the config `robrl up` would run (the same flags) and prints it resolved, as TOML.
+    Check(CheckArgs),
     /// Runs one actor process (started by `robrl up`).
     Actor(ActorArgs),
     /// A seeded fault-injection campaign against `robrl up` (kills, pairs, hangs), compared
@@ -46,18 +49,23 @@ pub enum Command {
     Chaos(crate::chaos::ChaosArgs),
 }
 
-/// Arguments of `robrl up`; each flag overrides its config key.
-#[derive(Debug, Args, Clone)]
-pub struct UpArgs {
+/// The config of `robrl up` and `robrl check`: a file (or the embedded default) and the flags
+/// that override its keys.
+#[derive(Debug, Args, Clone, Default)]
+pub struct ConfigArgs {
     /// Config file (TOML); default: the embedded deploy/robrl.toml.
+    #[arg(long = "config", value_name = "FILE")]
+    pub file: Option<PathBuf>,
+    /// run.domain.
     #[arg(long)]
-    pub config: Option<PathBuf>,
-    /// run.domain: otd or std.
+    pub domain: Option<DomainKind>,
+    /// run.truth: a tool order (otd, e.g. 0,2,1; as many as run.tools) or two speeds (std,
+    /// e.g. 10,20), comma-separated.
+    #[arg(long, value_delimiter = ',', num_args = 1)]
+    pub truth: Option<Vec<u32>>,
+    /// run.tools (otd only): the number of tools; --truth then has as many.
     #[arg(long)]
-    pub domain: Option<String>,
-    /// run.truth: a tool order (otd) or two speeds (std), comma-separated.
-    #[arg(long)]
-    pub truth: Option<String>,
+    pub tools: Option<u64>,
     /// run.episodes: a count, or `unbounded` (episodes until stopped: a lifelong service).
     #[arg(long, value_name = "N|unbounded")]
     pub episodes: Option<crate::params::Episodes>,
@@ -82,16 +90,53 @@ pub struct UpArgs {
     /// learner.prior_cache.
     #[arg(long)]
     pub prior_cache: Option<PathBuf>,
-    /// world.mode: lockstep or realtime.
+    /// world.mode: lockstep (deterministic) or realtime (with the wall clock).
     #[arg(long)]
-    pub mode: Option<String>,
+    pub mode: Option<WorldMode>,
     /// world.observations: perception (the default) or ground-truth (a test path that bypasses
-    /// the cameras and the perception actor).
+    /// the cameras and the perception actor, which then is not started unless the config file
+    /// lists its own actors.start).
     #[arg(long)]
-    pub observations: Option<String>,
+    pub observations: Option<ObservationMode>,
     /// run.human_clocks (std only, experimental): the state carries the humans' clocks.
     #[arg(long)]
     pub human_clocks: bool,
+}
+
+impl ConfigArgs {
+    /// The config overrides these flags make.
+    pub fn overrides(&self) -> crate::config::Overrides {
+        crate::config::Overrides {
+            domain: self.domain.map(|d| d.name().to_owned()),
+            truth: self.truth.clone(),
+            tools: self.tools,
+            episodes: self.episodes,
+            seed: self.seed,
+            out: self.out.clone(),
+            sims: self.sims,
+            deadline_ms: self.deadline_ms,
+            exploration: self.exploration,
+            particles: self.particles,
+            prior_cache: self.prior_cache.clone(),
+            mode: self.mode.map(|m| m.name().to_owned()),
+            observations: self.observations.map(|o| o.name().to_owned()),
+            human_clocks: self.human_clocks.then_some(true),
+            ..Default::default()
+        }
+    }
+
+    /// The checked config: the file (or the embedded default) with the flags applied.
+    pub fn load(&self) -> Result<crate::config::Config, crate::config::ConfigError> {
+        crate::config::Config::load(self.file.as_deref(), &self.overrides())
+    }
+}
+
+/// Arguments of `robrl up`; each flag overrides its config key.
+#[derive(Debug, Args, Clone)]
+pub struct UpArgs {
+    /// The config and its overrides.
+    #[command(flatten)]
+    pub config: ConfigArgs,
     /// No progress bar while a prior trains.
     #[arg(long)]
     pub quiet: bool,
@@ -101,37 +146,19 @@ pub struct UpArgs {
     pub fresh: bool,
 }
 
-impl UpArgs {
-    /// The config overrides these flags make.
-    pub fn overrides(&self) -> Result<crate::config::Overrides, UsageError> {
-        Ok(crate::config::Overrides {
-            domain: self.domain.clone(),
-            truth: self
-                .truth
-                .as_deref()
-                .map(|t| parse_list("truth", t))
-                .transpose()?,
-            episodes: self.episodes,
-            seed: self.seed,
-            out: self.out.clone(),
-            sims: self.sims,
-            deadline_ms: self.deadline_ms,
-            exploration: self.exploration,
-            particles: self.particles,
-            prior_cache: self.prior_cache.clone(),
-            mode: self.mode.clone(),
-            observations: self.observations.clone(),
-            human_clocks: self.human_clocks.then_some(true),
-            ..Default::default()
-        })
-    }
+/// Arguments of `robrl check`: the config `robrl up` would run, with the same flags.
+#[derive(Debug, Args, Clone)]
+pub struct CheckArgs {
+    /// The config and its overrides.
+    #[command(flatten)]
+    pub config: ConfigArgs,
 }
 
 /// Arguments of `robrl actor`.
 #[derive(Debug, Args, Clone)]
 pub struct ActorArgs {
-    /// world, controller, planner or learner.
-    pub name: String,
+    /// The actor to run.
+    pub name: Actor,
     /// The run's resolved config (written by `robrl up`).
     #[arg(long)]
     pub config: PathBuf,
@@ -143,15 +170,25 @@ pub struct ActorArgs {
 /// Arguments of `robrl experiment`.
 #[derive(Debug, Args, Clone)]
 pub struct ExperimentArgs {
-    /// Domain: otd or std.
+    /// The domain.
     #[arg(long, default_value = "otd")]
-    pub domain: String,
-    /// Agents, comma-separated: pomcp-true, random.
-    #[arg(long, default_value = "pomcp-true")]
-    pub agent: String,
-    /// The hidden truth: a tool order (otd, e.g. 0,2,1) or two speeds (std, e.g. 10,20).
+    pub domain: DomainKind,
+    /// Agents, comma-separated (pomcp-true: POMCP on the true model, the upper bound; random;
+    /// factored, baddr, trans, obs: the Bayes-adaptive learners).
+    #[arg(
+        long,
+        value_delimiter = ',',
+        num_args = 1,
+        default_value = "pomcp-true"
+    )]
+    pub agent: Vec<AgentKind>,
+    /// The hidden truth: a tool order (otd, e.g. 0,2,1; as many as --tools) or two speeds
+    /// (std, e.g. 10,20).
+    #[arg(long, value_delimiter = ',', num_args = 1)]
+    pub truth: Option<Vec<u32>>,
+    /// The number of tools (otd only; default 3); --truth then has as many.
     #[arg(long)]
-    pub truth: Option<String>,
+    pub tools: Option<u64>,
     /// Independent runs per agent (seeds seed..seed+runs).
     #[arg(long, default_value_t = 1)]
     pub runs: u64,
@@ -182,10 +219,11 @@ pub struct ExperimentArgs {
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
-    /// Probability that the basket is observed correctly (otd's imperfect observation model).
-    #[arg(long, default_value_t = 1.0)]
-    pub p_correct: f64,
-    /// The same probability in the prior's training data (default: --p-correct).
+    /// Probability that the basket is observed correctly (otd only: its imperfect observation
+    /// model; default 1).
+    #[arg(long)]
+    pub p_correct: Option<f64>,
+    /// The same probability in the prior's training data (otd only; default: --p-correct).
     #[arg(long)]
     pub prior_p_correct: Option<f64>,
     /// Prior training settings.
@@ -253,18 +291,19 @@ impl PriorArgs {
 /// Arguments of `robrl prior`.
 #[derive(Debug, Args, Clone)]
 pub struct PriorCommandArgs {
-    /// Domain: otd or std.
+    /// The domain.
     #[arg(long, default_value = "otd")]
-    pub domain: String,
-    /// Model variant: factored, baddr, trans or obs.
+    pub domain: DomainKind,
+    /// Model variant.
     #[arg(long, default_value = "factored")]
-    pub variant: String,
-    /// Number of tools (otd).
-    #[arg(long, default_value_t = 3)]
-    pub tools: usize,
-    /// Probability that the basket is observed correctly in the training data (otd).
-    #[arg(long, default_value_t = 1.0)]
-    pub p_correct: f64,
+    pub variant: VariantName,
+    /// Number of tools (otd only; default 3).
+    #[arg(long)]
+    pub tools: Option<u64>,
+    /// Probability that the basket is observed correctly in the training data (otd only;
+    /// default 1).
+    #[arg(long)]
+    pub p_correct: Option<f64>,
     /// Experimental (std only): train on states that carry the humans' clocks.
     #[arg(long)]
     pub human_clocks: bool,
@@ -293,8 +332,8 @@ pub struct ReportArgs {
 /// Arguments of `robrl bench`.
 #[derive(Debug, Args, Clone)]
 pub struct BenchArgs {
-    /// What to measure: planner, learner or snapshot (belief snapshot write and restore).
-    pub target: String,
+    /// What to measure.
+    pub target: BenchTarget,
     /// Particles of the belief (learner).
     #[arg(long, default_value_t = 1024)]
     pub particles: usize,
@@ -316,38 +355,48 @@ pub struct BenchArgs {
     pub searches: u64,
 }
 
+/// What `robrl bench` measures.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum BenchTarget {
+    /// POMCP searches per second on both domains.
+    Planner,
+    /// Belief updates and planning on the factored OTD prior.
+    Learner,
+    /// Belief snapshot write and restore.
+    Snapshot,
+}
+
 impl ExperimentArgs {
     /// Checks every argument; the first bad one is named in the error. The ranges are the
     /// parameter sets' ([`crate::params`]), shared with the robot config.
     pub fn validate(&self) -> Result<ExperimentSpec, UsageError> {
-        let domain = parse_domain(&self.domain)?;
+        let domain = self.domain;
         let mut agents = Vec::new();
-        for name in self.agent.split(',') {
-            let agent: AgentKind = name
-                .trim()
-                .parse()
-                .map_err(|e| UsageError::new("agent", Problem::from(e).to_string()))?;
+        for &agent in &self.agent {
             if agents.contains(&agent) {
-                return Err(UsageError::new("agent", format!("'{name}' given twice")));
+                return Err(UsageError::new(
+                    "agent",
+                    format!("'{}' given twice", agent.name()),
+                ));
             }
             agents.push(agent);
         }
-        let truth = match &self.truth {
-            Some(text) => Some(parse_list("truth", text)?),
-            None => None,
-        };
+        otd_only(Field::PCorrect, domain, self.p_correct.is_some())?;
+        otd_only(Field::PriorPCorrect, domain, self.prior_p_correct.is_some())?;
+        let p_correct = self.p_correct.unwrap_or(1.0);
         let run = RunParams {
             world: WorldParams {
-                truth,
-                p_correct: self.p_correct,
+                truth: self.truth.clone(),
+                p_correct,
                 human_clocks: self.human_clocks,
                 ..WorldParams::new(domain)
             },
+            tools: self.tools,
             episodes: self.episodes,
         }
         .check()?;
         let prior_params = WorldParams {
-            p_correct: self.prior_p_correct.unwrap_or(self.p_correct),
+            p_correct: self.prior_p_correct.unwrap_or(p_correct),
             human_clocks: self.human_clocks,
             ..WorldParams::new(domain)
         };
@@ -432,24 +481,13 @@ pub struct PriorCommand {
 impl PriorCommandArgs {
     /// Checks every argument.
     pub fn validate(&self) -> Result<PriorCommand, UsageError> {
-        let domain = parse_domain(&self.domain)?;
-        let variant = parse_name("variant", &Variant::ALL, Variant::name, &self.variant)
-            .map_err(|e| UsageError::new("variant", e.to_string()))?;
-        let truth = match domain {
-            DomainKind::Otd => {
-                if !(1..=robrl_domains::workspace::MAX_TOOLS).contains(&self.tools) {
-                    return Err(UsageError::new(
-                        "tools",
-                        format!("must be in 1..={}", robrl_domains::workspace::MAX_TOOLS),
-                    ));
-                }
-                (0..self.tools as u32).collect()
-            }
-            DomainKind::Std => domain.default_truth(),
-        };
+        let domain = self.domain;
+        otd_only(Field::PCorrect, domain, self.p_correct.is_some())?;
+        // The prior covers every order of the tools: the truth only sets their number.
+        let truth = resolve_truth(domain, None, self.tools)?;
         let params = WorldParams {
-            truth: Some(truth),
-            p_correct: self.p_correct,
+            truth,
+            p_correct: self.p_correct.unwrap_or(1.0),
             human_clocks: self.human_clocks,
             ..WorldParams::new(domain)
         };
@@ -462,16 +500,10 @@ impl PriorCommandArgs {
         }
         Ok(PriorCommand {
             world,
-            variant,
+            variant: self.variant.0,
             training: self.prior.validate(domain)?,
             out: self.out.clone(),
             jobs: jobs_or_cores(self.jobs)?,
         })
     }
-}
-
-/// `--domain`.
-fn parse_domain(text: &str) -> Result<DomainKind, UsageError> {
-    text.parse()
-        .map_err(|e: UnknownName| UsageError::from(ParamError::new(Field::Domain, e)))
 }

@@ -11,6 +11,7 @@
 //! | [`cli`] | the command line's arguments |
 //! | [`config`] | the `robrl up` config, checked once |
 //! | [`domain`] | the run's domain kind and true world, shared by config, CLI and experiments |
+//! | [`error_line`] | an error and its causes as one line, each cause once |
 //! | [`names`] | the one parse of named enum values and its error |
 //! | [`params`] | the parameter sets the CLI and the config share, each with its `check()` |
 //! | [`experiment`] | in-process experiments (`robrl run`) and their output directory |
@@ -28,6 +29,7 @@ pub mod chaos;
 pub mod cli;
 pub mod config;
 pub mod domain;
+pub mod error_line;
 pub mod experiment;
 pub mod names;
 pub mod params;

@@ -10,8 +10,10 @@ use robrl_actors::learner::Variant;
 use robrl_actors::learner::prior::train_ensemble;
 use robrl_runtime::bench;
 use robrl_runtime::cli::{
-    ActorArgs, BenchArgs, Cli, Command, ExperimentArgs, PriorCommandArgs, ReportArgs, UpArgs,
+    ActorArgs, BenchArgs, BenchTarget, CheckArgs, Cli, Command, ExperimentArgs, PriorCommandArgs,
+    ReportArgs, UpArgs,
 };
+use robrl_runtime::config::{Config, ConfigError};
 use robrl_runtime::domain::{DomainKind, World};
 use robrl_runtime::experiment::output::{prepare_out_dir, write_outputs};
 use robrl_runtime::experiment::{AgentKind, Progress, UsageError, run_experiment};
@@ -218,15 +220,15 @@ fn report(args: &ReportArgs) -> anyhow::Result<()> {
 }
 
 fn bench_command(args: &BenchArgs) -> anyhow::Result<()> {
-    match args.target.as_str() {
-        "planner" => {
+    match args.target {
+        BenchTarget::Planner => {
             say(&bench::render(&bench::planner_figures(
                 args.sims,
                 args.searches,
             )));
             Ok(())
         }
-        "learner" | "snapshot" => {
+        BenchTarget::Learner | BenchTarget::Snapshot => {
             let training = args.prior.validate(DomainKind::Otd)?;
             robrl_runtime::params::count(
                 robrl_runtime::params::Field::Particles,
@@ -248,7 +250,7 @@ fn bench_command(args: &BenchArgs) -> anyhow::Result<()> {
                 &|| bars.prior_epoch(),
             )?;
             bars.prior_ready(&path, provenance);
-            let figures = if args.target == "snapshot" {
+            let figures = if args.target == BenchTarget::Snapshot {
                 bench::snapshot_figures(&prior, args.particles, &args.dir)?
             } else {
                 bench::learner_figures(&training, &prior, args.particles, args.sims)
@@ -256,11 +258,6 @@ fn bench_command(args: &BenchArgs) -> anyhow::Result<()> {
             say(&bench::render(&figures));
             Ok(())
         }
-        other => Err(UsageError::new(
-            "target",
-            format!("unknown bench '{other}' (expected planner, learner or snapshot)"),
-        )
-        .into()),
     }
 }
 
@@ -293,9 +290,7 @@ fn init_logs() {
 /// 65 damaged stored data, 74 a full or unwritable store (see `UpReport::exit_code`).
 fn up(args: &UpArgs) -> anyhow::Result<u8> {
     init_logs();
-    let overrides = args.overrides()?;
-    let config = robrl_runtime::config::Config::load(args.config.as_deref(), &overrides)
-        .map_err(|e| UsageError::new("config", e.to_string()))?;
+    let config = args.config.load().map_err(config_error)?;
     let bars = UpBars(Bars::new(0, args.quiet));
     say(&format!(
         "robrl up: {} truth {:?}, {}, seed {}, actors {}\n",
@@ -341,6 +336,24 @@ fn up(args: &UpArgs) -> anyhow::Result<u8> {
     Ok(report.exit_code())
 }
 
+/// `robrl check`: the resolved config on stdout, or the first bad value.
+fn check(args: &CheckArgs) -> anyhow::Result<()> {
+    let config = args.config.load().map_err(config_error)?;
+    say(&config.to_toml()?);
+    Ok(())
+}
+
+/// A bad config: a value a flag gave is blamed on the flag (`--episodes`), one from the file
+/// on its key in the file (`robrl.toml:12: run.episodes: ...`).
+fn config_error(error: ConfigError) -> anyhow::Error {
+    match (error.flag(), &error) {
+        (Some(flag), ConfigError::Invalid { reason, .. }) => {
+            UsageError::new(flag, reason.to_string()).into()
+        }
+        _ => error.into(),
+    }
+}
+
 /// What `robrl up` did with the journal it found (empty for a new run).
 fn journal_line(plan: &robrl_runtime::resume::JournalPlan) -> String {
     use robrl_runtime::resume::JournalPlan;
@@ -369,14 +382,8 @@ fn actor(args: &ActorArgs) -> anyhow::Result<robrl_runtime::actors::Ended> {
     // First of all: an actor of a supervisor dies with it (and ends now if it is gone already).
     robrl_runtime::actors::parent::die_with_supervisor()?;
     init_logs();
-    let actor = robrl_runtime::names::parse_name(
-        "actor",
-        &robrl_runtime::wire::Actor::ALL,
-        robrl_runtime::wire::Actor::name,
-        &args.name,
-    )
-    .map_err(|e| UsageError::new("name", e.to_string()))?;
-    let config = robrl_runtime::config::Config::load(Some(&args.config), &Default::default())
+    let actor = args.name;
+    let config = Config::load(Some(&args.config), &Default::default())
         .map_err(|e| UsageError::new("config", e.to_string()))?;
     let prefix = robrl_runtime::wire::RunPrefix::new(&args.prefix)
         .map_err(|e| UsageError::new("prefix", e.to_string()))?;
@@ -400,8 +407,14 @@ fn storage_exit(error: &anyhow::Error) -> Option<ExitCode> {
 fn is_usage(error: &anyhow::Error) -> bool {
     use robrl_runtime::experiment::ExperimentError;
     use robrl_runtime::store::PriorStoreError;
-    let invalid_prior = |e: &PriorStoreError| matches!(e, PriorStoreError::Invalid { .. });
+    let invalid_prior = |e: &PriorStoreError| {
+        matches!(
+            e,
+            PriorStoreError::Invalid { .. } | PriorStoreError::Mismatch { .. }
+        )
+    };
     error.downcast_ref::<UsageError>().is_some()
+        || error.downcast_ref::<ConfigError>().is_some()
         || error
             .downcast_ref::<PriorStoreError>()
             .is_some_and(invalid_prior)
@@ -410,40 +423,25 @@ fn is_usage(error: &anyhow::Error) -> bool {
             .is_some_and(|e| matches!(e, ExperimentError::Prior(p) if invalid_prior(p)))
 }
 
-/// Parses the command line; a bad argument gets one line naming it and exit code 2.
-/// clap's message as one line: its first line, and when that ends in a colon (as "the
-/// following required arguments were not provided:" does) the indented lines it introduces,
-/// so the line names the argument.
-fn one_line(rendered: &str) -> String {
-    let mut lines = rendered.lines();
-    let first = lines.next().unwrap_or("invalid arguments");
-    let first = first.strip_prefix("error: ").unwrap_or(first);
-    if !first.ends_with(':') {
-        return first.to_owned();
-    }
-    let named: Vec<&str> = lines
-        .take_while(|line| line.starts_with(' '))
-        .map(str::trim)
-        .collect();
-    format!("{} {}", first, named.join(", "))
-}
-
+/// Parses the command line; help and version go to stdout (exit 0), a bad argument gets
+/// clap's whole message (the argument, a "did you mean", the usage) and exit code 2.
 fn parse_cli() -> Result<Cli, ExitCode> {
     Cli::try_parse().map_err(|error| {
-        use clap::error::ErrorKind;
-        if matches!(
-            error.kind(),
-            ErrorKind::DisplayHelp
-                | ErrorKind::DisplayVersion
-                | ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand
-        ) {
-            let _ = error.print();
-            return ExitCode::SUCCESS;
+        let _ = error.print();
+        if error.use_stderr() {
+            ExitCode::from(USAGE)
+        } else {
+            ExitCode::SUCCESS
         }
-        let rendered = error.render().to_string();
-        eprintln!("robrl: error: {} (see robrl --help)", one_line(&rendered));
-        ExitCode::from(USAGE)
     })
+}
+
+/// Prints `error` as one line, each cause once.
+fn print_error(error: &anyhow::Error) {
+    eprintln!(
+        "robrl: error: {}",
+        robrl_runtime::error_line::chain_line(error.as_ref())
+    );
 }
 
 fn main() -> ExitCode {
@@ -456,6 +454,7 @@ fn main() -> ExitCode {
         Command::Prior(args) => prior(args),
         Command::Bench(args) => bench_command(args),
         Command::Report(args) => report(args),
+        Command::Check(args) => check(args),
         Command::Up(args) => match up(args) {
             Ok(code) => return ExitCode::from(code),
             Err(error) => match storage_exit(&error) {
@@ -466,7 +465,7 @@ fn main() -> ExitCode {
         Command::Actor(args) => match actor(args) {
             // Damaged stored data: a distinct status, so the supervisor does not retry.
             Err(error) if robrl_runtime::supervisor::permanent::is_permanent(error.as_ref()) => {
-                eprintln!("robrl: error: {error:#}");
+                print_error(&error);
                 return ExitCode::from(robrl_runtime::supervisor::permanent::PERMANENT_EXIT as u8);
             }
             // A full or unwritable store: no restart mends it either.
@@ -484,7 +483,7 @@ fn main() -> ExitCode {
     match outcome {
         Ok(()) => ExitCode::SUCCESS,
         Err(error) => {
-            eprintln!("robrl: error: {error:#}");
+            print_error(&error);
             let is_usage = is_usage(&error);
             if is_usage {
                 ExitCode::from(USAGE)

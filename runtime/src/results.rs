@@ -16,6 +16,9 @@
 //! (`"runs": [{"seed": 1, "returns": [..], "belief_digest": "<16 hex digits>"}]`). The results
 //! of `robrl up` add top-level `"belief_digest"` and `"complete"` (false until the last
 //! episode's results), which reading ignores.
+//!
+//! Settings that are `f32` in the program are recorded as the user wrote them
+//! ([`f32_setting`]: `0.001`, not the widened `0.0010000000474974513`).
 
 use std::fs::{self, File};
 use std::io::Write as _;
@@ -25,6 +28,27 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use crate::store::{WriteError, write_atomic};
+
+/// An `f32` setting as the `f64` whose shortest form is the `f32`'s own (`0.001f32` is
+/// `0.001`, where `f64::from` gives `0.0010000000474974513`): what the user set.
+pub fn f32_setting(value: f32) -> f64 {
+    // The f32's shortest round-trip text always parses as an f64 (NaN and infinities too).
+    value.to_string().parse().unwrap_or(f64::from(value))
+}
+
+/// A prior's training settings as a results file records them (its floats as set).
+pub fn prior_training_json(
+    training: &robrl_actors::learner::prior::PriorTraining,
+) -> serde_json::Value {
+    serde_json::json!({
+        "samples": training.samples,
+        "epochs": training.epochs,
+        "learning_rate": f32_setting(training.learning_rate),
+        "hidden": training.hidden,
+        "dropout": f32_setting(training.dropout),
+        "seed": training.seed,
+    })
+}
 
 /// Errors building, writing or reading experiment results.
 #[derive(Debug, thiserror::Error)]
@@ -370,6 +394,30 @@ fn episode_stats(runs: &[RunResult]) -> Result<(Vec<f64>, Vec<f64>), ResultsErro
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn f32_settings_are_recorded_as_written() {
+        for (value, text) in [
+            (0.001f32, "0.001"),
+            (0.1, "0.1"),
+            (0.85, "0.85"),
+            (2.0, "2.0"),
+        ] {
+            assert_eq!(serde_json::json!(f32_setting(value)).to_string(), text);
+        }
+        assert_eq!(
+            serde_json::json!(f64::from(0.001f32)).to_string(),
+            "0.0010000000474974513",
+            "what widening writes"
+        );
+        let training = robrl_actors::learner::prior::PriorTraining::default();
+        let json = prior_training_json(&training).to_string();
+        assert!(json.contains("\"learning_rate\":0.1,"), "{json}");
+        assert!(json.contains("\"dropout\":0.1,"), "{json}");
+        let back: robrl_actors::learner::prior::PriorTraining =
+            serde_json::from_str(&json).expect("the same keys as the struct");
+        assert_eq!(back, training);
+    }
 
     fn run(seed: u64, returns: &[f64]) -> RunResult {
         RunResult {

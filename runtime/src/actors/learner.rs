@@ -180,9 +180,9 @@ impl<D: FactoredPomdp> LearnerActor<D> {
         let config = serde_json::json!({
             "runtime": "robrl up",
             "prior": setup.prior_path(&domain).display().to_string(),
-            "prior_training": &cfg.learner.prior,
+            "prior_training": crate::results::prior_training_json(&cfg.learner.prior),
             "attempts_per_particle": cfg.learner.attempts_per_particle,
-            "learning_rate": settings.learning_rate,
+            "learning_rate": crate::results::f32_setting(settings.learning_rate),
             "runs": 1,
             "episodes": cfg.run.episodes,
             "sims": cfg.planner.sims,

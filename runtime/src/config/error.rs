@@ -97,6 +97,8 @@ pub enum ConfigError {
         at: Location,
         /// The key path, e.g. `planner.deadline_ms`.
         key: String,
+        /// The parameter (its command-line flag, when a flag set it).
+        field: crate::params::Field,
         /// What is wrong and what is allowed (kept out of `source()`: the line shows it).
         reason: Box<crate::params::Problem>,
     },
@@ -106,6 +108,22 @@ pub enum ConfigError {
 }
 
 impl ConfigError {
+    /// The command-line flag (without dashes) that gave the bad value, when one did.
+    pub fn flag(&self) -> Option<&'static str> {
+        match self {
+            ConfigError::Invalid {
+                at:
+                    Location {
+                        origin: Origin::CommandLine,
+                        ..
+                    },
+                field,
+                ..
+            } => field.flag(),
+            _ => None,
+        }
+    }
+
     /// The key path the error is about, if it is about one.
     pub fn key(&self) -> Option<String> {
         match self {

@@ -9,6 +9,7 @@
 //! |---|---|
 //! | `run.out` | where the run is, not what it learns |
 //! | `run.episodes` | a finished run may be continued for more episodes |
+//! | `run.tools` | the length of `run.truth`, which is in |
 //! | `learner.prior_cache` | where priors are cached (the prior itself is `learner.prior.*`) |
 //! | `learner.snapshot_every` | how often the belief is saved, not what it is |
 //! | `world.mode`, `world.time_scale` | pacing only (lockstep and realtime see the same steps) |
@@ -27,6 +28,7 @@ use super::{Config, ConfigError};
 const NOT_BELIEF: &[&str] = &[
     "run.out",
     "run.episodes",
+    "run.tools",
     "learner.prior_cache",
     "learner.snapshot_every",
     "world.mode",

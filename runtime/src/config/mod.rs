@@ -17,6 +17,7 @@
 //! |---|---|---|---|
 //! | `run.domain` | `otd` | the problem | `otd`, `std` |
 //! | `run.truth` | `[0, 1, 2]` (otd), `[10, 20]` (std) | hidden truth: tool order (otd), two speeds (std) | a permutation of `0..n`, n in 1..=8 / two different speeds of {10, 20, 30} |
+//! | `run.tools` | `3` (otd) | number of tools (otd only); `run.truth` must have as many, so a truth of another length needs this key too | 1..=8 |
 //! | `run.episodes` | `5` | episodes of the run; `"unbounded"`: a lifelong service | 1..=10000 or `"unbounded"` |
 //! | `run.seed` | `0` | run seed (every random draw derives from it) | any u64 |
 //! | `run.out` | `out/run` | directory of journals, snapshots and results | non-empty path |
@@ -342,6 +343,8 @@ pub struct Overrides {
     pub domain: Option<String>,
     /// `run.truth`.
     pub truth: Option<Vec<u32>>,
+    /// `run.tools`.
+    pub tools: Option<u64>,
     /// `run.episodes`.
     pub episodes: Option<crate::params::Episodes>,
     /// `run.seed`.
@@ -405,6 +408,7 @@ impl Config {
             ConfigError::Invalid {
                 at: Location { origin, line },
                 key: key.to_owned(),
+                field: bad.field,
                 reason: Box::new(bad.problem),
             }
         })

@@ -38,6 +38,9 @@ pub(crate) struct RawRun {
     pub domain: String,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub truth: Option<Vec<u32>>,
+    /// Otd only; unset: the truth's length, which must then be 3.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub tools: Option<u64>,
     pub episodes: crate::params::Episodes,
     pub seed: u64,
     pub out: PathBuf,
@@ -49,6 +52,7 @@ impl Default for RawRun {
         Self {
             domain: "otd".into(),
             truth: None,
+            tools: None,
             episodes: crate::params::Episodes::Count(5),
             seed: 0,
             out: "out/run".into(),

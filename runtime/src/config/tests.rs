@@ -81,7 +81,7 @@ fn bad_values_name_file_line_and_key() {
         ),
         (
             "[run]\nepochs = 3\n",
-            "robrl.toml:2: unknown key 'epochs' in [run] (expected one of domain, truth, episodes, seed, out, human_clocks)",
+            "robrl.toml:2: unknown key 'epochs' in [run] (expected one of domain, truth, tools, episodes, seed, out, human_clocks)",
         ),
         (
             "[actors]\nplannr = 1\n",
@@ -373,7 +373,7 @@ fn the_doc_table_has_a_row_for_every_key() {
     let table: toml::Table = config.to_toml().expect("toml").parse().expect("parses");
     let mut all = Vec::new();
     keys("", &table, &mut all);
-    assert_eq!(all.len(), 55, "{all:?}");
+    assert_eq!(all.len(), 56, "{all:?}");
     let doc = include_str!("mod.rs");
     for key in all {
         assert!(
@@ -395,4 +395,93 @@ fn sample_messages_read_well() {
         println!("{message}");
         assert!(!message.contains('\n'));
     }
+}
+
+#[test]
+fn ground_truth_from_the_flag_drops_perception_from_the_default_actors_only() {
+    let flag = Overrides {
+        observations: Some("ground-truth".into()),
+        ..Overrides::default()
+    };
+    // The embedded default lists all five actors; the flag takes perception out.
+    let c = Config::load(None, &flag).expect("the embedded default with ground truth");
+    assert_eq!(c.world.observations, ObservationMode::GroundTruth);
+    assert_eq!(
+        c.actors.start,
+        ActorSettings::default_start(ObservationMode::GroundTruth)
+    );
+    // So does a file whose list is the default one (a copy of deploy/robrl.toml).
+    let copy = Config::parse(DEFAULT_TOML, &file(), &flag).expect("a copy of the default");
+    assert!(!copy.actors.start.contains(&Actor::Perception));
+    // A list of the user's own stays as written, and is an error naming both keys.
+    let own =
+        "[actors]\nstart = [\"perception\", \"world\", \"controller\", \"planner\", \"learner\"]\n";
+    let e = Config::parse(own, &file(), &flag).expect_err("perception without frames");
+    let line = e.to_string();
+    assert!(
+        line.starts_with("robrl.toml:2: actors.start: ") && line.contains("world.observations"),
+        "{line}"
+    );
+    // The file alone choosing ground truth with perception listed: the same error.
+    let both = "[world]\nobservations = \"ground-truth\"\n[actors]\nstart = [\"world\", \"perception\", \"controller\", \"planner\", \"learner\"]\n";
+    assert!(error(both).contains("actors.start"), "{}", error(both));
+}
+
+#[test]
+fn tools_and_truth_agree_in_a_file_and_on_the_command_line() {
+    let e = error("[run]\ntruth = [1, 0]\n");
+    assert_eq!(
+        e,
+        "robrl.toml:2: run.truth: 1,0 has 2 tools, run.tools is 3: give --tools 2 to change the task"
+    );
+    let c = parse("[run]\ntruth = [1, 0]\ntools = 2\n").expect("tools given");
+    assert_eq!(c.run.truth, vec![1, 0]);
+    let c = parse("[run]\ntools = 4\n").expect("tools alone");
+    assert_eq!(c.run.truth, vec![0, 1, 2, 3]);
+    // The resolved config says the tools and parses back.
+    let again = Config::parse(&c.to_toml().expect("toml"), &file(), &Overrides::default());
+    assert_eq!(again.expect("round trip"), c);
+    let flag = Overrides {
+        truth: Some(vec![0, 1]),
+        ..Overrides::default()
+    };
+    let e = Config::load(None, &flag).expect_err("a 2-tool truth on a 3-tool task");
+    assert_eq!(e.flag(), Some("truth"));
+    let with_tools = Overrides {
+        tools: Some(2),
+        ..flag
+    };
+    assert_eq!(
+        Config::load(None, &with_tools)
+            .expect("--tools 2")
+            .run
+            .truth,
+        vec![0, 1]
+    );
+    let std = Overrides {
+        domain: Some("std".into()),
+        tools: Some(3),
+        ..Overrides::default()
+    };
+    let e = Config::load(None, &std).expect_err("tools on std");
+    assert_eq!(e.flag(), Some("tools"));
+    assert!(
+        e.to_string()
+            .ends_with("run.tools: does not apply to domain std"),
+        "{e}"
+    );
+}
+
+#[test]
+fn a_value_is_blamed_on_the_flag_that_gave_it_or_on_the_file() {
+    let flag = Overrides {
+        episodes: Some(crate::params::Episodes::Count(0)),
+        ..Overrides::default()
+    };
+    let e = Config::parse("", &file(), &flag).expect_err("zero episodes");
+    assert_eq!(e.flag(), Some("episodes"));
+    let e = error("[run]\nepisodes = 0\n");
+    assert_eq!(e, "robrl.toml:2: run.episodes: must be >= 1 (got 0)");
+    let e = parse("[run]\nepisodes = 0\n").expect_err("zero episodes");
+    assert_eq!(e.flag(), None, "the file's value is not the flag's");
 }

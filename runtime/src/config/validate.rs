@@ -68,6 +68,7 @@ impl RawRun {
                 human_clocks: self.human_clocks,
                 ..WorldParams::new(domain)
             },
+            tools: self.tools,
             // An unbounded run is checked as a run of one episode (the world is what matters).
             episodes: self.episodes.count().unwrap_or(1),
         }
@@ -307,6 +308,7 @@ pub(crate) fn apply(overrides: &Overrides, raw: &mut RawConfig) -> Vec<&'static 
     let o = overrides;
     put("run.domain", o.domain.is_some());
     put("run.truth", o.truth.is_some());
+    put("run.tools", o.tools.is_some());
     put("run.episodes", o.episodes.is_some());
     put("run.seed", o.seed.is_some());
     put("run.out", o.out.is_some());
@@ -325,6 +327,9 @@ pub(crate) fn apply(overrides: &Overrides, raw: &mut RawConfig) -> Vec<&'static 
     }
     if let Some(v) = &o.truth {
         raw.run.truth = Some(v.clone());
+    }
+    if let Some(v) = o.tools {
+        raw.run.tools = Some(v);
     }
     if let Some(v) = o.episodes {
         raw.run.episodes = v;
@@ -360,6 +365,25 @@ pub(crate) fn apply(overrides: &Overrides, raw: &mut RawConfig) -> Vec<&'static 
         raw.world.time_scale = v;
     }
     if let Some(v) = &o.observations {
+        // The actors that come with the observations: a list that is the default for the
+        // observations the file had (the embedded default's list, or a copy of it) follows
+        // the flag; any other list stays as written and is checked against it.
+        let had = raw.world.observations.parse::<ObservationMode>().ok();
+        let given = v.parse::<ObservationMode>().ok();
+        if let (Some(had), Some(given), Some(start)) = (had, given, &raw.actors.start) {
+            let default: Vec<&str> = ActorSettings::default_start(had)
+                .iter()
+                .map(|a| a.name())
+                .collect();
+            if o.actors.is_none() && *start == default {
+                raw.actors.start = Some(
+                    ActorSettings::default_start(given)
+                        .iter()
+                        .map(|a| a.name().to_owned())
+                        .collect(),
+                );
+            }
+        }
         raw.world.observations.clone_from(v);
     }
     if let Some(v) = &o.actors {
@@ -376,6 +400,10 @@ pub(crate) fn unchecked(config: &Config) -> RawConfig {
         run: RawRun {
             domain: config.run.domain.name().into(),
             truth: Some(config.run.truth.clone()),
+            tools: match config.run.domain {
+                DomainKind::Otd => Some(config.run.truth.len() as u64),
+                DomainKind::Std => None,
+            },
             episodes: config.run.episodes,
             seed: config.run.seed,
             out: config.run.out.clone(),

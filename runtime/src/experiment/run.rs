@@ -118,10 +118,10 @@ pub fn config_json(
     let learner = matches!(agent, AgentKind::Learner(_));
     serde_json::json!({
         "prior": prior.map(|p| p.display().to_string()),
-        "prior_training": learner.then_some(&spec.prior),
+        "prior_training": learner.then(|| crate::results::prior_training_json(&spec.prior)),
         "attempts_per_particle": learner.then_some(spec.belief.attempts_per_particle),
         "reward_evidence": learner.then_some(spec.belief.reward_evidence),
-        "learning_rate": learner.then_some(spec.belief.learning_rate),
+        "learning_rate": learner.then(|| crate::results::f32_setting(spec.belief.learning_rate)),
         "human_clocks": spec.world.human_clocks(),
         "p_correct": spec.world.p_correct(),
         "prior_p_correct": spec.prior_world.p_correct(),

@@ -9,6 +9,8 @@ pub enum Field {
     Domain,
     /// `run.truth`, `--truth`.
     Truth,
+    /// `run.tools`, `--tools` (otd only).
+    Tools,
     /// `run.human_clocks`, `--human-clocks`.
     HumanClocks,
     /// `--p-correct`.
@@ -85,6 +87,7 @@ impl Field {
         Some(match self {
             Field::Domain => "run.domain",
             Field::Truth => "run.truth",
+            Field::Tools => "run.tools",
             Field::HumanClocks => "run.human_clocks",
             Field::PCorrect | Field::PriorPCorrect | Field::OnlineLr => return None,
             Field::Episodes => "run.episodes",
@@ -125,6 +128,7 @@ impl Field {
         Some(match self {
             Field::Domain => "domain",
             Field::Truth => "truth",
+            Field::Tools => "tools",
             Field::HumanClocks => "human-clocks",
             Field::PCorrect => "p-correct",
             Field::PriorPCorrect => "prior-p-correct",
@@ -141,6 +145,8 @@ impl Field {
             Field::PriorSamples => "prior-samples",
             Field::PriorLr => "prior-lr",
             Field::PriorHidden => "prior-hidden",
+            Field::WorldMode => "mode",
+            Field::Observations => "observations",
             _ => return None,
         })
     }

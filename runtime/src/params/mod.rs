@@ -20,11 +20,11 @@ use std::path::Path;
 pub use episodes::{BadEpisodes, Episodes, UNBOUNDED};
 pub use field::Field;
 pub use sets::{
-    BeliefParams, CheckedRun, MAX_DEADLINE_MS, MAX_EPISODES, MAX_HIDDEN, PlannerParams,
-    PlannerSettings, PriorParams, RunParams, check_world,
+    BeliefParams, CheckedRun, DEFAULT_TOOLS, MAX_DEADLINE_MS, MAX_EPISODES, MAX_HIDDEN,
+    PlannerParams, PlannerSettings, PriorParams, RunParams, check_world, resolve_truth,
 };
 
-use crate::domain::WorldError;
+use crate::domain::{DomainKind, WorldError};
 use crate::names::UnknownName;
 
 /// A parameter out of its range: which one and why.
@@ -123,6 +123,23 @@ pub enum Problem {
     /// The world cannot be built.
     #[error(transparent)]
     World(#[from] WorldError),
+    /// A tool order whose length is not the task's number of tools.
+    #[error(
+        "{} has {} tools, run.tools is {tools}: give --tools {} to change the task",
+        comma_list(truth), truth.len(), truth.len()
+    )]
+    TruthNotTools {
+        /// The order as given.
+        truth: Vec<u32>,
+        /// The task's number of tools.
+        tools: u64,
+    },
+    /// A setting of one domain given for another.
+    #[error("does not apply to domain {}", domain.name())]
+    NotForDomain {
+        /// The run's domain.
+        domain: DomainKind,
+    },
     /// A list with a name twice.
     #[error("'{0}' given twice")]
     Twice(String),
@@ -170,6 +187,24 @@ pub enum Problem {
         /// The frame rate.
         camera_fps: u32,
     },
+}
+
+/// `0,2,1`.
+fn comma_list(values: &[u32]) -> String {
+    values
+        .iter()
+        .map(u32::to_string)
+        .collect::<Vec<_>>()
+        .join(",")
+}
+
+/// An OTD-only setting (`given`: set by the user) refused on any other domain.
+pub fn otd_only(field: Field, domain: DomainKind, given: bool) -> Result<(), ParamError> {
+    if given && domain != DomainKind::Otd {
+        Err(ParamError::new(field, Problem::NotForDomain { domain }))
+    } else {
+        Ok(())
+    }
 }
 
 /// `value` if it lies in `min..=max`.

@@ -14,6 +14,9 @@ pub const MAX_DEADLINE_MS: u64 = 600_000;
 /// The most episodes of a run.
 pub const MAX_EPISODES: u64 = 10_000;
 
+/// The number of tools of an OTD task unless told otherwise (`run.tools`, `--tools`).
+pub const DEFAULT_TOOLS: u64 = 3;
+
 /// The widest hidden layer of the networks.
 pub const MAX_HIDDEN: u64 = 4096;
 
@@ -190,6 +193,9 @@ impl PriorParams {
 pub struct RunParams {
     /// The world.
     pub world: WorldParams,
+    /// The number of tools (otd only); `None`: the truth's, which must then be
+    /// [`DEFAULT_TOOLS`].
+    pub tools: Option<u64>,
     /// Episodes of the run.
     pub episodes: u64,
 }
@@ -206,14 +212,50 @@ pub struct CheckedRun {
 }
 
 impl RunParams {
-    /// Checks the world, then the episodes.
+    /// Checks the tools against the truth, the world, then the episodes.
     pub fn check(&self) -> Result<CheckedRun, ParamError> {
-        let (world, truth) = check_world(&self.world, Field::PCorrect)?;
+        let world = WorldParams {
+            truth: resolve_truth(self.world.domain, self.world.truth.as_deref(), self.tools)?,
+            ..self.world.clone()
+        };
+        let (world, truth) = check_world(&world, Field::PCorrect)?;
         Ok(CheckedRun {
             world,
             truth,
             episodes: within(Field::Episodes, self.episodes, 1, MAX_EPISODES)?,
         })
+    }
+}
+
+/// The truth of a task of `domain` with `tools` tools: `truth` when its length is the number
+/// of tools (given, or [`DEFAULT_TOOLS`]), the order `0..tools` when only the number is given,
+/// `None` (the domain's default) when neither is; `tools` on another domain than otd is refused.
+/// So `--truth 0,1` alone never turns a 3-tool task into a 2-tool one.
+pub fn resolve_truth(
+    domain: DomainKind,
+    truth: Option<&[u32]>,
+    tools: Option<u64>,
+) -> Result<Option<Vec<u32>>, ParamError> {
+    if domain != DomainKind::Otd {
+        super::otd_only(Field::Tools, domain, tools.is_some())?;
+        return Ok(truth.map(<[u32]>::to_vec));
+    }
+    let max = robrl_domains::workspace::MAX_TOOLS as u64;
+    let n = match tools {
+        Some(n) => within(Field::Tools, n, 1, max)?,
+        None => DEFAULT_TOOLS,
+    };
+    match truth {
+        Some(order) if order.len() as u64 != n => Err(ParamError::new(
+            Field::Truth,
+            Problem::TruthNotTools {
+                truth: order.to_vec(),
+                tools: n,
+            },
+        )),
+        Some(order) => Ok(Some(order.to_vec())),
+        None if tools.is_some() => Ok(Some((0..n as u32).collect())),
+        None => Ok(None),
     }
 }
 

@@ -163,6 +163,7 @@ fn the_prior_and_belief_ranges() {
 fn world_errors_name_their_parameter() {
     let run = RunParams {
         world: WorldParams::new(DomainKind::Otd),
+        tools: None,
         episodes: 3,
     };
     assert_eq!(run.check().expect("valid").truth, vec![0, 1, 2]);
@@ -186,5 +187,53 @@ fn world_errors_name_their_parameter() {
     assert_eq!(
         check_world(&noisy, Field::PriorPCorrect).unwrap_err().field,
         Field::PriorPCorrect
+    );
+}
+
+#[test]
+fn a_truth_of_another_length_than_the_tools_is_refused_unless_the_tools_say_so() {
+    let with = |domain, truth: Option<Vec<u32>>, tools| RunParams {
+        world: WorldParams {
+            truth,
+            ..WorldParams::new(domain)
+        },
+        tools,
+        episodes: 1,
+    };
+    let e = with(DomainKind::Otd, Some(vec![0, 1]), None)
+        .check()
+        .unwrap_err();
+    assert_eq!(e.field, Field::Truth);
+    assert_eq!(
+        e.problem.to_string(),
+        "0,1 has 2 tools, run.tools is 3: give --tools 2 to change the task"
+    );
+    let e = with(DomainKind::Otd, Some(vec![0, 1]), Some(4))
+        .check()
+        .unwrap_err();
+    assert_eq!(e.field, Field::Truth, "{e}");
+    let two = with(DomainKind::Otd, Some(vec![1, 0]), Some(2))
+        .check()
+        .expect("explicit tools");
+    assert_eq!(two.truth, vec![1, 0]);
+    let four = with(DomainKind::Otd, None, Some(4))
+        .check()
+        .expect("tools alone");
+    assert_eq!(four.truth, vec![0, 1, 2, 3]);
+    assert_eq!(
+        with(DomainKind::Otd, None, Some(9))
+            .check()
+            .unwrap_err()
+            .field,
+        Field::Tools
+    );
+    let e = with(DomainKind::Std, None, Some(3)).check().unwrap_err();
+    assert_eq!(e.to_string(), "run.tools: does not apply to domain std");
+    assert_eq!(
+        with(DomainKind::Std, Some(vec![20, 10]), None)
+            .check()
+            .expect("std has no tools setting")
+            .truth,
+        vec![20, 10]
     );
 }
