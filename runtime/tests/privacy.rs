@@ -503,3 +503,36 @@ fn a_systemd_runtime_directory_holds_the_iceoryx2_root_and_keeps_its_mode() {
         )
     );
 }
+
+#[test]
+fn a_session_runtime_directory_too_long_for_sockets_falls_back_and_says_why() {
+    let _serial = serial();
+    let dir = open_tempdir();
+    // A `$XDG_RUNTIME_DIR` of 80 bytes: its iceoryx2 root's sockets would pass 107 bytes.
+    let long = dir
+        .path()
+        .join("x".repeat(80 - dir.path().as_os_str().len() - 1));
+    std::fs::create_dir(&long).expect("mkdir");
+    std::fs::set_permissions(&long, std::fs::Permissions::from_mode(0o700)).expect("chmod");
+    let path = config(dir.path(), 1, 64);
+    let output = robrl()
+        .env(XDG_RUNTIME_DIR, &long)
+        .args(["up", "--quiet", "--config"])
+        .arg(&path)
+        .output()
+        .expect("robrl up runs");
+    assert_success(&output, "robrl up with a long $XDG_RUNTIME_DIR");
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    let me = nix::unistd::geteuid().as_raw();
+    let fallback = RuntimeDir::fallback(me).ipc_dir();
+    assert!(
+        stderr.contains("too long for iceoryx2's sockets")
+            && stderr.contains(&*fallback.to_string_lossy())
+            && stderr.contains(&format!("{}/robrl/iox2/", long.display())),
+        "the fallback and its reason are logged:\n{stderr}"
+    );
+    assert!(
+        long.join("robrl").is_dir() && !long.join("robrl").join("iox2").exists(),
+        "the session directory is the runtime directory, but its root is not used"
+    );
+}
