@@ -150,8 +150,14 @@ system() {
 
 # The unit names /usr/local/bin/robrl; follow --prefix.
 unit_src="$(mktemp)"
-trap 'rm -f "$unit_src"' EXIT
+config_src="$(mktemp)"
+trap 'rm -f "$unit_src" "$config_src"' EXIT
 sed "s#/usr/local/bin/robrl#$bin_path#g" "$here/robrl.service" > "$unit_src"
+# The service is lifelong: its config is the default one with episodes without an end (the
+# default's `episodes = 5` is for a first try on a terminal).
+sed 's/^episodes = [0-9]*$/episodes = "unbounded"/' "$here/robrl.toml" > "$config_src"
+grep -q '^episodes = "unbounded"$' "$config_src" \
+    || die "$here/robrl.toml has no 'episodes = N' line to make unbounded"
 
 config="$destdir$config_dir/robrl.toml"
 unit="$destdir$unit_dir/robrl.service"
@@ -177,7 +183,7 @@ if [ "$uninstall" -eq 1 ]; then
     for f in "$config" "$config.default"; do
         if [ ! -e "$f" ]; then
             echo "absent: $f"
-        elif [ "$purge" -eq 1 ] || cmp -s "$here/robrl.toml" "$f"; then
+        elif [ "$purge" -eq 1 ] || cmp -s "$config_src" "$f"; then
             remove "$f"
         else
             echo "kept: $f (edited; --purge removes it)"
@@ -224,13 +230,13 @@ if put 0644 "$unit_src" "$unit"; then
     unit_changed=1
 fi
 
-if [ -f "$config" ] && cmp -s "$here/robrl.toml" "$config"; then
+if [ -f "$config" ] && cmp -s "$config_src" "$config"; then
     echo "unchanged: $config"
 elif [ -e "$config" ]; then
     echo "kept: $config (edited; the new default goes to robrl.toml.default)"
-    put 0644 "$here/robrl.toml" "$config.default" || true
+    put 0644 "$config_src" "$config.default" || true
 else
-    put 0644 "$here/robrl.toml" "$config" || true
+    put 0644 "$config_src" "$config" || true
 fi
 
 if [ "$unit_changed" -eq 1 ]; then

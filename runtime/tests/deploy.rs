@@ -81,9 +81,12 @@ fn a_staged_install_puts_the_files_in_place_and_says_how_to_use_them() {
         read(BINARY),
         std::fs::read(env!("CARGO_BIN_EXE_robrl")).expect("reads")
     );
+    let default = std::fs::read_to_string(deploy_dir().join("robrl.toml")).expect("reads");
+    assert!(default.contains("\nepisodes = 5\n"), "{default}");
     assert_eq!(
-        read(CONFIG),
-        std::fs::read(deploy_dir().join("robrl.toml")).expect("reads")
+        String::from_utf8(read(CONFIG)).expect("text"),
+        default.replace("\nepisodes = 5\n", "\nepisodes = \"unbounded\"\n"),
+        "the service's config is the default one, lifelong"
     );
     let unit = String::from_utf8(read(UNIT)).expect("text");
     assert!(unit.contains("\nExecStart=/usr/local/bin/robrl up --config /etc/robrl/robrl.toml\n"));
