@@ -152,6 +152,7 @@ fn valid_frames() -> &'static [Vec<u8>] {
                 simulations: 6144,
                 deadline_misses: 0,
                 last: true,
+                belief_digest: 0x1234_5678_9abc_def0,
             }),
         ]
         .into_iter()

@@ -371,6 +371,7 @@ impl<D: FactoredPomdp> LearnerActor<D> {
                 simulations: summary.simulations,
                 deadline_misses: summary.deadline_misses,
                 last: summary.last,
+                belief_digest: self.core.belief().digest(),
             });
         }
         if self.core.complete() {

@@ -40,6 +40,8 @@ pub struct EpisodeStatus {
     pub simulations: u64,
     /// Planning steps whose action came after the deadline.
     pub deadline_misses: u32,
+    /// The belief's digest after the episode.
+    pub belief_digest: u64,
 }
 
 /// A learner that made no progress within the bound.

@@ -243,6 +243,7 @@ pub fn episode_status(done: &EpisodeDone) -> EpisodeStatus {
         ret: done.ret,
         simulations: done.simulations,
         deadline_misses: done.deadline_misses,
+        belief_digest: done.belief_digest,
     }
 }
 

@@ -282,6 +282,7 @@ fn the_loop_forwards_beats_progress_and_episodes() {
         simulations: 4096,
         deadline_misses: 1,
         last: false,
+        belief_digest: 7,
     };
     let request = PlanRequest {
         run: 1,

@@ -417,6 +417,7 @@ async fn a_silent_process_is_killed_and_a_beating_replacement_is_not() {
             ret: -1.0,
             simulations: 1024,
             deadline_misses: 0,
+            belief_digest: 0,
         })
     };
     wait_file(&ready(dir.path(), "0")).await;

@@ -323,6 +323,9 @@ pub mod actor_to_supervisor {
         pub deadline_misses: u32,
         /// The run is complete with this episode.
         pub last: bool,
+        /// The belief's digest after the episode (`Belief::digest`: the value results.json
+        /// carries as 16 hex digits).
+        pub belief_digest: u64,
     }
 
     impl Message for EpisodeDone {
