@@ -44,6 +44,8 @@ use crate::experiment::UsageError;
 use crate::resume::{JournalPlan, ResumeError};
 use crate::store::prior::{PriorStoreError, Provenance, load_or_train};
 use crate::store::{LockError, RunLock, WriteError, write_atomic};
+use crate::supervisor::service::Preparing;
+use crate::supervisor::wiring::ServiceSetup;
 use crate::supervisor::{
     ActorCommand, Outcome, Reason, StopSignal, Supervisor, spawn_monitor, stop_signal,
 };
@@ -123,6 +125,9 @@ pub enum UpError {
     /// The output directory or the iceoryx2 root cannot be private to this user.
     #[error(transparent)]
     Private(#[from] crate::store::private::PrivateError),
+    /// The control endpoint cannot listen (its directory, or another supervisor on it).
+    #[error(transparent)]
+    Control(#[from] crate::supervisor::control::ControlError),
 }
 
 /// The tag of `robrl up` run prefixes.
@@ -136,6 +141,38 @@ pub trait PriorProgress: Sync {
     fn epoch(&self);
     /// The prior is ready at `path`.
     fn ready(&self, path: &Path, provenance: Provenance);
+    /// Training is of `members` members, `epochs` epochs per network (two networks each).
+    fn members(&self, members: u64, epochs: u64) {
+        let _ = (members, epochs);
+    }
+}
+
+/// The caller's prior progress, also reported to the service ([`Preparing`]).
+struct Reporting<'a> {
+    progress: &'a dyn PriorProgress,
+    service: Preparing,
+}
+
+impl PriorProgress for Reporting<'_> {
+    fn started(&self, epochs: u64) {
+        self.progress.started(epochs);
+    }
+    fn epoch(&self) {
+        self.progress.epoch();
+        self.service.epoch();
+    }
+    fn members(&self, members: u64, epochs: u64) {
+        self.progress.members(members, epochs);
+        self.service.started(members, epochs);
+    }
+    fn ready(&self, path: &Path, provenance: Provenance) {
+        self.progress.ready(path, provenance);
+        let how = match provenance {
+            Provenance::Cached => "cached",
+            Provenance::Trained => "trained",
+        };
+        self.service.ready(how);
+    }
 }
 
 /// How a run of `robrl up` ended.
@@ -281,6 +318,13 @@ pub fn up(config: &Config, fresh: bool, progress: &dyn PriorProgress) -> Result<
     end_orphans_of(&out)?;
     remove_stale_temporaries_of(&out);
     let journal = prepare_journal(&out, config, fresh)?;
+    let (resumed, replay) = match &journal {
+        JournalPlan::Resumed {
+            episodes, steps, ..
+        } => (*episodes, Some(*steps as u64)),
+        JournalPlan::New | JournalPlan::SetAside { .. } => (0, None),
+    };
+    let service = ServiceSetup::start(config, resumed, std::time::Instant::now())?;
     let stale_removed = remove_stale_runs(RUN_TAG).map_err(UpError::StaleRuns)?;
     if stale_removed > 0 {
         tracing::info!(
@@ -289,9 +333,13 @@ pub fn up(config: &Config, fresh: bool, progress: &dyn PriorProgress) -> Result<
         );
     }
     let world = config.run.world();
+    let progress = Reporting {
+        progress,
+        service: service.preparing(),
+    };
     match world {
-        World::Otd(d) => prepare_prior(config, world, d, progress)?,
-        World::Std(d) => prepare_prior(config, world, d, progress)?,
+        World::Otd(d) => prepare_prior(config, world, d, &progress)?,
+        World::Std(d) => prepare_prior(config, world, d, &progress)?,
     }
     let prefix = RunPrefix::unique(RUN_TAG)?;
     crate::wire::services::announce_ipc_root(&prefix)?;
@@ -308,21 +356,27 @@ pub fn up(config: &Config, fresh: bool, progress: &dyn PriorProgress) -> Result<
     // No respawn hook: a respawned actor's own node creation cleans the dead nodes of the
     // run (`cleanup_dead_nodes_on_creation` in its iceoryx2 config), so the supervisor does
     // not open a node of its own in the way of every restart (it cost 100-600 ms each).
-    let supervisor = Supervisor::from_config(config, commands);
+    let supervisor =
+        Supervisor::from_config(config, commands).with_observer(service.observer(config, replay));
     let (inputs_tx, inputs_rx) = mpsc::unbounded_channel();
     let quit = Arc::new(AtomicBool::new(false));
     let monitor = spawn_monitor(prefix.clone(), inputs_tx, Arc::clone(&quit));
     let stopped_by = Arc::new(std::sync::Mutex::new(None));
+    let requested = service.stop_requested();
     let ending = runtime.block_on(async {
         let stop = stop_signal().map_err(UpError::Signals)?;
         let received = Arc::clone(&stopped_by);
         let stop = async move {
-            let signal = stop.await;
+            // `robrl stop` takes the signal's path; only the stop line and exit status differ.
+            let signal = tokio::select! {
+                signal = stop => Some(signal),
+                () = requested => None,
+            };
             tracing::info!(
                 ?signal,
-                "stopping on signal: the actors stop in reverse order"
+                "stopping on request: the actors stop in reverse order"
             );
-            if let Ok(mut slot) = received.lock() {
+            if let (Ok(mut slot), Some(signal)) = (received.lock(), signal) {
                 *slot = Some(signal);
             }
         };
@@ -336,12 +390,10 @@ pub fn up(config: &Config, fresh: bool, progress: &dyn PriorProgress) -> Result<
     if let Err(e) = remove_run_files(&prefix) {
         tracing::warn!(error = %e, "could not remove this run's shared memory files");
     }
+    // The socket goes before the lock: a client that saw it go may start the run again.
+    drop(service);
     drop(lock);
     let ending = ending?;
-    let resumed = match &journal {
-        JournalPlan::Resumed { episodes, .. } => *episodes,
-        JournalPlan::New | JournalPlan::SetAside { .. } => 0,
-    };
     let stopped_by = *stopped_by.lock().unwrap_or_else(|e| e.into_inner());
     let written = episodes_written(&out.join("results.json"), started);
     Ok(UpReport {
@@ -405,6 +457,7 @@ fn prepare_prior<D: FactoredPomdp + Sync>(
 ) -> Result<(), UpError> {
     let members = domain.prior_hypotheses().len() as u64;
     progress.started(2 * members * config.learner.prior.epochs as u64);
+    progress.members(members, config.learner.prior.epochs as u64);
     let jobs = std::thread::available_parallelism().map_or(1, |n| n.get());
     let (prior, path, provenance) = load_or_train(
         domain,

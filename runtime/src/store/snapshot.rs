@@ -386,6 +386,22 @@ fn u64_at(bytes: &[u8], at: usize) -> u64 {
     u64::from_le_bytes(b)
 }
 
+/// Journal records covered by the snapshot file at `path`, from its header alone (its magic,
+/// version and header checksum checked; the body is not read): `None` when there is none or
+/// its header is not whole (for `robrl status`, which must not read a large file per request).
+pub fn covered_records(path: &Path) -> Option<u64> {
+    use std::io::Read;
+    let mut header = [0; HEADER_LEN];
+    std::fs::File::open(path)
+        .ok()?
+        .read_exact(&mut header)
+        .ok()?;
+    let whole = header[..8] == SNAPSHOT_MAGIC
+        && u32_at(&header, 8) == SNAPSHOT_VERSION
+        && crc32fast::hash(&header[..44]) == u32_at(&header, 44);
+    whole.then(|| u64_at(&header, 20))
+}
+
 /// Decodes a snapshot file's bytes. Pure: never panics, whatever the bytes.
 pub fn decode(bytes: &[u8]) -> Result<Snapshot, SnapshotDamage> {
     if bytes.len() < HEADER_LEN {

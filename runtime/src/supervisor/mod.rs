@@ -9,7 +9,11 @@
 //! pure rules that judge them (the per-process hang rule and the no-progress rule, fed by
 //! [`process`] with every spawn); [`observe`] is what it reports; [`input`] is the plain data
 //! they pass each other; [`permanent`] and [`storage`] classify the failures no restart mends
-//! (damaged stored data, exit 65; a full or unwritable store, exit 74).
+//! (damaged stored data, exit 65; a full or unwritable store, exit 74). As a service:
+//! [`status`] folds records and inputs into what `robrl status` shows, [`notify`] is systemd's
+//! protocol and the pure rules of when to ping the watchdog, [`service`] is the observer that
+//! drives both, [`control`] the Unix socket that serves the status and takes `robrl stop`, and
+//! [`wiring`] sets them up for [`crate::up`].
 //!
 //! [`crate::up`] wires it as (sketch):
 //! ```ignore
@@ -20,16 +24,21 @@
 //! let outcome = supervisor.run(inputs_rx, stop_signals()?).await;
 //! ```
 
+pub mod control;
 pub mod events;
 pub mod input;
 pub mod monitor;
+pub mod notify;
 pub mod observe;
 pub mod orphans;
 pub mod permanent;
 pub mod policy;
 pub mod process;
+pub mod service;
+pub mod status;
 pub mod stderr;
 pub mod storage;
+pub mod wiring;
 
 pub use input::{EpisodeStatus, Input, Stall};
 pub use monitor::{HeartbeatWatch, ProgressWatch, overdue, spawn_monitor};

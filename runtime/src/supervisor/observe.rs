@@ -117,6 +117,12 @@ pub enum Record {
 pub trait Observer: Send {
     /// One record.
     fn record(&mut self, at: Duration, record: &Record);
+
+    /// One input of the monitor, `at` the time it reached the supervisor's loop (before the
+    /// supervisor acts on it). Most observers need only the records.
+    fn input(&mut self, at: Duration, input: &super::input::Input) {
+        let _ = (at, input);
+    }
 }
 
 /// The status line of a finished episode.
@@ -209,6 +215,7 @@ mod tests {
             ret: -12.5,
             simulations: 14336,
             deadline_misses: 0,
+            belief_digest: 0,
         };
         assert_eq!(
             status_line(&status, Episodes::Count(5), 1),

@@ -490,6 +490,8 @@ impl Shell {
     }
 
     fn input(&mut self, input: Input) {
+        let at = self.now();
+        self.sup.observer.input(at, &input);
         match input {
             Input::Heartbeat { actor, pid } => {
                 let now = self.now();
