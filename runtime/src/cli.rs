@@ -47,6 +47,12 @@ pub enum Command {
     /// A seeded fault-injection campaign against `robrl up` (kills, pairs, hangs), compared
     /// with the undisturbed run.
     Chaos(crate::chaos::ChaosArgs),
+    /// Shows a running `robrl up`: actors (pid, state, uptime, restarts), episode and step,
+    /// recent returns, deadline misses, belief digest (from its control socket).
+    Status(StatusArgs),
+    /// Stops a running `robrl up` cleanly, as SIGTERM does (the journal is kept: the same
+    /// `robrl up` again resumes), and waits until it has stopped.
+    Stop(StopArgs),
 }
 
 /// The config of `robrl up` and `robrl check`: a file (or the embedded default) and the flags
@@ -506,4 +512,42 @@ impl PriorCommandArgs {
             jobs: jobs_or_cores(self.jobs)?,
         })
     }
+}
+
+/// Which running `robrl up` `robrl status` and `robrl stop` talk to.
+#[derive(Debug, Args, Clone)]
+pub struct ControlTarget {
+    /// The run's output directory (default: run.out of --config, or of the embedded default
+    /// config).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// The config whose run.out to use.
+    #[arg(long, conflicts_with = "out")]
+    pub config: Option<PathBuf>,
+    /// The control socket itself (default: the one of the output directory in the runtime
+    /// directory: $RUNTIME_DIRECTORY, $XDG_RUNTIME_DIR/robrl or /tmp/robrl-<uid>).
+    #[arg(long)]
+    pub socket: Option<PathBuf>,
+}
+
+/// Arguments of `robrl status`.
+#[derive(Debug, Args, Clone)]
+pub struct StatusArgs {
+    /// Which run.
+    #[command(flatten)]
+    pub target: ControlTarget,
+    /// The status as JSON (one object) instead of a table.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Arguments of `robrl stop`.
+#[derive(Debug, Args, Clone)]
+pub struct StopArgs {
+    /// Which run.
+    #[command(flatten)]
+    pub target: ControlTarget,
+    /// How long to wait for the run to stop (its control socket to go).
+    #[arg(long, default_value_t = 60)]
+    pub wait_secs: u64,
 }

@@ -17,6 +17,7 @@
 //! | [`experiment`] | in-process experiments (`robrl run`) and their output directory |
 //! | [`plot`], [`report`], [`results`] | learning-curve plots, tables, the results file |
 //! | [`rundir`] | the runtime directory: control sockets and the iceoryx2 root of live runs |
+//! | [`service_cli`] | `robrl status` and `robrl stop`, clients of a running `robrl up` |
 //! | [`store`] | everything on disk: atomic writes, the journal, state files, cached priors |
 //! | [`supervisor`] | starting, watching (heartbeats) and restarting the actor processes |
 //! | [`transport`] | publishing, receiving and waiting: iceoryx2 between processes, a twin in-process |
@@ -38,6 +39,7 @@ pub mod report;
 pub mod results;
 pub mod resume;
 pub mod rundir;
+pub mod service_cli;
 pub mod store;
 pub mod supervisor;
 pub mod transport;

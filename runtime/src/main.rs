@@ -391,6 +391,22 @@ fn actor(args: &ActorArgs) -> anyhow::Result<robrl_runtime::actors::Ended> {
     Ok(robrl_runtime::actors::run_actor(actor, setup)?)
 }
 
+/// `robrl status` / `robrl stop`: their text printed; a bad argument or config keeps the usage
+/// exit code, nothing listening is exit 1.
+fn service_cli(
+    done: Result<String, robrl_runtime::service_cli::ServiceCliError>,
+) -> anyhow::Result<()> {
+    use robrl_runtime::service_cli::ServiceCliError;
+    match done {
+        Ok(text) => {
+            say(&text);
+            Ok(())
+        }
+        Err(ServiceCliError::Usage(usage)) => Err(usage.into()),
+        Err(other) => Err(other.into()),
+    }
+}
+
 /// The exit status of an actor stopped by SIGTERM or SIGINT (128 + SIGTERM).
 const STOPPED: u8 = 143;
 
@@ -479,6 +495,8 @@ fn main() -> ExitCode {
             Ok(_) => Ok(()),
         },
         Command::Chaos(args) => return robrl_runtime::chaos::command(args),
+        Command::Status(args) => service_cli(robrl_runtime::service_cli::status(args)),
+        Command::Stop(args) => service_cli(robrl_runtime::service_cli::stop(args)),
     };
     match outcome {
         Ok(()) => ExitCode::SUCCESS,
