@@ -44,7 +44,7 @@ impl ServiceSetup {
             out: absolute_out(&config.run.out),
             domain: config.run.domain.name().to_owned(),
             seed: config.run.seed,
-            episodes: Some(config.run.episodes),
+            episodes: config.run.episodes.count(),
         };
         let shared = SharedStatus::new(
             StatusModel::new(run, &config.actors.start, episodes_done),
