@@ -67,7 +67,7 @@ pub struct ConfigArgs {
     pub domain: Option<DomainKind>,
     /// run.truth: a tool order (otd, e.g. 0,2,1; as many as run.tools) or two speeds (std,
     /// e.g. 10,20), comma-separated.
-    #[arg(long, value_delimiter = ',', num_args = 1)]
+    #[arg(long, value_delimiter = ',', num_args = 1, value_parser = trimmed_u32)]
     pub truth: Option<Vec<u32>>,
     /// run.tools (otd only): the number of tools; --truth then has as many.
     #[arg(long)]
@@ -190,7 +190,7 @@ pub struct ExperimentArgs {
     pub agent: Vec<AgentKind>,
     /// The hidden truth: a tool order (otd, e.g. 0,2,1; as many as --tools) or two speeds
     /// (std, e.g. 10,20).
-    #[arg(long, value_delimiter = ',', num_args = 1)]
+    #[arg(long, value_delimiter = ',', num_args = 1, value_parser = trimmed_u32)]
     pub truth: Option<Vec<u32>>,
     /// The number of tools (otd only; default 3); --truth then has as many.
     #[arg(long)]
@@ -340,7 +340,7 @@ pub struct ReportArgs {
 pub struct BenchArgs {
     /// What to measure.
     pub target: BenchTarget,
-    /// Particles of the belief (learner).
+    /// Particles of the belief (learner, snapshot).
     #[arg(long, default_value_t = 1024)]
     pub particles: usize,
     /// Prior training settings (learner: the factored OTD prior, cached like experiments').
@@ -459,6 +459,11 @@ impl ExperimentArgs {
             prior_file,
         })
     }
+}
+
+/// One item of a comma-separated list of integers, spaces around it allowed (`0, 2, 1`).
+fn trimmed_u32(item: &str) -> Result<u32, std::num::ParseIntError> {
+    item.trim().parse()
 }
 
 /// `--jobs`, or the number of available cores.

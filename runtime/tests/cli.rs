@@ -528,6 +528,16 @@ fn check_prints_the_resolved_config_and_names_a_bad_key() {
     assert_eq!(table["run"]["domain"].as_str(), Some("std"));
     assert_eq!(table["planner"]["sims"].as_integer(), Some(64));
     assert_eq!(table["planner"]["exploration"].as_float(), Some(500.0));
+    // A list may have spaces after its commas (as robrl chaos passes it on).
+    let output = robrl(&["check", "--truth", "0, 2, 1"]);
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    assert!(
+        String::from_utf8_lossy(&output.stdout).contains("truth = [\n    0,\n    2,\n    1,\n]")
+    );
 
     let dir = tempfile::tempdir().expect("a temp dir");
     let never = dir.path().join("never");

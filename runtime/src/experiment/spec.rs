@@ -144,17 +144,6 @@ pub struct ExperimentSpec {
     pub prior_file: Option<PathBuf>,
 }
 
-/// Parses a comma-separated list of unsigned integers for `--arg`.
-pub fn parse_list(arg: &'static str, text: &str) -> Result<Vec<u32>, UsageError> {
-    text.split(',')
-        .map(|item| {
-            item.trim().parse::<u32>().map_err(|_| {
-                UsageError::new(arg, format!("'{item}' is not a non-negative integer"))
-            })
-        })
-        .collect()
-}
-
 /// Checks that a command-line-only count (`--runs`, `--jobs`) is at least one.
 pub fn positive(arg: &'static str, value: u64) -> Result<u64, UsageError> {
     if value == 0 {
