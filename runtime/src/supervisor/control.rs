@@ -138,16 +138,39 @@ pub fn absolute_out(out: &Path) -> PathBuf {
 }
 
 /// The control socket of the run on `out`, in this process's runtime directory
-/// ([`crate::rundir::RuntimeDir::resolve`]).
+/// ([`crate::rundir::RuntimeDir::resolve`]), or in the per-uid fallback (`/tmp/robrl-<uid>`)
+/// when that path would be too long for a Unix socket (as the iceoryx2 root falls back).
 pub fn socket_of(out: &Path) -> PathBuf {
-    crate::rundir::RuntimeDir::resolve().control_socket(&absolute_out(out))
+    socket_in(
+        &crate::rundir::RuntimeDir::resolve(),
+        nix::unistd::geteuid().as_raw(),
+        &absolute_out(out),
+    )
 }
 
-/// Makes `dir` (mode `0700`) when it is missing; an existing one is left as it is.
+/// [`socket_of`] the absolute `out` in `dir` for `uid` (pure).
+pub fn socket_in(dir: &crate::rundir::RuntimeDir, uid: u32, out: &Path) -> PathBuf {
+    use crate::rundir::{RuntimeDir, SOCKET_PATH_MAX};
+    let socket = dir.control_socket(out);
+    if socket.as_os_str().len() <= SOCKET_PATH_MAX {
+        return socket;
+    }
+    RuntimeDir::fallback(uid).control_socket(out)
+}
+
+/// Makes `dir` (mode `0700`) when it is missing; an existing one is left as it is, unless it
+/// is a symbolic link (in `/tmp`, another user could have made it).
 fn ensure_dir(dir: &Path) -> Result<(), ControlError> {
     use std::os::unix::fs::DirBuilderExt;
-    if dir.is_dir() {
-        return Ok(());
+    match dir.symlink_metadata() {
+        Ok(meta) if meta.is_dir() => return Ok(()),
+        Ok(_) => {
+            return Err(ControlError::Io {
+                path: dir.to_path_buf(),
+                source: std::io::Error::other("not a directory (a link or a file): refused"),
+            });
+        }
+        Err(_) => {}
     }
     std::fs::DirBuilder::new()
         .recursive(true)

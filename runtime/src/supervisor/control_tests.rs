@@ -165,3 +165,36 @@ fn an_existing_runtime_directory_keeps_its_mode() {
     assert_eq!(mode & 0o777, 0o750);
     drop(server);
 }
+
+#[test]
+fn a_runtime_directory_too_long_for_a_socket_falls_back_to_the_per_uid_one() {
+    use crate::rundir::{Origin, RuntimeDir};
+    let out = Path::new("/var/lib/robrl/out");
+    let short = RuntimeDir {
+        path: "/run/robrl".into(),
+        origin: Origin::Systemd,
+    };
+    assert_eq!(socket_in(&short, 7, out), short.control_socket(out));
+    let long = RuntimeDir {
+        path: PathBuf::from("/run/user/1000").join("x".repeat(80)),
+        origin: Origin::Session,
+    };
+    assert_eq!(
+        socket_in(&long, 7, out),
+        RuntimeDir::fallback(7).control_socket(out)
+    );
+}
+
+#[test]
+fn a_runtime_directory_that_is_a_link_is_refused() {
+    let dir = tempfile::tempdir().expect("a temp dir");
+    let real = dir.path().join("real");
+    std::fs::create_dir(&real).expect("made");
+    let link = dir.path().join("link");
+    std::os::unix::fs::symlink(&real, &link).expect("linked");
+    let started = ControlServer::start(
+        &link.join("c.sock"),
+        handler(Arc::new(AtomicU32::new(0)), dir.path()),
+    );
+    assert!(matches!(started, Err(ControlError::Io { .. })));
+}
