@@ -337,7 +337,7 @@ impl StatusModel {
                     name: actor.name().to_owned(),
                     pid: row.pid,
                     state: row.state,
-                    uptime_s: row.since.map(|s| now.saturating_sub(s).as_secs_f64()),
+                    uptime_s: row.since.map(|s| millis(now.saturating_sub(s))),
                     restarts: row.restarts,
                 }
             })
@@ -345,7 +345,7 @@ impl StatusModel {
         ServiceStatus {
             supervisor: SupervisorStatus {
                 pid,
-                uptime_s: uptime.as_secs_f64(),
+                uptime_s: millis(uptime),
             },
             run: self.run.clone(),
             phase: self.phase,
@@ -365,20 +365,31 @@ impl StatusModel {
     }
 }
 
+/// Seconds, to the millisecond.
+fn millis(d: Duration) -> f64 {
+    d.as_millis() as f64 / 1000.0
+}
+
 /// The human table of `robrl status`.
 pub fn render(status: &ServiceStatus) -> String {
     let episodes = status
         .run
         .episodes
         .map_or_else(|| "unbounded".to_owned(), |n| n.to_string());
+    let word = |value: serde_json::Result<serde_json::Value>| {
+        value
+            .ok()
+            .and_then(|v| v.as_str().map(str::to_owned))
+            .unwrap_or_default()
+    };
     let mut text = format!(
-        "robrl up (pid {}, up {:.0} s) on {}: {} seed {}, {:?}{}\n",
+        "robrl up (pid {}, up {:.0} s) on {}: {} seed {}, {}{}\n",
         status.supervisor.pid,
         status.supervisor.uptime_s,
         status.run.out.display(),
         status.run.domain,
         status.run.seed,
-        status.phase,
+        word(serde_json::to_value(status.phase)),
         if status.ready { ", ready" } else { "" }
     );
     if let Some(what) = &status.preparing {
@@ -393,10 +404,7 @@ pub fn render(status: &ServiceStatus) -> String {
         let uptime = actor
             .uptime_s
             .map_or_else(|| "-".to_owned(), |u| format!("{u:.1}"));
-        let state = serde_json::to_value(actor.state)
-            .ok()
-            .and_then(|v| v.as_str().map(str::to_owned))
-            .unwrap_or_default();
+        let state = word(serde_json::to_value(actor.state));
         text.push_str(&format!(
             "{:<12} {:>8} {:<11} {:>10} {:>8}\n",
             actor.name, pid, state, uptime, actor.restarts
@@ -416,12 +424,13 @@ pub fn render(status: &ServiceStatus) -> String {
         status.episodes_done, status.restarts, status.deadline_misses
     ));
     text.push_str(&format!("recent returns: [{}]\n", returns.join(", ")));
+    let snapshot = status.snapshot_records.map_or_else(
+        || "no belief snapshot yet".to_owned(),
+        |n| format!("the newest belief snapshot covers {n} journal record(s)"),
+    );
     text.push_str(&format!(
-        "belief digest: {}, snapshot covers {} journal record(s)\n",
-        status.belief_digest.as_deref().unwrap_or("-"),
-        status
-            .snapshot_records
-            .map_or_else(|| "no".to_owned(), |n| n.to_string())
+        "belief digest: {}; {snapshot}\n",
+        status.belief_digest.as_deref().unwrap_or("-")
     ));
     if let Some(escalation) = &status.last_escalation {
         text.push_str(&format!("last escalation: {escalation}\n"));

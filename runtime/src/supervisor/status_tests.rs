@@ -237,4 +237,6 @@ fn the_json_names_states_in_lowercase_and_reads_back() {
     let table = render(&view);
     assert!(table.contains("episode 3 step 4"), "{table}");
     assert!(table.contains("planner"), "{table}");
+    assert!(table.contains(", running, ready\n"), "{table}");
+    assert!(table.contains("no belief snapshot yet"), "{table}");
 }
