@@ -24,6 +24,9 @@ pub struct Cli {
     /// What to do.
     #[command(subcommand)]
     pub command: Command,
+    /// Logging (global: accepted before or after the subcommand).
+    #[command(flatten)]
+    pub log: crate::logging::LogArgs,
 }
 
 /// The subcommands.

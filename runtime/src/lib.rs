@@ -12,6 +12,7 @@
 //! | [`config`] | the `robrl up` config, checked once |
 //! | [`domain`] | the run's domain kind and true world, shared by config, CLI and experiments |
 //! | [`error_line`] | an error and its causes as one line, each cause once |
+//! | [`logging`] | the logs of every process: level, format (text, JSON, journald), progress lines |
 //! | [`names`] | the one parse of named enum values and its error |
 //! | [`params`] | the parameter sets the CLI and the config share, each with its `check()` |
 //! | [`experiment`] | in-process experiments (`robrl run`) and their output directory |
@@ -32,6 +33,7 @@ pub mod config;
 pub mod domain;
 pub mod error_line;
 pub mod experiment;
+pub mod logging;
 pub mod names;
 pub mod params;
 pub mod plot;

@@ -17,18 +17,24 @@ use robrl_runtime::config::{Config, ConfigError};
 use robrl_runtime::domain::{DomainKind, World};
 use robrl_runtime::experiment::output::{prepare_out_dir, write_outputs};
 use robrl_runtime::experiment::{AgentKind, Progress, UsageError, run_experiment};
+use robrl_runtime::logging::progress::ProgressLog;
 use robrl_runtime::report::episode_table;
 use robrl_runtime::store::prior::{Provenance, write_prior};
 
 /// Exit code of a usage error (bad argument, config or file given by the user).
 const USAGE: u8 = 2;
 
-/// Progress bars on stderr (hidden with `--quiet`).
+/// Progress bars on stderr (hidden with `--quiet`); when stderr is not a terminal, progress
+/// log lines instead ([`ProgressLog`]).
 struct Bars {
     multi: MultiProgress,
     episodes: ProgressBar,
     prior: Mutex<Option<ProgressBar>>,
     quiet: bool,
+    /// Stderr is not a terminal (and not `--quiet`): progress goes to the log.
+    lines: bool,
+    episode_lines: Option<ProgressLog>,
+    prior_lines: Mutex<Option<ProgressLog>>,
 }
 
 fn style(template: &str) -> ProgressStyle {
@@ -48,11 +54,16 @@ impl Bars {
         episodes.set_style(style(
             "{elapsed_precise} [{bar:30}] {pos}/{len} episodes (eta {eta}) {msg}",
         ));
+        let lines = !quiet && !std::io::IsTerminal::is_terminal(&std::io::stderr());
         Self {
             multi,
             episodes,
             prior: Mutex::new(None),
             quiet,
+            lines,
+            episode_lines: (lines && total_episodes > 0)
+                .then(|| ProgressLog::new("episodes", "episodes", total_episodes)),
+            prior_lines: Mutex::new(None),
         }
     }
 
@@ -73,11 +84,19 @@ impl Progress for Bars {
         ));
         bar.set_message(format!("{} prior", variant.name()));
         *self.prior.lock().expect("progress lock") = Some(bar);
+        if self.lines {
+            let what = format!("{} prior training", variant.name());
+            *self.prior_lines.lock().expect("progress lock") =
+                Some(ProgressLog::new(what, "epochs", epochs));
+        }
     }
 
     fn prior_epoch(&self) {
         if let Some(bar) = self.prior.lock().expect("progress lock").as_ref() {
             bar.inc(1);
+        }
+        if let Some(lines) = self.prior_lines.lock().expect("progress lock").as_ref() {
+            lines.advance(1);
         }
     }
 
@@ -89,7 +108,10 @@ impl Progress for Bars {
             Provenance::Cached => "reusing cached prior",
             Provenance::Trained => "trained prior",
         };
-        if !self.quiet {
+        self.prior_lines.lock().expect("progress lock").take();
+        if self.lines {
+            tracing::info!(path = %path.display(), "{how}");
+        } else if !self.quiet {
             let _ = self.multi.println(format!("{how} {}", path.display()));
         }
     }
@@ -101,6 +123,9 @@ impl Progress for Bars {
             episode + 1
         ));
         self.episodes.inc(1);
+        if let Some(lines) = &self.episode_lines {
+            lines.advance(1);
+        }
     }
 }
 
@@ -276,21 +301,17 @@ impl robrl_runtime::up::PriorProgress for UpBars {
     }
 }
 
-fn init_logs() {
-    let filter = tracing_subscriber::EnvFilter::try_from_env("RUST_LOG")
-        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn"));
-    let _ = tracing_subscriber::fmt()
-        .with_env_filter(filter)
-        .with_writer(std::io::stderr)
-        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
-        .try_init();
-}
-
 /// `robrl up`; its exit status: 0 completed, 143/130 stopped by SIGTERM/SIGINT, 1 escalated,
 /// 65 damaged stored data, 74 a full or unwritable store (see `UpReport::exit_code`).
 fn up(args: &UpArgs) -> anyhow::Result<u8> {
-    init_logs();
     let config = args.config.load().map_err(config_error)?;
+    let _process = tracing::info_span!(
+        "process",
+        actor = %"supervisor",
+        pid = std::process::id(),
+        run = %config.run.out.display()
+    )
+    .entered();
     let bars = UpBars(Bars::new(0, args.quiet));
     say(&format!(
         "robrl up: {} truth {:?}, {}, seed {}, actors {}\n",
@@ -329,7 +350,7 @@ fn up(args: &UpArgs) -> anyhow::Result<u8> {
         }
         robrl_runtime::supervisor::Outcome::Failed(_) => {
             if let Some(line) = report.failure_line() {
-                eprintln!("robrl: error: {line}");
+                print_error_line(&line);
             }
         }
     }
@@ -381,12 +402,19 @@ fn journal_line(plan: &robrl_runtime::resume::JournalPlan) -> String {
 fn actor(args: &ActorArgs) -> anyhow::Result<robrl_runtime::actors::Ended> {
     // First of all: an actor of a supervisor dies with it (and ends now if it is gone already).
     robrl_runtime::actors::parent::die_with_supervisor()?;
-    init_logs();
     let actor = args.name;
     let config = Config::load(Some(&args.config), &Default::default())
         .map_err(|e| UsageError::new("config", e.to_string()))?;
     let prefix = robrl_runtime::wire::RunPrefix::new(&args.prefix)
         .map_err(|e| UsageError::new("prefix", e.to_string()))?;
+    // Every line of the process names it (the supervisor interleaves its actors' lines).
+    let _process = tracing::info_span!(
+        "process",
+        %actor,
+        pid = std::process::id(),
+        run = %config.run.out.display()
+    )
+    .entered();
     let setup = robrl_runtime::actors::RunSetup::new(config, prefix)?;
     Ok(robrl_runtime::actors::run_actor(actor, setup)?)
 }
@@ -415,7 +443,7 @@ const STOPPED: u8 = 143;
 fn storage_exit(error: &anyhow::Error) -> Option<ExitCode> {
     use robrl_runtime::supervisor::storage::{STORAGE_EXIT, storage_failure};
     let failure = storage_failure(error.as_ref())?;
-    eprintln!("robrl: error: {failure}");
+    print_error_line(&failure.to_string());
     Some(ExitCode::from(STORAGE_EXIT as u8))
 }
 
@@ -452,12 +480,17 @@ fn parse_cli() -> Result<Cli, ExitCode> {
     })
 }
 
-/// Prints `error` as one line, each cause once.
+/// Prints `error` as one line, each cause once, in the log format.
 fn print_error(error: &anyhow::Error) {
-    eprintln!(
-        "robrl: error: {}",
-        robrl_runtime::error_line::chain_line(error.as_ref())
-    );
+    print_error_line(&robrl_runtime::error_line::chain_line(error.as_ref()));
+}
+
+/// Prints the last line of a failing command, in the log format (`robrl: error: {error}` in
+/// text).
+fn print_error_line(error: &str) {
+    let format = robrl_runtime::logging::installed()
+        .map_or(robrl_runtime::logging::LogFormat::Text, |s| s.format);
+    eprintln!("{}", robrl_runtime::logging::error_line(format, error));
 }
 
 fn main() -> ExitCode {
@@ -465,6 +498,11 @@ fn main() -> ExitCode {
         Ok(cli) => cli,
         Err(code) => return code,
     };
+    let logging = cli.log.settings(&robrl_runtime::logging::LogEnv::current());
+    if let Err(error) = robrl_runtime::logging::init(&logging) {
+        eprintln!("robrl: error: {error}");
+        return ExitCode::from(USAGE);
+    }
     let outcome = match &cli.command {
         Command::Experiment(args) => experiment(args),
         Command::Prior(args) => prior(args),

@@ -42,6 +42,7 @@ use super::setup::RunSetup;
 use super::shell::{ActorCore, ActorError, Flow};
 use super::snapshots::SnapshotKeeper;
 use super::timing::{StepTiming, TimingSummary};
+use crate::logging::progress::{Throttle, line as progress_line};
 use crate::results::{ExperimentResults, RunResult};
 use crate::store::{Journal, StepRecord};
 use crate::wire::Actor;
@@ -113,6 +114,8 @@ pub struct LearnerActor<D: FactoredPomdp> {
     replayed: usize,
     /// The journal replay began and is not done: inputs are deferred, nothing is asked for.
     replaying: bool,
+    /// When the replay's progress is logged (from its first slice on).
+    replay_progress: Option<Throttle>,
     /// Messages that came during the replay, handed over once it is done.
     deferred: Vec<Msg>,
     action: Option<ActionMsg>,
@@ -209,6 +212,7 @@ impl<D: FactoredPomdp> LearnerActor<D> {
             snapshots,
             replayed: 0,
             replaying: false,
+            replay_progress: None,
             deferred: Vec::new(),
             action: None,
             pending_obs: None,
@@ -255,8 +259,10 @@ impl<D: FactoredPomdp> LearnerActor<D> {
         (at.episode as u32, at.step as u32)
     }
 
-    /// Feeds one journaled step to the core.
+    /// Feeds one journaled step to the core (its log lines carry the step's episode and step).
     fn learn(&mut self, record: &StepRecord) -> Result<StepReport, ActorError> {
+        let _step =
+            tracing::info_span!("step", episode = record.episode, step = record.step).entered();
         let report = self.core.step(
             record.action as usize,
             &FeatureVec::from_slice(&record.obs),
@@ -607,6 +613,13 @@ impl<D: FactoredPomdp, B> ActorCore<B> for LearnerActor<D> {
             }
             self.learn(&record)?;
             self.replayed += 1;
+            let total = (self.replayed + self.replay.len()) as u64;
+            let progress = self
+                .replay_progress
+                .get_or_insert_with(|| Throttle::new(total, began));
+            if let Some(report) = progress.advance(time.now(), self.replayed as u64) {
+                tracing::info!("{}", progress_line("journal replay", "steps", report));
+            }
             if self.core.complete() {
                 tracing::info!("the journal holds the complete run");
                 self.replay.clear();

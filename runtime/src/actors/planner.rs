@@ -114,6 +114,8 @@ impl<D: FactoredPomdp, B: BeliefSample> PlannerActor<D, B> {
         {
             return;
         }
+        let _step =
+            tracing::info_span!("step", episode = request.episode, step = request.step).entered();
         let arena = match self.nets.read(belief) {
             Ok(arena) => arena,
             Err(error) => {

@@ -83,7 +83,7 @@ fn describe(
             format!("{} ms after its spawn", after.as_millis()),
         ),
         Record::SpawnFailed { actor, error } => ("spawn_failed", Some(*actor), None, error.clone()),
-        Record::Exited { actor, exit } => ("exited", Some(*actor), None, exit.to_string()),
+        Record::Exited { actor, exit, .. } => ("exited", Some(*actor), None, exit.to_string()),
         Record::HeartbeatMissed { actor, pid } => {
             ("heartbeat_missed", Some(*actor), Some(*pid), String::new())
         }
@@ -240,6 +240,7 @@ mod tests {
             &Record::Exited {
                 actor: Actor::Learner,
                 exit: Exit::Signal(9),
+                error: None,
             },
         );
         let path = dir.path().join(EVENTS);

@@ -5,6 +5,7 @@
 //! episode status lines on stdout and logs the rest through `tracing`; tests collect records and
 //! assert on their order.
 
+use std::collections::BTreeMap;
 use std::time::Duration;
 
 pub use super::input::{EpisodeStatus, Stall};
@@ -45,6 +46,8 @@ pub enum Record {
         actor: Actor,
         /// How.
         exit: Exit,
+        /// The last error line it wrote (`robrl: error: ...`, without the prefix), if any.
+        error: Option<String>,
     },
     /// The heartbeat of `actor`'s process `pid` is overdue.
     HeartbeatMissed {
@@ -142,15 +145,160 @@ pub fn status_line(status: &EpisodeStatus, episodes: Episodes, restarts: u32) ->
 }
 
 /// Episode status lines on stdout, everything else through `tracing`.
-#[derive(Clone, Copy, Debug)]
+///
+/// Levels: what goes as planned (spawns, a clean exit, the stop sequence) is INFO; every exit
+/// that is not is one WARN line with its cause (the signal's name or the exit status, and the
+/// actor's last error line) and what follows from it: `restarting` (with the backoff) or
+/// `exited, not restarted` (an escalation, logged next at ERROR, stops the run).
+#[derive(Clone, Debug)]
 pub struct Console {
     /// Episodes of the run (the denominator of status lines).
     pub episodes: Episodes,
+    /// The pid of each actor's last spawned process.
+    pids: BTreeMap<Actor, u32>,
+    /// The run is being stopped (exits are expected).
+    stopping: bool,
+    /// An unexpected exit, logged with the decision the next record brings.
+    unexplained: Option<Unexplained>,
+}
+
+/// An unexpected exit waiting for its decision.
+#[derive(Clone, Debug)]
+struct Unexplained {
+    actor: Actor,
+    pid: u32,
+    cause: String,
+    error: Option<String>,
+}
+
+impl Console {
+    /// A console for a run of `episodes` episodes.
+    pub fn new(episodes: Episodes) -> Self {
+        Self {
+            episodes,
+            pids: BTreeMap::new(),
+            stopping: false,
+            unexplained: None,
+        }
+    }
+
+    /// Logs the unexpected exit waiting for its decision: `record`, the one that follows it.
+    /// Returns whether `record` was that decision (a restart) and is logged with it.
+    fn explain(&mut self, t: f64, record: &Record) -> bool {
+        let Some(exit) = self.unexplained.take() else {
+            return false;
+        };
+        let Unexplained {
+            actor, pid, cause, ..
+        } = &exit;
+        let error = exit.error.as_deref().unwrap_or("");
+        match record {
+            Record::RestartScheduled { actor: next, after } if next == actor => {
+                tracing::warn!(t, %actor, pid, after = ?after, cause, error, "restarting");
+                true
+            }
+            _ => {
+                tracing::warn!(t, %actor, pid, cause, error, "exited, not restarted");
+                false
+            }
+        }
+    }
+
+    fn exited(&mut self, t: f64, actor: Actor, exit: Exit, error: Option<&str>) {
+        let pid = self.pids.get(&actor).copied().unwrap_or(0);
+        let cause = cause(exit);
+        let planned = if self.stopping {
+            matches!(
+                exit,
+                Exit::Code(0) | Exit::Code(STOPPED_EXIT) | Exit::Signal(SIGTERM | SIGKILL)
+            )
+        } else {
+            exit == Exit::Code(0)
+        };
+        if planned {
+            tracing::info!(t, %actor, pid, cause, "exited");
+        } else if self.stopping {
+            let error = error.unwrap_or("");
+            tracing::warn!(t, %actor, pid, cause, error, "exited while the run stops");
+        } else {
+            self.unexplained = Some(Unexplained {
+                actor,
+                pid,
+                cause,
+                error: error.map(str::to_owned),
+            });
+        }
+    }
+}
+
+/// The exit status of an actor stopped by SIGTERM (`main`'s: 128 + 15).
+const STOPPED_EXIT: i32 = 143;
+/// SIGTERM's number.
+const SIGTERM: i32 = 15;
+/// SIGKILL's number.
+const SIGKILL: i32 = 9;
+
+/// The name of signal `number` on Linux (`SIGKILL`), if it has one.
+pub fn signal_name(number: i32) -> Option<&'static str> {
+    const NAMES: [&str; 31] = [
+        "SIGHUP",
+        "SIGINT",
+        "SIGQUIT",
+        "SIGILL",
+        "SIGTRAP",
+        "SIGABRT",
+        "SIGBUS",
+        "SIGFPE",
+        "SIGKILL",
+        "SIGUSR1",
+        "SIGSEGV",
+        "SIGUSR2",
+        "SIGPIPE",
+        "SIGALRM",
+        "SIGTERM",
+        "SIGSTKFLT",
+        "SIGCHLD",
+        "SIGCONT",
+        "SIGSTOP",
+        "SIGTSTP",
+        "SIGTTIN",
+        "SIGTTOU",
+        "SIGURG",
+        "SIGXCPU",
+        "SIGXFSZ",
+        "SIGVTALRM",
+        "SIGPROF",
+        "SIGWINCH",
+        "SIGIO",
+        "SIGPWR",
+        "SIGSYS",
+    ];
+    let index = usize::try_from(number).ok()?.checked_sub(1)?;
+    NAMES.get(index).copied()
+}
+
+/// Why a process ended, in words: `killed by SIGKILL`, `exit status 65 (damaged stored data)`.
+pub fn cause(exit: Exit) -> String {
+    use super::permanent::PERMANENT_EXIT;
+    use super::storage::STORAGE_EXIT;
+    match exit {
+        Exit::Signal(number) => match signal_name(number) {
+            Some(name) => format!("killed by {name}"),
+            None => format!("killed by signal {number}"),
+        },
+        Exit::Code(PERMANENT_EXIT) => format!("{exit} (damaged stored data)"),
+        Exit::Code(STORAGE_EXIT) => format!("{exit} (a full or unwritable store)"),
+        Exit::Code(STOPPED_EXIT) => format!("{exit} (stopped by SIGTERM)"),
+        Exit::Code(_) | Exit::SpawnFailed | Exit::Lost => exit.to_string(),
+    }
 }
 
 impl Observer for Console {
     fn record(&mut self, at: Duration, record: &Record) {
         let t = at.as_secs_f64();
+        if self.explain(t, record) {
+            return;
+        }
         match record {
             Record::EpisodeDone { status, restarts } => {
                 use std::io::Write;
@@ -159,6 +307,9 @@ impl Observer for Console {
                 let _ = writeln!(std::io::stdout().lock(), "{line}");
             }
             Record::Spawned { actor, pid } => {
+                if let Some(pid) = pid {
+                    self.pids.insert(*actor, *pid);
+                }
                 tracing::info!(t, %actor, pid = pid.unwrap_or(0), "spawned");
             }
             Record::Ready { actor, pid, after } => {
@@ -167,9 +318,11 @@ impl Observer for Console {
             Record::SpawnFailed { actor, error } => {
                 tracing::warn!(t, %actor, %error, "spawn failed");
             }
-            Record::Exited { actor, exit } => tracing::info!(t, %actor, %exit, "exited"),
+            Record::Exited { actor, exit, error } => {
+                self.exited(t, *actor, *exit, error.as_deref());
+            }
             Record::HeartbeatMissed { actor, pid } => {
-                tracing::warn!(t, %actor, pid, "heartbeat missed");
+                tracing::warn!(t, %actor, pid, "heartbeat missed: killing it");
             }
             Record::NoProgress { actor, stall } => {
                 let at = stall.at.map_or_else(
@@ -185,13 +338,15 @@ impl Observer for Console {
                 );
             }
             Record::RestartScheduled { actor, after } => {
-                tracing::warn!(t, %actor, after_ms = after.as_millis() as u64, "restarting");
+                // Not after an unexpected exit (that line is the exit's): a spawn that failed.
+                tracing::warn!(t, %actor, after = ?after, "restarting");
             }
             Record::BeforeRespawn { actor } => tracing::debug!(t, %actor, "before respawn"),
             Record::HookFailed { actor, error } => {
                 tracing::warn!(t, %actor, %error, "before-respawn hook failed");
             }
             Record::Stopping { order } => {
+                self.stopping = true;
                 let order: Vec<&str> = order.iter().map(|a| a.name()).collect();
                 tracing::info!(t, order = order.join(","), "stopping");
             }
@@ -204,22 +359,5 @@ impl Observer for Console {
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn status_lines_count_episodes_from_one() {
-        let status = EpisodeStatus {
-            episode: 2,
-            steps: 14,
-            ret: -12.5,
-            simulations: 14336,
-            deadline_misses: 0,
-            belief_digest: 0,
-        };
-        assert_eq!(
-            status_line(&status, Episodes::Count(5), 1),
-            "episode 3/5: return -12.50, 14 steps, 14336 planner simulations, 0 deadline miss(es), 1 restart(s)"
-        );
-    }
-}
+#[path = "observe_tests.rs"]
+mod tests;

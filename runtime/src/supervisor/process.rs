@@ -60,7 +60,8 @@ impl<F: Fn(Actor) -> Command + Send> CommandBuilder for F {
 
 /// `<exe> actor <name> --config <config> [--prefix <prefix>]`: the production command, with the
 /// supervisor's pid in [`SUPERVISOR_PID_ENV`] (the actor dies with the supervisor:
-/// [`crate::actors::parent`]).
+/// [`crate::actors::parent`]) and, once logging is set up, the supervisor's log format and
+/// level ([`crate::logging::LogSettings::child_args`]).
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct ActorCommand {
     exe: PathBuf,
@@ -101,6 +102,9 @@ impl CommandBuilder for ActorCommand {
             .env(SUPERVISOR_PID_ENV, std::process::id().to_string());
         if let Some(prefix) = &self.prefix {
             command.arg("--prefix").arg(prefix);
+        }
+        if let Some(logging) = crate::logging::installed() {
+            command.args(logging.child_args());
         }
         command
     }
@@ -209,18 +213,14 @@ impl Supervisor {
             progress: ProgressWatch::new(settings.progress_timeout),
             commands: Box::new(commands),
             hook: Box::new(NoCleanup),
-            observer: Box::new(Console {
-                episodes: crate::params::Episodes::Count(0),
-            }),
+            observer: Box::new(Console::new(crate::params::Episodes::Count(0))),
         }
     }
 
     /// Supervises the config's actors under its `[supervisor]` settings, reporting to the
     /// console and the run's event log ([`super::events`]).
     pub fn from_config(config: &Config, commands: impl CommandBuilder + 'static) -> Self {
-        let console = Console {
-            episodes: config.run.episodes,
-        };
+        let console = Console::new(config.run.episodes);
         Self::new(&config.supervisor, &config.actors.start, commands)
             .with_observer(EventLog::new(&config.run.out, console))
     }
@@ -472,8 +472,8 @@ impl Shell {
             return;
         }
         self.children.remove(&ended.actor);
-        if let Some(line) = ended.error_line {
-            self.error_lines.insert(ended.actor, line);
+        if let Some(line) = &ended.error_line {
+            self.error_lines.insert(ended.actor, line.clone());
         }
         self.sup.beats.exited(ended.actor);
         if ended.actor == Actor::Learner {
@@ -482,6 +482,7 @@ impl Shell {
         self.record(Record::Exited {
             actor: ended.actor,
             exit: ended.exit,
+            error: ended.error_line,
         });
         self.feed(Event::ChildExited {
             actor: ended.actor,

@@ -145,7 +145,7 @@ fn brief(journal: &[(Duration, Record)]) -> Vec<String> {
             Record::Ready { actor, .. } => format!("ready {actor}"),
             Record::Spawned { actor, .. } => format!("spawned {actor}"),
             Record::SpawnFailed { actor, .. } => format!("spawn failed {actor}"),
-            Record::Exited { actor, exit } => format!("exited {actor} {exit}"),
+            Record::Exited { actor, exit, .. } => format!("exited {actor} {exit}"),
             Record::HeartbeatMissed { actor, .. } => format!("heartbeat missed {actor}"),
             Record::NoProgress { actor, .. } => format!("no progress {actor}"),
             Record::RestartScheduled { actor, after } => {

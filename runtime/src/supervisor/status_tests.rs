@@ -72,6 +72,7 @@ fn ready_needs_every_actor_up_and_the_first_plan_request() {
         &Record::Exited {
             actor: Planner,
             exit: Exit::Signal(9),
+            error: None,
         },
     );
     assert!(m.ready());
@@ -104,6 +105,7 @@ fn a_restart_shows_in_the_row_and_the_total_with_uptime_of_the_new_process() {
         &Record::Exited {
             actor: Planner,
             exit: Exit::Signal(9),
+            error: None,
         },
     );
     let view = m.view(s(10), 7, s(12), None);

@@ -14,8 +14,9 @@ use std::io::{BufRead, BufReader, Write};
 use tokio::process::ChildStderr;
 use tokio::sync::oneshot;
 
-/// How an actor's error line begins (`main` prints `robrl: error: {error}`).
-pub const ERROR_PREFIX: &str = "robrl: error: ";
+/// How an actor's error line begins in text (`main` prints `robrl: error: {error}`, or that in
+/// the process's log format: [`crate::logging::error_line`]).
+pub const ERROR_PREFIX: &str = crate::logging::ERROR_PREFIX;
 
 /// The child's last error line (without [`ERROR_PREFIX`]), once its stderr is closed.
 pub type LastError = oneshot::Receiver<Option<String>>;
@@ -46,8 +47,8 @@ fn copy_lines(mut from: impl BufRead, to: &mut impl Write) -> Option<String> {
         // The supervisor's stderr may be gone (a closed terminal): the line is dropped then.
         let _ = to.write_all(&line);
         let text = String::from_utf8_lossy(&line);
-        if let Some(error) = text.trim_end().strip_prefix(ERROR_PREFIX) {
-            last = Some(error.to_owned());
+        if let Some(error) = crate::logging::error_of_line(&text) {
+            last = Some(error);
         }
     }
 }
@@ -64,6 +65,14 @@ mod tests {
         let last = copy_lines(input, &mut passed);
         assert_eq!(passed, input);
         assert_eq!(last.as_deref(), Some("disk full writing out/j"));
+    }
+
+    #[test]
+    fn the_error_line_is_found_in_journald_and_json_lines_too() {
+        let input: &[u8] = b"<3>robrl: error: first\n{\"level\":\"ERROR\",\"message\":\"robrl: error: second\"}\n<6>done\n";
+        let mut passed = Vec::new();
+        assert_eq!(copy_lines(input, &mut passed).as_deref(), Some("second"));
+        assert_eq!(passed, input);
     }
 
     #[test]

@@ -88,9 +88,7 @@ impl ServiceSetup {
         config: &Config,
         replay: Option<u64>,
     ) -> ServiceObserver<EventLog<Console>> {
-        let console = Console {
-            episodes: config.run.episodes,
-        };
+        let console = Console::new(config.run.episodes);
         ServiceObserver::new(
             EventLog::new(&config.run.out, console),
             self.shared.clone(),
