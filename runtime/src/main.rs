@@ -62,7 +62,7 @@ impl Bars {
             quiet,
             lines,
             episode_lines: (lines && total_episodes > 0)
-                .then(|| ProgressLog::new("episodes", "episodes", total_episodes)),
+                .then(|| ProgressLog::new("experiment", "episodes", total_episodes)),
             prior_lines: Mutex::new(None),
         }
     }
