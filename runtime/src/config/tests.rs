@@ -485,3 +485,14 @@ fn a_value_is_blamed_on_the_flag_that_gave_it_or_on_the_file() {
     let e = parse("[run]\nepisodes = 0\n").expect_err("zero episodes");
     assert_eq!(e.flag(), None, "the file's value is not the flag's");
 }
+
+#[test]
+fn the_resolved_config_writes_f32_settings_as_set() {
+    let text = parse("[learner.prior]\nlr = 0.001\ndropout = 0.15\n")
+        .expect("valid")
+        .to_toml()
+        .expect("toml");
+    // Whole lines: not 0.0010000000474974513 nor 0.15000000596046448.
+    assert!(text.contains("\nlr = 0.001\n"), "{text}");
+    assert!(text.contains("\ndropout = 0.15\n"), "{text}");
+}
