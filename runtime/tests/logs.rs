@@ -126,19 +126,21 @@ fn under_systemd_every_line_has_a_priority_prefix_and_no_colours() {
     );
 }
 
-#[test]
-fn a_killed_actor_is_one_warn_line_with_its_signal_and_the_restart() {
+/// A small run of 3 episodes in which `victim` is killed with SIGKILL after 3 journaled
+/// steps: the stderr lines of the run.
+fn run_killing(victim: &str) -> Vec<String> {
     let (_dir, config, out) = small_run(3);
     let config_arg = out.join("config.toml").display().to_string();
     let mut child = up_child(&config, &[], &[]);
     let started = Instant::now();
     let mut killed = false;
+    let needle = format!("actor {victim} --config");
     while started.elapsed() < Duration::from_secs(120) && !killed {
         if child.try_wait().expect("waitable").is_some() {
             break;
         }
         if journal_records(&out) >= 3
-            && let [pid] = pids_with(&["actor planner --config", &config_arg])[..]
+            && let [pid] = pids_with(&[&needle, &config_arg])[..]
         {
             let status = Command::new("kill")
                 .args(["-KILL", &pid.to_string()])
@@ -149,19 +151,46 @@ fn a_killed_actor_is_one_warn_line_with_its_signal_and_the_restart() {
         std::thread::sleep(Duration::from_millis(20));
     }
     let output = finish(child);
-    assert!(killed, "the planner was killed mid-run");
-    assert_success(&output, "robrl up with a killed planner");
-    let lines = stderr_lines(&output);
-    let warned: Vec<&String> = lines
+    assert!(killed, "the {victim} was killed mid-run");
+    assert_success(&output, "robrl up with a killed actor");
+    stderr_lines(&output)
+}
+
+/// The supervisor's WARN lines about `actor`.
+fn warnings_about<'a>(lines: &'a [String], actor: &str) -> Vec<&'a String> {
+    let named = format!("actor={actor}");
+    lines
         .iter()
         .filter(|l| l.contains("supervisor::observe"))
-        .filter(|l| l.contains("WARN") && l.contains("actor=planner"))
-        .collect();
+        .filter(|l| l.contains("WARN") && l.contains(&named))
+        .collect()
+}
+
+#[test]
+fn a_killed_actor_is_one_warn_line_with_its_signal_and_the_restart() {
+    let lines = run_killing("planner");
+    let warned = warnings_about(&lines, "planner");
     assert_eq!(warned.len(), 1, "one line per exit:\n{lines:#?}");
     let line = warned[0];
     assert!(line.contains("restarting"), "{line}");
     assert!(line.contains("killed by SIGKILL"), "{line}");
     assert!(line.contains("after="), "{line}");
+}
+
+#[test]
+fn a_restarted_learner_logs_its_journal_replay() {
+    let lines = run_killing("learner");
+    let warned = warnings_about(&lines, "learner");
+    assert_eq!(warned.len(), 1, "{lines:#?}");
+    assert!(warned[0].contains("killed by SIGKILL"), "{}", warned[0]);
+    let replay: Vec<&String> = lines
+        .iter()
+        .filter(|l| l.contains("journal replay: "))
+        .collect();
+    assert!(
+        replay.last().is_some_and(|l| l.contains("steps (100%)")),
+        "the replay's end is logged: {lines:#?}"
+    );
 }
 
 #[test]

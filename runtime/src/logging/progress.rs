@@ -112,6 +112,9 @@ pub struct ProgressLog {
     unit: &'static str,
     clock: Instant,
     state: Mutex<(u64, Throttle)>,
+    /// The span current where the work began: its lines carry its fields (the process's
+    /// actor, pid, run) whichever thread advances it.
+    span: tracing::Span,
 }
 
 impl ProgressLog {
@@ -122,6 +125,7 @@ impl ProgressLog {
             unit,
             clock: Instant::now(),
             state: Mutex::new((0, Throttle::new(total, Duration::ZERO))),
+            span: tracing::Span::current(),
         }
     }
 
@@ -133,6 +137,7 @@ impl ProgressLog {
         let done = state.0;
         if let Some(report) = state.1.advance(now, done) {
             drop(state);
+            let _span = self.span.enter();
             tracing::info!(
                 done = report.done,
                 total = report.total,
