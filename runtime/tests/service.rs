@@ -259,6 +259,12 @@ fn systemd_hears_starting_ready_episodes_watchdog_and_stopping_last_and_pings_st
         .iter()
         .position(|m| m.starts_with("READY=1"))
         .expect("READY=1");
+    assert!(
+        all[..ready]
+            .iter()
+            .any(|m| m.starts_with("STATUS=prior trained\n")),
+        "the training's end is reported: {all:#?}"
+    );
     assert_eq!(
         all.iter().filter(|m| m.starts_with("READY=1")).count(),
         1,

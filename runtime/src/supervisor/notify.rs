@@ -190,6 +190,14 @@ impl Throttle {
         self.flush(now)
     }
 
+    /// `message` at `now` whatever the period (a line that must not wait: a phase's first or
+    /// last); the period starts again from `now` and anything pending is dropped.
+    pub fn force(&mut self, now: Duration, message: String) -> String {
+        self.pending = None;
+        self.last = Some(now);
+        message
+    }
+
     /// The pending message, when one is held and the period has passed at `now`.
     pub fn flush(&mut self, now: Duration) -> Option<String> {
         let open = self
@@ -269,6 +277,19 @@ mod tests {
         assert_eq!(throttle.flush(ms(1000)), Some("c".into()), "the newest");
         assert_eq!(throttle.flush(ms(5000)), None, "nothing pending");
         assert_eq!(throttle.offer(ms(5000), "d".into()), Some("d".into()));
+        assert_eq!(throttle.offer(ms(5100), "e".into()), None);
+        assert_eq!(
+            throttle.force(ms(5200), "f".into()),
+            "f",
+            "a forced one goes at once"
+        );
+        assert_eq!(throttle.flush(ms(6100)), None, "and drops the pending one");
+        assert_eq!(
+            throttle.offer(ms(6100), "g".into()),
+            None,
+            "the period restarts at 5200"
+        );
+        assert_eq!(throttle.flush(ms(6200)), Some("g".into()));
     }
 
     #[test]

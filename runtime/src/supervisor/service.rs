@@ -288,7 +288,7 @@ impl Preparing {
         self.shared.update(|m| m.preparing(Some(what.clone())));
         let now = self.started.elapsed();
         let line = if force {
-            training.throttle.offer(Duration::MAX, what)
+            Some(training.throttle.force(now, what))
         } else {
             training.throttle.offer(now, what)
         };
@@ -336,6 +336,41 @@ mod tests {
     use crate::supervisor::status::RunInfo;
     use crate::wire::Actor;
     use std::os::unix::net::UnixDatagram;
+
+    #[test]
+    fn preparing_says_the_start_and_the_end_of_a_training_at_once_and_epochs_throttled() {
+        let dir = tempfile::tempdir().expect("a temp dir");
+        let path = dir.path().join("notify");
+        let listener = UnixDatagram::bind(&path).expect("bound");
+        let notifier = Notifier::to(super::super::notify::NotifyAddress::Path(path));
+        let run = RunInfo {
+            out: "/out".into(),
+            domain: "otd".into(),
+            seed: 0,
+            episodes: Some(2),
+        };
+        let shared = SharedStatus::new(StatusModel::new(run, &[Actor::World], 0), Instant::now());
+        let preparing = Preparing::new(shared.clone(), notifier);
+        preparing.started(2, 10);
+        for _ in 0..40 {
+            preparing.epoch();
+        }
+        preparing.ready("trained");
+        let sent = received(&listener);
+        let extend = "\nEXTEND_TIMEOUT_USEC=30000000";
+        assert_eq!(
+            sent,
+            [
+                format!("STATUS=training the prior: member 1/2, epoch 0/10{extend}"),
+                format!("STATUS=prior trained{extend}"),
+            ],
+            "epochs within 5 s of the start are held back"
+        );
+        assert_eq!(
+            shared.snapshot(None).preparing.as_deref(),
+            Some("prior trained")
+        );
+    }
 
     #[test]
     fn training_lines_count_members_and_epochs() {
