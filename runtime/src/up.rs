@@ -310,7 +310,8 @@ pub fn up(config: &Config, fresh: bool, progress: &dyn PriorProgress) -> Result<
     crate::experiment::output::prepare_out_dir(&out).map_err(UpError::OutDir)?;
     let lock = RunLock::acquire(&out)?;
     if let Some(pid) = lock.took_over() {
-        tracing::info!(
+        // Every start after an earlier run finds its lock file: routine, so debug.
+        tracing::debug!(
             pid,
             "took the output directory's lock (its last holder has ended)"
         );

@@ -509,11 +509,16 @@ impl<D: FactoredPomdp> LearnerActor<D> {
             std::io::Write::write_all(&mut file, &timings)?;
             file.sync_all()
         })?;
+        // The episode count and the last return: a line of bounded length in a lifelong run
+        // (the returns are in results.json; debug lists them all).
+        let returns = self.core.returns();
         tracing::info!(
-            returns = ?self.core.returns(),
+            episodes = returns.len(),
+            last_return = returns.last().copied().unwrap_or(f64::NAN),
             complete = self.core.complete(),
             "results written"
         );
+        tracing::debug!(?returns, "returns so far");
         Ok(())
     }
 }
