@@ -59,10 +59,13 @@ pub struct Notifier {
 }
 
 impl Notifier {
-    /// The notifier of `$NOTIFY_SOCKET`, or `None` when it is unset, not an address, or no
+    /// The notifier of `$NOTIFY_SOCKET`, or `None` when it is unset or empty, not an address, or no
     /// socket can be made.
     pub fn from_env() -> Option<Self> {
-        let value = std::env::var(NOTIFY_SOCKET).ok()?;
+        // Empty is unset (as sd_notify(3) has it: `NOTIFY_SOCKET= cmd` turns it off).
+        let value = std::env::var(NOTIFY_SOCKET)
+            .ok()
+            .filter(|v| !v.is_empty())?;
         let Some(address) = NotifyAddress::parse(&value) else {
             tracing::warn!(
                 value,
