@@ -251,7 +251,7 @@ fn systemd_hears_starting_ready_episodes_watchdog_and_stopping_last_and_pings_st
     let all: Vec<&str> = messages.iter().map(|(_, m)| m.as_str()).collect();
     let first = all.first().copied().unwrap_or_default();
     assert!(
-        first.starts_with("STATUS=training the prior: member 1/")
+        first.starts_with("STATUS=preparing the prior: a cached one, or 6 member(s)")
             && first.contains("EXTEND_TIMEOUT_USEC="),
         "a first training is reported: {all:#?}"
     );

@@ -3,7 +3,8 @@
 //! about it ([`super::notify`]), and [`Preparing`], which reports the prior's training.
 //!
 //! Guarantees (with `$NOTIFY_SOCKET` set):
-//! - while preparing, a `STATUS=training the prior: member i/n, epoch e/E` line at most every
+//! - while preparing, `STATUS=preparing the prior: ...` at once, then
+//!   `STATUS=training the prior: member i/n, epoch e/E` lines at most every
 //!   [`STARTING_PERIOD`], each with `EXTEND_TIMEOUT_USEC=` [`EXTEND_TIMEOUT`], so a long first
 //!   training does not hit `TimeoutStartSec`; the same while the actors start and the learner
 //!   loads its belief (the journal's replay);
@@ -310,7 +311,9 @@ impl Preparing {
         let mut training = self.training();
         training.members = members;
         training.epochs = epochs;
-        let line = training_line(members, epochs, 0);
+        let line = format!(
+            "preparing the prior: a cached one, or {members} member(s) x {epochs} epoch(s) to train"
+        );
         self.say(&mut training, line, true);
     }
 
@@ -361,7 +364,9 @@ mod tests {
         assert_eq!(
             sent,
             [
-                format!("STATUS=training the prior: member 1/2, epoch 0/10{extend}"),
+                format!(
+                    "STATUS=preparing the prior: a cached one, or 2 member(s) x 10 epoch(s) to train{extend}"
+                ),
                 format!("STATUS=prior trained{extend}"),
             ],
             "epochs within 5 s of the start are held back"
