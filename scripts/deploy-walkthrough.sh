@@ -51,7 +51,7 @@ flags=(--sims 256 --episodes "$episodes" "${cache[@]}")
 # The reference: the same run, undisturbed, in another output directory.
 say robrl up --config /etc/robrl/robrl.toml "${flags[*]}" --out reference   "# undisturbed"
 (cd "$state" && NOTIFY_SOCKET= "$robrl" up --quiet --config "$dest/etc/robrl/robrl.toml" \
-    "${flags[@]}" --out reference | tail -3)
+    "${flags[@]}" --out reference 2> "$work/reference.err" | tail -3)
 reference_digest="$(python3 -c 'import json,sys; print(json.load(open(sys.argv[1]))["belief_digest"])' \
     "$state/reference/results.json")"
 
