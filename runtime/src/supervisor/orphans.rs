@@ -224,6 +224,15 @@ mod tests {
         let mut mine = spawn(&config);
         let mut theirs = spawn(&other.path().join("config.toml"));
         let pid = |c: &std::process::Child| i32::try_from(c.id()).expect("pid");
+        // Until a child has exec'd, /proc shows this test's own command line: wait for theirs.
+        for child in [&mine, &theirs] {
+            let cmdline = format!("/proc/{}/cmdline", child.id());
+            let started = std::time::Instant::now();
+            while !std::fs::read(&cmdline).is_ok_and(|c| c.starts_with(b"robrl\0actor")) {
+                assert!(started.elapsed() < std::time::Duration::from_secs(10));
+                std::thread::sleep(std::time::Duration::from_millis(1));
+            }
+        }
         // This test, their parent, is not a `robrl up`: both are unsupervised.
         let ended = end_orphans(&config).expect("ends");
         assert_eq!(ended, [pid(&mine)]);
