@@ -10,7 +10,7 @@
 //! [`process`] with every spawn); [`observe`] is what it reports; [`input`] is the plain data
 //! they pass each other; [`permanent`] and [`storage`] classify the failures no restart mends
 //! (damaged stored data, exit 65; a full or unwritable store, exit 74). As a service:
-//! [`status`] folds records and inputs into what `robrl status` shows, [`notify`] is systemd's
+//! [`status`] folds records and inputs into what `robrl status` shows ([`status_table`] its table), [`notify`] is systemd's
 //! protocol and the pure rules of when to ping the watchdog, [`service`] is the observer that
 //! drives both, [`control`] the Unix socket that serves the status and takes `robrl stop`, and
 //! [`wiring`] sets them up for [`crate::up`].
@@ -36,6 +36,7 @@ pub mod policy;
 pub mod process;
 pub mod service;
 pub mod status;
+pub mod status_table;
 pub mod stderr;
 pub mod storage;
 pub mod wiring;
