@@ -23,7 +23,9 @@
 //!   supervisor stops the actors in reverse start order (SIGTERM, SIGKILL after the grace
 //!   period), no stored data is removed, this run's shared memory goes and the lock is
 //!   released; [`UpReport::stop_line`] says where the run stopped and [`UpReport::exit_code`]
-//!   is 128 + the signal's number (143, 130). The same command again resumes.
+//!   is 128 + the signal's number (143, 130). The same command again resumes. A stop signal
+//!   while the run prepares (the journal, the prior's training) ends it at once with the same
+//!   status and one line; nothing stored is changed, no actor has started.
 //! - **A full disk or an unwritable store** (before the actors start, or in an actor:
 //!   [`crate::supervisor::storage`]) stops the run at once with one line naming the file and the
 //!   cause and exit status 74, the stored data as it was; the same command again, once there is
@@ -304,6 +306,7 @@ fn end_orphans_of(out: &Path) -> Result<(), UpError> {
 pub fn up(config: &Config, fresh: bool, progress: &dyn PriorProgress) -> Result<UpReport, UpError> {
     let out = config.run.out.clone();
     crate::store::private::restrict_umask();
+    let preparing = PreparingStop::install().map_err(UpError::Signals)?;
     let started = std::time::SystemTime::now();
     probe_store(&out)?;
     crate::store::private::prepare_run(&out)?;
@@ -366,6 +369,8 @@ pub fn up(config: &Config, fresh: bool, progress: &dyn PriorProgress) -> Result<
     let requested = service.stop_requested();
     let ending = runtime.block_on(async {
         let stop = stop_signal().map_err(UpError::Signals)?;
+        // From here the supervisor's own handler takes a stop signal.
+        preparing.done();
         let received = Arc::clone(&stopped_by);
         let stop = async move {
             // `robrl stop` takes the signal's path; only the stop line and exit status differ.
@@ -414,6 +419,57 @@ pub fn up(config: &Config, fresh: bool, progress: &dyn PriorProgress) -> Result<
         timing: read_timing(&out.join("timings.json")),
         journal,
     })
+}
+
+/// A stop signal (SIGTERM, SIGINT) that comes while `robrl up` prepares (the journal checks, the
+/// prior's training, the actors' config: minutes on a first start) ends it at once with exit
+/// status 128 + the signal's number and one line on stdout, as a stop of the running supervisor
+/// does; nothing stored is changed by it (every write of the preparation is atomic, and no actor
+/// has started). Once [`PreparingStop::done`] is called (the supervisor's handler is in place)
+/// it takes no signal.
+struct PreparingStop {
+    preparing: Arc<AtomicBool>,
+    handle: signal_hook::iterator::Handle,
+}
+
+impl PreparingStop {
+    fn install() -> std::io::Result<Self> {
+        use signal_hook::consts::{SIGINT, SIGTERM};
+        let mut signals = signal_hook::iterator::Signals::new([SIGTERM, SIGINT])?;
+        let handle = signals.handle();
+        let preparing = Arc::new(AtomicBool::new(true));
+        let flag = Arc::clone(&preparing);
+        std::thread::Builder::new()
+            .name("preparing-stop".into())
+            .spawn(move || {
+                for signal in signals.forever() {
+                    if flag.load(Ordering::SeqCst) {
+                        let name = if signal == SIGINT { "SIGINT" } else { "SIGTERM" };
+                        use std::io::Write;
+                        let mut stdout = std::io::stdout().lock();
+                        let _ = writeln!(
+                            stdout,
+                            "stopped by {name} while preparing the run (before any actor started): nothing stored was changed; run the same command again to start"
+                        );
+                        let _ = stdout.flush();
+                        std::process::exit(128 + signal);
+                    }
+                }
+            })?;
+        Ok(Self { preparing, handle })
+    }
+
+    /// The supervisor's own handler is in place: signals are its from now on.
+    fn done(&self) {
+        self.preparing.store(false, Ordering::SeqCst);
+    }
+}
+
+impl Drop for PreparingStop {
+    fn drop(&mut self) {
+        self.done();
+        self.handle.close();
+    }
 }
 
 /// The episodes in the results at `path` if they were written at or after `since` (by this
