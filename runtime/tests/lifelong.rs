@@ -18,17 +18,7 @@ const BOUNDED: u64 = 3;
 
 fn config_for(dir: &Path, out: &Path) -> PathBuf {
     let path = out.with_extension("toml");
-    SmallRun {
-        domain: "otd",
-        truth: "0, 2, 1",
-        episodes: BOUNDED,
-        sims: 64,
-        seed: 3,
-        out: Some(out),
-        cache: &dir.join("priors"),
-        extra: "\n[world]\nobservations = \"ground-truth\"\n",
-    }
-    .write(&path);
+    SmallRun::otd_ground_truth(BOUNDED, out, &dir.join("priors")).write(&path);
     path
 }
 

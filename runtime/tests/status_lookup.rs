@@ -13,17 +13,7 @@ use support::{RUN_LIMIT, SmallRun, finish, robrl, send_signal};
 
 fn start(dir: &Path, runtime: &Path) -> Child {
     let config = dir.join("run.toml");
-    SmallRun {
-        domain: "otd",
-        truth: "0, 2, 1",
-        episodes: 3,
-        sims: 64,
-        seed: 3,
-        out: Some(&dir.join("out")),
-        cache: &dir.join("priors"),
-        extra: "\n[world]\nobservations = \"ground-truth\"\n",
-    }
-    .write(&config);
+    SmallRun::otd_ground_truth(3, &dir.join("out"), &dir.join("priors")).write(&config);
     robrl()
         .args(["up", "--quiet", "--episodes", "unbounded", "--config"])
         .arg(&config)

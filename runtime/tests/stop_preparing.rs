@@ -13,17 +13,7 @@ use support::{RUN_LIMIT, SmallRun, finish, processes_naming, robrl, send_signal}
 
 fn start(dir: &Path, runtime: &Path) -> Child {
     let config = dir.join("run.toml");
-    SmallRun {
-        domain: "otd",
-        truth: "0, 2, 1",
-        episodes: 3,
-        sims: 64,
-        seed: 3,
-        out: Some(&dir.join("out")),
-        cache: &dir.join("priors"),
-        extra: "\n[world]\nobservations = \"ground-truth\"\n",
-    }
-    .write(&config);
+    SmallRun::otd_ground_truth(3, &dir.join("out"), &dir.join("priors")).write(&config);
     let text = std::fs::read_to_string(&config).expect("config read");
     assert!(text.contains("epochs = 150\n"), "{text}");
     std::fs::write(&config, text.replace("epochs = 150\n", "epochs = 200000\n")).expect("written");

@@ -38,17 +38,7 @@ fn shared() -> &'static Path {
 /// Writes the config of a run into `out` (beside it, as `out.toml`) and returns its path.
 fn config_for(out: &Path) -> PathBuf {
     let path = out.with_extension("toml");
-    SmallRun {
-        domain: "otd",
-        truth: "0, 2, 1",
-        episodes: EPISODES,
-        sims: 64,
-        seed: 3,
-        out: Some(out),
-        cache: &shared().join("priors"),
-        extra: "\n[world]\nobservations = \"ground-truth\"\n",
-    }
-    .write(&path);
+    SmallRun::otd_ground_truth(EPISODES, out, &shared().join("priors")).write(&path);
     path
 }
 

@@ -36,7 +36,22 @@ pub struct SmallRun<'a> {
     pub extra: &'a str,
 }
 
-impl SmallRun<'_> {
+impl<'a> SmallRun<'a> {
+    /// The tests' usual run: OTD truth (0, 2, 1), 64 simulations, seed 3, observations from the
+    /// world's ground truth, `episodes` episodes into `out`, the prior cached in `cache`.
+    pub fn otd_ground_truth(episodes: u64, out: &'a Path, cache: &'a Path) -> Self {
+        Self {
+            domain: "otd",
+            truth: "0, 2, 1",
+            episodes,
+            sims: 64,
+            seed: 3,
+            out: Some(out),
+            cache,
+            extra: "\n[world]\nobservations = \"ground-truth\"\n",
+        }
+    }
+
     /// Writes the configuration to `path`.
     pub fn write(&self, path: &Path) {
         let out = self
