@@ -123,7 +123,7 @@ pub struct LearnerActor<D: FactoredPomdp> {
     request_sent: Option<Duration>,
     /// The timing of the step just learned, until its belief is published.
     unpublished: Option<StepTiming>,
-    timings: Vec<StepTiming>,
+    timings: std::collections::VecDeque<StepTiming>,
     rejected: u64,
     last_digest: u32,
     /// The step awaited, and when to ask for it again.
@@ -218,7 +218,7 @@ impl<D: FactoredPomdp> LearnerActor<D> {
             pending_obs: None,
             request_sent: None,
             unpublished: None,
-            timings: earlier,
+            timings: earlier.into(),
             rejected: 0,
             last_digest: 0,
             watch: StepWatch::new(cfg.planner.deadline),
@@ -457,9 +457,10 @@ impl<D: FactoredPomdp> LearnerActor<D> {
     /// Keeps `timing`, and only the last [`TIMINGS_KEPT`] steps' (a lifelong run's timings
     /// stay a bounded file written at every episode end).
     fn keep_timing(&mut self, timing: StepTiming) {
-        self.timings.push(timing);
-        let excess = self.timings.len().saturating_sub(TIMINGS_KEPT);
-        self.timings.drain(..excess);
+        if self.timings.len() == TIMINGS_KEPT {
+            self.timings.pop_front();
+        }
+        self.timings.push_back(timing);
     }
 
     /// Writes the results of the episodes finished so far: `results.json` (the schema of
