@@ -43,11 +43,6 @@ impl Episodes {
             Self::Unbounded => None,
         }
     }
-
-    /// Whether the run has no end.
-    pub fn is_unbounded(self) -> bool {
-        self == Self::Unbounded
-    }
 }
 
 impl std::fmt::Display for Episodes {
@@ -103,11 +98,9 @@ impl<'de> Deserialize<'de> for Episodes {
             }
 
             fn visit_str<E: serde::de::Error>(self, v: &str) -> Result<Episodes, E> {
-                if v == UNBOUNDED {
-                    Ok(Episodes::Unbounded)
-                } else {
-                    Err(E::invalid_value(serde::de::Unexpected::Str(v), &self))
-                }
+                // The command line's parse: one spelling for both.
+                v.parse()
+                    .map_err(|_| E::invalid_value(serde::de::Unexpected::Str(v), &self))
             }
         }
         deserializer.deserialize_any(Visitor)

@@ -17,7 +17,7 @@ mod sets;
 
 use std::path::Path;
 
-pub use episodes::{BadEpisodes, Episodes, UNBOUNDED};
+pub use episodes::{BadEpisodes, Episodes};
 pub use field::Field;
 pub use sets::{
     BeliefParams, CheckedRun, DEFAULT_TOOLS, MAX_DEADLINE_MS, MAX_EPISODES, MAX_HIDDEN,

@@ -208,13 +208,6 @@ impl fmt::Display for RunPrefix {
     }
 }
 
-/// An explicit iceoryx2 config for `prefix`: its own file prefix, the run's [`ipc_root`] in
-/// this user's runtime directory, and dead-node cleanup when nodes come and go (so a respawned
-/// actor finds free ports).
-pub fn iceoryx_config(prefix: &RunPrefix) -> Result<Config, ServiceError> {
-    iceoryx_config_at(prefix, &ipc_root(prefix)?.path)
-}
-
 /// The run's [`ipc_root`], checked before the run starts: the reason of a fallback to
 /// `/tmp/robrl-<uid>/iox2/` is logged (once, here, rather than by every actor), a root that fits
 /// no socket path is an error naming it.
@@ -504,7 +497,7 @@ mod tests {
             "robrl/r1/heartbeat/connected"
         );
         assert_eq!(p.file_prefix(), "rb_r1_");
-        let cfg = iceoryx_config(&p).expect("valid");
+        let cfg = iceoryx_config_at(&p, std::path::Path::new("/tmp/robrl-0/iox2/")).expect("valid");
         assert_eq!(cfg.global.prefix.as_str(), "rb_r1_");
     }
 
