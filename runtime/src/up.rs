@@ -360,8 +360,8 @@ pub fn up(config: &Config, fresh: bool, progress: &dyn PriorProgress) -> Result<
     // No respawn hook: a respawned actor's own node creation cleans the dead nodes of the
     // run (`cleanup_dead_nodes_on_creation` in its iceoryx2 config), so the supervisor does
     // not open a node of its own in the way of every restart (it cost 100-600 ms each).
-    let supervisor =
-        Supervisor::from_config(config, commands).with_observer(service.observer(config, replay));
+    let supervisor = Supervisor::new(&config.supervisor, &config.actors.start, commands)
+        .with_observer(service.observer(config, replay));
     let (inputs_tx, inputs_rx) = mpsc::unbounded_channel();
     let quit = Arc::new(AtomicBool::new(false));
     let monitor = spawn_monitor(prefix.clone(), inputs_tx, Arc::clone(&quit));
@@ -444,7 +444,7 @@ impl PreparingStop {
             .spawn(move || {
                 for signal in signals.forever() {
                     if flag.load(Ordering::SeqCst) {
-                        let name = if signal == SIGINT { "SIGINT" } else { "SIGTERM" };
+                        let name = crate::supervisor::observe::signal_name(signal).unwrap_or("a signal");
                         use std::io::Write;
                         let mut stdout = std::io::stdout().lock();
                         let _ = writeln!(

@@ -243,7 +243,7 @@ impl ControlServer {
         if let Some(dir) = path.parent() {
             ensure_dir(dir)?;
         }
-        if path.exists() || path.symlink_metadata().is_ok() {
+        if path.symlink_metadata().is_ok() {
             match UnixStream::connect(path) {
                 Ok(_) => {
                     return Err(ControlError::Busy {

@@ -220,9 +220,13 @@ impl Supervisor {
     /// Supervises the config's actors under its `[supervisor]` settings, reporting to the
     /// console and the run's event log ([`super::events`]).
     pub fn from_config(config: &Config, commands: impl CommandBuilder + 'static) -> Self {
-        let console = Console::new(config.run.episodes);
         Self::new(&config.supervisor, &config.actors.start, commands)
-            .with_observer(EventLog::new(&config.run.out, console))
+            .with_observer(Self::console_and_log(config))
+    }
+
+    /// The observer of [`Self::from_config`]: the console and the run's event log.
+    pub fn console_and_log(config: &Config) -> EventLog<Console> {
+        EventLog::new(&config.run.out, Console::new(config.run.episodes))
     }
 
     /// Runs `hook` before every respawn.
@@ -494,23 +498,19 @@ impl Shell {
         let at = self.now();
         self.sup.observer.input(at, &input);
         match input {
-            Input::Heartbeat { actor, pid } => {
-                let now = self.now();
-                match self.sup.beats.beat(actor, pid, now) {
-                    Beat::First { after } => {
-                        self.record(Record::Ready { actor, pid, after });
-                        self.feed(Event::Ready { actor });
-                    }
-                    Beat::Counted => {}
-                    Beat::Ignored => {
-                        let ignored = self.sup.beats.ignored();
-                        tracing::debug!(%actor, pid, ignored, "heartbeat of a process not watched");
-                    }
+            Input::Heartbeat { actor, pid } => match self.sup.beats.beat(actor, pid, at) {
+                Beat::First { after } => {
+                    self.record(Record::Ready { actor, pid, after });
+                    self.feed(Event::Ready { actor });
                 }
-            }
+                Beat::Counted => {}
+                Beat::Ignored => {
+                    let ignored = self.sup.beats.ignored();
+                    tracing::debug!(%actor, pid, ignored, "heartbeat of a process not watched");
+                }
+            },
             Input::Progress { episode, step } => {
-                let now = self.now();
-                self.sup.progress.requested((episode, step), now);
+                self.sup.progress.requested((episode, step), at);
             }
             Input::EpisodeDone(status) => {
                 let done = status.episode.saturating_add(1);

@@ -88,9 +88,8 @@ impl ServiceSetup {
         config: &Config,
         replay: Option<u64>,
     ) -> ServiceObserver<EventLog<Console>> {
-        let console = Console::new(config.run.episodes);
         ServiceObserver::new(
-            EventLog::new(&config.run.out, console),
+            super::process::Supervisor::console_and_log(config),
             self.shared.clone(),
             self.notifier.clone(),
             self.watchdog
