@@ -70,7 +70,8 @@ fn json_logs_are_json_lines_and_actor_lines_name_actor_pid_and_run() {
         .iter()
         .map(|line| serde_json::from_str(line).unwrap_or_else(|e| panic!("not JSON ({e}): {line}")))
         .collect();
-    let supervisor = output_pid_of_supervisor(&objects);
+    let supervisor =
+        output_pid_of_supervisor(&objects).expect("the supervisor's own lines carry its pid");
     for actor in ["world", "controller", "perception", "planner", "learner"] {
         let own: Vec<&serde_json::Value> = objects
             .iter()
@@ -82,7 +83,7 @@ fn json_logs_are_json_lines_and_actor_lines_name_actor_pid_and_run() {
         );
         for line in own {
             let pid = line["pid"].as_u64().expect("a pid");
-            assert_ne!(Some(pid), supervisor, "the actor's own pid: {line}");
+            assert_ne!(pid, supervisor, "the actor's own pid: {line}");
             assert_eq!(line["run"], out.display().to_string(), "{line}");
             assert!(line["level"].is_string() && line["message"].is_string());
         }
