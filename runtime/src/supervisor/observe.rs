@@ -234,47 +234,15 @@ impl Console {
 /// The exit status of an actor stopped by SIGTERM (`main`'s: 128 + 15).
 const STOPPED_EXIT: i32 = 143;
 /// SIGTERM's number.
-const SIGTERM: i32 = 15;
+const SIGTERM: i32 = nix::sys::signal::Signal::SIGTERM as i32;
 /// SIGKILL's number.
-const SIGKILL: i32 = 9;
+const SIGKILL: i32 = nix::sys::signal::Signal::SIGKILL as i32;
 
 /// The name of signal `number` on Linux (`SIGKILL`), if it has one.
 pub fn signal_name(number: i32) -> Option<&'static str> {
-    const NAMES: [&str; 31] = [
-        "SIGHUP",
-        "SIGINT",
-        "SIGQUIT",
-        "SIGILL",
-        "SIGTRAP",
-        "SIGABRT",
-        "SIGBUS",
-        "SIGFPE",
-        "SIGKILL",
-        "SIGUSR1",
-        "SIGSEGV",
-        "SIGUSR2",
-        "SIGPIPE",
-        "SIGALRM",
-        "SIGTERM",
-        "SIGSTKFLT",
-        "SIGCHLD",
-        "SIGCONT",
-        "SIGSTOP",
-        "SIGTSTP",
-        "SIGTTIN",
-        "SIGTTOU",
-        "SIGURG",
-        "SIGXCPU",
-        "SIGXFSZ",
-        "SIGVTALRM",
-        "SIGPROF",
-        "SIGWINCH",
-        "SIGIO",
-        "SIGPWR",
-        "SIGSYS",
-    ];
-    let index = usize::try_from(number).ok()?.checked_sub(1)?;
-    NAMES.get(index).copied()
+    nix::sys::signal::Signal::try_from(number)
+        .ok()
+        .map(nix::sys::signal::Signal::as_str)
 }
 
 /// Why a process ended, in words: `killed by SIGKILL`, `exit status 65 (damaged stored data)`.

@@ -151,7 +151,6 @@ pub struct StatusModel {
     phase: Phase,
     preparing: Option<String>,
     ready: bool,
-    planned: bool,
     at: Option<(u32, u32)>,
     episodes_done: u64,
     returns: VecDeque<f64>,
@@ -178,7 +177,6 @@ impl StatusModel {
             phase: Phase::Preparing,
             preparing: None,
             ready: false,
-            planned: false,
             at: None,
             episodes_done,
             returns: VecDeque::new(),
@@ -301,14 +299,13 @@ impl StatusModel {
     pub fn input(&mut self, input: &Input) {
         if let Input::Progress { episode, step } = *input {
             self.at = Some((episode, step));
-            self.planned = true;
             self.judge_ready();
         }
     }
 
     fn judge_ready(&mut self) {
         let all_up = self.up().0 == self.order.len();
-        if !self.ready && self.planned && all_up && self.phase == Phase::Starting {
+        if !self.ready && self.at.is_some() && all_up && self.phase == Phase::Starting {
             self.ready = true;
             self.phase = Phase::Running;
         }
