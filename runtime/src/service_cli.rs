@@ -19,7 +19,7 @@ use std::time::Duration;
 use crate::cli::{ControlTarget, StatusArgs, StopArgs};
 use crate::experiment::UsageError;
 use crate::supervisor::control::{
-    ControlError, Reply, Request, absolute_out, request, socket_of, wait_gone,
+    ControlError, Reply, Request, absolute_out, request, socket_in, wait_gone,
 };
 use crate::supervisor::status::render;
 
@@ -108,15 +108,15 @@ pub fn resolve(target: &ControlTarget) -> Result<(PathBuf, PathBuf), UsageError>
                 .out
         }
     };
+    let absolute = absolute_out(&out);
     if let Some(socket) = &target.socket {
-        return Ok((absolute_out(&out), socket.clone()));
-    }
-    let own = socket_of(&out);
-    if own.exists() {
-        return Ok((absolute_out(&out), own));
+        return Ok((absolute, socket.clone()));
     }
     let dirs = runtime_dirs();
-    let absolute = absolute_out(&out);
+    let own = socket_in(&dirs[0], nix::unistd::geteuid().as_raw(), &absolute);
+    if own.exists() {
+        return Ok((absolute, own));
+    }
     if let Some(service) = dirs[1..]
         .iter()
         .map(|dir| dir.control_socket(&absolute))
