@@ -331,6 +331,34 @@ impl<'a> MlpRef<'a> {
         loss
     }
 
+    /// One plain SGD step on one sample written into `dst` instead of in place: forward with a
+    /// fresh mask, backward, `dst = params - lr * grad`, every element of `dst` written once
+    /// (whatever it held before). Bitwise what copying the parameters and [`MlpMut::sgd_step`]
+    /// give, with the same RNG use: the copy-on-write clone fused with its step. Returns the
+    /// sample's loss. Does not allocate once `scratch` has the right size.
+    ///
+    /// # Panics
+    /// If `dst.len() != num_params`, the lengths do not match the shape or a target is out of
+    /// its head's range.
+    pub fn sgd_step_into<R: Rng + ?Sized>(
+        &self,
+        x: &[f32],
+        targets: &[u8],
+        lr: f32,
+        rng: &mut R,
+        scratch: &mut Scratch,
+        dst: &mut [f32],
+    ) -> f32 {
+        assert_eq!(
+            dst.len(),
+            self.params.len(),
+            "sgd_step_into: dst.len() != num_params"
+        );
+        let loss = single::forward_backward(self.shape, self.params, x, targets, rng, scratch);
+        single::apply_into(self.shape, self.params, dst, -lr, x, scratch);
+        loss
+    }
+
     /// Full batch (`n = xs.len() / input` samples, per-sample masks): returns the mean loss and
     /// its gradient (flat layout). `n == 0` gives `(0, zeros)`.
     ///

@@ -45,6 +45,14 @@ pub(super) fn axpy(y: &mut [f32], a: f32, x: &[f32]) {
     }
 }
 
+/// `y = s + a * x` (elementwise, in index order): [`axpy`] on a copy of `s`, written once.
+#[inline]
+pub(super) fn axpy_into(y: &mut [f32], s: &[f32], a: f32, x: &[f32]) {
+    for ((yi, si), xi) in y.iter_mut().zip(s).zip(x) {
+        *yi = si + a * xi;
+    }
+}
+
 /// `y += W x` for `W` column-major `y.len() x x.len()`; columns with `x[c] == 0` are skipped
 /// (one-hot inputs and dropped units cost nothing). Every `y[r]` receives its terms
 /// `x[c] * W[r, c]` one at a time in increasing `c`: the row blocking below (partial sums kept in

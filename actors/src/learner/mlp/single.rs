@@ -2,7 +2,9 @@
 
 use rand::Rng;
 
-use super::kernels::{axpy, cross_entropy_in_place, dot, draw_keep, gemv_acc, tanh_in_place};
+use super::kernels::{
+    axpy, axpy_into, cross_entropy_in_place, dot, draw_keep, gemv_acc, tanh_in_place,
+};
 use super::{LayerLayout, MlpShape};
 
 pub(super) use super::kernels::sample_heads;
@@ -163,6 +165,44 @@ fn outer(dst: &mut [f32], l: LayerLayout, alpha: f32, input: &[f32], g: &[f32]) 
         }
     }
     axpy(b, alpha, g);
+}
+
+/// `dst[W] = src[W] + alpha * g input^T`, `dst[b] = src[b] + alpha * g` for one layer: every
+/// element of `dst` in the layer written once, with exactly the arithmetic of [`outer`] applied to
+/// a copy of `src` (columns with a zero input are copied unchanged).
+#[inline]
+fn outer_into(src: &[f32], dst: &mut [f32], l: LayerLayout, alpha: f32, input: &[f32], g: &[f32]) {
+    let (w, b) = dst[l.weight..l.end()].split_at_mut(l.bias - l.weight);
+    let (sw, sb) = src[l.weight..l.end()].split_at(l.bias - l.weight);
+    for ((col, scol), &xc) in w
+        .chunks_exact_mut(l.fan_out)
+        .zip(sw.chunks_exact(l.fan_out))
+        .zip(input)
+    {
+        if xc == 0.0 {
+            col.copy_from_slice(scol);
+        } else {
+            axpy_into(col, scol, alpha * xc, g);
+        }
+    }
+    axpy_into(b, sb, alpha, g);
+}
+
+/// `dst = src + alpha * gradient` of the last `forward_backward` (flat layout), every element
+/// of `dst` written once: bitwise what copying `src` into `dst` and then [`apply`] give.
+pub(super) fn apply_into(
+    shape: &MlpShape,
+    src: &[f32],
+    dst: &mut [f32],
+    alpha: f32,
+    x: &[f32],
+    s: &Scratch,
+) {
+    let [l1, l2, l3, l4] = shape.layout().layers;
+    outer_into(src, dst, l4, alpha, &s.a3, &s.g4);
+    outer_into(src, dst, l3, alpha, &s.a2, &s.g3);
+    outer_into(src, dst, l2, alpha, &s.d1, &s.g2);
+    outer_into(src, dst, l1, alpha, x, &s.g1);
 }
 
 /// `dst += alpha * gradient` of the last `forward_backward` (flat layout). `dst` may be the

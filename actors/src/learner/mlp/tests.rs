@@ -585,3 +585,39 @@ fn log_probs_of_all_outcomes_sum_to_one() {
     }
     assert!((total - 1.0).abs() < 1e-5, "{total}");
 }
+
+#[test]
+fn sgd_step_into_is_bitwise_the_clone_then_step() {
+    for (seed, dropout) in [(41, 0.0), (42, 0.1), (43, 0.5)] {
+        let shape = MlpShape {
+            dropout,
+            ..MlpShape::new(13, vec![4, 7, 1])
+        };
+        let net = Mlp::new(shape.clone(), &mut rng(seed)).unwrap();
+        let (xs, ts) = random_batch(&shape, 6, seed + 100);
+        let mut s = Scratch::default();
+        let mut stepped = net.clone();
+        let mut dst = vec![f32::NAN; shape.num_params()];
+        for (x, t) in xs
+            .chunks_exact(shape.input)
+            .zip(ts.chunks_exact(shape.heads.len()))
+        {
+            let (mut r1, mut r2) = (rng(seed + 7), rng(seed + 7));
+            let before = stepped.clone();
+            let l1 = stepped.sgd_step(x, t, 0.05, &mut r1, &mut s);
+            dst.fill(f32::NAN);
+            let l2 = before
+                .as_ref()
+                .sgd_step_into(x, t, 0.05, &mut r2, &mut s, &mut dst);
+            assert_eq!(l1.to_bits(), l2.to_bits());
+            let bits = |v: &[f32]| v.iter().map(|f| f.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(&dst), bits(stepped.params()), "dropout {dropout}");
+            assert_eq!(r1.random::<u64>(), r2.random::<u64>(), "same RNG use");
+            assert_ne!(
+                bits(&dst),
+                bits(before.params()),
+                "the step changed something"
+            );
+        }
+    }
+}
