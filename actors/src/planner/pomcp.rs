@@ -149,11 +149,11 @@ impl<O: Copy + Eq + std::fmt::Debug> Pomcp<O> {
             {
                 break;
             }
-            if let Some(deadline) = config.deadline {
-                if clock.now().saturating_sub(start) >= deadline {
-                    stats.hit_deadline = true;
-                    break;
-                }
+            if let Some(deadline) = config.deadline
+                && clock.now().saturating_sub(start) >= deadline
+            {
+                stats.hit_deadline = true;
+                break;
             }
         }
         stats.elapsed = clock.now().saturating_sub(start);
