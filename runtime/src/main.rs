@@ -503,6 +503,11 @@ fn main() -> ExitCode {
         eprintln!("robrl: error: {error}");
         return ExitCode::from(USAGE);
     }
+    // A bad ROBRL_KERNEL is a usage error here, before any network runs.
+    if let Err(error) = robrl_actors::learner::mlp::Kernel::from_env() {
+        print_error_line(&error.to_string());
+        return ExitCode::from(USAGE);
+    }
     let outcome = match &cli.command {
         Command::Experiment(args) => experiment(args),
         Command::Prior(args) => prior(args),
