@@ -93,6 +93,9 @@ pub struct ConfigArgs {
     /// planner.exploration.
     #[arg(long, allow_negative_numbers = true)]
     pub exploration: Option<f64>,
+    /// planner.trees: root-parallel search trees, each with its share of the simulations.
+    #[arg(long)]
+    pub trees: Option<u64>,
     /// learner.particles.
     #[arg(long)]
     pub particles: Option<u64>,
@@ -125,6 +128,7 @@ impl ConfigArgs {
             sims: self.sims,
             deadline_ms: self.deadline_ms,
             exploration: self.exploration,
+            trees: self.trees,
             particles: self.particles,
             prior_cache: self.prior_cache.clone(),
             mode: self.mode.map(|m| m.name().to_owned()),
@@ -210,6 +214,10 @@ pub struct ExperimentArgs {
     /// UCB1 exploration constant (default: 300 for otd, 500 for std).
     #[arg(long, allow_negative_numbers = true)]
     pub exploration: Option<f64>,
+    /// Root-parallel search trees per step (learners), each with its share of --sims, on up to
+    /// as many threads as cores; the result does not depend on the threads.
+    #[arg(long, default_value_t = 1)]
+    pub trees: u64,
     /// Belief particles.
     #[arg(long, default_value_t = 1024)]
     pub particles: usize,
@@ -420,6 +428,7 @@ impl ExperimentArgs {
             sims: Some(self.sims),
             deadline_ms: self.deadline_ms,
             exploration: self.exploration,
+            trees: self.trees,
         }
         .check(domain)?;
         let belief = BeliefParams {
