@@ -11,6 +11,7 @@
 //!   [`Pomdp`] is one impl for every such domain (execute the macro-action, then conclude).
 //! - [`Otd`] (Ordered-Tools-Delivery) and [`Speedy`] (Speedy-Tools-Delivery), exactly as
 //!   `docs/spec.md` sections 1-3 pin them down, on the shared [`workspace`] simulation.
+//! - [`optimum()`]: the exact optimal return of a deterministic truth, by dynamic programming.
 //! - [`DomainError`]: why a domain cannot be built from user input.
 //!
 //! Nothing here does I/O, reads a clock or owns a random generator.
@@ -18,6 +19,7 @@
 pub mod error;
 pub mod factored;
 pub mod features;
+pub mod optimum;
 pub mod otd;
 pub mod pomdp;
 pub mod simulated;
@@ -27,6 +29,7 @@ pub mod workspace;
 pub use error::DomainError;
 pub use factored::FactoredPomdp;
 pub use features::{FeatureSpec, FeatureVec, MAX_FEATURES, TooManyFeatures};
+pub use optimum::{Optimum, OptimumError, optimum, optimum_by};
 pub use otd::{Otd, permutations};
 pub use pomdp::{Action, Pomdp, Transition, discounted_return};
 pub use simulated::SimulatedDomain;

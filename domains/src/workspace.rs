@@ -223,6 +223,24 @@ pub struct WorldState {
     pub humans: [Human; MAX_HUMANS],
 }
 
+impl WorldState {
+    /// This state with what cannot change its future erased, for merging states in an exact
+    /// search ([`crate::optimum_by`]): `t` matters to the dynamics only as `t == 0` (the first
+    /// Get-Tool's shorter wait, [`macro_duration`]), so it becomes `min(t, 1)`; a human's
+    /// `time_left` matters only through `<= 0` and `<= 1` and keeps falling while it waits, so
+    /// it becomes `max(time_left, 0)`. Rewards, terminal flags and the keys of successors are
+    /// the same for two states of the same key (tested); observations (clock features) differ,
+    /// which an exact optimum with a known state does not read.
+    pub fn value_key(&self) -> WorldState {
+        let mut key = *self;
+        key.t = key.t.min(1);
+        for human in &mut key.humans {
+            human.time_left = human.time_left.max(0);
+        }
+        key
+    }
+}
+
 /// One primitive step of a macro-action, as a controller commands it.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
 pub enum Primitive {

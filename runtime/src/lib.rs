@@ -35,6 +35,7 @@ pub mod error_line;
 pub mod experiment;
 pub mod logging;
 pub mod names;
+pub mod optimum;
 pub mod params;
 pub mod plot;
 pub mod report;
