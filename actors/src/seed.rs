@@ -42,6 +42,16 @@ pub fn derive_seed(run_seed: u64, episode: u64, step: u64, purpose: Purpose) -> 
         })
 }
 
+/// The seed of the `index`-th of several generators used for one draw site (the trees of a
+/// root-parallel search): index 0 is `seed` itself, so one generator is the site's own.
+pub fn derive_subseed(seed: u64, index: u64) -> u64 {
+    if index == 0 {
+        seed
+    } else {
+        splitmix64(seed ^ splitmix64(index))
+    }
+}
+
 /// The generator for `(run_seed, episode, step, purpose)`.
 pub fn rng_for(run_seed: u64, episode: u64, step: u64, purpose: Purpose) -> Pcg64Mcg {
     Pcg64Mcg::seed_from_u64(derive_seed(run_seed, episode, step, purpose))
@@ -63,5 +73,14 @@ mod tests {
             derive_seed(0, 1, 0, Purpose::Plan),
             derive_seed(0, 0, 1, Purpose::Plan)
         );
+    }
+
+    #[test]
+    fn subseed_zero_is_the_seed_and_the_others_differ() {
+        let seed = derive_seed(1, 2, 3, Purpose::Plan);
+        assert_eq!(derive_subseed(seed, 0), seed);
+        let others: Vec<u64> = (1..4).map(|i| derive_subseed(seed, i)).collect();
+        assert!(others.iter().all(|&s| s != seed));
+        assert!(others[0] != others[1] && others[1] != others[2]);
     }
 }

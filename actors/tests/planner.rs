@@ -1,10 +1,11 @@
-//! POMCP behaviour: determinism, budgets, deadlines, and near-optimal play on the true model.
+//! POMCP behaviour: determinism, budgets, deadlines, near-optimal play on the true model, and
+//! root-parallel trees (one tree is the plain search; the merge does not depend on threads).
 
 use std::time::Duration;
 
 use robrl_actors::agent::{BeliefConfig, PomcpTrueAgent, RandomAgent, run_episode};
 use robrl_actors::clock::{MonotonicClock, SteppingClock};
-use robrl_actors::planner::{Pomcp, PomcpConfig};
+use robrl_actors::planner::{Forest, Plan, Pomcp, PomcpConfig, TreeSplit};
 use robrl_actors::seed::{Purpose, rng_for};
 use robrl_domains::{FeatureVec, Otd, Pomdp, Speedy};
 
@@ -119,4 +120,137 @@ fn random_agent_is_reproducible() {
         run_episode(&otd, &mut agent, 9, 4, &MonotonicClock::start()).discounted_return
     };
     assert_eq!(play(), play());
+}
+
+fn same_search(a: &Plan, b: &Plan) {
+    assert_eq!(a.action, b.action);
+    assert_eq!(a.root, b.root);
+    assert_eq!(a.stats.simulations, b.stats.simulations);
+    assert_eq!(a.stats.tree_nodes, b.stats.tree_nodes);
+    assert_eq!(a.stats.max_depth, b.stats.max_depth);
+    assert_eq!(a.stats.hit_deadline, b.stats.hit_deadline);
+}
+
+/// A forest search on the true OTD model from its initial state, tree `t` seeded `(seed, t)`.
+fn otd_forest(
+    split: TreeSplit,
+    config: &PomcpConfig,
+    clock: &dyn robrl_actors::clock::Clock,
+) -> Plan {
+    let otd = Otd::with_order([0, 2, 1]);
+    let s0 = otd.sample_initial_state(&mut rng_for(0, 0, 0, Purpose::World));
+    Forest::new(split).search(
+        &|_| otd.clone(),
+        &|_: &Otd, _: &mut rand_pcg::Pcg64Mcg| s0,
+        &|tree| rng_for(5, tree as u64, 0, Purpose::Plan),
+        20,
+        config,
+        clock,
+    )
+}
+
+#[test]
+fn one_tree_is_the_plain_search() {
+    let otd = Otd::with_order([0, 2, 1]);
+    let s0 = otd.sample_initial_state(&mut rng_for(0, 0, 0, Purpose::World));
+    let config = PomcpConfig::with_simulations(300, 100.0);
+    let clock = MonotonicClock::start();
+    let plain = Pomcp::<FeatureVec>::new().search(
+        &otd,
+        |_| s0,
+        20,
+        &config,
+        &clock,
+        &mut rng_for(5, 0, 0, Purpose::Plan),
+    );
+    let forest = otd_forest(TreeSplit::trees(1).on_threads(2), &config, &clock);
+    same_search(&plain, &forest);
+}
+
+#[test]
+fn two_trees_give_the_same_plan_on_one_thread_and_two() {
+    let config = PomcpConfig::with_simulations(301, 100.0);
+    let clock = MonotonicClock::start();
+    let one = otd_forest(TreeSplit::trees(2).on_threads(1), &config, &clock);
+    let two = otd_forest(TreeSplit::trees(2).on_threads(2), &config, &clock);
+    same_search(&one, &two);
+    assert_eq!(
+        one.stats.simulations, 301,
+        "the budget is split, not repeated"
+    );
+    let visits: u32 = one.root.iter().map(|&(n, _)| n).sum();
+    assert_eq!(u64::from(visits), one.stats.simulations);
+    let plain = otd_forest(TreeSplit::trees(1), &config, &clock);
+    assert_ne!(one.root, plain.root, "two trees are not one tree");
+}
+
+#[test]
+fn every_tree_stops_at_the_same_deadline() {
+    // Each clock read advances 1 ms; the caller's tree reads it once per simulation.
+    let clock = SteppingClock::new(Duration::from_millis(1));
+    let config = PomcpConfig {
+        exploration: 100.0,
+        max_simulations: None,
+        deadline: Some(Duration::from_millis(10)),
+    };
+    // On one thread the second tree starts after the deadline: its one simulation only.
+    let plan = otd_forest(TreeSplit::trees(2).on_threads(1), &config, &clock);
+    assert!(plan.stats.hit_deadline);
+    assert_eq!(plan.stats.simulations, 11);
+    // On two threads the other tree runs until the caller's clock says stop.
+    let plan = otd_forest(TreeSplit::trees(2).on_threads(2), &config, &clock);
+    assert!(plan.stats.hit_deadline);
+    assert!(plan.stats.simulations >= 11, "{}", plan.stats.simulations);
+}
+
+#[test]
+fn two_trees_on_the_bayes_adaptive_model_do_not_depend_on_threads() {
+    use robrl_actors::agent::StepContext;
+    use robrl_actors::learner::prior::{PriorTraining, train_ensemble};
+    use robrl_actors::learner::{BaModel, Belief, BeliefSets, NetSpec, Variant, plan_on};
+
+    let otd = Otd::with_order([0, 1, 2]);
+    let training = PriorTraining {
+        samples: 300,
+        epochs: 60,
+        hidden: 16,
+        ..PriorTraining::default()
+    };
+    let prior =
+        train_ensemble(&otd, Variant::Factored, &training, vec![], 2, &|| {}).expect("trains");
+    let model = BaModel::new(
+        otd.clone(),
+        NetSpec::new(&otd, Variant::Factored),
+        prior.particles(),
+    );
+    let belief = Belief::from_prior(&model, 64, &mut rng_for(3, 0, 0, Purpose::EpisodeStart));
+    let sets = BeliefSets::of(&belief);
+    let ctx = StepContext {
+        run_seed: 3,
+        episode: 0,
+        step: 0,
+        steps_left: 20,
+    };
+    let config = PomcpConfig::with_simulations(128, 300.0);
+    let clock = MonotonicClock::start();
+    let plan = |split: TreeSplit| {
+        plan_on(
+            &mut Forest::new(split),
+            &model,
+            &sets,
+            &ctx,
+            &config,
+            &clock,
+        )
+    };
+    let (a1, s1) = plan(TreeSplit::trees(2).on_threads(1));
+    let (a2, s2) = plan(TreeSplit::trees(2).on_threads(2));
+    assert_eq!(a1, a2);
+    assert_eq!(
+        (s1.simulations, s1.tree_nodes, s1.max_depth),
+        (s2.simulations, s2.tree_nodes, s2.max_depth)
+    );
+    assert_eq!(s1.simulations, 128);
+    let (_, one) = plan(TreeSplit::trees(1));
+    assert_ne!(one.tree_nodes, s1.tree_nodes, "two trees grow other nodes");
 }

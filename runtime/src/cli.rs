@@ -96,6 +96,9 @@ pub struct ConfigArgs {
     /// planner.exploration.
     #[arg(long, allow_negative_numbers = true)]
     pub exploration: Option<f64>,
+    /// planner.trees: root-parallel search trees, each with its share of the simulations.
+    #[arg(long)]
+    pub trees: Option<u64>,
     /// learner.particles.
     #[arg(long)]
     pub particles: Option<u64>,
@@ -128,6 +131,7 @@ impl ConfigArgs {
             sims: self.sims,
             deadline_ms: self.deadline_ms,
             exploration: self.exploration,
+            trees: self.trees,
             particles: self.particles,
             prior_cache: self.prior_cache.clone(),
             mode: self.mode.map(|m| m.name().to_owned()),
@@ -213,6 +217,10 @@ pub struct ExperimentArgs {
     /// UCB1 exploration constant (default: 300 for otd, 500 for std).
     #[arg(long, allow_negative_numbers = true)]
     pub exploration: Option<f64>,
+    /// Root-parallel search trees per step (learners), each with its share of --sims, on up to
+    /// as many threads as cores; the result does not depend on the threads.
+    #[arg(long, default_value_t = 1)]
+    pub trees: u64,
     /// Belief particles.
     #[arg(long, default_value_t = 1024)]
     pub particles: usize,
@@ -341,41 +349,46 @@ pub struct ReportArgs {
     pub files: Vec<PathBuf>,
 }
 
-/// Arguments of `robrl bench`.
+/// Arguments of `robrl bench` (the figures and their JSON keys: docs/bench.md).
 #[derive(Debug, Args, Clone)]
 pub struct BenchArgs {
-    /// What to measure.
-    pub target: BenchTarget,
-    /// Particles of the belief (learner, snapshot).
+    /// Sections to run, in any order (none: all): planner (POMCP on the true simulators),
+    /// learner (network passes, belief updates and planning on the OTD Bayes-adaptive model),
+    /// prior (training the OTD prior ensemble), snapshot (belief snapshot write and restore),
+    /// up (a short `robrl up` run: per-step phases, the learner's and planner's memory).
+    #[arg(value_name = "SECTION")]
+    pub sections: Vec<String>,
+    /// One JSON object on stdout instead of the table (progress stays on stderr).
+    #[arg(long)]
+    pub json: bool,
+    /// Particles of the belief (learner, snapshot, up).
     #[arg(long, default_value_t = 1024)]
     pub particles: usize,
-    /// Prior training settings (learner: the factored OTD prior, cached like experiments').
+    /// Particles of the small belief (learner: the p64 figure).
+    #[arg(long, default_value_t = 64)]
+    pub small_particles: usize,
+    /// Real steps (belief update, then a search) of the learner section.
+    #[arg(long, default_value_t = 8)]
+    pub ba_steps: usize,
+    /// Episodes of the up section's `robrl up` run.
+    #[arg(long, default_value_t = 2)]
+    pub up_episodes: u64,
+    /// Prior training settings (the factored OTD prior, cached like experiments').
     #[command(flatten)]
     pub prior: PriorArgs,
-    /// Directory of cached priors (learner, snapshot).
+    /// Directory of cached priors (learner, snapshot, up).
     #[arg(long, default_value = "out/priors")]
     pub prior_cache: PathBuf,
-    /// Scratch directory the snapshot bench writes into (removed afterwards; on the disk to
-    /// measure, not a tmpfs).
-    #[arg(long, default_value = "out/bench-snapshot")]
+    /// Scratch directory for the snapshot files and the up run (removed afterwards; on the
+    /// disk to measure, not a tmpfs).
+    #[arg(long, default_value = "out/bench")]
     pub dir: PathBuf,
     /// Simulations per search.
     #[arg(long, default_value_t = 1024)]
     pub sims: u64,
-    /// Searches per domain.
+    /// Searches per domain (planner).
     #[arg(long, default_value_t = 20)]
     pub searches: u64,
-}
-
-/// What `robrl bench` measures.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
-pub enum BenchTarget {
-    /// POMCP searches per second on both domains.
-    Planner,
-    /// Belief updates and planning on the factored OTD prior.
-    Learner,
-    /// Belief snapshot write and restore.
-    Snapshot,
 }
 
 impl ExperimentArgs {
@@ -418,6 +431,7 @@ impl ExperimentArgs {
             sims: Some(self.sims),
             deadline_ms: self.deadline_ms,
             exploration: self.exploration,
+            trees: self.trees,
         }
         .check(domain)?;
         let belief = BeliefParams {

@@ -10,8 +10,8 @@ use robrl_actors::learner::Variant;
 use robrl_actors::learner::prior::train_ensemble;
 use robrl_runtime::bench;
 use robrl_runtime::cli::{
-    ActorArgs, BenchArgs, BenchTarget, CheckArgs, Cli, Command, ExperimentArgs, PriorCommandArgs,
-    ReportArgs, UpArgs,
+    ActorArgs, BenchArgs, CheckArgs, Cli, Command, ExperimentArgs, PriorCommandArgs, ReportArgs,
+    UpArgs,
 };
 use robrl_runtime::config::{Config, ConfigError};
 use robrl_runtime::domain::{DomainKind, World};
@@ -264,45 +264,38 @@ fn optimum(args: &robrl_runtime::optimum::OptimumArgs) -> anyhow::Result<()> {
 }
 
 fn bench_command(args: &BenchArgs) -> anyhow::Result<()> {
-    match args.target {
-        BenchTarget::Planner => {
-            say(&bench::render(&bench::planner_figures(
-                args.sims,
-                args.searches,
-            )));
-            Ok(())
-        }
-        BenchTarget::Learner | BenchTarget::Snapshot => {
-            let training = args.prior.validate(DomainKind::Otd)?;
-            robrl_runtime::params::count(
-                robrl_runtime::params::Field::Particles,
-                args.particles as u64,
-            )
-            .map_err(UsageError::from)?;
-            let otd = robrl_domains::Otd::with_order([0, 1, 2]);
-            let params = World::Otd(otd.clone()).prior_params();
-            let bars = Bars::new(0, false);
-            bars.prior_started(Variant::Factored, 12 * training.epochs as u64);
-            let jobs = std::thread::available_parallelism().map_or(1, |n| n.get());
-            let (prior, path, provenance) = robrl_runtime::store::prior::load_or_train(
-                &otd,
-                Variant::Factored,
-                &training,
-                params,
-                &args.prior_cache,
-                jobs,
-                &|| bars.prior_epoch(),
-            )?;
-            bars.prior_ready(&path, provenance);
-            let figures = if args.target == BenchTarget::Snapshot {
-                bench::snapshot_figures(&prior, args.particles, &args.dir)?
-            } else {
-                bench::learner_figures(&training, &prior, args.particles, args.sims)
-            };
-            say(&bench::render(&figures));
-            Ok(())
-        }
+    let sections = bench::Section::parse_all(&args.sections)?;
+    let training = args.prior.validate(DomainKind::Otd)?;
+    for (field, value) in [
+        (robrl_runtime::params::Field::Particles, args.particles),
+        (
+            robrl_runtime::params::Field::Particles,
+            args.small_particles,
+        ),
+    ] {
+        robrl_runtime::params::count(field, value as u64).map_err(UsageError::from)?;
     }
+    let settings = bench::BenchSettings {
+        sections,
+        particles: args.particles,
+        small_particles: args.small_particles,
+        sims: args.sims.max(1),
+        searches: args.searches.max(1),
+        ba_steps: args.ba_steps.max(1),
+        training,
+        prior_cache: args.prior_cache.clone(),
+        scratch: args.dir.clone(),
+        up_episodes: args.up_episodes.max(1),
+        exe: std::env::current_exe()?,
+        threads: std::thread::available_parallelism().map_or(1, |n| n.get()),
+    };
+    let figures = bench::run(&settings, &|line| eprintln!("{line}"))?;
+    if args.json {
+        say(&format!("{}\n", bench::to_json(&settings, &figures)));
+    } else {
+        say(&bench::render(&figures));
+    }
+    Ok(())
 }
 
 /// Prior training progress of `robrl up`.
@@ -477,6 +470,7 @@ fn is_usage(error: &anyhow::Error) -> bool {
         )
     };
     error.downcast_ref::<UsageError>().is_some()
+        || error.downcast_ref::<bench::UnknownSection>().is_some()
         || error.downcast_ref::<ConfigError>().is_some()
         || error
             .downcast_ref::<PriorStoreError>()
@@ -520,6 +514,11 @@ fn main() -> ExitCode {
     let logging = cli.log.settings(&robrl_runtime::logging::LogEnv::current());
     if let Err(error) = robrl_runtime::logging::init(&logging) {
         eprintln!("robrl: error: {error}");
+        return ExitCode::from(USAGE);
+    }
+    // A bad ROBRL_KERNEL is a usage error here, before any network runs.
+    if let Err(error) = robrl_actors::learner::mlp::Kernel::from_env() {
+        print_error_line(&error.to_string());
         return ExitCode::from(USAGE);
     }
     let outcome = match &cli.command {

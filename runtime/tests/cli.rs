@@ -236,24 +236,6 @@ fn several_agents_share_one_plot() {
     assert!(out.join("learning-curve.png").exists());
 }
 
-#[test]
-fn bench_planner_prints_throughput() {
-    let output = robrl(&["bench", "planner", "--sims", "64", "--searches", "2"]);
-    assert!(output.status.success());
-    let stdout = String::from_utf8_lossy(&output.stdout);
-    assert!(
-        stdout.contains("otd") && stdout.contains("std") && stdout.contains("sims/s"),
-        "{stdout}"
-    );
-    let output = robrl(&["bench", "nothing"]);
-    assert_eq!(output.status.code(), Some(2));
-    let stderr = String::from_utf8_lossy(&output.stderr);
-    assert!(
-        stderr.contains("[possible values: planner, learner, snapshot]"),
-        "{stderr}"
-    );
-}
-
 const TINY_PRIOR: [&str; 6] = [
     "--prior-hidden",
     "8",

@@ -11,7 +11,7 @@ use super::variant::{NetSpec, Variant};
 use crate::agent::{Agent, StepContext};
 use crate::clock::Clock;
 use crate::filter::FilterStats;
-use crate::planner::{Pomcp, PomcpConfig, SearchStats};
+use crate::planner::{Forest, PomcpConfig, SearchStats, TreeSplit};
 use crate::seed::{Purpose, rng_for};
 
 /// The belief side of a learning agent: the model, the belief and its updates (what the
@@ -102,12 +102,13 @@ impl<D: FactoredPomdp> BeliefTracker<D> {
     }
 }
 
-/// A learning agent of one variant: a [`BeliefTracker`] and POMCP over its belief.
+/// A learning agent of one variant: a [`BeliefTracker`] and POMCP over its belief (one tree, or
+/// several merged: [`Self::with_trees`]).
 #[derive(Debug)]
 pub struct BaAgent<D: FactoredPomdp> {
     tracker: BeliefTracker<D>,
     planner: PomcpConfig,
-    tree: Pomcp<FeatureVec>,
+    forest: Forest<FeatureVec>,
 }
 
 impl<D: FactoredPomdp> BaAgent<D> {
@@ -122,8 +123,14 @@ impl<D: FactoredPomdp> BaAgent<D> {
         Self {
             tracker: BeliefTracker::new(domain, prior, settings),
             planner,
-            tree: Pomcp::new(),
+            forest: Forest::new(TreeSplit::default()),
         }
+    }
+
+    /// The same agent planning with the trees and threads of `split` (one tree by default).
+    pub fn with_trees(mut self, split: TreeSplit) -> Self {
+        self.forest = Forest::new(split);
+        self
     }
 
     /// The variant.
@@ -147,7 +154,7 @@ impl<D: FactoredPomdp> BaAgent<D> {
     }
 }
 
-impl<D: FactoredPomdp> Agent for BaAgent<D> {
+impl<D: FactoredPomdp + Sync> Agent for BaAgent<D> {
     fn name(&self) -> &str {
         self.variant().name()
     }
@@ -160,7 +167,7 @@ impl<D: FactoredPomdp> Agent for BaAgent<D> {
         let belief = self.tracker.belief().expect("begin_episode ran first");
         let sets = BeliefSets::of(belief);
         let (action, stats) = plan_on(
-            &mut self.tree,
+            &mut self.forest,
             self.tracker.model(),
             &sets,
             ctx,

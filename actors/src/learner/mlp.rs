@@ -29,10 +29,31 @@
 //! Nothing here reads a global RNG, a clock or the environment: for a given shape, parameter
 //! vector, input and RNG state, every function returns bitwise-identical results (and leaves the
 //! RNG in the same state) on every run of the same build on the same machine. The single-sample
-//! paths use fixed-order loops (no FMA contraction, no run-time kernel choice; only `exp`/`ln`
-//! in the softmax come from the platform's libm). The batch paths use nalgebra's gemm
+//! paths use fixed-order loops (no FMA contraction; only `exp`/`ln` in the softmax come from the
+//! platform's libm), and their results do not depend on the kernel path (below). The batch
+//! paths use nalgebra's gemm
 //! (matrixmultiply), whose kernel is chosen at run time from the CPU features, so between
 //! different CPUs batch results may differ in the last bits.
+//!
+//! # Kernel paths
+//!
+//! The single-sample passes run on one of three kernel paths ([`KernelPath`]): `scalar`
+//! (portable loops, SSE2 on x86-64), `avx2` and `avx512` (`#[target_feature]` functions, 8 / 16
+//! rows per register, a 128-wide layer in 16 ymm / 8 zmm accumulators held over all columns, the
+//! bias loaded straight into them and `tanh` applied before the store). A [`Scratch`] carries its
+//! [`Kernel`]; by default the fastest this CPU has ([`Kernel::selected`]), or the one named by
+//! the environment variable `ROBRL_KERNEL` (`scalar|avx2|avx512`, read once; a bad or
+//! unsupported value is an error, never a silent fallback), or any available one through
+//! [`Scratch::with_kernel`] (benchmarks, tests).
+//!
+//! Bitwise guarantee: all paths do the same IEEE operations in the same order for every output
+//! element (separate multiply and add, never FMA; `y[r]` receives its terms `x[c] * W[r, c]` one
+//! at a time in increasing `c`, skipping columns with `x[c] == 0`; `tanh` with the same clamp,
+//! polynomial steps and shortcut), so every logit, sample, loss and updated parameter is
+//! bitwise the same on every path. The one thing left open is which NaN a NaN result carries
+//! (IEEE 754 lets the operand order of a commutative add pick it, and the compiler may swap
+//! operands in the scalar code): a NaN on one path is a NaN on all. `kernel_tests` checks all
+//! of this on every path the CPU has.
 //!
 //! # Parameter layout
 //!
@@ -66,8 +87,11 @@
 
 mod batch;
 mod codec;
+#[cfg(test)]
+mod kernel_tests;
 mod kernels;
 mod shape;
+mod simd;
 mod single;
 #[cfg(test)]
 mod tests;
@@ -81,6 +105,7 @@ pub use shape::{
     DEFAULT_DROPOUT, DEFAULT_HIDDEN, LayerLayout, MAX_HEAD_SIZE, MlpError, MlpLayout, MlpShape,
     NUM_LAYERS,
 };
+pub use simd::{KERNEL_ENV, Kernel, KernelError, KernelPath};
 pub use single::Scratch;
 
 /// An owned network: its shape and its flat parameter vector (`params.len() == num_params()`).

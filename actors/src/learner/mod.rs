@@ -17,5 +17,5 @@ pub use belief::{Belief, BeliefSettings, Evidence, UpdateStats};
 pub use image::{ImageError, LearnerImage, ParticleImage};
 pub use model::{BaModel, BaState, NetsRef, ParticleNets};
 pub use online::{LearnerCore, StepReport};
-pub use sets::{BeliefSets, BeliefView, SetModel, SetState, plan_on};
+pub use sets::{BeliefSets, BeliefView, SetModel, SetState, plan_on, tree_rng};
 pub use variant::{NetSpec, Variant};

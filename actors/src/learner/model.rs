@@ -6,6 +6,11 @@
 //! change inside a simulated trajectory: the state carries them behind an [`Arc`], so a
 //! simulation freezes them, and particles share weights until the belief update gives one its
 //! own copy (copy on write).
+//!
+//! The model holds no mutable state, so one model is shared by every planning thread: the
+//! buffers a simulated step needs ([`ModelScratch`]) are passed in by the caller (one per
+//! search tree, see [`super::SetModel`]), or, for the model's own [`Pomdp`] impl, one per
+//! thread.
 
 use std::cell::RefCell;
 use std::sync::Arc;
@@ -79,7 +84,11 @@ pub struct BaModel<D: FactoredPomdp> {
     spec: NetSpec,
     /// The prior `p(s0, w)`: one particle per ensemble member, drawn uniformly.
     prior: Vec<BaState>,
-    scratch: RefCell<ModelScratch>,
+}
+
+thread_local! {
+    /// The buffers of [`BaModel`]'s own [`Pomdp::step`], one set per thread.
+    static STEP_SCRATCH: RefCell<ModelScratch> = RefCell::new(ModelScratch::default());
 }
 
 impl<D: FactoredPomdp> BaModel<D> {
@@ -94,7 +103,6 @@ impl<D: FactoredPomdp> BaModel<D> {
             domain,
             spec,
             prior,
-            scratch: RefCell::new(ModelScratch::default()),
         }
     }
 
@@ -188,18 +196,19 @@ impl<D: FactoredPomdp> BaModel<D> {
 
 impl<D: FactoredPomdp> BaModel<D> {
     /// One simulated step from `state` under the particle networks `nets` (frozen): the known
-    /// parts exact, the learned parts sampled. Every planning path goes through here.
+    /// parts exact, the learned parts sampled, with the caller's buffers `scratch`. Every
+    /// planning path goes through here.
     pub fn step_features<R: Rng + ?Sized>(
         &self,
         state: &FeatureVec,
         action: Action,
         nets: NetsRef<'_>,
+        scratch: &mut ModelScratch,
         rng: &mut R,
     ) -> Transition<FeatureVec, FeatureVec> {
-        let mut scratch = self.scratch.borrow_mut();
-        let next = self.sample_next(state, action, nets, &mut scratch, rng);
+        let next = self.sample_next(state, action, nets, scratch, rng);
         let mut obs = self.known_observation(&next);
-        self.sample_observation(state, action, &next, nets, &mut obs, &mut scratch, rng);
+        self.sample_observation(state, action, &next, nets, &mut obs, scratch, rng);
         Transition {
             reward: self.domain.reward(state, action, &next),
             terminal: self.domain.is_terminal(&next),
@@ -236,7 +245,9 @@ impl<D: FactoredPomdp> Pomdp for BaModel<D> {
         action: Action,
         rng: &mut R,
     ) -> Transition<BaState, FeatureVec> {
-        let step = self.step_features(&state.features, action, state.nets.view(), rng);
+        let step = STEP_SCRATCH.with_borrow_mut(|scratch| {
+            self.step_features(&state.features, action, state.nets.view(), scratch, rng)
+        });
         Transition {
             state: BaState {
                 features: step.state,

@@ -11,8 +11,11 @@
 //!
 //! Guarantees: planning never copies a network; a simulation keeps its root particle's set for
 //! its whole trajectory (the networks are frozen per simulation); root particles are drawn
-//! uniformly by index with the planner's generator, the same draw as [`Belief::sample`].
+//! uniformly by index with the planner's generator, the same draw as [`Belief::sample`]. With
+//! several trees ([`TreeSplit`]) each tree has its own [`SetModel`] (its own buffers) and its
+//! own generator, tree 0 the step's planning generator: one tree is exactly the one-tree search.
 
+use std::cell::RefCell;
 use std::collections::HashMap;
 use std::sync::Arc;
 
@@ -20,11 +23,14 @@ use rand::Rng;
 use robrl_domains::{Action, FactoredPomdp, FeatureVec, Pomdp, Transition};
 
 use super::belief::Belief;
-use super::model::{BaModel, NetsRef, ParticleNets};
+use rand::SeedableRng;
+use rand_pcg::Pcg64Mcg;
+
+use super::model::{BaModel, ModelScratch, NetsRef, ParticleNets};
 use crate::agent::StepContext;
 use crate::clock::Clock;
-use crate::planner::{Pomcp, PomcpConfig, SearchStats};
-use crate::seed::{Purpose, rng_for};
+use crate::planner::{Forest, PomcpConfig, SearchStats};
+use crate::seed::{Purpose, derive_seed, derive_subseed};
 
 /// A belief as particles over network sets, readable in place.
 pub trait BeliefView {
@@ -47,17 +53,23 @@ pub struct SetState {
     pub set: u32,
 }
 
-/// The Bayes-adaptive model over a [`BeliefView`]'s sets, as a POMDP for the planner.
+/// The Bayes-adaptive model over a [`BeliefView`]'s sets, as a POMDP for the planner: one per
+/// search tree, with that tree's buffers.
 #[derive(Debug)]
 pub struct SetModel<'a, D: FactoredPomdp, V: BeliefView> {
     model: &'a BaModel<D>,
     view: &'a V,
+    scratch: RefCell<ModelScratch>,
 }
 
 impl<'a, D: FactoredPomdp, V: BeliefView> SetModel<'a, D, V> {
     /// `model` simulating with the networks of `view`.
     pub fn new(model: &'a BaModel<D>, view: &'a V) -> Self {
-        Self { model, view }
+        Self {
+            model,
+            view,
+            scratch: RefCell::new(ModelScratch::default()),
+        }
     }
 
     /// A uniformly drawn particle of the view.
@@ -98,9 +110,14 @@ impl<D: FactoredPomdp, V: BeliefView> Pomdp for SetModel<'_, D, V> {
         action: Action,
         rng: &mut R,
     ) -> Transition<SetState, FeatureVec> {
-        let step =
-            self.model
-                .step_features(&state.features, action, self.view.nets(state.set), rng);
+        let nets = self.view.nets(state.set);
+        let step = self.model.step_features(
+            &state.features,
+            action,
+            nets,
+            &mut self.scratch.borrow_mut(),
+            rng,
+        );
         Transition {
             state: SetState {
                 features: step.state,
@@ -117,25 +134,30 @@ impl<D: FactoredPomdp, V: BeliefView> Pomdp for SetModel<'_, D, V> {
     }
 }
 
-/// One planning step on `view`: a search seeded by `(run, episode, step, Plan)` with the steps
-/// left of `ctx` as the horizon.
-pub fn plan_on<D: FactoredPomdp, V: BeliefView>(
-    tree: &mut Pomcp<FeatureVec>,
+/// The generator of tree `tree` of the search of `ctx`'s step: tree 0's is the step's planning
+/// generator `(run, episode, step, Plan)`.
+pub fn tree_rng(ctx: &StepContext, tree: usize) -> Pcg64Mcg {
+    let seed = derive_seed(ctx.run_seed, ctx.episode, ctx.step, Purpose::Plan);
+    Pcg64Mcg::seed_from_u64(derive_subseed(seed, tree as u64))
+}
+
+/// One planning step on `view`: a search of `forest`'s trees, tree `t` seeded by
+/// [`tree_rng`]`(ctx, t)`, with the steps left of `ctx` as the horizon.
+pub fn plan_on<D: FactoredPomdp + Sync, V: BeliefView + Sync>(
+    forest: &mut Forest<FeatureVec>,
     model: &BaModel<D>,
     view: &V,
     ctx: &StepContext,
     config: &PomcpConfig,
     clock: &dyn Clock,
 ) -> (Action, SearchStats) {
-    let model = SetModel::new(model, view);
-    let mut rng = rng_for(ctx.run_seed, ctx.episode, ctx.step, Purpose::Plan);
-    let plan = tree.search(
-        &model,
-        |rng: &mut rand_pcg::Pcg64Mcg| model.sample_root(rng),
+    let plan = forest.search(
+        &|_| SetModel::new(model, view),
+        &|model: &SetModel<'_, D, V>, rng: &mut Pcg64Mcg| model.sample_root(rng),
+        &|tree| tree_rng(ctx, tree),
         ctx.steps_left,
         config,
         clock,
-        &mut rng,
     );
     (plan.action, plan.stats)
 }

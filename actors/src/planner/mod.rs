@@ -1,7 +1,8 @@
 //! The planner: POMCP, anytime under a budget, generic over any [`robrl_domains::Pomdp`].
 //!
 //! An outside crate plans on its own problem by implementing `Pomdp` and calling
-//! [`Pomcp::search`] with a root belief sampler; nothing in robrl needs to change:
+//! [`Pomcp::search`] with a root belief sampler; nothing in robrl needs to change. Several trees
+//! on several threads, merged deterministically: [`Forest`].
 //!
 //! ```
 //! use rand::{Rng, SeedableRng};
@@ -45,6 +46,8 @@
 //! assert_eq!(plan.stats.simulations, 4000);
 //! ```
 
+pub mod forest;
 pub mod pomcp;
 
+pub use forest::{Forest, TreeSplit, merge};
 pub use pomcp::{Plan, Pomcp, PomcpConfig, SearchStats, rollout};

@@ -72,6 +72,15 @@ pub struct Plan {
     pub stats: SearchStats,
 }
 
+/// Why a search stopped.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum Stop {
+    /// The simulation budget is spent.
+    Budget,
+    /// The deadline passed.
+    Deadline,
+}
+
 const NONE: u32 = u32::MAX;
 
 #[derive(Clone, Debug)]
@@ -121,7 +130,7 @@ impl<O: Copy + Eq + std::fmt::Debug> Pomcp<O> {
     pub fn search<P, R, F>(
         &mut self,
         model: &P,
-        mut sample_root: F,
+        sample_root: F,
         horizon: usize,
         config: &PomcpConfig,
         clock: &dyn Clock,
@@ -133,6 +142,45 @@ impl<O: Copy + Eq + std::fmt::Debug> Pomcp<O> {
         F: FnMut(&mut R) -> P::State,
     {
         let start = clock.now();
+        let mut plan = self.search_until(
+            model,
+            sample_root,
+            horizon,
+            config.exploration,
+            rng,
+            |done| {
+                if config.max_simulations.is_some_and(|max| done >= max) {
+                    return Some(Stop::Budget);
+                }
+                match config.deadline {
+                    Some(deadline) if clock.now().saturating_sub(start) >= deadline => {
+                        Some(Stop::Deadline)
+                    }
+                    _ => None,
+                }
+            },
+        );
+        plan.stats.elapsed = clock.now().saturating_sub(start);
+        plan
+    }
+
+    /// Runs simulations until `stop`, asked after each with the number run so far, says why to
+    /// stop (at least one simulation always runs). The plan's `elapsed` is left at zero: the
+    /// caller owns the clock.
+    pub(crate) fn search_until<P, R, F>(
+        &mut self,
+        model: &P,
+        mut sample_root: F,
+        horizon: usize,
+        exploration: f64,
+        rng: &mut R,
+        mut stop: impl FnMut(u64) -> Option<Stop>,
+    ) -> Plan
+    where
+        P: Pomdp<Obs = O>,
+        R: Rng + ?Sized,
+        F: FnMut(&mut R) -> P::State,
+    {
         self.num_actions = model.num_actions();
         self.nodes.clear();
         self.actions.clear();
@@ -141,22 +189,13 @@ impl<O: Copy + Eq + std::fmt::Debug> Pomcp<O> {
         let mut stats = SearchStats::default();
         loop {
             let state = sample_root(rng);
-            self.simulate(model, state, root, 0, horizon, config.exploration, rng);
+            self.simulate(model, state, root, 0, horizon, exploration, rng);
             stats.simulations += 1;
-            if config
-                .max_simulations
-                .is_some_and(|max| stats.simulations >= max)
-            {
+            if let Some(why) = stop(stats.simulations) {
+                stats.hit_deadline = why == Stop::Deadline;
                 break;
             }
-            if let Some(deadline) = config.deadline {
-                if clock.now().saturating_sub(start) >= deadline {
-                    stats.hit_deadline = true;
-                    break;
-                }
-            }
         }
-        stats.elapsed = clock.now().saturating_sub(start);
         stats.tree_nodes = self.nodes.len() as u64;
         stats.max_depth = self.max_depth;
         let first = self.nodes[root as usize].first_action as usize;

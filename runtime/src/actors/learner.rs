@@ -190,6 +190,7 @@ impl<D: FactoredPomdp> LearnerActor<D> {
             "episodes": cfg.run.episodes,
             "sims": cfg.planner.sims,
             "exploration": cfg.planner.exploration,
+            "trees": cfg.planner.trees,
             "particles": cfg.learner.particles,
             "seed": cfg.run.seed,
             "deadline_ms": cfg.planner.deadline.as_millis() as u64,

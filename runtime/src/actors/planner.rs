@@ -18,7 +18,7 @@ use std::time::Duration;
 use robrl_actors::agent::StepContext;
 use robrl_actors::learner::prior::PriorEnsemble;
 use robrl_actors::learner::{BaModel, NetSpec, Variant, plan_on};
-use robrl_actors::planner::{Pomcp, PomcpConfig};
+use robrl_actors::planner::{Forest, PomcpConfig, TreeSplit};
 use robrl_domains::{FactoredPomdp, FeatureVec};
 
 use super::belief_arena::RunNets;
@@ -46,7 +46,7 @@ pub struct PlannerActor<D: FactoredPomdp, B> {
     deadline: Duration,
     run: u64,
     seed: u64,
-    tree: Pomcp<FeatureVec>,
+    forest: Forest<FeatureVec>,
     belief: Option<B>,
     pending: Option<PlanRequest>,
     answered: Option<ActionMsg>,
@@ -63,7 +63,7 @@ impl<D: FactoredPomdp, B> std::fmt::Debug for PlannerActor<D, B> {
     }
 }
 
-impl<D: FactoredPomdp, B: BeliefSample> PlannerActor<D, B> {
+impl<D: FactoredPomdp + Sync, B: BeliefSample> PlannerActor<D, B> {
     /// The planner of `setup`'s run on `domain`'s structure (its truth is never read), with
     /// the run's `prior` (for the network shapes and the model).
     pub fn new(setup: &RunSetup, domain: D, prior: &PriorEnsemble) -> Self {
@@ -81,7 +81,7 @@ impl<D: FactoredPomdp, B: BeliefSample> PlannerActor<D, B> {
             deadline: planner.deadline,
             run: setup.run,
             seed: setup.config.run.seed,
-            tree: Pomcp::new(),
+            forest: Forest::new(TreeSplit::trees(planner.trees)),
             belief: None,
             pending: None,
             answered: None,
@@ -133,7 +133,7 @@ impl<D: FactoredPomdp, B: BeliefSample> PlannerActor<D, B> {
         };
         let started = time.now();
         let (action, stats) = plan_on(
-            &mut self.tree,
+            &mut self.forest,
             &self.model,
             &arena,
             &ctx,
@@ -177,7 +177,7 @@ impl<D: FactoredPomdp, B: BeliefSample> PlannerActor<D, B> {
     }
 }
 
-impl<D: FactoredPomdp, B: BeliefSample> ActorCore<B> for PlannerActor<D, B> {
+impl<D: FactoredPomdp + Sync, B: BeliefSample> ActorCore<B> for PlannerActor<D, B> {
     type Job = NoJob;
 
     fn actor(&self) -> Actor {

@@ -36,6 +36,15 @@ pub struct StepTiming {
     pub publish_us: u64,
 }
 
+impl StepTiming {
+    /// The step's time outside planning, microseconds: messaging, controller and world (the
+    /// overhead, which holds the belief hand-off), the journal, the belief update and the arena
+    /// publish.
+    pub fn outside_planning_us(&self) -> u64 {
+        self.overhead_us + self.journal_us + self.update_us + self.publish_us
+    }
+}
+
 /// Medians and maxima over a run's [`StepTiming`]s (what `robrl up` prints at the end).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, serde::Deserialize)]
 pub struct TimingSummary {
@@ -59,6 +68,10 @@ pub struct TimingSummary {
     pub publish_median_ms: f64,
     /// Median journal append with fsync, milliseconds.
     pub journal_median_ms: f64,
+    /// Median per-step time outside planning ([`StepTiming::outside_planning_us`]),
+    /// milliseconds (0 in a summary written before it was kept).
+    #[serde(default)]
+    pub outside_planning_median_ms: f64,
 }
 
 /// The median of `values` (the lower middle of an even count; 0 for none).
@@ -93,6 +106,7 @@ impl TimingSummary {
                 / 1e3,
             publish_median_ms: median(all(|t| t.publish_us)) as f64 / 1e3,
             journal_median_ms: median(all(|t| t.journal_us)) as f64 / 1e3,
+            outside_planning_median_ms: median(all(StepTiming::outside_planning_us)) as f64 / 1e3,
         }
     }
 }
@@ -101,7 +115,7 @@ impl std::fmt::Display for TimingSummary {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         write!(
             f,
-            "{} steps: planning max {:.1} ms ({} stopped at the deadline, {} missed it), overhead outside planning median {:.2} ms, belief hand-off median {:.0} us (max {:.0} us), belief update median {:.1} ms, arena publish median {:.1} ms, journal fsync median {:.2} ms",
+            "{} steps: planning max {:.1} ms ({} stopped at the deadline, {} missed it), overhead outside planning median {:.2} ms, belief hand-off median {:.0} us (max {:.0} us), belief update median {:.1} ms, arena publish median {:.1} ms, journal fsync median {:.2} ms, outside planning median {:.1} ms",
             self.steps,
             self.planning_max_ms,
             self.deadline_stops,
@@ -111,7 +125,8 @@ impl std::fmt::Display for TimingSummary {
             self.handoff_max_us,
             self.update_median_ms,
             self.publish_median_ms,
-            self.journal_median_ms
+            self.journal_median_ms,
+            self.outside_planning_median_ms
         )
     }
 }
@@ -127,6 +142,7 @@ mod tests {
             overhead_us,
             handoff_ns,
             update_us,
+            publish_us: 500,
             hit_deadline: planning_us > 2_000_000,
             ..StepTiming::default()
         };
@@ -143,6 +159,8 @@ mod tests {
         assert_eq!(summary.handoff_max_us, 900.0);
         // Steps without an update (episode ends) do not count.
         assert_eq!(summary.update_median_ms, 5.0);
+        // Overhead + update + publish per step: 8.5, 1.5, 9.5 ms.
+        assert_eq!(summary.outside_planning_median_ms, 8.5);
         assert_eq!(TimingSummary::of(&[]).steps, 0);
     }
 }

@@ -171,7 +171,14 @@ mod tests {
     #[test]
     fn every_belief_key_changes_the_fingerprint_and_is_named() {
         let base = BeliefKeys::of(&config(Overrides::default())).expect("keys");
-        let cases: [(Overrides, &[&str]); 5] = [
+        let cases: [(Overrides, &[&str]); 6] = [
+            (
+                Overrides {
+                    trees: Some(2),
+                    ..Default::default()
+                },
+                &["planner.trees"],
+            ),
             (
                 Overrides {
                     seed: Some(1),
@@ -216,6 +223,22 @@ mod tests {
                 assert!(differing.iter().any(|d| d == key), "{key} in {differing:?}");
             }
         }
+    }
+
+    #[test]
+    fn one_tree_keeps_the_fingerprint_of_a_config_without_the_key() {
+        let base = config(Overrides::default());
+        let one = config(Overrides {
+            trees: Some(1),
+            ..Default::default()
+        });
+        assert_eq!(one.planner.trees, 1);
+        let toml = one.to_toml().expect("toml");
+        assert!(!toml.contains("trees"), "{toml}");
+        assert_eq!(
+            BeliefKeys::of(&one).expect("keys").fingerprint(),
+            BeliefKeys::of(&base).expect("keys").fingerprint()
+        );
     }
 
     #[test]

@@ -25,6 +25,7 @@
 //! | `planner.sims` | unset | POMCP simulations per step; unset: until the deadline | >= 1 |
 //! | `planner.deadline_ms` | `2500` | planning deadline per step | 1..=600000 |
 //! | `planner.exploration` | `300` (otd), `500` (std) | UCB1 exploration constant | > 0, finite |
+//! | `planner.trees` | `1` | root-parallel search trees, each with its share of `planner.sims`, on up to as many threads as cores; merged in a fixed order, so the action does not depend on the threads (1: the one-tree search; written to the resolved config only when not 1, so older journals keep their fingerprint) | 1..=64 |
 //! | `learner.particles` | `1024` | belief particles | >= 1 |
 //! | `learner.attempts` | `32` | belief-update attempt cap, per particle | >= 1 |
 //! | `learner.prior_cache` | `out/priors` | directory of cached prior ensembles | non-empty path |
@@ -226,6 +227,8 @@ pub struct PlannerSettings {
     pub deadline: Duration,
     /// UCB1 exploration constant.
     pub exploration: f64,
+    /// Root-parallel search trees.
+    pub trees: usize,
 }
 
 /// `[learner]`, checked (through [`crate::params::BeliefParams`] and
@@ -359,6 +362,8 @@ pub struct Overrides {
     pub deadline_ms: Option<u64>,
     /// `planner.exploration`.
     pub exploration: Option<f64>,
+    /// `planner.trees`.
+    pub trees: Option<u64>,
     /// `learner.particles`.
     pub particles: Option<u64>,
     /// `learner.prior_cache`.

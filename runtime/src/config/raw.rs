@@ -70,6 +70,10 @@ pub(crate) struct RawPlanner {
     pub deadline_ms: u64,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub exploration: Option<f64>,
+    /// Unset and written only when not 1, so one tree resolves to the config (and the journal
+    /// fingerprint) it had before the key existed.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub trees: Option<u64>,
 }
 
 impl Default for RawPlanner {
@@ -78,6 +82,7 @@ impl Default for RawPlanner {
             sims: None,
             deadline_ms: 2500,
             exploration: None,
+            trees: None,
         }
     }
 }

@@ -96,6 +96,7 @@ impl RawPlanner {
             sims: self.sims,
             deadline_ms: Some(self.deadline_ms),
             exploration: self.exploration,
+            trees: self.trees.unwrap_or(1),
         }
         .check(domain)?;
         Ok(PlannerSettings {
@@ -103,6 +104,7 @@ impl RawPlanner {
             // In range: `checked.deadline` is this value, checked.
             deadline: Duration::from_millis(self.deadline_ms),
             exploration: checked.exploration,
+            trees: checked.trees,
         })
     }
 }
@@ -316,6 +318,7 @@ pub(crate) fn apply(overrides: &Overrides, raw: &mut RawConfig) -> Vec<&'static 
     put("planner.sims", o.sims.is_some());
     put("planner.deadline_ms", o.deadline_ms.is_some());
     put("planner.exploration", o.exploration.is_some());
+    put("planner.trees", o.trees.is_some());
     put("learner.particles", o.particles.is_some());
     put("learner.prior_cache", o.prior_cache.is_some());
     put("world.mode", o.mode.is_some());
@@ -351,6 +354,9 @@ pub(crate) fn apply(overrides: &Overrides, raw: &mut RawConfig) -> Vec<&'static 
     }
     if let Some(v) = o.exploration {
         raw.planner.exploration = Some(v);
+    }
+    if let Some(v) = o.trees {
+        raw.planner.trees = Some(v);
     }
     if let Some(v) = o.particles {
         raw.learner.particles = v;
@@ -413,6 +419,7 @@ pub(crate) fn unchecked(config: &Config) -> RawConfig {
             sims: config.planner.sims,
             deadline_ms: ms(config.planner.deadline),
             exploration: Some(config.planner.exploration),
+            trees: (config.planner.trees != 1).then_some(config.planner.trees as u64),
         },
         learner: RawLearner {
             particles: config.learner.particles as u64,

@@ -12,7 +12,7 @@ use robrl_actors::clock::MonotonicClock;
 use robrl_actors::learner::Variant;
 use robrl_actors::learner::agent::BaAgent;
 use robrl_actors::learner::prior::{PriorEnsemble, expected_header};
-use robrl_actors::planner::PomcpConfig;
+use robrl_actors::planner::{PomcpConfig, TreeSplit};
 use robrl_domains::FactoredPomdp;
 
 use super::spec::{AgentKind, ExperimentSpec};
@@ -129,6 +129,7 @@ pub fn config_json(
         "episodes": spec.episodes,
         "sims": if agent == AgentKind::Random { None } else { spec.planner.sims },
         "exploration": spec.planner.exploration,
+        "trees": learner.then_some(spec.planner.trees),
         "particles": spec.belief.particles,
         "seed": spec.seed,
         "deadline_ms": spec.planner.deadline.map(|d| d.as_millis() as u64),
@@ -137,7 +138,7 @@ pub fn config_json(
     })
 }
 
-fn build_agent<D: FactoredPomdp + 'static>(
+fn build_agent<D: FactoredPomdp + Sync + 'static>(
     spec: &ExperimentSpec,
     world: &D,
     prior_domain: &D,
@@ -158,12 +159,10 @@ fn build_agent<D: FactoredPomdp + 'static>(
             };
             Box::new(PomcpTrueAgent::new(world.clone(), planner, belief))
         }
-        (AgentKind::Learner(_), Some(prior)) => Box::new(BaAgent::new(
-            prior_domain.clone(),
-            prior,
-            planner,
-            spec.belief.clone(),
-        )),
+        (AgentKind::Learner(_), Some(prior)) => Box::new(
+            BaAgent::new(prior_domain.clone(), prior, planner, spec.belief.clone())
+                .with_trees(TreeSplit::trees(spec.planner.trees)),
+        ),
         (AgentKind::Learner(_), None) => {
             unreachable!("a learner's prior is loaded before its runs")
         }

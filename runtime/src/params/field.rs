@@ -27,6 +27,8 @@ pub enum Field {
     DeadlineMs,
     /// `planner.exploration`, `--exploration`.
     Exploration,
+    /// `planner.trees`, `--trees`.
+    Trees,
     /// `learner.particles`, `--particles`.
     Particles,
     /// `learner.attempts`, `--attempts`.
@@ -95,6 +97,7 @@ impl Field {
             Field::Sims => "planner.sims",
             Field::DeadlineMs => "planner.deadline_ms",
             Field::Exploration => "planner.exploration",
+            Field::Trees => "planner.trees",
             Field::Particles => "learner.particles",
             Field::Attempts => "learner.attempts",
             Field::PriorCache => "learner.prior_cache",
@@ -137,6 +140,7 @@ impl Field {
             Field::Sims => "sims",
             Field::DeadlineMs => "deadline-ms",
             Field::Exploration => "exploration",
+            Field::Trees => "trees",
             Field::Particles => "particles",
             Field::Attempts => "attempts",
             Field::OnlineLr => "online-lr",

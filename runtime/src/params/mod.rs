@@ -20,7 +20,7 @@ use std::path::Path;
 pub use episodes::{BadEpisodes, Episodes};
 pub use field::Field;
 pub use sets::{
-    BeliefParams, CheckedRun, DEFAULT_TOOLS, MAX_DEADLINE_MS, MAX_EPISODES, MAX_HIDDEN,
+    BeliefParams, CheckedRun, DEFAULT_TOOLS, MAX_DEADLINE_MS, MAX_EPISODES, MAX_HIDDEN, MAX_TREES,
     PlannerParams, PlannerSettings, PriorParams, RunParams, check_world, resolve_truth,
 };
 

@@ -17,6 +17,9 @@ pub const MAX_EPISODES: u64 = 10_000;
 /// The number of tools of an OTD task unless told otherwise (`run.tools`, `--tools`).
 pub const DEFAULT_TOOLS: u64 = 3;
 
+/// The most root-parallel search trees per step.
+pub const MAX_TREES: u64 = 64;
+
 /// The widest hidden layer of the networks.
 pub const MAX_HIDDEN: u64 = 4096;
 
@@ -29,6 +32,8 @@ pub struct PlannerParams {
     pub deadline_ms: Option<u64>,
     /// UCB1 exploration constant; `None`: the domain's.
     pub exploration: Option<f64>,
+    /// Root-parallel search trees, each with its share of the simulations.
+    pub trees: u64,
 }
 
 /// The planner's settings, checked.
@@ -40,6 +45,8 @@ pub struct PlannerSettings {
     pub deadline: Option<Duration>,
     /// UCB1 exploration constant (> 0, finite).
     pub exploration: f64,
+    /// Root-parallel search trees (1..=64; 1: the one-tree search).
+    pub trees: usize,
 }
 
 impl PlannerParams {
@@ -58,10 +65,12 @@ impl PlannerParams {
             self.exploration
                 .unwrap_or_else(|| domain.default_exploration()),
         )?;
+        let trees = within(Field::Trees, self.trees, 1, MAX_TREES)? as usize;
         Ok(PlannerSettings {
             sims,
             deadline,
             exploration,
+            trees,
         })
     }
 }

@@ -15,6 +15,7 @@ fn every_field_has_a_key_or_a_flag() {
         Sims,
         DeadlineMs,
         Exploration,
+        Trees,
         Particles,
         Attempts,
         OnlineLr,
@@ -57,6 +58,7 @@ fn the_planner_ranges() {
         sims: Some(8),
         deadline_ms: Some(MAX_DEADLINE_MS),
         exploration: None,
+        trees: 2,
     };
     let checked = ok.check(DomainKind::Std).expect("valid");
     assert_eq!(checked.exploration, DomainKind::Std.default_exploration());
@@ -77,11 +79,21 @@ fn the_planner_ranges() {
     assert_eq!(e.field, Field::Sims);
     let e = PlannerParams {
         exploration: Some(f64::NAN),
-        ..ok
+        ..ok.clone()
     }
     .check(DomainKind::Otd)
     .unwrap_err();
     assert_eq!(e.field, Field::Exploration);
+    assert_eq!(ok.check(DomainKind::Otd).expect("valid").trees, 2);
+    for trees in [0, MAX_TREES + 1] {
+        let e = PlannerParams {
+            trees,
+            ..ok.clone()
+        }
+        .check(DomainKind::Otd)
+        .unwrap_err();
+        assert_eq!(e.field, Field::Trees, "{trees}");
+    }
 }
 
 #[test]

@@ -5,28 +5,40 @@ use rand::{Rng, RngCore};
 
 /// Inputs beyond this magnitude give `tanh(x) = +-1` to f32 precision; the rational
 /// approximation is clamped here.
-const TANH_CLAMP: f32 = 7.998_811_7;
+pub(super) const TANH_CLAMP: f32 = 7.998_811_7;
+/// Numerator coefficients of [`tanh`] (odd polynomial in `x`, Horner in `x^2`, highest first).
+pub(super) const TANH_P: [f32; 7] = [
+    -2.760_768_5e-16,
+    2.000_188e-13,
+    -8.604_672e-11,
+    5.122_297e-8,
+    1.485_722_4e-5,
+    6.372_619_3e-4,
+    4.893_524_6e-3,
+];
+/// Denominator coefficients of [`tanh`] (even polynomial, Horner in `x^2`, highest first).
+pub(super) const TANH_Q: [f32; 4] = [1.198_258_4e-6, 1.185_347e-4, 2.268_434_6e-3, 4.893_525e-3];
+/// Below this magnitude [`tanh`] returns its (clamped) argument.
+pub(super) const TANH_SMALL: f32 = 4e-4;
 
 /// `tanh` via a [13/6] odd rational approximation (the coefficients of Eigen's
 /// `generic_fast_tanh_float`), max absolute error < 1e-6 on all of `f32`. Pure arithmetic in a
-/// fixed order: bitwise reproducible everywhere. NaN propagates.
+/// fixed order: bitwise reproducible everywhere. NaN propagates. The SIMD paths
+/// ([`super::simd`]) evaluate exactly these steps per lane.
 #[inline(always)]
 pub(super) fn tanh(x: f32) -> f32 {
     let xc = x.clamp(-TANH_CLAMP, TANH_CLAMP);
     let x2 = xc * xc;
-    let mut p = -2.760_768_5e-16_f32;
-    p = p * x2 + 2.000_188e-13;
-    p = p * x2 + -8.604_672e-11;
-    p = p * x2 + 5.122_297e-8;
-    p = p * x2 + 1.485_722_4e-5;
-    p = p * x2 + 6.372_619_3e-4;
-    p = p * x2 + 4.893_524_6e-3;
+    let mut p = TANH_P[0];
+    for c in &TANH_P[1..] {
+        p = p * x2 + c;
+    }
     p *= xc;
-    let mut q = 1.198_258_4e-6_f32;
-    q = q * x2 + 1.185_347e-4;
-    q = q * x2 + 2.268_434_6e-3;
-    q = q * x2 + 4.893_525e-3;
-    if xc.abs() < 4e-4 { xc } else { p / q }
+    let mut q = TANH_Q[0];
+    for c in &TANH_Q[1..] {
+        q = q * x2 + c;
+    }
+    if xc.abs() < TANH_SMALL { xc } else { p / q }
 }
 
 /// `v[i] = tanh(v[i])`.

@@ -2,18 +2,19 @@
 
 use rand::Rng;
 
-use super::kernels::{
-    axpy, axpy_into, cross_entropy_in_place, dot, draw_keep, gemv_acc, tanh_in_place,
-};
+use super::kernels::{axpy, axpy_into, cross_entropy_in_place, dot, draw_keep};
+use super::simd::Kernel;
 use super::{LayerLayout, MlpShape};
 
 pub(super) use super::kernels::sample_heads;
 
-/// Reusable buffers for single-sample passes. Any `Scratch` works with any shape (it resizes
-/// itself on the first use with a new shape); once sized, forward, sampling and SGD steps do
-/// not allocate.
-#[derive(Clone, Debug, Default)]
+/// Reusable buffers for single-sample passes, and the [`Kernel`] they run with. Any `Scratch`
+/// works with any shape (it resizes itself on the first use with a new shape); once sized,
+/// forward, sampling and SGD steps do not allocate. Every kernel gives bitwise the same results.
+#[derive(Clone, Debug)]
 pub struct Scratch {
+    /// The kernel path of every pass run with this scratch.
+    pub(super) kernel: Kernel,
     /// First hidden layer after tanh, before dropout.
     pub(super) a1: Vec<f32>,
     /// Dropout keep factors (`0` or `1/(1-p)`).
@@ -33,12 +34,48 @@ pub struct Scratch {
     pub(super) g1: Vec<f32>,
 }
 
+impl Default for Scratch {
+    /// Empty buffers and [`Kernel::selected`].
+    ///
+    /// # Panics
+    /// As [`Kernel::selected`], on a bad `ROBRL_KERNEL` value.
+    fn default() -> Self {
+        Self::with_kernel(Kernel::selected())
+    }
+}
+
 impl Scratch {
-    /// Buffers sized for `shape`.
+    /// Buffers sized for `shape`, with [`Kernel::selected`].
+    ///
+    /// # Panics
+    /// As [`Kernel::selected`], on a bad `ROBRL_KERNEL` value.
     pub fn new(shape: &MlpShape) -> Self {
         let mut s = Self::default();
         s.prepare(shape.hidden, shape.output());
         s
+    }
+
+    /// Empty buffers that run with `kernel` (they size themselves on first use).
+    pub fn with_kernel(kernel: Kernel) -> Self {
+        Self {
+            kernel,
+            a1: Vec::new(),
+            keep: Vec::new(),
+            d1: Vec::new(),
+            a2: Vec::new(),
+            a3: Vec::new(),
+            logits: Vec::new(),
+            probs: Vec::new(),
+            g4: Vec::new(),
+            g3: Vec::new(),
+            g2: Vec::new(),
+            g1: Vec::new(),
+        }
+    }
+
+    /// The kernel this scratch runs with.
+    pub fn kernel(&self) -> Kernel {
+        self.kernel
     }
 
     /// Logits of the last forward pass.
@@ -69,11 +106,11 @@ impl Scratch {
     }
 }
 
-/// `y = b + W x` for one layer.
+/// `y = b + W x` for one layer, then `tanh` if `tanh`.
 #[inline]
-fn affine(y: &mut [f32], params: &[f32], l: LayerLayout, x: &[f32]) {
-    y.copy_from_slice(&params[l.bias_range()]);
-    gemv_acc(y, &params[l.weight_range()], x);
+fn affine(kernel: Kernel, y: &mut [f32], params: &[f32], l: LayerLayout, x: &[f32], tanh: bool) {
+    let (w, b) = (&params[l.weight_range()], &params[l.bias_range()]);
+    kernel.affine(y, b, w, x, tanh);
 }
 
 /// Panics unless `targets` has one in-range class per head.
@@ -102,17 +139,15 @@ pub(super) fn forward<R: Rng + ?Sized>(
     assert_eq!(x.len(), shape.input, "x.len() != shape.input");
     s.prepare(shape.hidden, shape.output());
     let [l1, l2, l3, l4] = shape.layout().layers;
-    affine(&mut s.a1, params, l1, x);
-    tanh_in_place(&mut s.a1);
+    let k = s.kernel;
+    affine(k, &mut s.a1, params, l1, x, true);
     draw_keep(&mut s.keep, shape.dropout, rng);
     for ((d, a), k) in s.d1.iter_mut().zip(&s.a1).zip(&s.keep) {
         *d = a * k;
     }
-    affine(&mut s.a2, params, l2, &s.d1);
-    tanh_in_place(&mut s.a2);
-    affine(&mut s.a3, params, l3, &s.a2);
-    tanh_in_place(&mut s.a3);
-    affine(&mut s.logits, params, l4, &s.a3);
+    affine(k, &mut s.a2, params, l2, &s.d1, true);
+    affine(k, &mut s.a3, params, l3, &s.a2, true);
+    affine(k, &mut s.logits, params, l4, &s.a3, false);
 }
 
 /// Sum over heads of `ln softmax[target]` for the logits of the last forward pass.
