@@ -1,6 +1,7 @@
 //! Every kernel path this CPU has gives bitwise the scalar path's results: on raw layers
 //! (random shapes, widths that are not multiples of 8 or 16, zero and non-finite inputs, huge
-//! magnitudes) and on whole networks (forward, sampling, log-probabilities, SGD steps, RNG use).
+//! magnitudes), on the backward kernels (dots, axpy) and on whole networks (forward, sampling,
+//! log-probabilities, SGD steps in place and into another buffer, gradients, RNG use).
 
 use rand::{Rng, RngCore, SeedableRng};
 use rand_pcg::Pcg64Mcg;
@@ -121,6 +122,54 @@ fn layers_are_bitwise_identical_on_every_path() {
 }
 
 #[test]
+fn backward_kernels_are_bitwise_identical_on_every_path() {
+    let mut r = rng(3);
+    let mut shapes = vec![
+        (128, 128),
+        (10, 128),
+        (128, 10),
+        (1, 1),
+        (0, 3),
+        (3, 0),
+        (8, 8),
+    ];
+    shapes.extend((0..200).map(|_| (r.random_range(1..300), r.random_range(1..40))));
+    for (case, &(rows, cols)) in shapes.iter().enumerate() {
+        let rate = [0.0, 0.05, 0.3][case % 3];
+        let w: Vec<f32> = (0..rows * cols).map(|_| nasty(&mut r, rate)).collect();
+        let v: Vec<f32> = (0..rows).map(|_| nasty(&mut r, rate)).collect();
+        let s: Vec<f32> = (0..rows).map(|_| nasty(&mut r, rate)).collect();
+        let a = nasty(&mut r, rate);
+        let run = |kernel: Kernel| {
+            let mut dots = vec![f32::NAN; cols];
+            kernel.dot_columns(&mut dots, &w, &v);
+            let mut y = s.clone();
+            kernel.axpy(&mut y, a, &v);
+            let mut into = vec![f32::NAN; rows];
+            kernel.axpy_into(&mut into, &s, a, &v);
+            let input = &w[..cols.min(w.len())];
+            let mut updated = vec![1.5; rows * input.len()];
+            let first = rows.min(updated.len());
+            updated[..first].fill(-0.0);
+            let mut updated_into = vec![f32::NAN; updated.len()];
+            kernel.rank1_into(&mut updated_into, &updated, a, input, &v);
+            kernel.rank1(&mut updated, a, input, &v);
+            let rank1 = (bits(&updated), bits(&updated_into));
+            (bits(&dots), bits(&y), bits(&into), rank1)
+        };
+        let want = run(Kernel::scalar());
+        assert_eq!(want.3.0, want.3.1, "rank1_into is a copy, then rank1");
+        let direct: Vec<u32> = (0..cols)
+            .map(|c| canonical(kernels::dot(&w[c * rows..(c + 1) * rows], &v)))
+            .collect();
+        assert_eq!(want.0, direct, "{rows}x{cols}");
+        for kernel in others() {
+            assert_eq!(run(kernel), want, "{kernel:?}, {rows}x{cols}");
+        }
+    }
+}
+
+#[test]
 fn tanh_is_bitwise_identical_on_every_path_for_special_values() {
     let mut special = vec![
         0.0,
@@ -170,6 +219,7 @@ struct Outcome {
     log_prob: u32,
     losses: Vec<u32>,
     params: Vec<u32>,
+    stepped_into: Vec<u32>,
     grad: Vec<u32>,
     rng_after: u64,
 }
@@ -204,6 +254,9 @@ fn run_network(kernel: Kernel, shape: &MlpShape, seed: u64, huge: bool) -> Outco
         .iter()
         .map(|x| canonical(net.sgd_step(x, &targets, 0.05, &mut r, &mut s)))
         .collect();
+    let mut stepped_into = vec![f32::NAN; net.params().len()];
+    net.as_ref()
+        .sgd_step_into(&xs[4], &targets, 0.05, &mut r, &mut s, &mut stepped_into);
     let mut grad = vec![0.0; net.params().len()];
     net.as_ref()
         .accumulate_grad(&xs[3], &targets, 0.5, &mut r, &mut s, &mut grad);
@@ -213,6 +266,7 @@ fn run_network(kernel: Kernel, shape: &MlpShape, seed: u64, huge: bool) -> Outco
         log_prob,
         losses,
         params: bits(net.params()),
+        stepped_into: bits(&stepped_into),
         grad: bits(&grad),
         rng_after: r.next_u64(),
     }

@@ -34,7 +34,7 @@ pub enum KernelPath {
     Scalar,
     /// 256-bit AVX2 kernels (16 registers: 64-row blocks).
     Avx2,
-    /// 512-bit AVX-512F kernels (128-row blocks, masked tails).
+    /// 512-bit AVX-512F kernels (128-row blocks, masked tails; the dot product is AVX2's).
     Avx512,
 }
 
@@ -58,7 +58,12 @@ impl KernelPath {
             #[cfg(target_arch = "x86_64")]
             KernelPath::Avx2 => std::arch::is_x86_feature_detected!("avx2"),
             #[cfg(target_arch = "x86_64")]
-            KernelPath::Avx512 => std::arch::is_x86_feature_detected!("avx512f"),
+            KernelPath::Avx512 => {
+                // The AVX-512 path reuses the AVX2 dot product (its 8 partial sums fix the
+                // width), so it needs both.
+                std::arch::is_x86_feature_detected!("avx512f")
+                    && std::arch::is_x86_feature_detected!("avx2")
+            }
             #[cfg(not(target_arch = "x86_64"))]
             KernelPath::Avx2 | KernelPath::Avx512 => false,
         }
@@ -192,6 +197,161 @@ impl Kernel {
             // SAFETY: a `Kernel` of this path exists only if the CPU has AVX-512F.
             #[cfg(target_arch = "x86_64")]
             KernelPath::Avx512 => unsafe { avx512::affine(y, bias, w, x, tanh) },
+            #[cfg(not(target_arch = "x86_64"))]
+            KernelPath::Avx2 | KernelPath::Avx512 => unreachable!("no SIMD kernels here"),
+        }
+    }
+
+    /// `out[c] = dot(W[.., c], v)` for every column of `W` (column-major `v.len() x
+    /// out.len()`), each exactly [`kernels::dot`].
+    ///
+    /// # Panics
+    /// If `w.len() != v.len() * out.len()`.
+    #[inline]
+    #[allow(unsafe_code)]
+    pub(super) fn dot_columns(self, out: &mut [f32], w: &[f32], v: &[f32]) {
+        assert_eq!(
+            w.len(),
+            v.len() * out.len(),
+            "dot_columns: w.len() != rows * cols"
+        );
+        if v.is_empty() {
+            out.fill(0.0);
+            return;
+        }
+        match self.0 {
+            KernelPath::Scalar => {
+                for (o, col) in out.iter_mut().zip(w.chunks_exact(v.len())) {
+                    *o = kernels::dot(col, v);
+                }
+            }
+            // SAFETY: a `Kernel` of either path exists only if the CPU has AVX2.
+            #[cfg(target_arch = "x86_64")]
+            KernelPath::Avx2 | KernelPath::Avx512 => unsafe { avx2::dot_columns(out, w, v) },
+            #[cfg(not(target_arch = "x86_64"))]
+            KernelPath::Avx2 | KernelPath::Avx512 => unreachable!("no SIMD kernels here"),
+        }
+    }
+
+    /// `y[i] += a * x[i]`, as [`kernels::axpy`].
+    ///
+    /// # Panics
+    /// If `x.len() != y.len()`.
+    #[inline]
+    #[allow(unsafe_code)]
+    pub(super) fn axpy(self, y: &mut [f32], a: f32, x: &[f32]) {
+        assert_eq!(x.len(), y.len(), "axpy: x.len() != y.len()");
+        match self.0 {
+            KernelPath::Scalar => kernels::axpy(y, a, x),
+            // SAFETY: a `Kernel` of this path exists only if the CPU has AVX2.
+            #[cfg(target_arch = "x86_64")]
+            KernelPath::Avx2 => unsafe { avx2::axpy(y, a, x) },
+            // SAFETY: a `Kernel` of this path exists only if the CPU has AVX-512F.
+            #[cfg(target_arch = "x86_64")]
+            KernelPath::Avx512 => unsafe { avx512::axpy(y, a, x) },
+            #[cfg(not(target_arch = "x86_64"))]
+            KernelPath::Avx2 | KernelPath::Avx512 => unreachable!("no SIMD kernels here"),
+        }
+    }
+
+    /// `y[i] = s[i] + a * x[i]`, as [`kernels::axpy_into`].
+    ///
+    /// # Panics
+    /// If `s.len()` or `x.len()` differ from `y.len()`.
+    #[inline]
+    #[allow(unsafe_code)]
+    pub(super) fn axpy_into(self, y: &mut [f32], s: &[f32], a: f32, x: &[f32]) {
+        assert_eq!(s.len(), y.len(), "axpy_into: s.len() != y.len()");
+        assert_eq!(x.len(), y.len(), "axpy_into: x.len() != y.len()");
+        match self.0 {
+            KernelPath::Scalar => kernels::axpy_into(y, s, a, x),
+            // SAFETY: a `Kernel` of this path exists only if the CPU has AVX2.
+            #[cfg(target_arch = "x86_64")]
+            KernelPath::Avx2 => unsafe { avx2::axpy_into(y, s, a, x) },
+            // SAFETY: a `Kernel` of this path exists only if the CPU has AVX-512F.
+            #[cfg(target_arch = "x86_64")]
+            KernelPath::Avx512 => unsafe { avx512::axpy_into(y, s, a, x) },
+            #[cfg(not(target_arch = "x86_64"))]
+            KernelPath::Avx2 | KernelPath::Avx512 => unreachable!("no SIMD kernels here"),
+        }
+    }
+
+    /// `W += alpha * g input^T` (column-major `g.len() x input.len()`): [`Kernel::axpy`] with
+    /// `alpha * input[c]` on every column whose input is not zero, as the scalar update does.
+    ///
+    /// # Panics
+    /// If `w.len() != g.len() * input.len()`.
+    #[inline]
+    #[allow(unsafe_code)]
+    pub(super) fn rank1(self, w: &mut [f32], alpha: f32, input: &[f32], g: &[f32]) {
+        assert_eq!(
+            w.len(),
+            g.len() * input.len(),
+            "rank1: w.len() != rows * cols"
+        );
+        if g.is_empty() {
+            return;
+        }
+        match self.0 {
+            KernelPath::Scalar => {
+                for (col, &xc) in w.chunks_exact_mut(g.len()).zip(input) {
+                    if xc != 0.0 {
+                        kernels::axpy(col, alpha * xc, g);
+                    }
+                }
+            }
+            // SAFETY: a `Kernel` of this path exists only if the CPU has AVX2.
+            #[cfg(target_arch = "x86_64")]
+            KernelPath::Avx2 => unsafe { avx2::rank1(w, alpha, input, g) },
+            // SAFETY: a `Kernel` of this path exists only if the CPU has AVX-512F.
+            #[cfg(target_arch = "x86_64")]
+            KernelPath::Avx512 => unsafe { avx512::rank1(w, alpha, input, g) },
+            #[cfg(not(target_arch = "x86_64"))]
+            KernelPath::Avx2 | KernelPath::Avx512 => unreachable!("no SIMD kernels here"),
+        }
+    }
+
+    /// `dst = src + alpha * g input^T`, every element written once: bitwise a copy of `src`
+    /// followed by [`Kernel::rank1`].
+    ///
+    /// # Panics
+    /// If `dst.len()` or `src.len()` differ from `g.len() * input.len()`.
+    #[inline]
+    #[allow(unsafe_code)]
+    pub(super) fn rank1_into(
+        self,
+        dst: &mut [f32],
+        src: &[f32],
+        alpha: f32,
+        input: &[f32],
+        g: &[f32],
+    ) {
+        assert_eq!(
+            dst.len(),
+            g.len() * input.len(),
+            "rank1_into: dst.len() != rows * cols"
+        );
+        assert_eq!(src.len(), dst.len(), "rank1_into: src.len() != dst.len()");
+        if g.is_empty() {
+            return;
+        }
+        match self.0 {
+            KernelPath::Scalar => {
+                let cols = dst.chunks_exact_mut(g.len()).zip(src.chunks_exact(g.len()));
+                for ((col, scol), &xc) in cols.zip(input) {
+                    if xc == 0.0 {
+                        col.copy_from_slice(scol);
+                    } else {
+                        kernels::axpy_into(col, scol, alpha * xc, g);
+                    }
+                }
+            }
+            // SAFETY: a `Kernel` of this path exists only if the CPU has AVX2.
+            #[cfg(target_arch = "x86_64")]
+            KernelPath::Avx2 => unsafe { avx2::rank1_into(dst, src, alpha, input, g) },
+            // SAFETY: a `Kernel` of this path exists only if the CPU has AVX-512F.
+            #[cfg(target_arch = "x86_64")]
+            KernelPath::Avx512 => unsafe { avx512::rank1_into(dst, src, alpha, input, g) },
             #[cfg(not(target_arch = "x86_64"))]
             KernelPath::Avx2 | KernelPath::Avx512 => unreachable!("no SIMD kernels here"),
         }

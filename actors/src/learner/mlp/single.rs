@@ -2,7 +2,7 @@
 
 use rand::Rng;
 
-use super::kernels::{axpy, axpy_into, cross_entropy_in_place, dot, draw_keep};
+use super::kernels::{cross_entropy_in_place, draw_keep};
 use super::simd::Kernel;
 use super::{LayerLayout, MlpShape};
 
@@ -171,20 +171,22 @@ pub(super) fn forward_backward<R: Rng + ?Sized>(
     s.g4.copy_from_slice(&s.logits);
     let loss = cross_entropy_in_place(&shape.heads, &mut s.g4, targets, 1.0);
     let [_, l2, l3, l4] = shape.layout().layers;
-    let w4 = params[l4.weight_range()].chunks_exact(l4.fan_out);
-    for ((g, a), col) in s.g3.iter_mut().zip(&s.a3).zip(w4) {
-        *g = dot(col, &s.g4) * (1.0 - a * a);
+    let k = s.kernel;
+    k.dot_columns(&mut s.g3, &params[l4.weight_range()], &s.g4);
+    for (g, a) in s.g3.iter_mut().zip(&s.a3) {
+        *g *= 1.0 - a * a;
     }
-    let w3 = params[l3.weight_range()].chunks_exact(l3.fan_out);
-    for ((g, a), col) in s.g2.iter_mut().zip(&s.a2).zip(w3) {
-        *g = dot(col, &s.g3) * (1.0 - a * a);
+    k.dot_columns(&mut s.g2, &params[l3.weight_range()], &s.g3);
+    for (g, a) in s.g2.iter_mut().zip(&s.a2) {
+        *g *= 1.0 - a * a;
     }
-    let w2 = params[l2.weight_range()].chunks_exact(l2.fan_out);
-    for ((g, (a, k)), col) in s.g1.iter_mut().zip(s.a1.iter().zip(&s.keep)).zip(w2) {
-        *g = if *k == 0.0 {
+    // The dots of dropped units are computed too (no side effects) and replaced by 0.
+    k.dot_columns(&mut s.g1, &params[l2.weight_range()], &s.g2);
+    for (g, (a, keep)) in s.g1.iter_mut().zip(s.a1.iter().zip(&s.keep)) {
+        *g = if *keep == 0.0 {
             0.0
         } else {
-            dot(col, &s.g2) * (k * (1.0 - a * a))
+            *g * (keep * (1.0 - a * a))
         };
     }
     loss
@@ -192,35 +194,29 @@ pub(super) fn forward_backward<R: Rng + ?Sized>(
 
 /// `dst[W] += alpha * g input^T`, `dst[b] += alpha * g` for one layer.
 #[inline]
-fn outer(dst: &mut [f32], l: LayerLayout, alpha: f32, input: &[f32], g: &[f32]) {
+fn outer(k: Kernel, dst: &mut [f32], l: LayerLayout, alpha: f32, input: &[f32], g: &[f32]) {
     let (w, b) = dst[l.weight..l.end()].split_at_mut(l.bias - l.weight);
-    for (col, &xc) in w.chunks_exact_mut(l.fan_out).zip(input) {
-        if xc != 0.0 {
-            axpy(col, alpha * xc, g);
-        }
-    }
-    axpy(b, alpha, g);
+    k.rank1(w, alpha, input, g);
+    k.axpy(b, alpha, g);
 }
 
 /// `dst[W] = src[W] + alpha * g input^T`, `dst[b] = src[b] + alpha * g` for one layer: every
 /// element of `dst` in the layer written once, with exactly the arithmetic of [`outer`] applied to
 /// a copy of `src` (columns with a zero input are copied unchanged).
 #[inline]
-fn outer_into(src: &[f32], dst: &mut [f32], l: LayerLayout, alpha: f32, input: &[f32], g: &[f32]) {
+fn outer_into(
+    k: Kernel,
+    src: &[f32],
+    dst: &mut [f32],
+    l: LayerLayout,
+    alpha: f32,
+    input: &[f32],
+    g: &[f32],
+) {
     let (w, b) = dst[l.weight..l.end()].split_at_mut(l.bias - l.weight);
     let (sw, sb) = src[l.weight..l.end()].split_at(l.bias - l.weight);
-    for ((col, scol), &xc) in w
-        .chunks_exact_mut(l.fan_out)
-        .zip(sw.chunks_exact(l.fan_out))
-        .zip(input)
-    {
-        if xc == 0.0 {
-            col.copy_from_slice(scol);
-        } else {
-            axpy_into(col, scol, alpha * xc, g);
-        }
-    }
-    axpy_into(b, sb, alpha, g);
+    k.rank1_into(w, sw, alpha, input, g);
+    k.axpy_into(b, sb, alpha, g);
 }
 
 /// `dst = src + alpha * gradient` of the last `forward_backward` (flat layout), every element
@@ -234,18 +230,18 @@ pub(super) fn apply_into(
     s: &Scratch,
 ) {
     let [l1, l2, l3, l4] = shape.layout().layers;
-    outer_into(src, dst, l4, alpha, &s.a3, &s.g4);
-    outer_into(src, dst, l3, alpha, &s.a2, &s.g3);
-    outer_into(src, dst, l2, alpha, &s.d1, &s.g2);
-    outer_into(src, dst, l1, alpha, x, &s.g1);
+    outer_into(s.kernel, src, dst, l4, alpha, &s.a3, &s.g4);
+    outer_into(s.kernel, src, dst, l3, alpha, &s.a2, &s.g3);
+    outer_into(s.kernel, src, dst, l2, alpha, &s.d1, &s.g2);
+    outer_into(s.kernel, src, dst, l1, alpha, x, &s.g1);
 }
 
 /// `dst += alpha * gradient` of the last `forward_backward` (flat layout). `dst` may be the
 /// parameters themselves (SGD with `alpha = -lr`): the deltas were computed beforehand.
 pub(super) fn apply(shape: &MlpShape, dst: &mut [f32], alpha: f32, x: &[f32], s: &Scratch) {
     let [l1, l2, l3, l4] = shape.layout().layers;
-    outer(dst, l4, alpha, &s.a3, &s.g4);
-    outer(dst, l3, alpha, &s.a2, &s.g3);
-    outer(dst, l2, alpha, &s.d1, &s.g2);
-    outer(dst, l1, alpha, x, &s.g1);
+    outer(s.kernel, dst, l4, alpha, &s.a3, &s.g4);
+    outer(s.kernel, dst, l3, alpha, &s.a2, &s.g3);
+    outer(s.kernel, dst, l2, alpha, &s.d1, &s.g2);
+    outer(s.kernel, dst, l1, alpha, x, &s.g1);
 }

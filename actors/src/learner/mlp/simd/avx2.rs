@@ -17,6 +17,8 @@ use super::super::kernels::{TANH_CLAMP, TANH_P, TANH_Q, TANH_SMALL};
 const LANES: usize = 8;
 /// Registers of row accumulators per block.
 const BLOCK: usize = 8;
+/// How many columns ahead the full blocks prefetch their weights into L1.
+const PREFETCH_COLUMNS: usize = 16;
 
 /// `y = bias + W x` (columns with `x[c] == 0` skipped), then `tanh` if `tanh`. The caller
 /// checks `bias.len() == y.len()` and `w.len() == y.len() * x.len()`.
@@ -56,6 +58,14 @@ fn block<const N: usize>(y: &mut [f32], bias: &[f32], w: &[f32], x: &[f32], r0: 
     let mut acc: [__m256; N] =
         std::array::from_fn(|i| unsafe { _mm256_loadu_ps(b.as_ptr().add(i * LANES)) });
     for (col, &xc) in w.chunks_exact(rows).zip(x) {
+        if N == BLOCK {
+            // A prefetch is only a hint (it never faults): see the AVX-512 kernel. One line
+            // per two registers.
+            let ahead = col.as_ptr().wrapping_add(PREFETCH_COLUMNS * rows + r0);
+            for i in (0..N).step_by(2) {
+                _mm_prefetch::<_MM_HINT_T0>(ahead.wrapping_add(i * LANES).cast());
+            }
+        }
         if xc != 0.0 {
             let xv = _mm256_set1_ps(xc);
             let wc = &col[span.clone()];
@@ -134,4 +144,126 @@ fn tanh8(x: __m256) -> __m256 {
     let abs = _mm256_andnot_ps(_mm256_set1_ps(-0.0), xc);
     let small = _mm256_cmp_ps::<_CMP_LT_OQ>(abs, _mm256_set1_ps(TANH_SMALL));
     _mm256_blendv_ps(_mm256_div_ps(p, q), xc, small)
+}
+
+/// `out[c] = dot(W[.., c], v)` for every column of `W` (column-major `v.len() x out.len()`),
+/// each dot exactly [`super::super::kernels::dot`]: 8 interleaved partial sums (one register),
+/// reduced in the same order, then the tail serially. Eight columns run at once to hide the
+/// add latency. The AVX-512 path uses this too: the 8-sum order fixes the register width.
+#[target_feature(enable = "avx2")]
+pub(super) fn dot_columns(out: &mut [f32], w: &[f32], v: &[f32]) {
+    let rows = v.len();
+    for (o, wg) in out.chunks_mut(BLOCK).zip(w.chunks(BLOCK * rows)) {
+        if o.len() == BLOCK {
+            dot_group::<BLOCK>(o, wg, v);
+        } else {
+            for (oc, col) in o.iter_mut().zip(wg.chunks_exact(rows)) {
+                dot_group::<1>(std::slice::from_mut(oc), col, v);
+            }
+        }
+    }
+}
+
+/// [`dot_columns`] of exactly `N` columns.
+#[inline]
+#[target_feature(enable = "avx2")]
+fn dot_group<const N: usize>(out: &mut [f32], w: &[f32], v: &[f32]) {
+    let rows = v.len();
+    let whole = rows / LANES * LANES;
+    debug_assert_eq!(w.len(), N * rows);
+    let mut acc = [_mm256_setzero_ps(); N];
+    for i in (0..whole).step_by(LANES) {
+        // SAFETY: i + 8 <= whole <= rows = v.len().
+        let vv = unsafe { _mm256_loadu_ps(v.as_ptr().add(i)) };
+        for (j, a) in acc.iter_mut().enumerate() {
+            // SAFETY: column j is w[j * rows .. (j + 1) * rows] (w holds N columns) and
+            // i + 8 <= rows.
+            let wv = unsafe { _mm256_loadu_ps(w.as_ptr().add(j * rows + i)) };
+            *a = _mm256_add_ps(*a, _mm256_mul_ps(wv, vv));
+        }
+    }
+    for ((o, a), col) in out.iter_mut().zip(acc).zip(w.chunks_exact(rows)) {
+        // ((s0 + s4) + (s1 + s5)) + ((s2 + s6) + (s3 + s7)), as the scalar dot.
+        let s = _mm_add_ps(_mm256_castps256_ps128(a), _mm256_extractf128_ps::<1>(a));
+        let t = _mm_add_ps(s, _mm_movehdup_ps(s));
+        let mut sum = _mm_cvtss_f32(_mm_add_ss(t, _mm_movehl_ps(t, t)));
+        for (u, x) in col[whole..].iter().zip(&v[whole..]) {
+            sum += u * x;
+        }
+        *o = sum;
+    }
+}
+
+/// `W += alpha * g input^T` for `W` column-major `g.len() x input.len()`: every column with
+/// `input[c] != 0` gets [`axpy`] with `a = alpha * input[c]` (computed as the scalar code
+/// does), in one call for the whole layer. The caller checks the lengths.
+#[target_feature(enable = "avx2")]
+pub(super) fn rank1(w: &mut [f32], alpha: f32, input: &[f32], g: &[f32]) {
+    for (col, &xc) in w.chunks_exact_mut(g.len()).zip(input) {
+        if xc != 0.0 {
+            axpy(col, alpha * xc, g);
+        }
+    }
+}
+
+/// `dst = src + alpha * g input^T` (column-major `g.len() x input.len()`), every element
+/// written once: columns with `input[c] == 0` copied, the others [`axpy_into`] with
+/// `a = alpha * input[c]`. The caller checks the lengths.
+#[target_feature(enable = "avx2")]
+pub(super) fn rank1_into(dst: &mut [f32], src: &[f32], alpha: f32, input: &[f32], g: &[f32]) {
+    let rows = g.len();
+    let cols = dst.chunks_exact_mut(rows).zip(src.chunks_exact(rows));
+    for ((col, scol), &xc) in cols.zip(input) {
+        if xc == 0.0 {
+            col.copy_from_slice(scol);
+        } else {
+            axpy_into(col, scol, alpha * xc, g);
+        }
+    }
+}
+
+/// `y[i] += a * x[i]`, as [`super::super::kernels::axpy`]. The caller checks the lengths.
+#[inline]
+#[target_feature(enable = "avx2")]
+pub(super) fn axpy(y: &mut [f32], a: f32, x: &[f32]) {
+    let av = _mm256_set1_ps(a);
+    let mut yc = y.chunks_exact_mut(LANES);
+    let mut xc = x.chunks_exact(LANES);
+    for (yb, xb) in (&mut yc).zip(&mut xc) {
+        // SAFETY: both chunks hold 8 floats.
+        unsafe {
+            let r = _mm256_add_ps(
+                _mm256_loadu_ps(yb.as_ptr()),
+                _mm256_mul_ps(av, _mm256_loadu_ps(xb.as_ptr())),
+            );
+            _mm256_storeu_ps(yb.as_mut_ptr(), r);
+        }
+    }
+    for (yi, xi) in yc.into_remainder().iter_mut().zip(xc.remainder()) {
+        *yi += a * xi;
+    }
+}
+
+/// `y[i] = s[i] + a * x[i]`, as [`super::super::kernels::axpy_into`]. The caller checks the
+/// lengths.
+#[inline]
+#[target_feature(enable = "avx2")]
+pub(super) fn axpy_into(y: &mut [f32], s: &[f32], a: f32, x: &[f32]) {
+    let av = _mm256_set1_ps(a);
+    let mut yc = y.chunks_exact_mut(LANES);
+    let (mut sc, mut xc) = (s.chunks_exact(LANES), x.chunks_exact(LANES));
+    for ((yb, sb), xb) in (&mut yc).zip(&mut sc).zip(&mut xc) {
+        // SAFETY: all three chunks hold 8 floats.
+        unsafe {
+            let r = _mm256_add_ps(
+                _mm256_loadu_ps(sb.as_ptr()),
+                _mm256_mul_ps(av, _mm256_loadu_ps(xb.as_ptr())),
+            );
+            _mm256_storeu_ps(yb.as_mut_ptr(), r);
+        }
+    }
+    let tail = yc.into_remainder().iter_mut().zip(sc.remainder());
+    for ((yi, si), xi) in tail.zip(xc.remainder()) {
+        *yi = si + a * xi;
+    }
 }

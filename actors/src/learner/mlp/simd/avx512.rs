@@ -15,6 +15,9 @@ use super::super::kernels::{TANH_CLAMP, TANH_P, TANH_Q, TANH_SMALL};
 const LANES: usize = 16;
 /// Registers of row accumulators per block: 8 x 16 = 128 rows, a whole default hidden layer.
 const BLOCK: usize = 8;
+/// How many columns ahead the full blocks prefetch their weights into L1 (the weights of a
+/// 128-wide network do not fit L1; measured: 16 gives about 10 % on warm and cold weights).
+const PREFETCH_COLUMNS: usize = 16;
 
 /// `y = bias + W x` (columns with `x[c] == 0` skipped), then `tanh` if `tanh`. The caller
 /// checks `bias.len() == y.len()` and `w.len() == y.len() * x.len()`.
@@ -54,6 +57,14 @@ fn block<const N: usize>(y: &mut [f32], bias: &[f32], w: &[f32], x: &[f32], r0: 
     let mut acc: [__m512; N] =
         std::array::from_fn(|i| unsafe { _mm512_loadu_ps(b.as_ptr().add(i * LANES)) });
     for (col, &xc) in w.chunks_exact(rows).zip(x) {
+        if N == BLOCK {
+            let ahead = col.as_ptr().wrapping_add(PREFETCH_COLUMNS * rows + r0);
+            // A prefetch is only a hint (it never faults): past the matrix it fetches what
+            // follows in the parameters, the bias and the next layer's weights.
+            for i in 0..N {
+                _mm_prefetch::<_MM_HINT_T0>(ahead.wrapping_add(i * LANES).cast());
+            }
+        }
         if xc != 0.0 {
             let xv = _mm512_set1_ps(xc);
             let wc = &col[span.clone()];
@@ -121,4 +132,97 @@ fn tanh16(x: __m512) -> __m512 {
     }
     let small = _mm512_cmp_ps_mask::<_CMP_LT_OQ>(_mm512_abs_ps(xc), _mm512_set1_ps(TANH_SMALL));
     _mm512_mask_blend_ps(small, _mm512_div_ps(p, q), xc)
+}
+
+/// `W += alpha * g input^T` for `W` column-major `g.len() x input.len()`: every column with
+/// `input[c] != 0` gets [`axpy`] with `a = alpha * input[c]` (computed as the scalar code
+/// does), in one call for the whole layer. The caller checks the lengths.
+#[target_feature(enable = "avx512f")]
+pub(super) fn rank1(w: &mut [f32], alpha: f32, input: &[f32], g: &[f32]) {
+    for (col, &xc) in w.chunks_exact_mut(g.len()).zip(input) {
+        if xc != 0.0 {
+            axpy(col, alpha * xc, g);
+        }
+    }
+}
+
+/// `dst = src + alpha * g input^T` (column-major `g.len() x input.len()`), every element
+/// written once: columns with `input[c] == 0` copied, the others [`axpy_into`] with
+/// `a = alpha * input[c]`. The caller checks the lengths.
+#[target_feature(enable = "avx512f")]
+pub(super) fn rank1_into(dst: &mut [f32], src: &[f32], alpha: f32, input: &[f32], g: &[f32]) {
+    let rows = g.len();
+    let cols = dst.chunks_exact_mut(rows).zip(src.chunks_exact(rows));
+    for ((col, scol), &xc) in cols.zip(input) {
+        if xc == 0.0 {
+            col.copy_from_slice(scol);
+        } else {
+            axpy_into(col, scol, alpha * xc, g);
+        }
+    }
+}
+
+/// `y[i] += a * x[i]`, as [`super::super::kernels::axpy`]. The caller checks the lengths.
+#[inline]
+#[target_feature(enable = "avx512f")]
+pub(super) fn axpy(y: &mut [f32], a: f32, x: &[f32]) {
+    let av = _mm512_set1_ps(a);
+    let mut yc = y.chunks_exact_mut(LANES);
+    let mut xc = x.chunks_exact(LANES);
+    for (yb, xb) in (&mut yc).zip(&mut xc) {
+        // SAFETY: both chunks hold 16 floats.
+        unsafe {
+            let r = _mm512_add_ps(
+                _mm512_loadu_ps(yb.as_ptr()),
+                _mm512_mul_ps(av, _mm512_loadu_ps(xb.as_ptr())),
+            );
+            _mm512_storeu_ps(yb.as_mut_ptr(), r);
+        }
+    }
+    let (yt, xt) = (yc.into_remainder(), xc.remainder());
+    if yt.is_empty() {
+        return;
+    }
+    let mask: __mmask16 = (1u16 << yt.len()) - 1;
+    // SAFETY: the mask covers the `yt.len() == xt.len() < 16` tail floats only.
+    unsafe {
+        let r = _mm512_add_ps(
+            _mm512_maskz_loadu_ps(mask, yt.as_ptr()),
+            _mm512_mul_ps(av, _mm512_maskz_loadu_ps(mask, xt.as_ptr())),
+        );
+        _mm512_mask_storeu_ps(yt.as_mut_ptr(), mask, r);
+    }
+}
+
+/// `y[i] = s[i] + a * x[i]`, as [`super::super::kernels::axpy_into`]. The caller checks the
+/// lengths.
+#[inline]
+#[target_feature(enable = "avx512f")]
+pub(super) fn axpy_into(y: &mut [f32], s: &[f32], a: f32, x: &[f32]) {
+    let av = _mm512_set1_ps(a);
+    let mut yc = y.chunks_exact_mut(LANES);
+    let (mut sc, mut xc) = (s.chunks_exact(LANES), x.chunks_exact(LANES));
+    for ((yb, sb), xb) in (&mut yc).zip(&mut sc).zip(&mut xc) {
+        // SAFETY: all three chunks hold 16 floats.
+        unsafe {
+            let r = _mm512_add_ps(
+                _mm512_loadu_ps(sb.as_ptr()),
+                _mm512_mul_ps(av, _mm512_loadu_ps(xb.as_ptr())),
+            );
+            _mm512_storeu_ps(yb.as_mut_ptr(), r);
+        }
+    }
+    let (yt, st, xt) = (yc.into_remainder(), sc.remainder(), xc.remainder());
+    if yt.is_empty() {
+        return;
+    }
+    let mask: __mmask16 = (1u16 << yt.len()) - 1;
+    // SAFETY: the mask covers the `yt.len() == st.len() == xt.len() < 16` tail floats only.
+    unsafe {
+        let r = _mm512_add_ps(
+            _mm512_maskz_loadu_ps(mask, st.as_ptr()),
+            _mm512_mul_ps(av, _mm512_maskz_loadu_ps(mask, xt.as_ptr())),
+        );
+        _mm512_mask_storeu_ps(yt.as_mut_ptr(), mask, r);
+    }
 }
