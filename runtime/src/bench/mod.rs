@@ -236,6 +236,7 @@ fn settings_json(settings: &BenchSettings) -> Value {
             "seed": t.seed,
         },
         "cpu_features": cpu_features(),
+        "kernel": robrl_actors::learner::mlp::Kernel::selected().path().name(),
     })
 }
 
