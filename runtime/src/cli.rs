@@ -386,6 +386,10 @@ pub struct BenchArgs {
     /// Simulations per search.
     #[arg(long, default_value_t = 1024)]
     pub sims: u64,
+    /// Root-parallel planning trees of the learner and up sections (default: one per core,
+    /// both cores on a 2-core machine; the learner section also times one tree).
+    #[arg(long)]
+    pub trees: Option<u64>,
     /// Searches per domain (planner).
     #[arg(long, default_value_t = 20)]
     pub searches: u64,

@@ -275,11 +275,20 @@ fn bench_command(args: &BenchArgs) -> anyhow::Result<()> {
     ] {
         robrl_runtime::params::count(field, value as u64).map_err(UsageError::from)?;
     }
+    let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let trees = robrl_runtime::params::within(
+        robrl_runtime::params::Field::Trees,
+        args.trees.unwrap_or(threads as u64),
+        1,
+        robrl_runtime::params::MAX_TREES,
+    )
+    .map_err(UsageError::from)?;
     let settings = bench::BenchSettings {
         sections,
         particles: args.particles,
         small_particles: args.small_particles,
         sims: args.sims.max(1),
+        trees: trees as usize,
         searches: args.searches.max(1),
         ba_steps: args.ba_steps.max(1),
         training,
@@ -287,7 +296,7 @@ fn bench_command(args: &BenchArgs) -> anyhow::Result<()> {
         scratch: args.dir.clone(),
         up_episodes: args.up_episodes.max(1),
         exe: std::env::current_exe()?,
-        threads: std::thread::available_parallelism().map_or(1, |n| n.get()),
+        threads,
     };
     let figures = bench::run(&settings, &|line| eprintln!("{line}"))?;
     if args.json {

@@ -51,10 +51,12 @@ fields! {
         "POMCP on the OTD Bayes-adaptive model, P = 1024, 1024 sims, median after a real update";
     OTD_BA_PLAN_TREES = "otd_ba_plan_trees", Learner, "",
         "planning trees of that search";
+    OTD_BA_PLAN_1024_SIMS_ONE_TREE_MS = "otd_ba_plan_1024_sims_one_tree_ms", Learner, "ms",
+        "the same search with one tree";
     OTD_BA_SIMS_PER_S_P1024 = "otd_ba_sims_per_s_p1024", Learner, "sims/s",
-        "POMCP on the OTD Bayes-adaptive model, P = 1024";
+        "POMCP on the OTD Bayes-adaptive model, P = 1024, those trees";
     OTD_BA_SIMS_PER_S_P64 = "otd_ba_sims_per_s_p64", Learner, "sims/s",
-        "POMCP on the OTD Bayes-adaptive model, P = 64";
+        "POMCP on the OTD Bayes-adaptive model, P = 64, those trees";
     BELIEF_UPDATE_P1024_MS = "belief_update_p1024_ms", Learner, "ms",
         "belief update, P = 1024, median over the episode's updates";
     BELIEF_UPDATE_P1024_FIRST_MS = "belief_update_p1024_first_ms", Learner, "ms",

@@ -1,6 +1,7 @@
 //! The learner section on the factored OTD model: network passes, and real steps of the
 //! learning agent (its belief update, then its POMCP search on the updated belief) at `P`
-//! particles and at a small `P`.
+//! particles and at a small `P`, with the bench's planning trees (and with one tree besides,
+//! when that is more than one).
 //!
 //! Guarantees: the agent is the one `robrl experiment` runs ([`BaAgent`]: the same update, the
 //! same `plan_on` search, seeded by `(run, episode, step)`), acting in the true OTD world of
@@ -17,16 +18,13 @@ use robrl_actors::learner::agent::BaAgent;
 use robrl_actors::learner::mlp::Scratch;
 use robrl_actors::learner::prior::PriorEnsemble;
 use robrl_actors::learner::{BeliefSettings, NetSpec, Variant};
-use robrl_actors::planner::PomcpConfig;
+use robrl_actors::planner::{PomcpConfig, TreeSplit};
 use robrl_actors::seed::{Purpose, rng_for};
 use robrl_domains::{Otd, Pomdp};
 
 use super::{BenchError, BenchSettings, Figures, Progress, fields};
 use crate::actors::timing::median;
 use crate::domain::{DomainKind, World};
-
-/// Planning trees of the measured search (one: today's search).
-pub const PLANNING_TREES: u32 = 1;
 
 /// The factored OTD prior of `settings.training`, from the cache (trained and cached when
 /// missing).
@@ -77,11 +75,13 @@ impl EpisodeTimes {
 }
 
 /// Up to `steps` real steps of the learning agent with `particles` particles and `sims`
-/// simulations per search, in one episode of the true OTD world (0, 1, 2) seeded by `seed`.
+/// simulations per search split over `trees` root-parallel trees, in one episode of the true
+/// OTD world (0, 1, 2) seeded by `seed`.
 pub fn episode_times(
     prior: &PriorEnsemble,
     particles: usize,
     sims: u64,
+    trees: usize,
     steps: usize,
     seed: u64,
 ) -> EpisodeTimes {
@@ -91,7 +91,8 @@ pub fn episode_times(
         particles,
         ..BeliefSettings::default()
     };
-    let mut agent = BaAgent::new(truth.clone(), prior, planner, settings);
+    let mut agent =
+        BaAgent::new(truth.clone(), prior, planner, settings).with_trees(TreeSplit::trees(trees));
     let clock = MonotonicClock::start();
     let mut world_rng = rng_for(seed, 0, 0, Purpose::World);
     let mut state = truth.sample_initial_state(&mut world_rng);
@@ -165,13 +166,14 @@ pub fn figures(settings: &BenchSettings, prior: &PriorEnsemble, progress: Progre
     }
 
     progress(&format!(
-        "bench: learner: {} real steps at P = {}, {} sims each",
-        settings.ba_steps, settings.particles, settings.sims
+        "bench: learner: {} real steps at P = {}, {} sims each, {} tree(s)",
+        settings.ba_steps, settings.particles, settings.sims, settings.trees
     ));
     let large = episode_times(
         prior,
         settings.particles,
         settings.sims,
+        settings.trees,
         settings.ba_steps,
         0,
     );
@@ -201,16 +203,39 @@ pub fn figures(settings: &BenchSettings, prior: &PriorEnsemble, progress: Progre
         );
         figures.number(fields::OTD_BA_SIMS_PER_S_P1024, large.sims_per_s());
     }
-    figures.set(fields::OTD_BA_PLAN_TREES, PLANNING_TREES);
+    figures.set(fields::OTD_BA_PLAN_TREES, settings.trees as u64);
+    let one_tree = if settings.trees == 1 {
+        large
+    } else {
+        progress(&format!(
+            "bench: learner: the same at P = {} with one tree",
+            settings.particles
+        ));
+        episode_times(
+            prior,
+            settings.particles,
+            settings.sims,
+            1,
+            settings.ba_steps,
+            0,
+        )
+    };
+    if !one_tree.search_ns.is_empty() {
+        figures.number(
+            fields::OTD_BA_PLAN_1024_SIMS_ONE_TREE_MS,
+            median(one_tree.search_ns) as f64 / 1e6,
+        );
+    }
 
     progress(&format!(
-        "bench: learner: {} real steps at P = {}",
-        settings.ba_steps, settings.small_particles
+        "bench: learner: {} real steps at P = {}, {} tree(s)",
+        settings.ba_steps, settings.small_particles, settings.trees
     ));
     let small = episode_times(
         prior,
         settings.small_particles,
         settings.sims,
+        settings.trees,
         settings.ba_steps,
         0,
     );

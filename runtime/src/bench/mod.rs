@@ -137,6 +137,8 @@ pub struct BenchSettings {
     pub small_particles: usize,
     /// POMCP simulations per search.
     pub sims: u64,
+    /// Root-parallel planning trees of the learner and up sections' searches.
+    pub trees: usize,
     /// Searches per domain on the true simulators.
     pub searches: u64,
     /// Real steps (belief update, then a search) on the Bayes-adaptive model.
@@ -226,7 +228,7 @@ fn settings_json(settings: &BenchSettings) -> Value {
         "searches": settings.searches,
         "ba_steps": settings.ba_steps,
         "up_episodes": settings.up_episodes,
-        "trees": learner::PLANNING_TREES,
+        "trees": settings.trees,
         "threads": settings.threads,
         "prior": {
             "epochs": t.epochs,
@@ -325,6 +327,7 @@ mod tests {
             particles: 8,
             small_particles: 4,
             sims: 16,
+            trees: 1,
             searches: 1,
             ba_steps: 2,
             training: PriorTraining::default(),

@@ -1,5 +1,5 @@
 //! The up section: a short real `robrl up` run (OTD, the bench's particles, simulations and
-//! prior, a few episodes, the embedded default's actors and cameras) as a child process, the
+//! prior and trees, a few episodes, the embedded default's actors and cameras) as a child process, the
 //! learner's and the planner's memory sampled while it runs, and the per-step phases of the
 //! run's `timings.json`.
 //!
@@ -69,13 +69,14 @@ pub fn config_text(settings: &BenchSettings, out: &Path, prior_cache: &Path) -> 
     let t = &settings.training;
     format!(
         "[run]\ndomain = \"otd\"\nepisodes = {episodes}\nseed = 0\nout = {out:?}\n\n\
-         [planner]\nsims = {sims}\n\n\
+         [planner]\nsims = {sims}\ntrees = {trees}\n\n\
          [learner]\nparticles = {particles}\nprior_cache = {cache:?}\n\n\
          [learner.prior]\nepochs = {epochs}\nsamples = {samples}\nlr = {lr:?}\nhidden = {hidden}\n\
          dropout = {dropout:?}\nseed = {seed}\n",
         episodes = settings.up_episodes,
         out = out.display().to_string(),
         sims = settings.sims,
+        trees = settings.trees,
         particles = settings.particles,
         cache = prior_cache.display().to_string(),
         epochs = t.epochs,
@@ -279,6 +280,7 @@ mod tests {
             particles: 16,
             small_particles: 4,
             sims: 8,
+            trees: 2,
             searches: 1,
             ba_steps: 1,
             training: Default::default(),
@@ -296,6 +298,7 @@ mod tests {
         let config = config.expect("robrl up takes the bench's config");
         assert_eq!(config.learner.particles, 16);
         assert_eq!(config.planner.sims, Some(8));
+        assert_eq!(config.planner.trees, 2);
         assert_eq!(config.run.out, Path::new("/tmp/o ut"));
         assert_eq!(config.learner.prior_cache, Path::new("/tmp/c"));
         assert_eq!(config.learner.prior, settings.training);
