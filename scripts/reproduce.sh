@@ -50,3 +50,6 @@ $R up --quiet --domain otd --truth 0,2,1 --episodes 10 --sims 1024 --out $OUT/ru
 $R experiment $Q --domain otd --agent factored --truth 0,2,1 --runs 1 --episodes 10 --sims 1024 --seed 0 \
   --out $OUT/runtime/experiment-sims1024
 $R up --quiet --domain otd --truth 0,2,1 --episodes 10 --out $OUT/runtime/up-deadline
+
+# Issue 14: the performance table (every section; keys in docs/bench.md).
+$R bench --json --prior-cache out/priors --dir $OUT/bench-scratch > $OUT/bench.json
