@@ -170,6 +170,32 @@ fn backward_kernels_are_bitwise_identical_on_every_path() {
 }
 
 #[test]
+fn dropout_factors_are_draw_keep_on_every_path() {
+    let mut r = rng(4);
+    for p in [1e-9, 0.1, 0.5, 0.9, 1.0 - f32::EPSILON / 2.0, 1.0] {
+        for n in (1..40).chain([128, 129, 200]) {
+            let a: Vec<f32> = (0..n).map(|_| nasty(&mut r, 0.3)).collect();
+            let seed = r.next_u64();
+            let mut want_keep = vec![f32::NAN; n];
+            let mut want_rng = rng(seed);
+            kernels::draw_keep(&mut want_keep, p, &mut want_rng);
+            let want_d: Vec<f32> = a.iter().zip(&want_keep).map(|(a, k)| a * k).collect();
+            for kernel in Kernel::available() {
+                let mut got_rng = rng(seed);
+                let mut draws = vec![0u32; n];
+                kernels::draw_units(&mut draws, &mut got_rng);
+                let (mut keep, mut d) = (vec![f32::NAN; n], vec![f32::NAN; n]);
+                let rule = kernels::DropoutRule::new(p);
+                kernel.dropout(&mut keep, &mut d, &a, &draws, rule);
+                assert_eq!(bits(&keep), bits(&want_keep), "{kernel:?}, p {p}, n {n}");
+                assert_eq!(bits(&d), bits(&want_d), "{kernel:?}, p {p}, n {n}");
+                assert_eq!(got_rng.next_u64(), want_rng.clone().next_u64());
+            }
+        }
+    }
+}
+
+#[test]
 fn tanh_is_bitwise_identical_on_every_path_for_special_values() {
     let mut special = vec![
         0.0,

@@ -124,6 +124,47 @@ pub(super) fn dot(a: &[f32], b: &[f32]) -> f32 {
     s
 }
 
+/// The inverted-dropout rule of rate `p`: a unit with 32-bit draw `u` is dropped iff
+/// `u < threshold` (`threshold = round(p * 2^32)`), kept ones are scaled by `scale = 1/(1-p)`.
+#[derive(Clone, Copy, Debug)]
+pub(super) struct DropoutRule {
+    pub(super) threshold: u64,
+    pub(super) scale: f32,
+}
+
+impl DropoutRule {
+    #[inline]
+    pub(super) fn new(p: f32) -> Self {
+        Self {
+            threshold: (f64::from(p) * 4_294_967_296.0).round() as u64,
+            scale: 1.0 / (1.0 - p),
+        }
+    }
+
+    /// The keep factor of a unit drawn `u`.
+    #[inline]
+    pub(super) fn keep(self, u: u32) -> f32 {
+        if u64::from(u) < self.threshold {
+            0.0
+        } else {
+            self.scale
+        }
+    }
+}
+
+/// The 32-bit draws of [`draw_keep`], in unit order (low then high half of each `next_u64`),
+/// without turning them into keep factors: `ceil(draws.len() / 2)` calls.
+#[inline]
+pub(super) fn draw_units<R: Rng + ?Sized>(draws: &mut [u32], rng: &mut R) {
+    for pair in draws.chunks_mut(2) {
+        let r = RngCore::next_u64(rng);
+        pair[0] = r as u32;
+        if let Some(u) = pair.get_mut(1) {
+            *u = (r >> 32) as u32;
+        }
+    }
+}
+
 /// Fills `keep` with a fresh inverted-dropout mask: `0` (dropped) or `1 / (1 - p)`. Unit `i`
 /// is dropped iff its 32-bit draw is `< round(p * 2^32)`; draws come two per `next_u64` (low
 /// half for even units, high half for odd ones). `p == 0` draws nothing and keeps all (`1`).
@@ -133,9 +174,8 @@ pub(super) fn draw_keep<R: Rng + ?Sized>(keep: &mut [f32], p: f32, rng: &mut R) 
         keep.fill(1.0);
         return;
     }
-    let threshold = (f64::from(p) * 4_294_967_296.0).round() as u64;
-    let scale = 1.0 / (1.0 - p);
-    let unit = |u: u32| if u64::from(u) < threshold { 0.0 } else { scale };
+    let rule = DropoutRule::new(p);
+    let unit = |u: u32| rule.keep(u);
     for pair in keep.chunks_mut(2) {
         let r = RngCore::next_u64(rng);
         pair[0] = unit(r as u32);

@@ -17,7 +17,7 @@ use std::fmt;
 use std::str::FromStr;
 use std::sync::OnceLock;
 
-use super::kernels;
+use super::kernels::{self, DropoutRule};
 
 #[cfg(target_arch = "x86_64")]
 mod avx2;
@@ -352,6 +352,50 @@ impl Kernel {
             // SAFETY: a `Kernel` of this path exists only if the CPU has AVX-512F.
             #[cfg(target_arch = "x86_64")]
             KernelPath::Avx512 => unsafe { avx512::rank1_into(dst, src, alpha, input, g) },
+            #[cfg(not(target_arch = "x86_64"))]
+            KernelPath::Avx2 | KernelPath::Avx512 => unreachable!("no SIMD kernels here"),
+        }
+    }
+
+    /// `keep[i] = rule.keep(draws[i])` and `d[i] = a[i] * keep[i]` (inverted dropout of the
+    /// first hidden layer), as the scalar loops do.
+    ///
+    /// # Panics
+    /// If the four lengths differ.
+    #[inline]
+    #[allow(unsafe_code)]
+    pub(super) fn dropout(
+        self,
+        keep: &mut [f32],
+        d: &mut [f32],
+        a: &[f32],
+        draws: &[u32],
+        rule: DropoutRule,
+    ) {
+        let n = keep.len();
+        assert!(
+            d.len() == n && a.len() == n && draws.len() == n,
+            "dropout: lengths differ"
+        );
+        // A threshold of 2^32 (p within 2^-33 of 1) drops every unit: no u32 compare says so.
+        let path = if rule.threshold > u64::from(u32::MAX) {
+            KernelPath::Scalar
+        } else {
+            self.0
+        };
+        match path {
+            KernelPath::Scalar => {
+                for (((k, d), a), &u) in keep.iter_mut().zip(d).zip(a).zip(draws) {
+                    *k = rule.keep(u);
+                    *d = a * *k;
+                }
+            }
+            // SAFETY: a `Kernel` of this path exists only if the CPU has AVX2.
+            #[cfg(target_arch = "x86_64")]
+            KernelPath::Avx2 => unsafe { avx2::dropout(keep, d, a, draws, rule) },
+            // SAFETY: a `Kernel` of this path exists only if the CPU has AVX-512F.
+            #[cfg(target_arch = "x86_64")]
+            KernelPath::Avx512 => unsafe { avx512::dropout(keep, d, a, draws, rule) },
             #[cfg(not(target_arch = "x86_64"))]
             KernelPath::Avx2 | KernelPath::Avx512 => unreachable!("no SIMD kernels here"),
         }

@@ -2,7 +2,7 @@
 
 use rand::Rng;
 
-use super::kernels::{cross_entropy_in_place, draw_keep};
+use super::kernels::{DropoutRule, cross_entropy_in_place, draw_units};
 use super::simd::Kernel;
 use super::{LayerLayout, MlpShape};
 
@@ -17,6 +17,8 @@ pub struct Scratch {
     pub(super) kernel: Kernel,
     /// First hidden layer after tanh, before dropout.
     pub(super) a1: Vec<f32>,
+    /// The 32-bit dropout draws of the last forward pass, in unit order.
+    pub(super) draws: Vec<u32>,
     /// Dropout keep factors (`0` or `1/(1-p)`).
     pub(super) keep: Vec<f32>,
     /// First hidden layer after dropout.
@@ -60,6 +62,7 @@ impl Scratch {
         Self {
             kernel,
             a1: Vec::new(),
+            draws: Vec::new(),
             keep: Vec::new(),
             d1: Vec::new(),
             a2: Vec::new(),
@@ -85,6 +88,7 @@ impl Scratch {
 
     fn prepare(&mut self, h: usize, o: usize) {
         if self.a1.len() != h {
+            self.draws.resize(h, 0);
             for v in [
                 &mut self.a1,
                 &mut self.keep,
@@ -141,9 +145,17 @@ pub(super) fn forward<R: Rng + ?Sized>(
     let [l1, l2, l3, l4] = shape.layout().layers;
     let k = s.kernel;
     affine(k, &mut s.a1, params, l1, x, true);
-    draw_keep(&mut s.keep, shape.dropout, rng);
-    for ((d, a), k) in s.d1.iter_mut().zip(&s.a1).zip(&s.keep) {
-        *d = a * k;
+    if shape.dropout == 0.0 {
+        s.keep.fill(1.0);
+        for ((d, a), k) in s.d1.iter_mut().zip(&s.a1).zip(&s.keep) {
+            *d = a * k;
+        }
+    } else {
+        // The draws stay serial (the RNG's order); the keep factors and `d1 = a1 * keep` are
+        // one vector pass: bitwise `kernels::draw_keep` and the same products.
+        draw_units(&mut s.draws, rng);
+        let rule = DropoutRule::new(shape.dropout);
+        k.dropout(&mut s.keep, &mut s.d1, &s.a1, &s.draws, rule);
     }
     affine(k, &mut s.a2, params, l2, &s.d1, true);
     affine(k, &mut s.a3, params, l3, &s.a2, true);

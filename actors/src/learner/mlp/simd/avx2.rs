@@ -11,7 +11,7 @@
 
 use std::arch::x86_64::*;
 
-use super::super::kernels::{TANH_CLAMP, TANH_P, TANH_Q, TANH_SMALL};
+use super::super::kernels::{DropoutRule, TANH_CLAMP, TANH_P, TANH_Q, TANH_SMALL};
 
 /// Floats per register.
 const LANES: usize = 8;
@@ -265,5 +265,39 @@ pub(super) fn axpy_into(y: &mut [f32], s: &[f32], a: f32, x: &[f32]) {
     let tail = yc.into_remainder().iter_mut().zip(sc.remainder());
     for ((yi, si), xi) in tail.zip(xc.remainder()) {
         *yi = si + a * xi;
+    }
+}
+
+/// `keep[i] = rule.keep(draws[i])`, `d[i] = a[i] * keep[i]`, 8 units per register (the
+/// unsigned compare of the scalar rule; `rule.threshold <= u32::MAX`, checked by the caller
+/// with the lengths).
+#[target_feature(enable = "avx2")]
+pub(super) fn dropout(
+    keep: &mut [f32],
+    d: &mut [f32],
+    a: &[f32],
+    draws: &[u32],
+    rule: DropoutRule,
+) {
+    // Unsigned u < t as signed (u ^ 2^31) < (t ^ 2^31).
+    let flip = _mm256_set1_epi32(i32::MIN);
+    let thr = _mm256_xor_si256(_mm256_set1_epi32(rule.threshold as u32 as i32), flip);
+    let scale = _mm256_set1_ps(rule.scale);
+    let n = keep.len();
+    let whole = n / LANES * LANES;
+    for i in (0..whole).step_by(LANES) {
+        // SAFETY: i + 8 <= n, the length of all four slices.
+        unsafe {
+            let u = _mm256_loadu_si256(draws.as_ptr().add(i).cast());
+            let dropped = _mm256_cmpgt_epi32(thr, _mm256_xor_si256(u, flip));
+            let k = _mm256_andnot_ps(_mm256_castsi256_ps(dropped), scale);
+            let av = _mm256_loadu_ps(a.as_ptr().add(i));
+            _mm256_storeu_ps(keep.as_mut_ptr().add(i), k);
+            _mm256_storeu_ps(d.as_mut_ptr().add(i), _mm256_mul_ps(av, k));
+        }
+    }
+    for i in whole..n {
+        keep[i] = rule.keep(draws[i]);
+        d[i] = a[i] * keep[i];
     }
 }

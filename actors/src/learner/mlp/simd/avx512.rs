@@ -9,7 +9,7 @@
 
 use std::arch::x86_64::*;
 
-use super::super::kernels::{TANH_CLAMP, TANH_P, TANH_Q, TANH_SMALL};
+use super::super::kernels::{DropoutRule, TANH_CLAMP, TANH_P, TANH_Q, TANH_SMALL};
 
 /// Floats per register.
 const LANES: usize = 16;
@@ -224,5 +224,40 @@ pub(super) fn axpy_into(y: &mut [f32], s: &[f32], a: f32, x: &[f32]) {
             _mm512_mul_ps(av, _mm512_maskz_loadu_ps(mask, xt.as_ptr())),
         );
         _mm512_mask_storeu_ps(yt.as_mut_ptr(), mask, r);
+    }
+}
+
+/// `keep[i] = rule.keep(draws[i])`, `d[i] = a[i] * keep[i]`, 16 units per register (the
+/// unsigned compare of the scalar rule; `rule.threshold <= u32::MAX`, checked by the caller
+/// with the lengths).
+#[target_feature(enable = "avx512f")]
+pub(super) fn dropout(
+    keep: &mut [f32],
+    d: &mut [f32],
+    a: &[f32],
+    draws: &[u32],
+    rule: DropoutRule,
+) {
+    let (thr, scale) = (
+        _mm512_set1_epi32(rule.threshold as u32 as i32),
+        _mm512_set1_ps(rule.scale),
+    );
+    let n = keep.len();
+    for i in (0..n).step_by(LANES) {
+        let m = n - i;
+        let mask: __mmask16 = if m >= LANES {
+            u16::MAX
+        } else {
+            (1u16 << m) - 1
+        };
+        // SAFETY: the mask covers lanes i .. min(i + 16, n) of slices of length n only.
+        unsafe {
+            let u = _mm512_maskz_loadu_epi32(mask, draws.as_ptr().add(i).cast());
+            let dropped = _mm512_cmplt_epu32_mask(u, thr);
+            let k = _mm512_mask_blend_ps(dropped, scale, _mm512_setzero_ps());
+            let av = _mm512_maskz_loadu_ps(mask, a.as_ptr().add(i));
+            _mm512_mask_storeu_ps(keep.as_mut_ptr().add(i), mask, k);
+            _mm512_mask_storeu_ps(d.as_mut_ptr().add(i), mask, _mm512_mul_ps(av, k));
+        }
     }
 }
