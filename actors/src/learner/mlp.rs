@@ -37,10 +37,15 @@
 //!
 //! # Kernel paths
 //!
-//! The single-sample passes run on one of three kernel paths ([`KernelPath`]): `scalar`
-//! (portable loops, SSE2 on x86-64), `avx2` and `avx512` (`#[target_feature]` functions, 8 / 16
-//! rows per register, a 128-wide layer in 16 ymm / 8 zmm accumulators held over all columns, the
-//! bias loaded straight into them and `tanh` applied before the store). A [`Scratch`] carries its
+//! The single-sample passes (forward, backward, SGD steps in place and into another buffer) run
+//! on one of three kernel paths ([`KernelPath`]): `scalar` (portable loops, SSE2 on x86-64),
+//! `avx2` and `avx512` (`#[target_feature]` functions in `simd/`). The forward layers keep their
+//! rows in registers over all columns (AVX-512: a 128-wide layer in 8 zmm; AVX2: 64-row blocks
+//! of 8 ymm, what 16 registers hold without spills; masked tails), load the bias straight into
+//! them, prefetch the weights 16 columns ahead and apply `tanh` before the store; the dropout
+//! keep factors and `a1 * keep` are one vector pass over the serial draws; the backward dots run
+//! 8 columns at once (each in its own 8-lane register) and the rank-1 updates one layer per
+//! call. The batch paths (prior training) do not use them. A [`Scratch`] carries its
 //! [`Kernel`]; by default the fastest this CPU has ([`Kernel::selected`]), or the one named by
 //! the environment variable `ROBRL_KERNEL` (`scalar|avx2|avx512`, read once; a bad or
 //! unsupported value is an error, never a silent fallback), or any available one through
@@ -49,8 +54,9 @@
 //! Bitwise guarantee: all paths do the same IEEE operations in the same order for every output
 //! element (separate multiply and add, never FMA; `y[r]` receives its terms `x[c] * W[r, c]` one
 //! at a time in increasing `c`, skipping columns with `x[c] == 0`; `tanh` with the same clamp,
-//! polynomial steps and shortcut), so every logit, sample, loss and updated parameter is
-//! bitwise the same on every path. The one thing left open is which NaN a NaN result carries
+//! polynomial steps and shortcut; the dot's 8 interleaved partial sums reduced in the same
+//! order; the dropout rule's unsigned compare), so every logit, sample, loss, gradient and
+//! updated parameter is bitwise the same on every path, and the RNG is used identically. The one thing left open is which NaN a NaN result carries
 //! (IEEE 754 lets the operand order of a commutative add pick it, and the compiler may swap
 //! operands in the scalar code): a NaN on one path is a NaN on all. `kernel_tests` checks all
 //! of this on every path the CPU has.
