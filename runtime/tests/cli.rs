@@ -164,6 +164,28 @@ fn bad_arguments_exit_2_with_one_line_and_write_nothing() {
 }
 
 #[test]
+fn a_bad_kernel_path_is_a_one_line_usage_error() {
+    let dir = tempfile::tempdir().expect("a temp dir");
+    let out = dir.path().join("out");
+    let o = out.to_str().expect("utf-8");
+    for bad in ["sse9", "AVX2", ""] {
+        let output = Command::new(env!("CARGO_BIN_EXE_robrl"))
+            .args(["experiment", "--episodes", "1", "--out", o])
+            .env("ROBRL_KERNEL", bad)
+            .output()
+            .expect("the robrl binary runs");
+        assert_eq!(output.status.code(), Some(2), "{bad:?}");
+        let stderr = String::from_utf8_lossy(&output.stderr).into_owned();
+        assert_eq!(stderr.trim().lines().count(), 1, "one line: {stderr}");
+        assert!(
+            stderr.starts_with("robrl: error: ROBRL_KERNEL="),
+            "{stderr}"
+        );
+        assert!(!out.exists(), "nothing written for {bad:?}");
+    }
+}
+
+#[test]
 fn experiment_writes_results_table_and_plot() {
     let dir = tempfile::tempdir().expect("a temp dir");
     let out = dir.path().join("run");
