@@ -1,5 +1,8 @@
 //! POMCP benchmarks: one 1024-simulation search from the initial state on the true OTD and STD
-//! simulators, and on the factored Bayes-adaptive OTD model with a small trained prior.
+//! simulators, and on the factored Bayes-adaptive OTD model with a small trained prior; and the
+//! planning step (`plan_on`) after a real update, when every particle has its own networks, at
+//! P = 64 (warm caches) and P = 1024 (each simulation's root brings cold weights), with one tree
+//! and two.
 
 use std::hint::black_box;
 use std::time::Duration;
@@ -8,9 +11,12 @@ use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use rand::SeedableRng;
 use rand_pcg::Pcg64Mcg;
 use robrl_actors::clock::MonotonicClock;
+use robrl_actors::episode::StepContext;
 use robrl_actors::learner::prior::{PriorTraining, train_ensemble};
-use robrl_actors::learner::{BaModel, Belief, BeliefSettings, NetSpec, Variant};
-use robrl_actors::planner::{Pomcp, PomcpConfig};
+use robrl_actors::learner::{
+    BaModel, Belief, BeliefSets, BeliefSettings, NetSpec, Variant, plan_on,
+};
+use robrl_actors::planner::{Forest, Pomcp, PomcpConfig, TreeSplit};
 use robrl_domains::{FeatureVec, Otd, Pomdp, Speedy};
 
 const SIMS: u64 = 1024;
@@ -96,5 +102,77 @@ fn bayes_adaptive_model(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, true_model, bayes_adaptive_model);
+/// This thread's CPU time so far (Linux: `/proc/thread-self/schedstat`; zero elsewhere).
+fn thread_cpu() -> Duration {
+    let text = std::fs::read_to_string("/proc/thread-self/schedstat").unwrap_or_default();
+    let ns = text.split_whitespace().next().and_then(|n| n.parse().ok());
+    Duration::from_nanos(ns.unwrap_or(0))
+}
+
+fn plan_after_update(c: &mut Criterion) {
+    let otd = Otd::with_order([0, 1, 2]);
+    let training = PriorTraining {
+        samples: 500,
+        epochs: 200,
+        ..PriorTraining::default()
+    };
+    let prior =
+        train_ensemble(&otd, Variant::Factored, &training, vec![], 2, &|| {}).expect("trains");
+    let model = BaModel::new(
+        otd.clone(),
+        NetSpec::new(&otd, Variant::Factored),
+        prior.particles(),
+    );
+    let config = PomcpConfig::with_simulations(SIMS, 300.0);
+    let clock = MonotonicClock::start();
+    let mut group = c.benchmark_group("plan_after_update");
+    group.throughput(Throughput::Elements(SIMS));
+    group
+        .measurement_time(Duration::from_secs(6))
+        .sample_size(10);
+    // Get-Tool(0) from the start, observed in the tool room with tool 0: every accepted
+    // particle gets its own networks.
+    let obs = FeatureVec::from_slice(&[0, 1, 0, 0, 0]);
+    for particles in [64, 1024] {
+        let mut rng = Pcg64Mcg::seed_from_u64(2);
+        let mut belief = Belief::from_prior(&model, particles, &mut rng);
+        let settings = BeliefSettings {
+            particles,
+            ..BeliefSettings::default()
+        };
+        belief.update(&model, 0, &obs, &settings, &mut rng);
+        let sets = BeliefSets::of(&belief);
+        for trees in [1, 2] {
+            let mut forest = Forest::new(TreeSplit::trees(trees));
+            let mut step = 0;
+            let mut search = || {
+                step += 1;
+                let ctx = StepContext {
+                    run_seed: 0,
+                    episode: 0,
+                    step,
+                    steps_left: 19,
+                };
+                black_box(plan_on(&mut forest, &model, &sets, &ctx, &config, &clock).0);
+            };
+            if trees == 1 {
+                // One thread: its CPU time, which the other load of a shared machine barely moves.
+                let name = format!("otd_p{particles}_1_tree_1024_sims_thread_cpu");
+                group.bench_function(name, |b| {
+                    b.iter_custom(|iters| {
+                        let started = thread_cpu();
+                        (0..iters).for_each(|_| search());
+                        thread_cpu().saturating_sub(started)
+                    })
+                });
+            } else {
+                let name = format!("otd_p{particles}_{trees}_trees_1024_sims_wall");
+                group.bench_function(name, |b| b.iter(&mut search));
+            }
+        }
+    }
+    group.finish();
+}
+
+criterion_group!(benches, true_model, bayes_adaptive_model, plan_after_update);
 criterion_main!(benches);

@@ -140,6 +140,31 @@ fn up_and_experiment_give_identical_returns() {
     );
 }
 
+/// Root-parallel planning in the planner actor: `--trees 2` gives the returns and the belief of
+/// `robrl experiment --trees 2`, and both record the tree count.
+#[test]
+fn two_trees_plan_the_same_through_the_actors() {
+    let setup = Setup::new();
+    let expected = setup.experiment_with(2, 64, &["--trees", "2"]);
+    let (config, out) = setup.config("up-trees", 2, 64);
+    let output = up_with(&config, &["--trees", "2"]);
+    assert_success(&output, "robrl up --trees 2");
+    assert_eq!(returns(&out.join("results.json")), expected);
+    let json = |path: PathBuf| -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(&path).expect("results written"))
+            .expect("JSON")
+    };
+    let up_results = json(out.join("results.json"));
+    let experiment_results = json(setup.dir.path().join("experiment/results.json"));
+    assert_eq!(up_results["config"]["trees"], 2);
+    assert_eq!(experiment_results["config"]["trees"], 2);
+    assert_eq!(
+        up_results["belief_digest"].as_str(),
+        experiment_results["runs"][0]["belief_digest"].as_str(),
+        "the same belief"
+    );
+}
+
 /// The default runs observe through the cameras, clean or noisy; the ground-truth test path must
 /// agree with them and with the in-process experiment, on both domains.
 #[test]
