@@ -12,6 +12,7 @@
 //! | episodes | 5 | episodes per run | 1..=10000 |
 //! | sims | 1024 | POMCP simulations per step | >= 1 |
 //! | exploration | 300 (otd), 500 (std) | UCB1 constant | > 0, finite |
+//! | trees | 1 | root-parallel search trees of a learner, each with its share of `sims`, on up to as many threads as cores (the result does not depend on the threads) | 1..=64 |
 //! | particles | 1024 | belief particles | >= 1 |
 //! | seed | 0 | first run seed | |
 //! | deadline-ms | none | planning deadline per step (breaks determinism) | 1..=600000 |
