@@ -14,7 +14,7 @@ use robrl_actors::clock::MonotonicClock;
 use robrl_actors::episode::StepContext;
 use robrl_actors::learner::prior::{PriorTraining, train_ensemble};
 use robrl_actors::learner::{
-    BaModel, Belief, BeliefSets, BeliefSettings, NetSpec, Variant, plan_on,
+    BaModel, Belief, BeliefSets, BeliefSettings, NetSpec, SetModel, Variant, plan_on,
 };
 use robrl_actors::planner::{Forest, Pomcp, PomcpConfig, TreeSplit};
 use robrl_domains::{FeatureVec, Otd, Pomdp, Speedy};
@@ -70,6 +70,8 @@ fn bayes_adaptive_model(c: &mut Criterion) {
     );
     let mut rng = Pcg64Mcg::seed_from_u64(2);
     let belief = Belief::from_prior(&model, 1024, &mut rng);
+    let sets = BeliefSets::of(&belief);
+    let on_sets = SetModel::new(&model, &sets);
     let config = PomcpConfig::with_simulations(SIMS, 112.0);
     let clock = MonotonicClock::start();
     let mut tree = Pomcp::<FeatureVec>::new();
@@ -81,8 +83,15 @@ fn bayes_adaptive_model(c: &mut Criterion) {
     group.bench_function("otd_factored_1024_sims", |b| {
         b.iter(|| {
             black_box(
-                tree.search(&model, |r| belief.sample(r), 20, &config, &clock, &mut rng)
-                    .action,
+                tree.search(
+                    &on_sets,
+                    |r| on_sets.sample_root(r),
+                    20,
+                    &config,
+                    &clock,
+                    &mut rng,
+                )
+                .action,
             )
         })
     });

@@ -89,26 +89,21 @@ fn belief_shares_networks_until_updated_and_keeps_them_across_episodes() {
     assert!(belief.network_bytes() > shared_bytes);
     for particle in belief.particles() {
         assert_eq!(
-            particle.state.features.get(3),
+            particle.features.get(3),
             1,
             "the observed basket holds tool 0"
         );
     }
-    let before: Vec<_> = belief
-        .particles()
-        .iter()
-        .map(|p| p.state.nets.clone())
-        .collect();
+    let before: Vec<_> = belief.particles().iter().map(|p| p.set).collect();
+    let store = std::sync::Arc::clone(belief.sets());
     belief.reset_states();
-    for (particle, nets) in belief.particles().iter().zip(&before) {
-        assert_eq!(
-            particle.state.features, particle.initial,
-            "state back to s0"
-        );
-        assert!(
-            std::sync::Arc::ptr_eq(&particle.state.nets, nets),
-            "weights kept"
-        );
+    assert!(
+        std::sync::Arc::ptr_eq(belief.sets(), &store),
+        "weights kept"
+    );
+    for (particle, set) in belief.particles().iter().zip(&before) {
+        assert_eq!(particle.features, particle.initial, "state back to s0");
+        assert_eq!(particle.set, *set, "each particle keeps its networks");
     }
 }
 
@@ -129,7 +124,7 @@ fn belief_update_is_deterministic_for_a_seed() {
             &settings,
             &mut rng,
         );
-        let first: Vec<f32> = belief.particles()[0].state.nets.transition.params()[..32].to_vec();
+        let first: Vec<f32> = belief.nets_of(0).transition.params()[..32].to_vec();
         (stats, first)
     };
     assert_eq!(run(), run());
@@ -246,7 +241,13 @@ fn every_variant_plans_and_updates() {
             &mut rng,
         );
         assert_eq!(belief.len(), 16, "{variant:?}: {stats:?}");
-        let step = model.step(&belief.sample(&mut rng), 3, &mut rng);
+        let particle = belief.sample(&mut rng);
+        let step = model.step_features(
+            &particle.features,
+            3,
+            belief.sets().nets(particle.set),
+            &mut rng,
+        );
         assert!(step.reward.is_finite());
     }
 }
@@ -391,8 +392,10 @@ fn the_online_learner_fed_an_episode_loops_steps_ends_in_the_same_belief_and_ret
     assert!(ended.last().is_some_and(|s| s.last));
     let (ours, theirs) = (learner.belief(), agent.belief().expect("began"));
     assert_eq!(ours.len(), theirs.len());
-    for (a, b) in ours.particles().iter().zip(theirs.particles()) {
-        assert_eq!(a.state.features, b.state.features);
-        assert_eq!(a.state.nets, b.state.nets);
+    for (i, (a, b)) in ours.particles().iter().zip(theirs.particles()).enumerate() {
+        assert_eq!(a.features, b.features);
+        let (ours, theirs) = (ours.nets_of(i), theirs.nets_of(i));
+        assert_eq!(ours.transition.params(), theirs.transition.params());
+        assert_eq!(ours.observation.params(), theirs.observation.params());
     }
 }

@@ -18,7 +18,9 @@ use rand::SeedableRng;
 use rand_pcg::Pcg64Mcg;
 use robrl_actors::clock::MonotonicClock;
 use robrl_actors::learner::prior::{PriorEnsemble, PriorMember};
-use robrl_actors::learner::{BaModel, BaState, Belief, BeliefSettings, NetSpec};
+use robrl_actors::learner::{
+    BaModel, BaState, Belief, BeliefSets, BeliefSettings, NetSpec, SetModel,
+};
 use robrl_actors::planner::{Pomcp, PomcpConfig};
 use robrl_actors::seed::{Purpose, rng_for};
 use robrl_domains::{FactoredPomdp, FeatureVec, Pomdp, Speedy, discounted_return};
@@ -239,9 +241,11 @@ fn trace(prior: &PriorEnsemble, world: &Speedy, args: &[String]) {
         let mut line = Vec::new();
         for k in 0..world.horizon() {
             let mut rng = rng_for(seed, episode, k as u64, Purpose::Plan);
+            let sets = BeliefSets::of(&belief);
+            let on_sets = SetModel::new(&model, &sets);
             let plan = tree.search(
-                &model,
-                |r: &mut Pcg64Mcg| belief.sample(r),
+                &on_sets,
+                |r: &mut Pcg64Mcg| on_sets.sample_root(r),
                 world.horizon() - k,
                 &config,
                 &clock,
@@ -253,7 +257,7 @@ fn trace(prior: &PriorEnsemble, world: &Speedy, args: &[String]) {
             let fast0 = belief
                 .particles()
                 .iter()
-                .filter(|p| p.state.features.get(11) == 1)
+                .filter(|p| p.features.get(11) == 1)
                 .count() as f64
                 / belief.len() as f64;
             let q: Vec<String> = plan.root.iter().map(|(_, v)| format!("{v:.0}")).collect();
@@ -280,8 +284,8 @@ fn trace(prior: &PriorEnsemble, world: &Speedy, args: &[String]) {
         }
         let ret = discounted_return(&rewards, world.discount());
         let mut hist = vec![0usize; prior.members.len()];
-        for particle in belief.particles() {
-            let own = particle.state.nets.transition.params();
+        for particle in 0..belief.len() {
+            let own = belief.nets_of(particle).transition.params();
             let nearest = (0..prior.members.len())
                 .min_by(|&a, &b| {
                     let d = |k: usize| -> f32 {

@@ -305,7 +305,7 @@ fn snapshot_bytes() -> &'static Vec<u8> {
     use rand::SeedableRng;
     use robrl_actors::episode::EpisodeBook;
     use robrl_actors::learner::mlp::{Mlp, MlpShape};
-    use robrl_actors::learner::{LearnerImage, ParticleImage, ParticleNets};
+    use robrl_actors::learner::{LearnerImage, ParticleImage, ParticleNets, SetStore};
     use robrl_domains::FeatureVec;
     static SNAPSHOT: OnceLock<Vec<u8>> = OnceLock::new();
     SNAPSHOT.get_or_init(|| {
@@ -316,11 +316,9 @@ fn snapshot_bytes() -> &'static Vec<u8> {
             dropout: 0.1,
         };
         let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(3);
-        let mut nets = || {
-            Arc::new(ParticleNets {
-                transition: Mlp::new(shape.clone(), &mut rng).expect("valid"),
-                observation: Mlp::new(shape.clone(), &mut rng).expect("valid"),
-            })
+        let mut nets = || ParticleNets {
+            transition: Mlp::new(shape.clone(), &mut rng).expect("valid"),
+            observation: Mlp::new(shape.clone(), &mut rng).expect("valid"),
         };
         let particle = |set, state: &[u16]| ParticleImage {
             set,
@@ -329,7 +327,7 @@ fn snapshot_bytes() -> &'static Vec<u8> {
         };
         let image = LearnerImage {
             book: EpisodeBook::new(5, 10, 0.95, 2),
-            sets: vec![nets(), nets()],
+            sets: Arc::new(SetStore::copies_of(&[nets(), nets()]).expect("same shapes")),
             particles: vec![
                 particle(0, &[1, 2, 0]),
                 particle(1, &[0, 1, 1]),

@@ -14,14 +14,26 @@
 //! still takes its SGD step on the real `o`, so the networks learn to explain what they could
 //! not. Weights persist across episodes; [`Belief::reset_states`]
 //! only resets states to each particle's `s0`.
+//!
+//! Representation: a particle table (per particle its state, its `s0` and the index of its
+//! network set) over a [`SetStore`] of the distinct sets. The update reads the drawn
+//! particles' sets in place from the current store and writes each accepted particle's
+//! learned set straight into the next store, the copy fused with its SGD step; the stores
+//! swap afterwards (double buffering). Resampled duplicates share their set index. Sets are
+//! always held in first-use order (set `i` is first named by a particle before set `i + 1`)
+//! and every held set is named by some particle. Once both stores and the update's buffers
+//! exist, an update allocates nothing, unless a snapshot image still shares the spare store
+//! (then the update writes into a fresh one and leaves the image's alone).
 
 use std::sync::Arc;
 
 use rand::Rng;
-use robrl_domains::{Action, FactoredPomdp, FeatureVec, Pomdp};
+use robrl_domains::{Action, FactoredPomdp, FeatureVec};
 use serde::{Deserialize, Serialize};
 
-use super::model::{BaModel, BaState, ModelScratch, ParticleNets};
+use super::mlp::{MlpMut, MlpRef, Scratch};
+use super::model::{BaModel, ModelScratch, NetsRef};
+use super::store::{SetLayout, SetStore};
 use crate::filter::acceptance_rate;
 
 /// Settings of the belief.
@@ -87,48 +99,149 @@ impl UpdateStats {
     }
 }
 
-/// A particle of the belief: its state, its networks, and the `s0` it resets to.
-#[derive(Clone, Debug)]
+/// A particle of the belief: its state, the `s0` it resets to, and its network set.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Particle {
-    /// State and networks.
-    pub state: BaState,
+    /// State features.
+    pub features: FeatureVec,
     /// Where the state returns at an episode start (the `s0` of its prior hypothesis).
     pub initial: FeatureVec,
+    /// Index of its network set in the belief's [`SetStore`].
+    pub set: u32,
 }
 
-/// The belief: `P` particles with their own networks.
-#[derive(Clone, Debug)]
+/// A particle table that does not fit its set store.
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+pub enum BeliefError {
+    /// A particle naming a set the store does not hold.
+    #[error("particle {particle} holds network set {set} of {sets}")]
+    Set {
+        /// The particle.
+        particle: usize,
+        /// Its set index.
+        set: u32,
+        /// Sets in the store.
+        sets: usize,
+    },
+    /// A set no particle names, or sets not in first-use order.
+    #[error("the network sets are not in first-use order or one is unused")]
+    Order,
+}
+
+/// Buffers of the update, kept across updates so a warm update allocates nothing.
+#[derive(Debug, Default)]
+struct UpdateBuffers {
+    scratch: ModelScratch,
+    accepted: Vec<Particle>,
+    /// Proposals kept for the unmatched fallback: (particle index, s'), known part matching first.
+    matched_known: Vec<(usize, FeatureVec)>,
+    unmatched: Vec<(usize, FeatureVec)>,
+}
+
+/// The belief: `P` particles over a store of their distinct network sets.
+#[derive(Debug)]
 pub struct Belief {
     particles: Vec<Particle>,
+    sets: Arc<SetStore>,
+    /// The store the next update writes into (the one before `sets`), if not given away.
+    spare: Option<Arc<SetStore>>,
+    buffers: UpdateBuffers,
+}
+
+impl Clone for Belief {
+    /// The same particles sharing the same store (no weights copied); the clone's first
+    /// update writes into a store of its own.
+    fn clone(&self) -> Self {
+        Self {
+            particles: self.particles.clone(),
+            sets: Arc::clone(&self.sets),
+            spare: None,
+            buffers: UpdateBuffers::default(),
+        }
+    }
 }
 
 impl Belief {
-    /// The initial belief: `P` draws from the model's prior `p(s0, w)`.
+    /// The initial belief: `P` draws from the model's prior `p(s0, w)` (the same draws as
+    /// [`robrl_domains::Pomdp::sample_initial_state`] of the model: one uniform member index each).
+    ///
+    /// # Panics
+    /// If the prior's networks are not of valid shapes (a prior is checked when loaded).
     pub fn from_prior<D: FactoredPomdp, R: Rng + ?Sized>(
         model: &BaModel<D>,
         particles: usize,
         rng: &mut R,
     ) -> Self {
+        let prior = model.prior();
+        let layout = SetLayout::of(&prior[0].nets).expect("a prior's networks are valid");
+        let mut store = SetStore::with_capacity(Arc::new(layout), particles.max(1));
+        let mut member_sets: Vec<Option<u32>> = vec![None; prior.len()];
         let particles = (0..particles)
             .map(|_| {
-                let state = model.sample_initial_state(rng);
+                let member = rng.random_range(0..prior.len());
+                let state = &prior[member];
+                let set = *member_sets[member].get_or_insert_with(|| {
+                    store
+                        .push_copy(state.nets.view())
+                        .expect("one set per member, the store holds P >= members drawn")
+                });
                 Particle {
+                    features: state.features,
                     initial: state.features,
-                    state,
+                    set,
                 }
             })
             .collect();
-        Self { particles }
+        Self::new(particles, Arc::new(store))
     }
 
-    /// The belief of `particles`, in that order (a belief restored from a snapshot).
-    pub fn from_particles(particles: Vec<Particle>) -> Self {
-        Self { particles }
+    /// The belief of `particles` over `sets` (a belief restored from a snapshot): every
+    /// particle must name a held set, and the sets must be in first-use order, each named.
+    pub fn from_parts(particles: Vec<Particle>, sets: Arc<SetStore>) -> Result<Self, BeliefError> {
+        let mut next_new = 0u32;
+        for (particle, p) in particles.iter().enumerate() {
+            if p.set as usize >= sets.len() {
+                return Err(BeliefError::Set {
+                    particle,
+                    set: p.set,
+                    sets: sets.len(),
+                });
+            }
+            if p.set > next_new {
+                return Err(BeliefError::Order);
+            }
+            if p.set == next_new {
+                next_new += 1;
+            }
+        }
+        if next_new as usize != sets.len() {
+            return Err(BeliefError::Order);
+        }
+        Ok(Self::new(particles, sets))
     }
 
-    /// The particles.
+    fn new(particles: Vec<Particle>, sets: Arc<SetStore>) -> Self {
+        Self {
+            particles,
+            sets,
+            spare: None,
+            buffers: UpdateBuffers::default(),
+        }
+    }
+
+    /// The particles, in order.
     pub fn particles(&self) -> &[Particle] {
         &self.particles
+    }
+
+    /// The distinct network sets, in first-use order (shared, not copied: what an image holds).
+    pub fn sets(&self) -> &Arc<SetStore> {
+        &self.sets
+    }
+
+    /// The networks of `particle` (`< len()`), borrowed in place.
+    pub fn nets_of(&self, particle: usize) -> NetsRef<'_> {
+        self.sets.nets(self.particles[particle].set)
     }
 
     /// Number of particles.
@@ -141,39 +254,40 @@ impl Belief {
         self.particles.is_empty()
     }
 
-    /// A uniformly drawn particle's state (a root sample for the planner).
-    pub fn sample<R: Rng + ?Sized>(&self, rng: &mut R) -> BaState {
+    /// A uniformly drawn particle (a root sample for the planner).
+    pub fn sample<R: Rng + ?Sized>(&self, rng: &mut R) -> Particle {
         self.particles[rng.random_range(0..self.particles.len())]
-            .state
-            .clone()
     }
 
     /// Resets every state to its `s0`, keeping the networks (an episode start).
     pub fn reset_states(&mut self) {
         for particle in &mut self.particles {
-            particle.state.features = particle.initial;
+            particle.features = particle.initial;
         }
     }
 
     /// Distinct network sets held (shared copies counted once).
     pub fn distinct_networks(&self) -> usize {
-        let mut pointers: Vec<*const ParticleNets> = self
-            .particles
-            .iter()
-            .map(|p| Arc::as_ptr(&p.state.nets))
-            .collect();
-        pointers.sort_unstable();
-        pointers.dedup();
-        pointers.len()
+        self.sets.len()
     }
 
-    /// Bytes of network parameters held (shared copies counted once).
+    /// Bytes of network parameters held (shared copies counted once, padding not counted).
     pub fn network_bytes(&self) -> usize {
-        let per_set = self
-            .particles
-            .first()
-            .map_or(0, |p| p.state.nets.num_params());
+        let layout = self.sets.layout();
+        let per_set = layout.transition().num_params() + layout.observation().num_params();
         self.distinct_networks() * per_set * std::mem::size_of::<f32>()
+    }
+
+    /// The store the next update writes into: the spare one when nobody else holds it and it
+    /// is large enough, else a fresh one.
+    fn take_spare(&mut self, capacity: usize) -> Arc<SetStore> {
+        match self.spare.take() {
+            Some(spare) if Arc::strong_count(&spare) == 1 && spare.capacity() >= capacity => spare,
+            _ => Arc::new(SetStore::with_capacity(
+                Arc::clone(self.sets.layout()),
+                capacity,
+            )),
+        }
     }
 
     /// The rejection-sampling update after the real step `(action, obs)`.
@@ -198,19 +312,28 @@ impl Belief {
             .attempts_per_particle
             .saturating_mul(target as u64)
             .max(1);
-        let mut scratch = ModelScratch::default();
+        let mut next = self.take_spare(target);
+        // Unique by `take_spare`: `make_mut` never copies here.
+        let dst = Arc::make_mut(&mut next);
+        dst.clear();
+        let (particles, src) = (&self.particles, &*self.sets);
+        let UpdateBuffers {
+            scratch,
+            accepted,
+            matched_known,
+            unmatched,
+        } = &mut self.buffers;
+        accepted.clear();
+        matched_known.clear();
+        unmatched.clear();
         let mut stats = UpdateStats::default();
-        let mut accepted: Vec<Particle> = Vec::with_capacity(target);
-        // Proposals kept for the unmatched fallback: (particle index, s'), known part matching first.
-        let mut matched_known: Vec<(usize, FeatureVec)> = Vec::new();
-        let mut unmatched: Vec<(usize, FeatureVec)> = Vec::new();
         while accepted.len() < target && stats.attempts < cap {
             stats.attempts += 1;
-            let index = rng.random_range(0..self.particles.len());
-            let particle = &self.particles[index];
-            let s = &particle.state.features;
-            let nets = particle.state.nets.view();
-            let next = model.sample_next(s, action, nets, &mut scratch, rng);
+            let index = rng.random_range(0..particles.len());
+            let particle = &particles[index];
+            let s = &particle.features;
+            let nets = src.nets(particle.set);
+            let next = model.sample_next(s, action, nets, scratch, rng);
             let mut candidate = model.known_observation(&next);
             let reward_differs = evidence
                 .reward
@@ -222,9 +345,9 @@ impl Belief {
                 }
                 continue;
             }
-            model.sample_observation(s, action, &next, nets, &mut candidate, &mut scratch, rng);
+            model.sample_observation(s, action, &next, nets, &mut candidate, scratch, rng);
             if candidate == *obs {
-                accepted.push(real.learned(&self.particles[index], next, &mut scratch, rng));
+                accepted.push(real.learned(particle, next, src, dst, scratch, rng));
             } else if matched_known.len() < target {
                 matched_known.push((index, next));
             }
@@ -233,23 +356,25 @@ impl Belief {
         if accepted.is_empty() {
             stats.fallback_unmatched = true;
             let pool = if matched_known.is_empty() {
-                unmatched
+                &*unmatched
             } else {
-                matched_known
+                &*matched_known
             };
-            for (index, next) in pool {
-                accepted.push(real.learned(&self.particles[index], next, &mut scratch, rng));
+            for &(index, next) in pool {
+                accepted.push(real.learned(&particles[index], next, src, dst, scratch, rng));
             }
         }
         if accepted.len() < target {
             stats.fallback_resampled |= !stats.fallback_unmatched;
             let distinct = accepted.len();
             while accepted.len() < target {
-                let copy = accepted[rng.random_range(0..distinct)].clone();
+                let copy = accepted[rng.random_range(0..distinct)];
                 accepted.push(copy);
             }
         }
-        self.particles = accepted;
+        std::mem::swap(&mut self.particles, accepted);
+        let previous = std::mem::replace(&mut self.sets, next);
+        self.spare = Some(previous);
         stats
     }
 }
@@ -263,32 +388,68 @@ struct RealStep<'a, D: FactoredPomdp> {
 }
 
 impl<D: FactoredPomdp> RealStep<'_, D> {
-    /// `particle` moved to `next`, with its own copy of the networks after one SGD step on
-    /// `(s, a, s', o)` (the transition net, then the observation net).
+    /// `particle` moved to `next`, with a new set of its own in `dst`: its networks from `src`
+    /// after one SGD step on `(s, a, s', o)` (the transition net, then the observation net),
+    /// each written once.
     fn learned<R: Rng + ?Sized>(
         &self,
         particle: &Particle,
         next: FeatureVec,
+        src: &SetStore,
+        dst: &mut SetStore,
         scratch: &mut ModelScratch,
         rng: &mut R,
     ) -> Particle {
-        let state = &particle.state.features;
-        let mut own = ParticleNets::clone(&particle.state.nets);
+        let state = &particle.features;
+        let from = src.nets(particle.set);
+        let (set, floats) = dst
+            .push()
+            .expect("the next store holds P sets and an update makes at most P");
+        let (transition, observation) = src.layout().split_mut(floats);
         let (lr, spec) = (self.learning_rate, self.model.spec());
         spec.encode_transition_input(state, self.action, &mut scratch.input);
         spec.encode_transition_targets(state, &next, &mut scratch.classes);
-        own.transition
-            .sgd_step(&scratch.input, &scratch.classes, lr, rng, &mut scratch.net);
+        sgd_step_into(
+            from.transition,
+            &scratch.input,
+            &scratch.classes,
+            lr,
+            rng,
+            &mut scratch.net,
+            transition,
+        );
         spec.encode_observation_input(state, self.action, &next, &mut scratch.input);
         spec.encode_observation_targets(self.obs, &mut scratch.classes);
-        own.observation
-            .sgd_step(&scratch.input, &scratch.classes, lr, rng, &mut scratch.net);
+        sgd_step_into(
+            from.observation,
+            &scratch.input,
+            &scratch.classes,
+            lr,
+            rng,
+            &mut scratch.net,
+            observation,
+        );
         Particle {
-            state: BaState {
-                features: next,
-                nets: Arc::new(own),
-            },
+            features: next,
             initial: particle.initial,
+            set,
         }
     }
+}
+
+/// `dst = from - lr * grad` for one SGD step of `from` on `(x, targets)`, bitwise what a clone
+/// of `from` given [`MlpMut::sgd_step`] holds.
+fn sgd_step_into<R: Rng + ?Sized>(
+    from: MlpRef<'_>,
+    x: &[f32],
+    targets: &[u8],
+    lr: f32,
+    rng: &mut R,
+    scratch: &mut Scratch,
+    dst: &mut [f32],
+) -> f32 {
+    dst.copy_from_slice(from.params());
+    MlpMut::new(from.shape(), dst)
+        .expect("a copy of a valid network's parameters")
+        .sgd_step(x, targets, lr, rng, scratch)
 }

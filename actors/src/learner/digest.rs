@@ -11,18 +11,16 @@
 //! implementation detail: equal weights give an equal digest however they are held).
 //!
 //! The hash is FNV-1a over 64-bit lanes of little-endian words (64-bit offset basis and
-//! prime); a network set shared by several particles is hashed once (keyed by its address,
+//! prime); a network set shared by several particles is hashed once (keyed by its set index,
 //! a speed-up only: the value is that of hashing it again). Guarantees: a pure function of the
-//! belief's contents; the same on every platform (no floating-point arithmetic, only bits).
-
-use std::collections::HashMap;
-use std::sync::Arc;
+//! belief's contents; the same on every platform (no floating-point arithmetic, only bits);
+//! independent of where the sets live (which store, which offsets, the padding between nets).
 
 use robrl_domains::FeatureVec;
 
 use super::belief::Belief;
-use super::mlp::Mlp;
-use super::model::ParticleNets;
+use super::mlp::MlpRef;
+use super::model::NetsRef;
 
 const OFFSET_BASIS: u64 = 0xcbf2_9ce4_8422_2325;
 const PRIME: u64 = 0x0000_0100_0000_01b3;
@@ -47,7 +45,7 @@ impl Fnv {
         }
     }
 
-    fn net(&mut self, net: &Mlp) {
+    fn net(&mut self, net: MlpRef<'_>) {
         let shape = net.shape();
         self.word(shape.input as u64);
         self.word(shape.hidden as u64);
@@ -69,26 +67,25 @@ impl Fnv {
 }
 
 /// The digest of one network set (both nets).
-fn nets_digest(nets: &ParticleNets) -> u64 {
+fn nets_digest(nets: NetsRef<'_>) -> u64 {
     let mut h = Fnv::new();
-    h.net(&nets.transition);
-    h.net(&nets.observation);
+    h.net(nets.transition);
+    h.net(nets.observation);
     h.0
 }
 
 impl Belief {
     /// The belief's digest (see the module doc for what it covers).
     pub fn digest(&self) -> u64 {
-        let mut sets: HashMap<*const ParticleNets, u64> = HashMap::new();
+        let store = self.sets();
+        let mut sets: Vec<Option<u64>> = vec![None; store.len()];
         let mut h = Fnv::new();
         h.word(self.len() as u64);
         for particle in self.particles() {
-            h.features(&particle.state.features);
+            h.features(&particle.features);
             h.features(&particle.initial);
-            let nets = &particle.state.nets;
-            let set = *sets
-                .entry(Arc::as_ptr(nets))
-                .or_insert_with(|| nets_digest(nets));
+            let set = *sets[particle.set as usize]
+                .get_or_insert_with(|| nets_digest(store.nets(particle.set)));
             h.word(set);
         }
         h.0
@@ -102,12 +99,15 @@ impl Belief {
 
 #[cfg(test)]
 mod tests {
+    use std::sync::Arc;
+
     use rand::SeedableRng;
     use rand_pcg::Pcg64Mcg;
 
     use super::super::belief::Particle;
-    use super::super::mlp::MlpShape;
-    use super::super::model::BaState;
+    use super::super::mlp::{Mlp, MlpShape};
+    use super::super::model::ParticleNets;
+    use super::super::store::{SetLayout, SetStore};
     use super::*;
 
     fn nets(seed: u64) -> ParticleNets {
@@ -124,38 +124,41 @@ mod tests {
         }
     }
 
-    fn particle(state: &[u16], nets: Arc<ParticleNets>) -> Particle {
-        let features = FeatureVec::from_slice(state);
+    fn particle(state: &[u16], set: u32) -> Particle {
         Particle {
-            state: BaState { features, nets },
+            features: FeatureVec::from_slice(state),
             initial: FeatureVec::from_slice(&[0, 0]),
+            set,
         }
     }
 
-    fn belief(particles: Vec<Particle>) -> Belief {
-        Belief::from_particles(particles)
+    /// A belief of `particles` over copies of `sets`.
+    fn belief(particles: Vec<Particle>, sets: &[ParticleNets]) -> Belief {
+        let layout = Arc::new(SetLayout::of(&sets[0]).expect("valid"));
+        let store =
+            SetStore::from_nets(layout, sets.iter().map(ParticleNets::view)).expect("same shapes");
+        Belief::from_parts(particles, Arc::new(store)).expect("fits")
     }
 
     #[test]
     fn sharing_does_not_change_the_digest_but_every_part_of_a_particle_does() {
-        let a = Arc::new(nets(1));
-        let shared = belief(vec![particle(&[1, 2], a.clone()), particle(&[1, 2], a)]);
-        let copies = belief(vec![
-            particle(&[1, 2], Arc::new(nets(1))),
-            particle(&[1, 2], Arc::new(nets(1))),
-        ]);
+        let shared = belief(vec![particle(&[1, 2], 0), particle(&[1, 2], 0)], &[nets(1)]);
+        let copies = belief(
+            vec![particle(&[1, 2], 0), particle(&[1, 2], 1)],
+            &[nets(1), nets(1)],
+        );
         assert_eq!(shared.digest(), copies.digest());
         assert_eq!(shared.digest_hex().len(), 16);
 
-        let state = belief(vec![
-            particle(&[1, 2], Arc::new(nets(1))),
-            particle(&[1, 3], Arc::new(nets(1))),
-        ]);
+        let state = belief(
+            vec![particle(&[1, 2], 0), particle(&[1, 3], 1)],
+            &[nets(1), nets(1)],
+        );
         assert_ne!(state.digest(), shared.digest(), "a state feature");
 
-        let mut moved = particle(&[1, 2], Arc::new(nets(1)));
+        let mut moved = particle(&[1, 2], 1);
         moved.initial = FeatureVec::from_slice(&[0, 1]);
-        let initial = belief(vec![particle(&[1, 2], Arc::new(nets(1))), moved]);
+        let initial = belief(vec![particle(&[1, 2], 0), moved], &[nets(1), nets(1)]);
         assert_ne!(initial.digest(), shared.digest(), "an initial state");
 
         let mut weight = nets(1);
@@ -163,22 +166,22 @@ mod tests {
         let last = params.len() - 1;
         params[last] = f32::from_bits(params[last].to_bits() ^ 1);
         weight.observation = Mlp::from_parts(shape, params).expect("same shape");
-        let weights = belief(vec![
-            particle(&[1, 2], Arc::new(nets(1))),
-            particle(&[1, 2], Arc::new(weight)),
-        ]);
+        let weights = belief(
+            vec![particle(&[1, 2], 0), particle(&[1, 2], 1)],
+            &[nets(1), weight],
+        );
         assert_ne!(
             weights.digest(),
             shared.digest(),
             "one bit of one parameter"
         );
 
-        let order = belief(vec![
-            particle(&[1, 3], Arc::new(nets(1))),
-            particle(&[1, 2], Arc::new(nets(1))),
-        ]);
+        let order = belief(
+            vec![particle(&[1, 3], 0), particle(&[1, 2], 1)],
+            &[nets(1), nets(1)],
+        );
         assert_ne!(order.digest(), state.digest(), "the particle order");
-        let fewer = belief(vec![particle(&[1, 2], Arc::new(nets(1)))]);
+        let fewer = belief(vec![particle(&[1, 2], 0)], &[nets(1)]);
         assert_ne!(fewer.digest(), shared.digest(), "the particle count");
     }
 }

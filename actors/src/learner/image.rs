@@ -10,18 +10,17 @@
 //! the prior and the config, the update's randomness from `(run, episode, step)`.
 //!
 //! Guarantees: [`LearnerImage::of`] borrows nothing and copies no weights (the sets are the
-//! belief's own `Arc`s); [`LearnerImage::check`] refuses, with a typed [`ImageError`], an image
+//! belief's own store, shared: the belief's next updates write into other stores); [`LearnerImage::check`] refuses, with a typed [`ImageError`], an image
 //! whose particle count, set indices, network shapes, state lengths or feature values do not
 //! fit the run, so a learner restored from a checked image never indexes out of bounds.
 
-use std::collections::HashMap;
 use std::sync::Arc;
 
 use robrl_domains::{FeatureSpec, FeatureVec};
 
-use super::belief::{Belief, Particle};
+use super::belief::{Belief, BeliefError, Particle};
 use super::mlp::MlpShape;
-use super::model::{BaState, ParticleNets};
+use super::store::SetStore;
 use crate::episode::{BookMismatch, EpisodeBook};
 
 /// One particle of an image: its state, its `s0`, and which network set it holds.
@@ -41,7 +40,7 @@ pub struct LearnerImage {
     /// The episodes' bookkeeping.
     pub book: EpisodeBook,
     /// The distinct network sets, in first-use order.
-    pub sets: Vec<Arc<ParticleNets>>,
+    pub sets: Arc<SetStore>,
     /// The particles, in belief order.
     pub particles: Vec<ParticleImage>,
 }
@@ -97,6 +96,9 @@ pub enum ImageError {
         /// Its cardinality.
         limit: u16,
     },
+    /// Sets not in first-use order, or one no particle names.
+    #[error("the network sets are not in first-use order or one is unused")]
+    SetOrder,
     /// The bookkeeping is of another run or inconsistent.
     #[error(transparent)]
     Book(#[from] BookMismatch),
@@ -127,26 +129,19 @@ pub struct ImageFit<'a> {
 impl LearnerImage {
     /// The image of `belief` and `book` (the belief's network sets shared, not copied).
     pub fn of(belief: &Belief, book: &EpisodeBook) -> Self {
-        let mut index: HashMap<*const ParticleNets, u32> = HashMap::new();
-        let mut sets = Vec::new();
+        // The belief holds its sets in first-use order, so its set indices are the image's.
         let particles = belief
             .particles()
             .iter()
-            .map(|p| {
-                let set = *index.entry(Arc::as_ptr(&p.state.nets)).or_insert_with(|| {
-                    sets.push(p.state.nets.clone());
-                    (sets.len() - 1) as u32
-                });
-                ParticleImage {
-                    set,
-                    state: p.state.features,
-                    initial: p.initial,
-                }
+            .map(|p| ParticleImage {
+                set: p.set,
+                state: p.features,
+                initial: p.initial,
             })
             .collect();
         Self {
             book: book.clone(),
-            sets,
+            sets: Arc::clone(belief.sets()),
             particles,
         }
     }
@@ -160,19 +155,19 @@ impl LearnerImage {
                 expected: fit.particles,
             });
         }
-        for (set, nets) in self.sets.iter().enumerate() {
-            if nets.transition.shape() != fit.transition {
-                return Err(ImageError::Shape {
-                    set,
-                    role: "transition",
-                });
-            }
-            if nets.observation.shape() != fit.observation {
-                return Err(ImageError::Shape {
-                    set,
-                    role: "observation",
-                });
-            }
+        // Every set of a store has the store's layout.
+        let layout = self.sets.layout();
+        if layout.transition() != fit.transition {
+            return Err(ImageError::Shape {
+                set: 0,
+                role: "transition",
+            });
+        }
+        if layout.observation() != fit.observation {
+            return Err(ImageError::Shape {
+                set: 0,
+                role: "observation",
+            });
         }
         for (particle, p) in self.particles.iter().enumerate() {
             if p.set as usize >= self.sets.len() {
@@ -189,29 +184,30 @@ impl LearnerImage {
         Ok(())
     }
 
-    /// The belief of the image (particles sharing a set share its networks again); a
-    /// particle naming a missing set is refused.
+    /// The belief of the image (over the image's store, shared); a particle naming a missing
+    /// set, or sets out of first-use order, are refused.
     pub fn belief(&self) -> Result<Belief, ImageError> {
         let particles = self
             .particles
             .iter()
-            .enumerate()
-            .map(|(particle, p)| {
-                let nets = self.sets.get(p.set as usize).ok_or(ImageError::Set {
-                    particle,
-                    set: p.set,
-                    sets: self.sets.len(),
-                })?;
-                Ok(Particle {
-                    state: BaState {
-                        features: p.state,
-                        nets: nets.clone(),
-                    },
-                    initial: p.initial,
-                })
+            .map(|p| Particle {
+                features: p.state,
+                initial: p.initial,
+                set: p.set,
             })
-            .collect::<Result<_, ImageError>>()?;
-        Ok(Belief::from_particles(particles))
+            .collect();
+        Belief::from_parts(particles, Arc::clone(&self.sets)).map_err(|e| match e {
+            BeliefError::Set {
+                particle,
+                set,
+                sets,
+            } => ImageError::Set {
+                particle,
+                set,
+                sets,
+            },
+            BeliefError::Order => ImageError::SetOrder,
+        })
     }
 }
 

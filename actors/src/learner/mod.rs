@@ -11,11 +11,13 @@ pub mod model;
 pub mod online;
 pub mod prior;
 pub mod sets;
+pub mod store;
 pub mod variant;
 
-pub use belief::{Belief, BeliefSettings, Evidence, UpdateStats};
+pub use belief::{Belief, BeliefError, BeliefSettings, Evidence, Particle, UpdateStats};
 pub use image::{ImageError, LearnerImage, ParticleImage};
 pub use model::{BaModel, BaState, NetsRef, ParticleNets};
 pub use online::{LearnerCore, StepReport};
 pub use sets::{BeliefSets, BeliefView, SetModel, SetState, plan_on, tree_rng};
+pub use store::{SetLayout, SetStore, StoreError};
 pub use variant::{NetSpec, Variant};

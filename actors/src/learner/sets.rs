@@ -16,8 +16,6 @@
 //! own generator, tree 0 the step's planning generator: one tree is exactly the one-tree search.
 
 use std::cell::RefCell;
-use std::collections::HashMap;
-use std::sync::Arc;
 
 use rand::Rng;
 use robrl_domains::{Action, FactoredPomdp, FeatureVec, Pomdp, Transition};
@@ -26,7 +24,7 @@ use super::belief::Belief;
 use rand::SeedableRng;
 use rand_pcg::Pcg64Mcg;
 
-use super::model::{BaModel, ModelScratch, NetsRef, ParticleNets};
+use super::model::{BaModel, ModelScratch, NetsRef};
 use crate::agent::StepContext;
 use crate::clock::Clock;
 use crate::planner::{Forest, PomcpConfig, SearchStats};
@@ -163,55 +161,33 @@ pub fn plan_on<D: FactoredPomdp + Sync, V: BeliefView + Sync>(
 }
 
 /// A belief as distinct network sets (each once, in first-use order) and, per particle, its set
-/// and state: what the runtime's arena holds.
-#[derive(Clone, Debug)]
-pub struct BeliefSets {
-    /// The distinct sets.
-    pub sets: Vec<Arc<ParticleNets>>,
-    /// Per particle, the index of its set in `sets`.
-    pub particle_sets: Vec<u32>,
-    /// Per particle, its state features.
-    pub states: Vec<FeatureVec>,
+/// and state: what the runtime's arena holds. Borrows the belief (no copy, no allocation).
+#[derive(Clone, Copy, Debug)]
+pub struct BeliefSets<'a> {
+    belief: &'a Belief,
 }
 
-impl BeliefSets {
+impl<'a> BeliefSets<'a> {
     /// The sets of `belief` (particles sharing networks share a set).
-    pub fn of(belief: &Belief) -> Self {
-        let mut index: HashMap<*const ParticleNets, u32> = HashMap::new();
-        let mut sets = Vec::new();
-        let mut particle_sets = Vec::with_capacity(belief.len());
-        let mut states = Vec::with_capacity(belief.len());
-        for particle in belief.particles() {
-            let nets = &particle.state.nets;
-            let set = *index.entry(Arc::as_ptr(nets)).or_insert_with(|| {
-                sets.push(Arc::clone(nets));
-                (sets.len() - 1) as u32
-            });
-            particle_sets.push(set);
-            states.push(particle.state.features);
-        }
-        Self {
-            sets,
-            particle_sets,
-            states,
-        }
+    pub fn of(belief: &'a Belief) -> Self {
+        Self { belief }
     }
 }
 
-impl BeliefView for BeliefSets {
+impl BeliefView for BeliefSets<'_> {
     fn particles(&self) -> usize {
-        self.states.len()
+        self.belief.len()
     }
 
     fn state(&self, particle: usize) -> FeatureVec {
-        self.states[particle]
+        self.belief.particles()[particle].features
     }
 
     fn set_of(&self, particle: usize) -> u32 {
-        self.particle_sets[particle]
+        self.belief.particles()[particle].set
     }
 
     fn nets(&self, set: u32) -> NetsRef<'_> {
-        self.sets[set as usize].view()
+        self.belief.sets().nets(set)
     }
 }

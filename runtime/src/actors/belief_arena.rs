@@ -12,11 +12,9 @@
 //!   shapes and state length) with a typed [`BeliefArenaError`]; the [`ArenaBelief`] it
 //!   returns then never indexes out of bounds and never meets a network of another shape.
 
-use std::collections::HashMap;
-
 use robrl_actors::learner::mlp::{MlpRef, MlpShape};
 use robrl_actors::learner::prior::{PriorEnsemble, PriorHeader};
-use robrl_actors::learner::{Belief, BeliefView, NetsRef, ParticleNets};
+use robrl_actors::learner::{Belief, BeliefView, NetsRef};
 use robrl_domains::FeatureVec;
 
 use crate::transport::BeliefSample;
@@ -47,7 +45,7 @@ impl NetRole {
     }
 
     /// Its parameters in `nets`.
-    pub fn params(self, nets: &ParticleNets) -> &[f32] {
+    pub fn params(self, nets: NetsRef<'_>) -> &[f32] {
         match self {
             NetRole::Transition => nets.transition.params(),
             NetRole::Observation => nets.observation.params(),
@@ -118,19 +116,19 @@ impl<'a> BeliefLayout<'a> {
     /// particle's set and state.
     pub fn of(belief: &'a Belief) -> Self {
         let particles = belief.particles();
-        let state_len = particles.first().map_or(0, |p| p.state.features.len());
-        let mut index: HashMap<*const ParticleNets, u32> = HashMap::new();
-        let mut nets = Vec::new();
-        let mut particle_sets = Vec::with_capacity(particles.len());
+        let state_len = particles.first().map_or(0, |p| p.features.len());
+        // The belief's store holds its sets once each, in first-use order: the arena's order.
+        let store = belief.sets();
+        let nets = (0..store.len() as u32)
+            .flat_map(|set| {
+                let set = store.nets(set);
+                NET_ROLES.map(|role| role.params(set))
+            })
+            .collect();
+        let particle_sets = particles.iter().map(|p| p.set).collect();
         let mut states = Vec::with_capacity(particles.len() * state_len);
         for particle in particles {
-            let set_nets: &'a ParticleNets = &particle.state.nets;
-            let set = *index.entry(set_nets as *const _).or_insert_with(|| {
-                nets.extend(NET_ROLES.map(|role| role.params(set_nets)));
-                (nets.len() / NETS_PER_SET - 1) as u32
-            });
-            particle_sets.push(set);
-            states.extend_from_slice(particle.state.features.as_slice());
+            states.extend_from_slice(particle.features.as_slice());
         }
         Self {
             nets,
@@ -296,10 +294,10 @@ mod tests {
         let particles = core.belief().particles();
         assert_eq!(view.particles(), particles.len());
         for (i, p) in particles.iter().enumerate() {
-            assert_eq!(view.state(i), p.state.features);
-            let set = view.nets(view.set_of(i));
-            assert_eq!(set.transition.params(), p.state.nets.transition.params());
-            assert_eq!(set.observation.params(), p.state.nets.observation.params());
+            assert_eq!(view.state(i), p.features);
+            let (set, own) = (view.nets(view.set_of(i)), core.belief().nets_of(i));
+            assert_eq!(set.transition.params(), own.transition.params());
+            assert_eq!(set.observation.params(), own.observation.params());
         }
     }
 

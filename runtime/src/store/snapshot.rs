@@ -41,8 +41,8 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use robrl_actors::episode::EpisodeBook;
-use robrl_actors::learner::mlp::{Mlp, MlpShape};
-use robrl_actors::learner::{LearnerImage, ParticleImage, ParticleNets};
+use robrl_actors::learner::mlp::MlpShape;
+use robrl_actors::learner::{LearnerImage, ParticleImage, SetLayout, SetStore};
 use robrl_domains::FeatureVec;
 use serde::{Deserialize, Serialize};
 
@@ -287,15 +287,12 @@ fn write_file(
     let shapes = |path: &Path| SnapshotError::Shapes {
         path: path.to_path_buf(),
     };
-    let first = image.sets.first().ok_or_else(|| shapes(path))?;
-    let (transition, observation) = (first.transition.shape(), first.observation.shape());
-    if image
-        .sets
-        .iter()
-        .any(|s| s.transition.shape() != transition || s.observation.shape() != observation)
-    {
+    if image.sets.is_empty() {
         return Err(shapes(path));
     }
+    // Every set of a store has the store's shapes.
+    let layout = image.sets.layout();
+    let (transition, observation) = (layout.transition(), layout.observation());
     let meta = Meta {
         book: image.book.clone(),
         transition: transition.clone(),
@@ -328,7 +325,8 @@ fn write_file(
     body.put(&(meta.len() as u32).to_le_bytes()).map_err(io)?;
     body.put(&meta).map_err(io)?;
     let mut chunk = Vec::with_capacity(1 << 16);
-    for set in &image.sets {
+    for set in 0..image.sets.len() as u32 {
+        let set = image.sets.nets(set);
         for params in [set.transition.params(), set.observation.params()] {
             for block in params.chunks(1 << 14) {
                 chunk.clear();
@@ -447,24 +445,24 @@ fn image(body: &[u8]) -> Option<LearnerImage> {
     if (weights.len() as u64) != (per_set as u64).checked_mul(u64::from(meta.sets))? {
         return None;
     }
-    let mut net = |shape: &MlpShape, count: usize| {
+    let layout = SetLayout::new(meta.transition.clone(), meta.observation.clone()).ok()?;
+    let mut sets = SetStore::with_capacity(Arc::new(layout), meta.sets as usize);
+    let mut net = |count: usize, into: &mut [f32]| {
         let (these, rest) = weights.split_at_checked(count * 4)?;
         weights = rest;
-        let params = these
-            .chunks_exact(4)
-            .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
-            .collect();
-        Mlp::from_parts(shape.clone(), params).ok()
+        for (param, b) in into.iter_mut().zip(these.chunks_exact(4)) {
+            *param = f32::from_le_bytes([b[0], b[1], b[2], b[3]]);
+        }
+        Some(())
     };
-    let mut sets = Vec::with_capacity(meta.sets as usize);
     for _ in 0..meta.sets {
-        let transition = net(&meta.transition, t)?;
-        let observation = net(&meta.observation, o)?;
-        sets.push(Arc::new(ParticleNets {
-            transition,
-            observation,
-        }));
+        let layout = Arc::clone(sets.layout());
+        let (_, floats) = sets.push()?;
+        let (transition, observation) = layout.split_mut(floats);
+        net(t, transition)?;
+        net(o, observation)?;
     }
+    let sets = Arc::new(sets);
     let particles = meta
         .particles
         .into_iter()

@@ -1,10 +1,12 @@
 //! The snapshot file: round trip, generations, the fit rule, damage.
 
 use rand::SeedableRng;
+use robrl_actors::learner::ParticleNets;
+use robrl_actors::learner::mlp::Mlp;
 
 use super::*;
 
-fn nets(seed: u64) -> Arc<ParticleNets> {
+fn nets(seed: u64) -> ParticleNets {
     let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(seed);
     let shape = MlpShape {
         input: 2,
@@ -12,10 +14,10 @@ fn nets(seed: u64) -> Arc<ParticleNets> {
         heads: vec![2],
         dropout: 0.1,
     };
-    Arc::new(ParticleNets {
+    ParticleNets {
         transition: Mlp::new(shape.clone(), &mut rng).expect("valid"),
         observation: Mlp::new(shape, &mut rng).expect("valid"),
-    })
+    }
 }
 
 /// A small image: three particles, two of them sharing one network set.
@@ -27,7 +29,7 @@ fn image() -> LearnerImage {
     };
     LearnerImage {
         book: EpisodeBook::new(7, 10, 0.95, 3),
-        sets: vec![nets(1), nets(2)],
+        sets: Arc::new(SetStore::copies_of(&[nets(1), nets(2)]).expect("same shapes")),
         particles: vec![
             particle(0, &[1, 2]),
             particle(1, &[0, 1]),

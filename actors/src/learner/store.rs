@@ -1,0 +1,324 @@
+//! The set store: a belief's distinct network sets laid out contiguously in one buffer, so the
+//! belief update reads a particle's networks in place and writes a learned set straight into
+//! the next store (no per-particle allocation, no clone before the SGD step).
+//!
+//! Layout ([`SetLayout`]): a set is the transition net's parameters, then the observation
+//! net's, each net padded to [`ALIGN_FLOATS`] floats (64 bytes); the set stride is a multiple
+//! of 64 bytes and the store's base is 64-byte aligned, so every net of every set starts on a
+//! cache line (the aligned path of SIMD loads). Padding floats are zero and never written.
+//!
+//! Guarantees: [`SetStore::with_capacity`] reserves its buffer once, zeroed lazily by the
+//! allocator (pages untouched until a set is written there); pushing and clearing never
+//! reallocate, so a store reused across updates allocates nothing once warm. A store's
+//! contents are its sets `0..len()` only; which buffer they live in is not part of the belief
+//! (the digest and the snapshot image are defined by the sets' contents).
+
+use std::ops::Range;
+use std::sync::Arc;
+
+use super::mlp::{MlpError, MlpRef, MlpShape};
+use super::model::{NetsRef, ParticleNets};
+
+/// Floats per 64-byte cache line: every net starts at a multiple of this.
+pub const ALIGN_FLOATS: usize = 16;
+
+const ALIGN_BYTES: usize = ALIGN_FLOATS * std::mem::size_of::<f32>();
+
+/// `floats` rounded up to whole cache lines.
+const fn padded(floats: usize) -> usize {
+    floats.div_ceil(ALIGN_FLOATS) * ALIGN_FLOATS
+}
+
+/// Where the two nets of a set live within the set (see the module doc).
+#[derive(Clone, Debug, PartialEq)]
+pub struct SetLayout {
+    transition: MlpShape,
+    observation: MlpShape,
+    observation_offset: usize,
+    stride: usize,
+}
+
+impl SetLayout {
+    /// The layout of sets of a `transition` and an `observation` net (both valid shapes).
+    pub fn new(transition: MlpShape, observation: MlpShape) -> Result<Self, MlpError> {
+        transition.validate()?;
+        observation.validate()?;
+        let observation_offset = padded(transition.num_params());
+        let stride = observation_offset + padded(observation.num_params());
+        Ok(Self {
+            transition,
+            observation,
+            observation_offset,
+            stride,
+        })
+    }
+
+    /// The layout of `nets`' shapes.
+    pub fn of(nets: &ParticleNets) -> Result<Self, MlpError> {
+        Self::new(
+            nets.transition.shape().clone(),
+            nets.observation.shape().clone(),
+        )
+    }
+
+    /// The transition net's shape.
+    pub fn transition(&self) -> &MlpShape {
+        &self.transition
+    }
+
+    /// The observation net's shape.
+    pub fn observation(&self) -> &MlpShape {
+        &self.observation
+    }
+
+    /// Floats from one set to the next (a multiple of [`ALIGN_FLOATS`]).
+    pub fn stride(&self) -> usize {
+        self.stride
+    }
+
+    /// The transition net's floats within a set.
+    pub fn transition_range(&self) -> Range<usize> {
+        0..self.transition.num_params()
+    }
+
+    /// The observation net's floats within a set (starting at a multiple of [`ALIGN_FLOATS`]).
+    pub fn observation_range(&self) -> Range<usize> {
+        self.observation_offset..self.observation_offset + self.observation.num_params()
+    }
+
+    /// The nets of one set's floats (`set.len() == stride()`), borrowed in place.
+    pub fn nets<'a>(&'a self, set: &'a [f32]) -> NetsRef<'a> {
+        let borrow = |shape: &'a MlpShape, params: &'a [f32]| {
+            MlpRef::new(shape, params).expect("the ranges hold exactly the shapes' parameters")
+        };
+        NetsRef {
+            transition: borrow(&self.transition, &set[self.transition_range()]),
+            observation: borrow(&self.observation, &set[self.observation_range()]),
+        }
+    }
+
+    /// One set's floats split into the transition and the observation net's parameters.
+    pub fn split_mut<'a>(&self, set: &'a mut [f32]) -> (&'a mut [f32], &'a mut [f32]) {
+        let (transition, observation) = set.split_at_mut(self.observation_offset);
+        (
+            &mut transition[self.transition_range()],
+            &mut observation[..self.observation.num_params()],
+        )
+    }
+}
+
+/// Distinct network sets in one 64-byte aligned buffer (see the module doc).
+#[derive(Debug)]
+pub struct SetStore {
+    layout: Arc<SetLayout>,
+    buffer: Vec<f32>,
+    base: usize,
+    capacity: usize,
+    len: usize,
+}
+
+impl SetStore {
+    /// An empty store of up to `capacity` sets of `layout`.
+    pub fn with_capacity(layout: Arc<SetLayout>, capacity: usize) -> Self {
+        let floats = capacity * layout.stride + ALIGN_FLOATS - 1;
+        // `vec![0.0; n]` allocates zeroed memory: the pages are touched only when written.
+        let buffer = vec![0.0_f32; floats];
+        let misaligned = (buffer.as_ptr() as usize % ALIGN_BYTES) / std::mem::size_of::<f32>();
+        let base = (ALIGN_FLOATS - misaligned) % ALIGN_FLOATS;
+        Self {
+            layout,
+            buffer,
+            base,
+            capacity,
+            len: 0,
+        }
+    }
+
+    /// A store holding copies of `sets`, in order (a snapshot's or a test's networks).
+    pub fn from_nets<'a>(
+        layout: Arc<SetLayout>,
+        sets: impl ExactSizeIterator<Item = NetsRef<'a>>,
+    ) -> Result<Self, StoreError> {
+        let mut store = Self::with_capacity(layout, sets.len());
+        for (index, nets) in sets.enumerate() {
+            store
+                .push_copy(nets)
+                .ok_or(StoreError::Shape { set: index })?;
+        }
+        Ok(store)
+    }
+
+    /// A store holding copies of `sets` in order, laid out for the first one's shapes.
+    pub fn copies_of(sets: &[ParticleNets]) -> Result<Self, StoreError> {
+        let first = sets.first().ok_or(StoreError::Empty)?;
+        let layout = SetLayout::of(first).map_err(|_| StoreError::Shape { set: 0 })?;
+        Self::from_nets(Arc::new(layout), sets.iter().map(ParticleNets::view))
+    }
+
+    /// The layout of its sets.
+    pub fn layout(&self) -> &Arc<SetLayout> {
+        &self.layout
+    }
+
+    /// Sets held.
+    pub fn len(&self) -> usize {
+        self.len
+    }
+
+    /// `true` when no set is held.
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+
+    /// Sets it can hold.
+    pub fn capacity(&self) -> usize {
+        self.capacity
+    }
+
+    /// Forgets every set (the buffer is kept for the next ones).
+    pub fn clear(&mut self) {
+        self.len = 0;
+    }
+
+    /// The floats of sets `0..len()`, from the 64-byte aligned base.
+    pub fn floats(&self) -> &[f32] {
+        &self.buffer[self.base..self.base + self.len * self.layout.stride]
+    }
+
+    /// The floats of set `set` (`< len()`).
+    pub fn set(&self, set: u32) -> &[f32] {
+        let start = self.base + set as usize * self.layout.stride;
+        assert!((set as usize) < self.len, "set {set} of {}", self.len);
+        &self.buffer[start..start + self.layout.stride]
+    }
+
+    /// The nets of set `set` (`< len()`), borrowed in place.
+    pub fn nets(&self, set: u32) -> NetsRef<'_> {
+        self.layout.nets(self.set(set))
+    }
+
+    /// A new set at the end: its index and its floats, to be written whole (they hold whatever
+    /// an earlier set left there; the padding is zero). `None` when the store is full.
+    pub fn push(&mut self) -> Option<(u32, &mut [f32])> {
+        if self.len == self.capacity {
+            return None;
+        }
+        let index = self.len as u32;
+        let start = self.base + self.len * self.layout.stride;
+        self.len += 1;
+        Some((index, &mut self.buffer[start..start + self.layout.stride]))
+    }
+
+    /// A copy of `nets` as a new set; `None` when the store is full or `nets` is of another
+    /// layout.
+    pub fn push_copy(&mut self, nets: NetsRef<'_>) -> Option<u32> {
+        if nets.transition.shape() != self.layout.transition()
+            || nets.observation.shape() != self.layout.observation()
+        {
+            return None;
+        }
+        let layout = Arc::clone(&self.layout);
+        let (index, floats) = self.push()?;
+        let (transition, observation) = layout.split_mut(floats);
+        transition.copy_from_slice(nets.transition.params());
+        observation.copy_from_slice(nets.observation.params());
+        Some(index)
+    }
+}
+
+impl Clone for SetStore {
+    /// A store of the same capacity holding copies of the same sets (its own aligned buffer:
+    /// a plain copy of the `Vec` could land on another alignment).
+    fn clone(&self) -> Self {
+        let mut copy = Self::with_capacity(Arc::clone(&self.layout), self.capacity);
+        copy.buffer[copy.base..copy.base + self.floats().len()].copy_from_slice(self.floats());
+        copy.len = self.len;
+        copy
+    }
+}
+
+/// Sets that do not fit a store.
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+pub enum StoreError {
+    /// No set to take the layout from.
+    #[error("no network set")]
+    Empty,
+    /// A set of another shape than the store's.
+    #[error("network set {set} is of another shape than the store's")]
+    Shape {
+        /// The set.
+        set: usize,
+    },
+}
+
+#[cfg(test)]
+mod tests {
+    use rand::SeedableRng;
+    use rand_pcg::Pcg64Mcg;
+
+    use super::super::mlp::Mlp;
+    use super::*;
+
+    fn nets(seed: u64, input: usize) -> ParticleNets {
+        let mut rng = Pcg64Mcg::seed_from_u64(seed);
+        let shape = MlpShape {
+            input,
+            hidden: 5,
+            heads: vec![2, 3],
+            dropout: 0.1,
+        };
+        ParticleNets {
+            transition: Mlp::new(shape.clone(), &mut rng).expect("valid shape"),
+            observation: Mlp::new(
+                MlpShape {
+                    input: input + 1,
+                    ..shape
+                },
+                &mut rng,
+            )
+            .expect("valid shape"),
+        }
+    }
+
+    #[test]
+    fn every_net_of_every_set_starts_on_a_cache_line_and_reads_back_in_place() {
+        let sets = [nets(1, 3), nets(2, 3), nets(3, 3)];
+        let layout = Arc::new(SetLayout::of(&sets[0]).expect("valid"));
+        assert_eq!(layout.stride() % ALIGN_FLOATS, 0);
+        assert_eq!(layout.observation_range().start % ALIGN_FLOATS, 0);
+        let store = SetStore::from_nets(Arc::clone(&layout), sets.iter().map(ParticleNets::view))
+            .expect("same shapes");
+        assert_eq!(store.len(), 3);
+        for (i, set) in sets.iter().enumerate() {
+            let held = store.nets(i as u32);
+            for (net, params) in [
+                (held.transition, set.transition.params()),
+                (held.observation, set.observation.params()),
+            ] {
+                assert_eq!(net.params(), params);
+                assert_eq!(net.params().as_ptr() as usize % ALIGN_BYTES, 0);
+            }
+        }
+        let padding =
+            &store.set(0)[layout.transition_range().end..layout.observation_range().start];
+        assert!(padding.iter().all(|&p| p.to_bits() == 0), "zero padding");
+    }
+
+    #[test]
+    fn a_full_store_or_a_set_of_another_shape_is_refused_and_clear_keeps_the_buffer() {
+        let layout = Arc::new(SetLayout::of(&nets(1, 3)).expect("valid"));
+        let mut store = SetStore::with_capacity(layout, 1);
+        assert_eq!(store.push_copy(nets(2, 4).view()), None, "another shape");
+        assert_eq!(store.push_copy(nets(2, 3).view()), Some(0));
+        assert_eq!(store.push_copy(nets(3, 3).view()), None, "full");
+        let before = store.floats().as_ptr();
+        store.clear();
+        assert!(store.is_empty());
+        assert_eq!(store.push_copy(nets(3, 3).view()), Some(0));
+        assert_eq!(store.floats().as_ptr(), before, "the same buffer");
+        assert_eq!(
+            store.nets(0).transition.params(),
+            nets(3, 3).transition.params()
+        );
+    }
+}
