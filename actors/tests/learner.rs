@@ -399,3 +399,33 @@ fn the_online_learner_fed_an_episode_loops_steps_ends_in_the_same_belief_and_ret
         assert_eq!(ours.observation.params(), theirs.observation.params());
     }
 }
+
+#[test]
+fn updates_alternate_between_two_stores_and_never_overwrite_a_shared_one() {
+    let model = model(factored_prior());
+    let mut rng = Pcg64Mcg::seed_from_u64(12);
+    let mut belief = Belief::from_prior(&model, 32, &mut rng);
+    let settings = BeliefSettings {
+        particles: 32,
+        ..BeliefSettings::default()
+    };
+    let obs = FeatureVec::from_slice(&[0, 1, 0, 0, 0]);
+    let mut update = |belief: &mut Belief| {
+        belief.update(&model, 0, &obs, &settings, &mut rng);
+        belief.sets().floats().as_ptr()
+    };
+    let (first, second, third) = (
+        update(&mut belief),
+        update(&mut belief),
+        update(&mut belief),
+    );
+    assert_ne!(first, second, "each update writes the other store");
+    assert_eq!(first, third, "double buffering: the first store again");
+    let kept = belief.clone();
+    let digest = kept.digest();
+    update(&mut belief);
+    let fresh = update(&mut belief);
+    assert_ne!(fresh, third, "the store the clone shares is not written");
+    assert_eq!(kept.digest(), digest, "the clone's belief is unchanged");
+    assert_ne!(belief.digest(), digest);
+}

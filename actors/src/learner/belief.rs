@@ -31,7 +31,6 @@ use rand::Rng;
 use robrl_domains::{Action, FactoredPomdp, FeatureVec};
 use serde::{Deserialize, Serialize};
 
-use super::mlp::{MlpMut, MlpRef, Scratch};
 use super::model::{BaModel, ModelScratch, NetsRef};
 use super::store::{SetLayout, SetStore};
 use crate::filter::acceptance_rate;
@@ -409,8 +408,7 @@ impl<D: FactoredPomdp> RealStep<'_, D> {
         let (lr, spec) = (self.learning_rate, self.model.spec());
         spec.encode_transition_input(state, self.action, &mut scratch.input);
         spec.encode_transition_targets(state, &next, &mut scratch.classes);
-        sgd_step_into(
-            from.transition,
+        from.transition.sgd_step_into(
             &scratch.input,
             &scratch.classes,
             lr,
@@ -420,8 +418,7 @@ impl<D: FactoredPomdp> RealStep<'_, D> {
         );
         spec.encode_observation_input(state, self.action, &next, &mut scratch.input);
         spec.encode_observation_targets(self.obs, &mut scratch.classes);
-        sgd_step_into(
-            from.observation,
+        from.observation.sgd_step_into(
             &scratch.input,
             &scratch.classes,
             lr,
@@ -435,21 +432,4 @@ impl<D: FactoredPomdp> RealStep<'_, D> {
             set,
         }
     }
-}
-
-/// `dst = from - lr * grad` for one SGD step of `from` on `(x, targets)`, bitwise what a clone
-/// of `from` given [`MlpMut::sgd_step`] holds.
-fn sgd_step_into<R: Rng + ?Sized>(
-    from: MlpRef<'_>,
-    x: &[f32],
-    targets: &[u8],
-    lr: f32,
-    rng: &mut R,
-    scratch: &mut Scratch,
-    dst: &mut [f32],
-) -> f32 {
-    dst.copy_from_slice(from.params());
-    MlpMut::new(from.shape(), dst)
-        .expect("a copy of a valid network's parameters")
-        .sgd_step(x, targets, lr, rng, scratch)
 }
