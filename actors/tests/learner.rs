@@ -246,6 +246,7 @@ fn every_variant_plans_and_updates() {
             &particle.features,
             3,
             belief.sets().nets(particle.set),
+            &mut robrl_actors::learner::model::ModelScratch::default(),
             &mut rng,
         );
         assert!(step.reward.is_finite());
