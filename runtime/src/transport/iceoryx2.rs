@@ -546,9 +546,17 @@ impl Transport for Iceoryx2Transport {
         let len = input.shape()?.floats()?;
         let stream = Stream::Belief;
         self.publish_with(stream, |publisher: &Publisher<Ipc, [f32], BeliefHeader>| {
-            let mut sample = publisher
-                .loan_slice(len)
+            let sample = publisher
+                .loan_slice_uninit(len)
                 .map_err(TransportError::ipc(IpcOp::Loan, stream))?;
+            // SAFETY: the payload is `len` floats of the publisher's shared-memory segment,
+            // memory the kernel maps with defined bytes (zero pages when first touched, an
+            // earlier sample's bytes after), and every bit pattern is a valid `f32`;
+            // `write_arena` then writes every one of the `len` floats before the sample is
+            // sent (on an error it is dropped unsent). Not zero-filling first saves a pass over
+            // the whole arena (277 MiB at P = 1024).
+            #[allow(unsafe_code)]
+            let mut sample = unsafe { sample.assume_init() };
             let header = write_arena(input, sample.payload_mut())?;
             *sample.user_header_mut() = header;
             sample

@@ -13,8 +13,10 @@
 //! Particles sharing networks (copy-on-write in the learner) share a set, so the arena holds
 //! each distinct set once.
 //!
-//! Guarantees: [`write_arena`] fills exactly [`ArenaShape::floats`] floats and returns a header
-//! whose CRC-32 digest covers every header field and every payload byte. [`read_arena`] accepts
+//! Guarantees: [`write_arena`] writes every one of exactly [`ArenaShape::floats`] floats (so it
+//! may be given memory whose earlier contents are arbitrary) and returns a header whose CRC-32
+//! digest covers every header field and every payload byte; it hashes each set right after
+//! copying it, while the set is in cache, rather than in a second pass over the arena. [`read_arena`] accepts
 //! a header and payload only if the header is self-consistent (magic, version, shape, offsets
 //! equal to the canonical layout), the payload is long enough, the digest matches, and every
 //! particle refers to an existing set; an [`ArenaView`] then cannot index out of bounds. Both
@@ -152,16 +154,56 @@ impl BeliefHeader {
 
 /// CRC-32 of `header` (all fields but `digest`) followed by `payload`'s bytes, little-endian.
 pub fn digest(header: &BeliefHeader, payload: &[f32]) -> u32 {
-    let mut hasher = crc32fast::Hasher::new();
-    hasher.update(&header.digested_bytes());
-    let mut buf = [0u8; 4096];
-    for chunk in payload.chunks(buf.len() / 4) {
-        for (dst, v) in buf.chunks_exact_mut(4).zip(chunk) {
-            dst.copy_from_slice(&v.to_bits().to_le_bytes());
-        }
-        hasher.update(&buf[..chunk.len() * 4]);
-    }
+    let mut hasher = Digester::new(header);
+    hasher.update(payload);
     hasher.finalize()
+}
+
+/// [`digest`] fed section by section, in payload order: the same value as one pass, so a
+/// writer can hash each part right after writing it, while it is still in cache.
+pub(super) struct Digester(crc32fast::Hasher);
+
+impl Digester {
+    /// Starts with the header's digested fields.
+    pub(super) fn new(header: &BeliefHeader) -> Self {
+        let mut hasher = crc32fast::Hasher::new();
+        hasher.update(&header.digested_bytes());
+        Self(hasher)
+    }
+
+    /// Hashes the next floats of the payload, as their little-endian bytes.
+    pub(super) fn update(&mut self, floats: &[f32]) {
+        #[cfg(target_endian = "little")]
+        {
+            // SAFETY: an `f32` is 4 initialised bytes with no padding and `u8` has no invalid
+            // values or alignment; the byte slice covers exactly the floats' memory and lives
+            // no longer than the borrow of `floats`. On a little-endian target those bytes are
+            // the floats' little-endian encoding.
+            #[allow(unsafe_code)]
+            let bytes = unsafe {
+                std::slice::from_raw_parts(
+                    floats.as_ptr().cast::<u8>(),
+                    std::mem::size_of_val(floats),
+                )
+            };
+            self.0.update(bytes);
+        }
+        #[cfg(not(target_endian = "little"))]
+        {
+            let mut buf = [0u8; 4096];
+            for chunk in floats.chunks(buf.len() / 4) {
+                for (dst, v) in buf.chunks_exact_mut(4).zip(chunk) {
+                    dst.copy_from_slice(&v.to_bits().to_le_bytes());
+                }
+                self.0.update(&buf[..chunk.len() * 4]);
+            }
+        }
+    }
+
+    /// The digest.
+    pub(super) fn finalize(self) -> u32 {
+        self.0.finalize()
+    }
 }
 
 #[cfg(test)]

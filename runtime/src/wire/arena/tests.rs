@@ -271,3 +271,29 @@ fn the_structural_read_skips_only_the_digest() {
         Err(ArenaError::ParticleSet { .. })
     ));
 }
+
+#[test]
+fn whatever_the_memory_held_the_arena_and_its_digest_are_the_same() {
+    let fx = Fixture::new();
+    let refs: Vec<&[f32]> = fx.nets.iter().map(Vec::as_slice).collect();
+    let input = ArenaInput {
+        run: 9,
+        episode: 2,
+        step: 4,
+        nets_per_set: 2,
+        nets: &refs,
+        particle_sets: &fx.particle_sets,
+        state_len: 2,
+        states: &fx.states,
+    };
+    let len = input.shape().expect("valid").floats().expect("fits");
+    let bits = |v: &[f32]| v.iter().map(|f| f.to_bits()).collect::<Vec<_>>();
+    let mut written = Vec::new();
+    for garbage in [0.0, f32::NAN, f32::from_bits(0xdead_beef)] {
+        let mut out = vec![garbage; len];
+        let header = write_arena(&input, &mut out).expect("written");
+        assert_eq!(header.digest, digest(&header, &out), "streamed = one pass");
+        written.push((header, bits(&out)));
+    }
+    assert!(written.windows(2).all(|w| w[0] == w[1]));
+}

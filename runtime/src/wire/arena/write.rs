@@ -2,10 +2,11 @@
 
 use super::{
     ARENA_MAGIC, ARENA_VERSION, ArenaError, ArenaInput, ArenaLayout, ArenaShape, BeliefHeader,
-    MAX_NETS_PER_SET, digest,
+    Digester, MAX_NETS_PER_SET,
 };
 
-/// Lays `input` out into `out[..len]` and returns the header with its digest.
+/// Lays `input` out into `out[..len]`, writing every float of it (whatever `out` held before),
+/// and returns the header with its digest. Each set is hashed right after it is copied.
 pub fn write_arena(input: &ArenaInput<'_>, out: &mut [f32]) -> Result<BeliefHeader, ArenaError> {
     let shape = input.shape()?;
     let layout = shape.layout()?;
@@ -15,29 +16,36 @@ pub fn write_arena(input: &ArenaInput<'_>, out: &mut [f32]) -> Result<BeliefHead
         have,
     })?;
     let k = shape.nets_per_set;
+    let mut header = header_for(&shape, &layout)?;
+    header.run = input.run;
+    header.episode = input.episode;
+    header.step = input.step;
+    let mut hasher = Digester::new(&header);
     let (sets, rest) = out.split_at_mut(layout.particle_sets_offset);
-    for (set, chunk) in sets.chunks_mut(layout.set_stride).enumerate() {
+    let (used, padding) = sets.split_at_mut(layout.set_stride * shape.sets);
+    for (set, chunk) in used.chunks_mut(layout.set_stride).enumerate() {
         let mut at = 0;
         for net in &input.nets[set * k..(set + 1) * k] {
             chunk[at..at + net.len()].copy_from_slice(net);
             at += net.len();
         }
         chunk[at..].fill(0.0);
+        hasher.update(chunk);
     }
-    sets[layout.set_stride * shape.sets..].fill(0.0);
+    padding.fill(0.0);
+    hasher.update(padding);
     let (indices, states) = rest.split_at_mut(layout.states_offset - layout.particle_sets_offset);
     for (slot, &set) in indices.iter_mut().zip(input.particle_sets) {
         *slot = f32::from_bits(set);
     }
     indices[shape.particles..].fill(0.0);
+    let written = states.len().min(input.states.len());
     for (slot, &v) in states.iter_mut().zip(input.states) {
         *slot = f32::from_bits(u32::from(v));
     }
-    let mut header = header_for(&shape, &layout)?;
-    header.run = input.run;
-    header.episode = input.episode;
-    header.step = input.step;
-    header.digest = digest(&header, out);
+    states[written..].fill(0.0);
+    hasher.update(rest);
+    header.digest = hasher.finalize();
     Ok(header)
 }
 
