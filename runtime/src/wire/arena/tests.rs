@@ -21,9 +21,10 @@ impl Fixture {
         }
     }
 
-    fn write(&self) -> (BeliefHeader, Vec<f32>) {
+    /// `f` of the fixture as an arena input (run 9, episode 2, step 4).
+    fn with_input<T>(&self, f: impl FnOnce(&ArenaInput<'_>) -> T) -> T {
         let refs: Vec<&[f32]> = self.nets.iter().map(Vec::as_slice).collect();
-        let input = ArenaInput {
+        f(&ArenaInput {
             run: 9,
             episode: 2,
             step: 4,
@@ -32,11 +33,16 @@ impl Fixture {
             particle_sets: &self.particle_sets,
             state_len: 2,
             states: &self.states,
-        };
-        let len = input.shape().expect("valid").floats().expect("fits");
-        let mut out = vec![f32::NAN; len];
-        let header = write_arena(&input, &mut out).expect("written");
-        (header, out)
+        })
+    }
+
+    fn write(&self) -> (BeliefHeader, Vec<f32>) {
+        self.with_input(|input| {
+            let len = input.shape().expect("valid").floats().expect("fits");
+            let mut out = vec![f32::NAN; len];
+            let header = write_arena(input, &mut out).expect("written");
+            (header, out)
+        })
     }
 }
 
@@ -274,26 +280,18 @@ fn the_structural_read_skips_only_the_digest() {
 
 #[test]
 fn whatever_the_memory_held_the_arena_and_its_digest_are_the_same() {
-    let fx = Fixture::new();
-    let refs: Vec<&[f32]> = fx.nets.iter().map(Vec::as_slice).collect();
-    let input = ArenaInput {
-        run: 9,
-        episode: 2,
-        step: 4,
-        nets_per_set: 2,
-        nets: &refs,
-        particle_sets: &fx.particle_sets,
-        state_len: 2,
-        states: &fx.states,
-    };
-    let len = input.shape().expect("valid").floats().expect("fits");
     let bits = |v: &[f32]| v.iter().map(|f| f.to_bits()).collect::<Vec<_>>();
-    let mut written = Vec::new();
-    for garbage in [0.0, f32::NAN, f32::from_bits(0xdead_beef)] {
-        let mut out = vec![garbage; len];
-        let header = write_arena(&input, &mut out).expect("written");
-        assert_eq!(header.digest, digest(&header, &out), "streamed = one pass");
-        written.push((header, bits(&out)));
-    }
+    let written: Vec<_> = [0.0, f32::NAN, f32::from_bits(0xdead_beef)]
+        .into_iter()
+        .map(|garbage| {
+            Fixture::new().with_input(|input| {
+                let len = input.shape().expect("valid").floats().expect("fits");
+                let mut out = vec![garbage; len];
+                let header = write_arena(input, &mut out).expect("written");
+                assert_eq!(header.digest, digest(&header, &out), "streamed = one pass");
+                (header, bits(&out))
+            })
+        })
+        .collect();
     assert!(written.windows(2).all(|w| w[0] == w[1]));
 }
