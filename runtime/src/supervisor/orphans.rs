@@ -209,14 +209,17 @@ mod tests {
         let dir = tempfile::tempdir().expect("tempdir");
         let other = tempfile::tempdir().expect("tempdir");
         // `sh actor ...` runs the script `actor` and keeps its argv: `robrl actor learner
-        // --config <path>`, as /proc shows it.
-        std::fs::write(dir.path().join("actor"), "sleep 30\n").expect("writes");
+        // --config <path>`, as /proc shows it. The script waits in the `read` builtin on a pipe
+        // this test holds open: a script that ran a command (`sleep`) would fork, and between
+        // that fork and its exec the child shows the same command line, a second "actor".
+        std::fs::write(dir.path().join("actor"), "read line\n").expect("writes");
         let spawn = |config: &Path| {
             std::process::Command::new("/bin/sh")
                 .arg0("robrl")
                 .args(["actor", "learner", "--config"])
                 .arg(config)
                 .current_dir(dir.path())
+                .stdin(std::process::Stdio::piped())
                 .spawn()
                 .expect("spawns")
         };
