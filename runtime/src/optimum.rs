@@ -8,17 +8,15 @@
 
 use std::time::{Duration, Instant};
 
+use robrl_domains::speedy::SPEEDS;
 use robrl_domains::workspace::WorldState;
 use robrl_domains::{Optimum, OptimumError, Pomdp, optimum_by, permutations};
 
 use crate::domain::{DomainKind, World, WorldParams};
 use crate::params::{Field, ParamError, check_world, resolve_truth};
 
-/// At most this many merged `(state, depth)` pairs per truth (STD's largest needs ~100,000).
+/// At most this many merged `(state, depth)` pairs per truth (STD's largest needs ~144,000).
 pub const MAX_STATES: usize = 20_000_000;
-
-/// The STD speeds a truth may pair (docs/spec.md section 3).
-const STD_SPEEDS: [u32; 3] = [10, 20, 30];
 
 /// Arguments of `robrl optimum`.
 #[derive(Debug, clap::Args, Clone)]
@@ -82,8 +80,8 @@ pub fn truths(args: &OptimumArgs) -> Result<Vec<Vec<u32>>, ParamError> {
         DomainKind::Std => {
             resolve_truth(args.domain, None, args.tools)?;
             let mut pairs = Vec::new();
-            for a in STD_SPEEDS {
-                for b in STD_SPEEDS.into_iter().filter(|&b| b != a) {
+            for a in SPEEDS {
+                for b in SPEEDS.into_iter().filter(|&b| b != a) {
                     pairs.push(vec![a, b]);
                 }
             }
