@@ -54,7 +54,9 @@ fn true_model(c: &mut Criterion) {
     group.finish();
 }
 
-fn bayes_adaptive_model(c: &mut Criterion) {
+/// The factored OTD model on a small prior (500 samples, 200 epochs: quick to train, the
+/// networks' full width).
+fn small_otd_model() -> BaModel<Otd> {
     let otd = Otd::with_order([0, 1, 2]);
     let training = PriorTraining {
         samples: 500,
@@ -63,11 +65,15 @@ fn bayes_adaptive_model(c: &mut Criterion) {
     };
     let prior =
         train_ensemble(&otd, Variant::Factored, &training, vec![], 2, &|| {}).expect("trains");
-    let model = BaModel::new(
+    BaModel::new(
         otd.clone(),
         NetSpec::new(&otd, Variant::Factored),
         prior.particles(),
-    );
+    )
+}
+
+fn bayes_adaptive_model(c: &mut Criterion) {
+    let model = small_otd_model();
     let mut rng = Pcg64Mcg::seed_from_u64(2);
     let belief = Belief::from_prior(&model, 1024, &mut rng);
     let sets = BeliefSets::of(&belief);
@@ -119,19 +125,7 @@ fn thread_cpu() -> Duration {
 }
 
 fn plan_after_update(c: &mut Criterion) {
-    let otd = Otd::with_order([0, 1, 2]);
-    let training = PriorTraining {
-        samples: 500,
-        epochs: 200,
-        ..PriorTraining::default()
-    };
-    let prior =
-        train_ensemble(&otd, Variant::Factored, &training, vec![], 2, &|| {}).expect("trains");
-    let model = BaModel::new(
-        otd.clone(),
-        NetSpec::new(&otd, Variant::Factored),
-        prior.particles(),
-    );
+    let model = small_otd_model();
     let config = PomcpConfig::with_simulations(SIMS, 300.0);
     let clock = MonotonicClock::start();
     let mut group = c.benchmark_group("plan_after_update");
