@@ -10,7 +10,8 @@ use std::time::{Duration, Instant};
 
 mod support;
 use support::{
-    RUN_LIMIT, SmallRun, assert_success, finish, journal_records, pids_with, returns, robrl,
+    RUN_LIMIT, SmallRun, assert_success, finish, journal_records, pids_with, read_json, returns,
+    robrl,
 };
 
 /// A small but learning configuration: hidden 16, a 400-sample prior of 150 epochs.
@@ -103,12 +104,8 @@ fn up_and_experiment_give_identical_returns() {
     let output = up(&config);
     assert_success(&output, "robrl up");
     assert_eq!(returns(&out.join("results.json")), expected);
-    let json = |path: PathBuf| -> serde_json::Value {
-        serde_json::from_str(&std::fs::read_to_string(&path).expect("results written"))
-            .expect("JSON")
-    };
-    let up_results = json(out.join("results.json"));
-    let experiment_results = json(setup.dir.path().join("experiment/results.json"));
+    let up_results = read_json(&out.join("results.json"));
+    let experiment_results = read_json(&setup.dir.path().join("experiment/results.json"));
     let digest = up_results["belief_digest"]
         .as_str()
         .expect("a belief digest");
@@ -127,10 +124,7 @@ fn up_and_experiment_give_identical_returns() {
     assert_eq!(status.len(), 3, "one status line per episode:\n{stdout}");
     assert!(status[0].contains("planner simulations") && status[0].contains("deadline miss"));
     // Every step's timing was recorded.
-    let timings: serde_json::Value = serde_json::from_str(
-        &std::fs::read_to_string(out.join("timings.json")).expect("timings.json written"),
-    )
-    .expect("JSON");
+    let timings = read_json(&out.join("timings.json"));
     let steps = timings["steps"].as_array().expect("an array of steps");
     assert!(!steps.is_empty() && steps.iter().all(|s| s["simulations"] == 64));
     assert_eq!(timings["summary"]["steps"], steps.len());
@@ -150,12 +144,8 @@ fn two_trees_plan_the_same_through_the_actors() {
     let output = up_with(&config, &["--trees", "2"]);
     assert_success(&output, "robrl up --trees 2");
     assert_eq!(returns(&out.join("results.json")), expected);
-    let json = |path: PathBuf| -> serde_json::Value {
-        serde_json::from_str(&std::fs::read_to_string(&path).expect("results written"))
-            .expect("JSON")
-    };
-    let up_results = json(out.join("results.json"));
-    let experiment_results = json(setup.dir.path().join("experiment/results.json"));
+    let up_results = read_json(&out.join("results.json"));
+    let experiment_results = read_json(&setup.dir.path().join("experiment/results.json"));
     assert_eq!(up_results["config"]["trees"], 2);
     assert_eq!(experiment_results["config"]["trees"], 2);
     assert_eq!(

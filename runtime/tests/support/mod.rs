@@ -147,11 +147,16 @@ pub fn assert_success(output: &Output, what: &str) {
     );
 }
 
+/// A JSON file the run wrote (`results.json`, `timings.json`, ...).
+pub fn read_json(path: &Path) -> serde_json::Value {
+    let text =
+        std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{} written: {e}", path.display()));
+    serde_json::from_str(&text).unwrap_or_else(|e| panic!("{} is JSON: {e}", path.display()))
+}
+
 /// The per-episode returns of run 0 in a `results.json`.
 pub fn returns(results: &Path) -> Vec<f64> {
-    let text = std::fs::read_to_string(results).expect("results.json written");
-    let json: serde_json::Value = serde_json::from_str(&text).expect("results.json is JSON");
-    json["runs"][0]["returns"]
+    read_json(results)["runs"][0]["returns"]
         .as_array()
         .expect("returns")
         .iter()
@@ -225,9 +230,7 @@ pub fn journal_records(out: &Path) -> usize {
 
 /// The top-level `belief_digest` of a `results.json`, when it has one.
 pub fn belief_digest(results: &Path) -> Option<serde_json::Value> {
-    let text = std::fs::read_to_string(results).expect("results.json written");
-    let json: serde_json::Value = serde_json::from_str(&text).expect("results.json is JSON");
-    json.get("belief_digest").cloned()
+    read_json(results).get("belief_digest").cloned()
 }
 
 /// Whether `pid` is gone or a zombie (a zombie runs nothing; whoever adopted it reaps it).
