@@ -269,6 +269,22 @@ impl<'a> MlpRef<'a> {
         Ok(Self { shape, params })
     }
 
+    /// Borrows `params` as a network of `shape`, a shape the caller validated once before (a
+    /// set store's or a belief arena's layout): only the parameter count is checked, so the
+    /// planner's borrow at every simulated step skips re-validating the shape.
+    ///
+    /// # Panics
+    /// If `params.len() != shape.num_params()` (debug builds also validate the shape).
+    pub fn of_valid(shape: &'a MlpShape, params: &'a [f32]) -> Self {
+        debug_assert!(shape.validate().is_ok(), "of_valid on an invalid shape");
+        assert_eq!(
+            params.len(),
+            shape.num_params(),
+            "the parameters of a network of this shape"
+        );
+        Self { shape, params }
+    }
+
     /// The shape.
     pub fn shape(&self) -> &'a MlpShape {
         self.shape

@@ -88,12 +88,10 @@ impl SetLayout {
 
     /// The nets of one set's floats (`set.len() == stride()`), borrowed in place.
     pub fn nets<'a>(&'a self, set: &'a [f32]) -> NetsRef<'a> {
-        let borrow = |shape: &'a MlpShape, params: &'a [f32]| {
-            MlpRef::new(shape, params).expect("the ranges hold exactly the shapes' parameters")
-        };
+        // The shapes were validated when the layout was made; the ranges hold their parameters.
         NetsRef {
-            transition: borrow(&self.transition, &set[self.transition_range()]),
-            observation: borrow(&self.observation, &set[self.observation_range()]),
+            transition: MlpRef::of_valid(&self.transition, &set[self.transition_range()]),
+            observation: MlpRef::of_valid(&self.observation, &set[self.observation_range()]),
         }
     }
 

@@ -233,8 +233,8 @@ impl ArenaBelief<'_> {
     /// The network of `role` of set `set`, in place.
     fn net(&self, set: u32, role: NetRole) -> MlpRef<'_> {
         let params = self.view.net(set as usize, role.index()).unwrap_or(&[]);
-        // Lengths were checked against the shapes in `RunNets::read`.
-        MlpRef::new(&self.shapes[role.index()], params).expect("arena nets match their shapes")
+        // The shapes are a loaded prior's (validated) and `RunNets::read` checked the lengths.
+        MlpRef::of_valid(&self.shapes[role.index()], params)
     }
 }
 

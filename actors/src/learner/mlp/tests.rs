@@ -621,3 +621,19 @@ fn sgd_step_into_is_bitwise_the_clone_then_step() {
         }
     }
 }
+
+#[test]
+fn of_valid_borrows_like_new_and_refuses_a_wrong_length() {
+    let shape = small_shape(0.1);
+    let net = Mlp::new(shape.clone(), &mut rng(5)).unwrap();
+    let checked = MlpRef::new(&shape, net.params()).unwrap();
+    let trusted = MlpRef::of_valid(&shape, net.params());
+    let (mut a, mut b) = (Scratch::default(), Scratch::default());
+    let x = [0.5, -1.0, 0.0, 2.0, 1.0];
+    assert_eq!(
+        checked.forward(&x, &mut rng(6), &mut a),
+        trusted.forward(&x, &mut rng(6), &mut b)
+    );
+    let short = &net.params()[1..];
+    assert!(std::panic::catch_unwind(|| MlpRef::of_valid(&shape, short)).is_err());
+}
