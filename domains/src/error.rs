@@ -12,8 +12,8 @@ pub enum DomainError {
     /// Unsupported number of tools.
     #[error("number of tools must be in 1..={MAX_TOOLS}, got {0}")]
     ToolCount(usize),
-    /// A speed outside the speed set, or two equal speeds.
-    #[error("speeds {0:?} must be two different values from {1:?}")]
+    /// Not two speeds, or a speed outside the speed set.
+    #[error("speeds {0:?} must be two values from {1:?}")]
     Speeds(Vec<u32>, Vec<u32>),
     /// `p_correct` outside `[0, 1]`.
     #[error("p_correct must be in [0, 1], got {0}")]

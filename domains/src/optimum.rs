@@ -257,6 +257,63 @@ mod tests {
         }
     }
 
+    /// The best discounted return over every action sequence of `depth` steps, by plain
+    /// enumeration (no memo, no merging): the independent check of the recursion.
+    fn brute_force<D: Pomdp<State = WorldState>>(
+        domain: &D,
+        state: &WorldState,
+        depth: usize,
+    ) -> f64 {
+        if depth == 0 {
+            return 0.0;
+        }
+        (0..domain.num_actions())
+            .map(|action| {
+                let step = domain.step(state, action, &mut SplitMix(5));
+                let future = if step.terminal {
+                    0.0
+                } else {
+                    brute_force(domain, &step.state, depth - 1)
+                };
+                step.reward + domain.discount() * future
+            })
+            .fold(f64::NEG_INFINITY, f64::max)
+    }
+
+    #[test]
+    fn equal_speeds_are_solved_and_match_a_brute_force_search() {
+        for speed in [10, 20, 30] {
+            let domain = Speedy::new(&[speed, speed]).expect("equal speeds are a world truth");
+            let s0 = domain.sample_initial_state(&mut SplitMix(1));
+            let short = optimum_by(&domain, &s0, 6, 1_000_000, WorldState::value_key)
+                .expect("deterministic");
+            let exact = brute_force(&domain, &s0, 6);
+            assert!(
+                (short.value - exact).abs() < 1e-9,
+                "{speed}: {} vs {exact}",
+                short.value
+            );
+        }
+        // Hand-reasoned bound at the full horizon: the SPEC's (10, 20) sequence plays the same
+        // on (10, 10) (every delivery succeeded; human 1 is no slower), and human 0 now waits
+        // at -10 instead of -30, so the optimum of (10, 10) is at least its return there.
+        let rewards = [
+            -32.0, -26.0, 82.0, 88.0, -33.0, -26.0, 82.0, 88.0, -33.0, -26.0, 82.0, 88.0,
+        ];
+        let spec_sequence: f64 = rewards
+            .iter()
+            .enumerate()
+            .map(|(k, r)| r * 0.95f64.powi(k as i32))
+            .sum();
+        let fast = of(&Speedy::new(&[10, 10]).expect("valid"));
+        assert!(
+            fast.value >= spec_sequence - 1e-9,
+            "{} vs {spec_sequence}",
+            fast.value
+        );
+        assert!(spec_sequence > 89.230);
+    }
+
     #[test]
     fn merging_by_value_key_keeps_the_exact_value() {
         // Small enough to solve unmerged too: OTD 3 tools (202,205 states unmerged).

@@ -1,5 +1,5 @@
-//! Speedy-Tools-Delivery (docs/spec.md section 3): two humans of unknown, different speeds both
-//! need tools 0, 1, 2 in that order; the table holds two copies of each.
+//! Speedy-Tools-Delivery (docs/spec.md section 3): two humans of unknown speeds both need tools
+//! 0, 1, 2 in that order; the table holds two copies of each.
 //!
 //! State features `[spot, t, room, basket_0..2 (counts), gone_0..2, next_0, next_1, b_speed]`
 //! (`gone_i` = both copies of tool `i` handed out, `next_j` = human `j`'s next requested tool
@@ -59,15 +59,28 @@ const NET_INPUTS: [usize; 10] = [2, 3, 4, 5, 6, 7, 8, 9, 10, 11];
 const NET_INPUTS_WITH_CLOCKS: [usize; 12] = [2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13];
 const KNOWN_OBS: [usize; 4] = [0, 1, 2, 3];
 
+/// The speeds a world may have: two values from [`SPEEDS`], equal ones included (the one
+/// check of a world's speeds; the prior's hypotheses are [`FactoredPomdp::prior_hypotheses`]).
+pub fn check_speeds(speeds: &[u32]) -> Result<[u32; 2], DomainError> {
+    match speeds {
+        &[a, b] if SPEEDS.contains(&a) && SPEEDS.contains(&b) => Ok([a, b]),
+        _ => Err(DomainError::Speeds(speeds.to_vec(), SPEEDS.to_vec())),
+    }
+}
+
+/// Every pair of speeds a world may have, in order: human 0's speed, then human 1's.
+pub fn world_speed_pairs() -> Vec<[u32; 2]> {
+    SPEEDS
+        .iter()
+        .flat_map(|&a| SPEEDS.iter().map(move |&b| [a, b]))
+        .collect()
+}
+
 impl Speedy {
-    /// STD with human 0 working at `speeds[0]` and human 1 at `speeds[1]`.
+    /// STD with human 0 working at `speeds[0]` and human 1 at `speeds[1]` (see
+    /// [`check_speeds`]; equal speeds are held-out truths, see the module doc).
     pub fn new(speeds: &[u32]) -> Result<Self, DomainError> {
-        let valid = speeds.len() == 2
-            && speeds.iter().all(|s| SPEEDS.contains(s))
-            && speeds[0] != speeds[1];
-        if !valid {
-            return Err(DomainError::Speeds(speeds.to_vec(), SPEEDS.to_vec()));
-        }
+        let speeds = check_speeds(speeds)?;
         let human = |speed: u32| HumanSpec {
             order: vec![0, 1, 2],
             duration: speed as i16,
@@ -151,6 +164,17 @@ impl Speedy {
         obs
     }
 
+    /// The world's waiting penalty of `human`: the fast one only if strictly faster than the
+    /// other (equal speeds: both slow).
+    fn world_penalty(&self, human: usize) -> f64 {
+        if self.speeds[human] < self.speeds[1 - human] {
+            FAST_WAIT_PENALTY
+        } else {
+            SLOW_WAIT_PENALTY
+        }
+    }
+
+    /// The model's waiting penalty of `human`, from the state's `b_speed` alone.
     fn penalty(b_speed: u16, human: usize) -> f64 {
         let human0_faster = b_speed == 1;
         if (human == 0) == human0_faster {
@@ -175,13 +199,12 @@ impl SimulatedDomain for Speedy {
         outcome: &MacroOutcome,
         _rng: &mut R,
     ) -> Transition<WorldState, FeatureVec> {
-        let b_speed = u16::from(self.speeds[0] < self.speeds[1]);
         let mut reward = -f64::from(outcome.duration);
         for (j, &served) in outcome.served.iter().enumerate() {
             reward += if served {
                 DELIVERY_REWARD
             } else {
-                -Self::penalty(b_speed, j)
+                -self.world_penalty(j)
             };
         }
         let features = self.features(after);
@@ -203,21 +226,20 @@ impl FactoredPomdp for Speedy {
         self.speeds.to_vec()
     }
 
+    /// The 6 ordered pairs of different speeds (docs/spec.md section 4), whatever the truth.
     fn prior_hypotheses(&self) -> Vec<Self> {
-        let mut all = Vec::new();
-        for &a in &SPEEDS {
-            for &b in &SPEEDS {
-                if a != b {
-                    let hypothesis = Self::new(&[a, b]).expect("valid speeds");
-                    all.push(if self.clocks {
-                        hypothesis.with_human_clocks()
-                    } else {
-                        hypothesis
-                    });
+        world_speed_pairs()
+            .into_iter()
+            .filter(|[a, b]| a != b)
+            .map(|pair| {
+                let hypothesis = Self::new(&pair).expect("valid speeds");
+                if self.clocks {
+                    hypothesis.with_human_clocks()
+                } else {
+                    hypothesis
                 }
-            }
-        }
-        all
+            })
+            .collect()
     }
 
     fn state_schema(&self) -> &[FeatureSpec] {

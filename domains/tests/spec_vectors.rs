@@ -152,14 +152,63 @@ fn std_penalties_follow_who_is_faster() {
     assert_eq!(slow_first.step(&s, 3, &mut rng).reward, -8.0 + 100.0 - 30.0);
 }
 
+/// Equal speeds (held-out truths, spec section 3): both humans count as the slower, -10 each,
+/// and `b_speed = 0`; the factored model's reward reads only `b_speed` (human 1 the faster).
+#[test]
+fn std_equal_speeds_charge_both_humans_the_slow_penalty() {
+    let (get0, del0, del1) = (0, 3, 4);
+    for speed in [10, 20, 30] {
+        let speedy = Speedy::new(&[speed, speed]).expect("equal speeds are a world truth");
+        assert_eq!(
+            speedy
+                .features(&speedy.sample_initial_state(&mut Pcg64Mcg::seed_from_u64(1)))
+                .get(11),
+            0
+        );
+        let mut rng = Pcg64Mcg::seed_from_u64(3);
+        let s0 = speedy.sample_initial_state(&mut rng);
+        let first = speedy.step(&s0, get0, &mut rng);
+        assert_eq!(first.reward, -12.0 - 10.0 - 10.0, "speed {speed}");
+        let model = speedy.reward(&speedy.features(&s0), get0, &speedy.features(&first.state));
+        assert_eq!(
+            model,
+            -12.0 - 10.0 - 30.0,
+            "the model's reward, speed {speed}"
+        );
+        // A failed Deliver(1) at t = 12 + 11 (human 1 not ready at speed 30): both wait.
+        let failed = speedy.step(&first.state, del1, &mut rng);
+        if speed == 30 {
+            assert_eq!(failed.reward, -8.0 - 10.0 - 10.0);
+        }
+    }
+    // The SPEC's (10, 20) sequence on (10, 10): every delivery succeeds, human 1 waits at -10.
+    let speedy = Speedy::new(&[10, 10]).expect("valid");
+    let (get1, get2) = (1, 2);
+    let expected = Expected {
+        actions: &[
+            get0, get0, del0, del1, get1, get1, del0, del1, get2, get2, del0, del1,
+        ],
+        times: &[12, 18, 26, 28, 41, 47, 55, 57, 70, 76, 84, 86],
+        rewards: &[
+            -32.0, -26.0, 82.0, 88.0, -33.0, -26.0, 82.0, 88.0, -33.0, -26.0, 82.0, 88.0,
+        ],
+    };
+    play(&speedy, &expected);
+}
+
 #[test]
 fn bad_truths_are_rejected() {
     assert!(Otd::new(&[0, 0, 1]).is_err());
     assert!(Otd::new(&[0, 1, 3]).is_err());
     assert!(Otd::new(&[]).is_err());
-    assert!(Speedy::new(&[10, 10]).is_err());
     assert!(Speedy::new(&[10, 15]).is_err());
+    assert!(Speedy::new(&[40, 40]).is_err());
+    assert!(Speedy::new(&[10]).is_err());
     assert!(Speedy::new(&[10, 20, 30]).is_err());
+    assert_eq!(
+        Speedy::new(&[10, 15]).unwrap_err().to_string(),
+        "speeds [10, 15] must be two values from [10, 20, 30]"
+    );
     assert!(Otd::with_order([0, 1, 2]).with_p_correct(1.5).is_err());
 }
 
@@ -180,6 +229,9 @@ fn priors_enumerate_every_hypothesis_once() {
         .collect();
     assert_eq!(pairs.len(), 6);
     assert!(pairs.iter().all(|p| p[0] != p[1]));
+    let equal = Speedy::new(&[20, 20]).expect("valid");
+    let held_out: Vec<Vec<u32>> = equal.prior_hypotheses().iter().map(|h| h.truth()).collect();
+    assert_eq!(held_out, pairs, "an equal truth keeps the prior's 6 pairs");
 }
 
 #[test]

@@ -75,7 +75,7 @@ pub const HUMAN_CLOCKS_PARAM: &str = "human_clocks";
 /// Why a world cannot be built; each variant is about one parameter.
 #[derive(Debug, PartialEq, thiserror::Error)]
 pub enum WorldError {
-    /// The truth is not one of the domain (not a permutation, not two different speeds).
+    /// The truth is not one of the domain (not a permutation, not two speeds of the speed set).
     #[error(transparent)]
     Truth(DomainError),
     /// The observation accuracy is not a probability.

@@ -4,11 +4,12 @@
 //! Guarantees: each value is [`robrl_domains::optimum_by`] on the true domain from its initial
 //! state, with states merged by [`WorldState::value_key`] (exact: merged states have the same
 //! future); truths are checked like `robrl experiment`'s (`--truth`, `--tools`); `--all` takes
-//! every truth the domain allows (every order of the tools, every pair of distinct speeds).
+//! every truth the domain allows (every order of the tools, every pair of speeds a world may
+//! have: the 6 of different speeds and the 3 held-out equal ones).
 
 use std::time::{Duration, Instant};
 
-use robrl_domains::speedy::SPEEDS;
+use robrl_domains::speedy::world_speed_pairs;
 use robrl_domains::workspace::WorldState;
 use robrl_domains::{Optimum, OptimumError, Pomdp, optimum_by, permutations};
 
@@ -79,13 +80,7 @@ pub fn truths(args: &OptimumArgs) -> Result<Vec<Vec<u32>>, ParamError> {
         }
         DomainKind::Std => {
             resolve_truth(args.domain, None, args.tools)?;
-            let mut pairs = Vec::new();
-            for a in SPEEDS {
-                for b in SPEEDS.into_iter().filter(|&b| b != a) {
-                    pairs.push(vec![a, b]);
-                }
-            }
-            pairs
+            world_speed_pairs().into_iter().map(Vec::from).collect()
         }
     })
 }
@@ -191,8 +186,8 @@ mod tests {
         );
         assert_eq!(truths(&args(otd, None, Some(4), true)).unwrap().len(), 24);
         let std = truths(&args(DomainKind::Std, None, None, true)).unwrap();
-        assert_eq!(std.len(), 6);
-        assert!(std.contains(&vec![30, 10]));
+        assert_eq!(std.len(), 9);
+        assert!(std.contains(&vec![30, 10]) && std.contains(&vec![20, 20]));
         let e = truths(&args(otd, Some(vec![0, 1]), None, false)).unwrap_err();
         assert!(e.to_string().contains("truth"), "{e}");
         let e = truths(&args(DomainKind::Std, None, Some(3), true)).unwrap_err();
@@ -213,7 +208,7 @@ mod tests {
             table.contains("10,30") && table.contains("75.895"),
             "{table}"
         );
-        let e = solve(DomainKind::Std, &[10, 10]).unwrap_err();
+        let e = solve(DomainKind::Std, &[10, 15]).unwrap_err();
         assert!(e.to_string().contains("truth"), "{e}");
     }
 }

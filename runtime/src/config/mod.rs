@@ -16,7 +16,7 @@
 //! | Name | Default | Meaning | Range |
 //! |---|---|---|---|
 //! | `run.domain` | `otd` | the problem | `otd`, `std` |
-//! | `run.truth` | `[0, 1, 2]` (otd), `[10, 20]` (std) | hidden truth: tool order (otd), two speeds (std) | a permutation of `0..n`, n in 1..=8 / two different speeds of {10, 20, 30} |
+//! | `run.truth` | `[0, 1, 2]` (otd), `[10, 20]` (std) | hidden truth: tool order (otd), two speeds (std) | a permutation of `0..n`, n in 1..=8 / two speeds of {10, 20, 30} (equal ones are held-out truths) |
 //! | `run.tools` | `3` (otd) | number of tools (otd only); `run.truth` must have as many, so a truth of another length needs this key too | 1..=8 |
 //! | `run.episodes` | `5` | episodes of the run; `"unbounded"`: a lifelong service | 1..=10000 or `"unbounded"` |
 //! | `run.seed` | `0` | run seed (every random draw derives from it) | any u64 |

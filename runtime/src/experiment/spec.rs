@@ -7,7 +7,7 @@
 //! |---|---|---|---|
 //! | domain | otd | `otd` or `std` | |
 //! | agent | pomcp-true | comma-separated agents | `pomcp-true`, `random`, `factored`, `baddr`, `trans`, `obs` |
-//! | truth | 0,1,2 (otd), 10,20 (std) | tool order / two speeds | a permutation / two different speeds of {10,20,30} |
+//! | truth | 0,1,2 (otd), 10,20 (std) | tool order / two speeds | a permutation / two speeds of {10,20,30} (equal: held out) |
 //! | runs | 1 | independent runs (seeds `seed..seed+runs`) | >= 1 |
 //! | episodes | 5 | episodes per run | 1..=10000 |
 //! | sims | 1024 | POMCP simulations per step | >= 1 |
