@@ -208,6 +208,12 @@ mod tests {
             table.contains("10,30") && table.contains("75.895"),
             "{table}"
         );
+        let equal = solve(DomainKind::Std, &[20, 20]).expect("equal speeds are a world truth");
+        assert!(
+            (equal.optimum.value - 228.360).abs() < 5e-4,
+            "{}",
+            equal.optimum.value
+        );
         let e = solve(DomainKind::Std, &[10, 15]).unwrap_err();
         assert!(e.to_string().contains("truth"), "{e}");
     }
