@@ -8,7 +8,9 @@ use rand_pcg::Pcg64Mcg;
 use robrl_actors::learner::prior::{
     PriorEnsemble, PriorError, PriorTraining, expected_header, train_ensemble,
 };
-use robrl_actors::learner::{BaModel, Belief, BeliefSettings, NetSpec, Variant};
+use robrl_actors::learner::{
+    BaModel, Belief, BeliefSettings, NetSpec, SetMemory, SharedSets, StoreError, Variant,
+};
 use robrl_domains::{FactoredPomdp, FeatureVec, Otd, Pomdp};
 
 fn tiny_training() -> PriorTraining {
@@ -429,4 +431,134 @@ fn updates_alternate_between_two_stores_and_never_overwrite_a_shared_one() {
     assert_ne!(fresh, third, "the store the clone shares is not written");
     assert_eq!(kept.digest(), digest, "the clone's belief is unchanged");
     assert_ne!(belief.digest(), digest);
+}
+
+/// Set memory for the test: 64-byte aligned heap floats with a generation, as the runtime's
+/// shared slots keep one.
+#[derive(Debug)]
+struct CountedMemory {
+    floats: Vec<f32>,
+    base: usize,
+    len: usize,
+    slot: u32,
+    generation: u64,
+}
+
+impl CountedMemory {
+    fn boxed(slot: u32, len: usize) -> Box<dyn SetMemory> {
+        let floats = vec![f32::NAN; len + 16];
+        let base = (16 - (floats.as_ptr() as usize % 64) / 4) % 16;
+        Box::new(Self {
+            floats,
+            base,
+            len,
+            slot,
+            generation: 0,
+        })
+    }
+}
+
+impl SetMemory for CountedMemory {
+    fn floats(&self) -> &[f32] {
+        &self.floats[self.base..self.base + self.len]
+    }
+    fn floats_mut(&mut self) -> &mut [f32] {
+        &mut self.floats[self.base..self.base + self.len]
+    }
+    fn begin_write(&mut self) {
+        assert_eq!(self.generation % 2, 0, "one writer at a time");
+        self.generation += 1;
+    }
+    fn end_write(&mut self) {
+        assert_eq!(self.generation % 2, 1, "sealed after a begin");
+        self.generation += 1;
+    }
+    fn shared(&self) -> SharedSets {
+        SharedSets {
+            slot: self.slot,
+            generation: self.generation,
+        }
+    }
+}
+
+#[test]
+fn a_belief_moved_into_shared_memory_updates_bitwise_as_on_the_heap_alternating_two_slots() {
+    let model = model(factored_prior());
+    let settings = BeliefSettings {
+        particles: 32,
+        ..BeliefSettings::default()
+    };
+    let start = || Belief::from_prior(&model, 32, &mut Pcg64Mcg::seed_from_u64(4));
+    let (mut heap, mut shared) = (start(), start());
+    let floats = 32 * shared.sets().layout().stride();
+    assert!(matches!(
+        start().adopt_memory(
+            CountedMemory::boxed(0, floats - 1),
+            CountedMemory::boxed(1, floats)
+        ),
+        Err(StoreError::MemoryTooSmall { .. })
+    ));
+    shared
+        .adopt_memory(
+            CountedMemory::boxed(0, floats),
+            CountedMemory::boxed(1, floats),
+        )
+        .expect("room for P sets");
+    assert_eq!(
+        shared.digest(),
+        heap.digest(),
+        "moving copies the sets exactly"
+    );
+    assert_eq!(
+        shared.sets().shared(),
+        Some(SharedSets {
+            slot: 0,
+            generation: 2
+        }),
+        "the copy is sealed"
+    );
+    let mut slots = Vec::new();
+    for (step, obs) in [[0, 1, 0, 0, 0], [1, 0, 0, 0, 1], [0, 0, 1, 0, 0]]
+        .iter()
+        .enumerate()
+    {
+        let obs = FeatureVec::from_slice(obs);
+        let action = [0, 3, 1][step];
+        let seed = 100 + step as u64;
+        let a = heap.update(
+            &model,
+            action,
+            &obs,
+            &settings,
+            &mut Pcg64Mcg::seed_from_u64(seed),
+        );
+        let b = shared.update(
+            &model,
+            action,
+            &obs,
+            &settings,
+            &mut Pcg64Mcg::seed_from_u64(seed),
+        );
+        assert_eq!(a, b, "step {step}");
+        assert_eq!(shared.digest(), heap.digest(), "step {step}");
+        slots.push(shared.sets().shared().expect("still shared"));
+    }
+    assert_eq!(
+        slots,
+        [
+            SharedSets {
+                slot: 1,
+                generation: 2
+            },
+            SharedSets {
+                slot: 0,
+                generation: 4
+            },
+            SharedSets {
+                slot: 1,
+                generation: 4
+            },
+        ],
+        "each update writes the other slot and seals it"
+    );
 }

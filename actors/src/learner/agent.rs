@@ -46,6 +46,11 @@ impl<D: FactoredPomdp> BeliefTracker<D> {
         self.belief.as_ref()
     }
 
+    /// The current belief, to move its sets (see [`Belief::adopt_memory`]).
+    pub fn belief_mut(&mut self) -> Option<&mut Belief> {
+        self.belief.as_mut()
+    }
+
     /// Statistics of the last belief update.
     pub fn last_update(&self) -> Option<&UpdateStats> {
         self.last_update.as_ref()

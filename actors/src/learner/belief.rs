@@ -32,7 +32,7 @@ use robrl_domains::{Action, FactoredPomdp, FeatureVec};
 use serde::{Deserialize, Serialize};
 
 use super::model::{BaModel, ModelScratch, NetsRef};
-use super::store::{SetLayout, SetStore};
+use super::store::{SetLayout, SetMemory, SetStore, StoreError};
 use crate::filter::acceptance_rate;
 
 /// Settings of the belief.
@@ -277,6 +277,25 @@ impl Belief {
         self.distinct_networks() * per_set * std::mem::size_of::<f32>()
     }
 
+    /// Moves the belief's sets into `current` (a copy, sealed) and makes `spare` the store the
+    /// next update writes into: memory shared with a reader (the runtime's planner), so the
+    /// sets are read where they were written. Both must hold `P` sets. While nobody else holds
+    /// the spare store when an update starts (a snapshot image does until it is written), the
+    /// updates alternate between the two; otherwise an update writes a fresh heap store, as
+    /// without shared memory.
+    pub fn adopt_memory(
+        &mut self,
+        current: Box<dyn SetMemory>,
+        spare: Box<dyn SetMemory>,
+    ) -> Result<(), StoreError> {
+        let capacity = self.particles.len();
+        let adopted = self.sets.copy_into(capacity, current)?;
+        let spare = SetStore::in_memory(Arc::clone(self.sets.layout()), capacity, spare)?;
+        self.sets = Arc::new(adopted);
+        self.spare = Some(Arc::new(spare));
+        Ok(())
+    }
+
     /// The store the next update writes into: the spare one when nobody else holds it and it
     /// is large enough, else a fresh one.
     fn take_spare(&mut self, capacity: usize) -> Arc<SetStore> {
@@ -371,6 +390,7 @@ impl Belief {
                 accepted.push(copy);
             }
         }
+        dst.seal();
         std::mem::swap(&mut self.particles, accepted);
         let previous = std::mem::replace(&mut self.sets, next);
         self.spare = Some(previous);

@@ -19,5 +19,5 @@ pub use image::{ImageError, LearnerImage, ParticleImage};
 pub use model::{BaModel, BaState, NetsRef, ParticleNets};
 pub use online::{LearnerCore, StepReport};
 pub use sets::{BeliefSets, BeliefView, SetModel, SetState, plan_on, tree_rng};
-pub use store::{SetLayout, SetStore, StoreError};
+pub use store::{SetLayout, SetMemory, SetStore, SharedSets, StoreError};
 pub use variant::{NetSpec, Variant};

@@ -20,6 +20,7 @@ use super::agent::BeliefTracker;
 use super::belief::{Belief, BeliefSettings, UpdateStats};
 use super::image::{ImageError, ImageFit, LearnerImage};
 use super::prior::PriorEnsemble;
+use super::store::{SetMemory, StoreError};
 use crate::episode::{AfterStep, BookError, Cursor, EpisodeBook, EpisodeSummary, StepResult};
 
 /// What one real step did to the learner.
@@ -120,6 +121,19 @@ impl<D: FactoredPomdp> LearnerCore<D> {
         self.tracker
             .belief()
             .expect("the tracker began episode 0 when the learner was made")
+    }
+
+    /// Moves the belief's sets into shared memory (see [`Belief::adopt_memory`]): the belief
+    /// itself, its digest and every later update are unchanged.
+    pub fn adopt_memory(
+        &mut self,
+        current: Box<dyn SetMemory>,
+        spare: Box<dyn SetMemory>,
+    ) -> Result<(), StoreError> {
+        self.tracker
+            .belief_mut()
+            .expect("the tracker began episode 0 when the learner was made")
+            .adopt_memory(current, spare)
     }
 
     /// The returns of the episodes ended so far.

@@ -12,7 +12,14 @@
 //! reallocate, so a store reused across updates allocates nothing once warm. A store's
 //! contents are its sets `0..len()` only; which buffer they live in is not part of the belief
 //! (the digest and the snapshot image are defined by the sets' contents).
+//!
+//! Memory: a store lays its sets out in its own heap buffer, or in memory another process
+//! reads ([`SetMemory`], [`SetStore::in_memory`]: the runtime's shared-memory slots, so the
+//! planner reads the learner's sets where the update wrote them). Such memory is told when a
+//! writer starts ([`SetStore::clear`]) and when the sets are complete ([`SetStore::seal`]), so
+//! a reader can tell a finished store from one being written ([`SharedSets`]).
 
+use std::fmt;
 use std::ops::Range;
 use std::sync::Arc;
 
@@ -105,11 +112,59 @@ impl SetLayout {
     }
 }
 
+/// Where a store's sets can be read by another process: which shared slot, and the generation
+/// its sets were completed in (even; odd while a writer is at work).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct SharedSets {
+    /// The slot (the runtime's name for one of its shared buffers).
+    pub slot: u32,
+    /// Generation of the completed sets.
+    pub generation: u64,
+}
+
+/// Memory a store lays its sets out in, other than its own heap buffer: 64-byte aligned floats
+/// that another process may read (see the module doc).
+pub trait SetMemory: Send + Sync + fmt::Debug {
+    /// The floats (64-byte aligned at the start).
+    fn floats(&self) -> &[f32];
+    /// The floats, to write.
+    fn floats_mut(&mut self) -> &mut [f32];
+    /// A writer starts: readers must not trust the contents until [`SetMemory::end_write`].
+    fn begin_write(&mut self);
+    /// The contents are complete: the generation readers may check.
+    fn end_write(&mut self);
+    /// Where another process reads it, and the generation of its last completed contents.
+    fn shared(&self) -> SharedSets;
+}
+
+/// A store's buffer: its own heap floats, or memory shared with a reader.
+#[derive(Debug)]
+enum Buffer {
+    Heap(Vec<f32>),
+    Shared(Box<dyn SetMemory>),
+}
+
+impl Buffer {
+    fn floats(&self) -> &[f32] {
+        match self {
+            Buffer::Heap(floats) => floats,
+            Buffer::Shared(memory) => memory.floats(),
+        }
+    }
+
+    fn floats_mut(&mut self) -> &mut [f32] {
+        match self {
+            Buffer::Heap(floats) => floats,
+            Buffer::Shared(memory) => memory.floats_mut(),
+        }
+    }
+}
+
 /// Distinct network sets in one 64-byte aligned buffer (see the module doc).
 #[derive(Debug)]
 pub struct SetStore {
     layout: Arc<SetLayout>,
-    buffer: Vec<f32>,
+    buffer: Buffer,
     base: usize,
     capacity: usize,
     len: usize,
@@ -125,10 +180,70 @@ impl SetStore {
         let base = (ALIGN_FLOATS - misaligned) % ALIGN_FLOATS;
         Self {
             layout,
-            buffer,
+            buffer: Buffer::Heap(buffer),
             base,
             capacity,
             len: 0,
+        }
+    }
+
+    /// An empty store of up to `capacity` sets of `layout` in `memory`, which must be 64-byte
+    /// aligned and hold `capacity` sets.
+    pub fn in_memory(
+        layout: Arc<SetLayout>,
+        capacity: usize,
+        memory: Box<dyn SetMemory>,
+    ) -> Result<Self, StoreError> {
+        let floats = memory.floats();
+        let need = capacity * layout.stride;
+        if floats.len() < need {
+            return Err(StoreError::MemoryTooSmall {
+                need,
+                have: floats.len(),
+            });
+        }
+        if floats.as_ptr() as usize % ALIGN_BYTES != 0 {
+            return Err(StoreError::Misaligned);
+        }
+        Ok(Self {
+            layout,
+            buffer: Buffer::Shared(memory),
+            base: 0,
+            capacity,
+            len: 0,
+        })
+    }
+
+    /// A store of up to `capacity` (at least `len()`) sets in `memory`, holding copies of
+    /// `self`'s sets, sealed.
+    pub fn copy_into(
+        &self,
+        capacity: usize,
+        memory: Box<dyn SetMemory>,
+    ) -> Result<Self, StoreError> {
+        let capacity = capacity.max(self.len);
+        let mut copy = Self::in_memory(Arc::clone(&self.layout), capacity, memory)?;
+        copy.clear();
+        let n = self.floats().len();
+        copy.buffer.floats_mut()[..n].copy_from_slice(self.floats());
+        copy.len = self.len;
+        copy.seal();
+        Ok(copy)
+    }
+
+    /// Where another process reads these sets, if they live in shared memory.
+    pub fn shared(&self) -> Option<SharedSets> {
+        match &self.buffer {
+            Buffer::Heap(_) => None,
+            Buffer::Shared(memory) => Some(memory.shared()),
+        }
+    }
+
+    /// The sets are complete (after an update or a restore): shared memory gets a new
+    /// generation for its readers. A heap store has nothing to do.
+    pub fn seal(&mut self) {
+        if let Buffer::Shared(memory) = &mut self.buffer {
+            memory.end_write();
         }
     }
 
@@ -173,21 +288,25 @@ impl SetStore {
         self.capacity
     }
 
-    /// Forgets every set (the buffer is kept for the next ones).
+    /// Forgets every set (the buffer is kept for the next ones); shared memory is marked as
+    /// being written until [`SetStore::seal`].
     pub fn clear(&mut self) {
+        if let Buffer::Shared(memory) = &mut self.buffer {
+            memory.begin_write();
+        }
         self.len = 0;
     }
 
     /// The floats of sets `0..len()`, from the 64-byte aligned base.
     pub fn floats(&self) -> &[f32] {
-        &self.buffer[self.base..self.base + self.len * self.layout.stride]
+        &self.buffer.floats()[self.base..self.base + self.len * self.layout.stride]
     }
 
     /// The floats of set `set` (`< len()`).
     pub fn set(&self, set: u32) -> &[f32] {
         let start = self.base + set as usize * self.layout.stride;
         assert!((set as usize) < self.len, "set {set} of {}", self.len);
-        &self.buffer[start..start + self.layout.stride]
+        &self.buffer.floats()[start..start + self.layout.stride]
     }
 
     /// The nets of set `set` (`< len()`), borrowed in place.
@@ -204,7 +323,10 @@ impl SetStore {
         let index = self.len as u32;
         let start = self.base + self.len * self.layout.stride;
         self.len += 1;
-        Some((index, &mut self.buffer[start..start + self.layout.stride]))
+        Some((
+            index,
+            &mut self.buffer.floats_mut()[start..start + self.layout.stride],
+        ))
     }
 
     /// A copy of `nets` as a new set; `None` when the store is full or `nets` is of another
@@ -225,11 +347,12 @@ impl SetStore {
 }
 
 impl Clone for SetStore {
-    /// A store of the same capacity holding copies of the same sets (its own aligned buffer:
-    /// a plain copy of the `Vec` could land on another alignment).
+    /// A store of the same capacity holding copies of the same sets, in a heap buffer of its
+    /// own (aligned anew: a plain copy of the `Vec` could land on another alignment).
     fn clone(&self) -> Self {
         let mut copy = Self::with_capacity(Arc::clone(&self.layout), self.capacity);
-        copy.buffer[copy.base..copy.base + self.floats().len()].copy_from_slice(self.floats());
+        let (base, n) = (copy.base, self.floats().len());
+        copy.buffer.floats_mut()[base..base + n].copy_from_slice(self.floats());
         copy.len = self.len;
         copy
     }
@@ -247,6 +370,17 @@ pub enum StoreError {
         /// The set.
         set: usize,
     },
+    /// Memory too small for the store's capacity.
+    #[error("set memory of {have} floats, the store needs {need}")]
+    MemoryTooSmall {
+        /// Floats needed.
+        need: usize,
+        /// Floats given.
+        have: usize,
+    },
+    /// Memory not 64-byte aligned.
+    #[error("set memory is not 64-byte aligned")]
+    Misaligned,
 }
 
 #[cfg(test)]
