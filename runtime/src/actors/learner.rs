@@ -18,8 +18,12 @@
 //!   last observation reaches the new learner as a history sample).
 //! - An observation of the wrong shape or out of range is rejected (logged and counted),
 //!   never learned from.
-//! - The belief is laid out straight into the loaned belief sample ([`LearnerJob::Request`]);
-//!   the plan request follows it, stamped once the belief is out.
+//! - The belief's sets live in the run's two shared slots
+//!   ([`crate::transport::shared_sets`]): each update writes the other slot in place, and
+//!   publishing a belief sends its particle table and the slot's name and generation in the
+//!   loaned belief sample ([`LearnerJob::Request`]), no weights copied. Without the slots (a
+//!   full `/dev/shm`) the sets are laid out straight into the sample instead. The plan request
+//!   follows, stamped once the belief is out.
 //! - Liveness: a step whose action or observation is overdue is asked for again
 //!   ([`super::rerequest`]: the plan request repeated and a [`StepRequest`] that perception and
 //!   the controller answer from their saved state), with backoff, each ask logged ("step k:
@@ -45,8 +49,9 @@ use super::timing::{StepTiming, TimingSummary};
 use crate::logging::progress::{Throttle, line as progress_line};
 use crate::results::{ExperimentResults, RunResult};
 use crate::store::{Journal, StepRecord};
-use crate::wire::Actor;
+use crate::transport::shared_sets::SlotWriter;
 use crate::wire::{ActionMsg, EpisodeDone, Observation, PlanRequest, Status, StepRequest, Stream};
+use crate::wire::{Actor, RunPrefix};
 
 /// What the learner does in its outbox's order.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -170,13 +175,14 @@ impl<D: FactoredPomdp> LearnerActor<D> {
                 image,
             )
         });
-        let (core, covered) = match restored {
+        let (mut core, covered) = match restored {
             Some(restored) => restored,
             None => (
                 LearnerCore::new(domain.clone(), prior, settings.clone(), seed, episodes),
                 0,
             ),
         };
+        share_sets(&mut core, &setup.prefix);
         let replay: std::collections::VecDeque<StepRecord> =
             records.into_iter().skip(covered).collect();
         snapshots.pending(replay.len() as u64);
@@ -262,6 +268,11 @@ impl<D: FactoredPomdp> LearnerActor<D> {
 
     /// Feeds one journaled step to the core (its log lines carry the step's episode and step).
     fn learn(&mut self, record: &StepRecord) -> Result<StepReport, ActorError> {
+        if self.core.belief().sets().shared().is_some() {
+            // The update writes the slot a snapshot image may still be reading: let it finish
+            // (long done in a normal step), so the update never has to leave the slots.
+            self.snapshots.settle();
+        }
         let _step =
             tracing::info_span!("step", episode = record.episode, step = record.step).entered();
         let report = self.core.step(
@@ -533,6 +544,27 @@ pub const TIMINGS_KEPT: usize = 5_000;
 /// still holds (a rewound episode's are dropped: it runs again and is timed again), so the file
 /// covers every journaled step however many starts the run took. A missing or unreadable file
 /// gives none: timings are figures, never a reason to refuse a start.
+/// Moves the belief's sets into the run's two shared slots, where the planner reads them and
+/// every update writes the other one; if the slots cannot be had (a full `/dev/shm`, say) the
+/// sets stay on the learner's heap and each belief is published with its sets inline.
+fn share_sets<D: FactoredPomdp>(core: &mut LearnerCore<D>, prefix: &RunPrefix) {
+    let belief = core.belief();
+    let floats = belief.particles().len() * belief.sets().layout().stride();
+    let slots = (
+        SlotWriter::open(prefix, 0, floats),
+        SlotWriter::open(prefix, 1, floats),
+    );
+    let adopted = match slots {
+        (Ok(current), Ok(spare)) => core
+            .adopt_memory(Box::new(current), Box::new(spare))
+            .map_err(|e| e.to_string()),
+        (Err(e), _) | (_, Err(e)) => Err(e.to_string()),
+    };
+    if let Err(error) = adopted {
+        tracing::warn!(%error, "the belief's sets stay on the learner's heap and are published inline");
+    }
+}
+
 fn earlier_timings(out: &std::path::Path, records: &[StepRecord]) -> Vec<StepTiming> {
     #[derive(serde::Deserialize)]
     struct Written {

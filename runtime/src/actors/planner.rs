@@ -9,7 +9,10 @@
 //! - A repeated plan request (a restarted learner, a history sample) is answered with the
 //!   action already chosen, never planned again.
 //! - A belief whose structure does not fit this run's networks is refused with a logged error
-//!   ([`RunNets::read`], one validation); the request then waits for a belief that does.
+//!   ([`RunNets::read`], one validation); the request then waits for a belief that does. So is
+//!   one whose sets lie in a shared slot the learner has written since, and a plan made while
+//!   the learner wrote its slot is thrown away unsent ([`super::belief_arena::ArenaBelief::still_current`]): an
+//!   action is only ever planned on the belief its request names.
 //! - Its time is the shell's ([`Time`]): the search deadline and the planning time are measured
 //!   on it, the hand-off on its wall clock.
 
@@ -26,6 +29,7 @@ use super::io::{Input, Loan, MonotonicOf, Msg, NoJob, Outbox, Time};
 use super::setup::RunSetup;
 use super::shell::{ActorCore, ActorError, Flow};
 use crate::transport::BeliefSample;
+use crate::transport::shared_sets::SlotMaps;
 use crate::wire::Actor;
 use crate::wire::{ActionMsg, PlanRequest, Stream};
 
@@ -47,11 +51,15 @@ pub struct PlannerActor<D: FactoredPomdp, B> {
     run: u64,
     seed: u64,
     forest: Forest<FeatureVec>,
+    /// The learner's shared slots, mapped when a belief first names them.
+    slots: SlotMaps,
     belief: Option<B>,
     pending: Option<PlanRequest>,
     answered: Option<ActionMsg>,
     /// Actions that came after their deadline, since this process started.
     misses: u64,
+    /// Plans thrown away because the learner wrote their slot meanwhile.
+    stale: u64,
 }
 
 impl<D: FactoredPomdp, B> std::fmt::Debug for PlannerActor<D, B> {
@@ -82,11 +90,18 @@ impl<D: FactoredPomdp + Sync, B: BeliefSample> PlannerActor<D, B> {
             run: setup.run,
             seed: setup.config.run.seed,
             forest: Forest::new(TreeSplit::trees(planner.trees)),
+            slots: SlotMaps::new(setup.prefix.clone()),
             belief: None,
             pending: None,
             answered: None,
             misses: 0,
+            stale: 0,
         }
+    }
+
+    /// Plans thrown away because the learner wrote their belief's slot while they were made.
+    pub fn stale_plans(&self) -> u64 {
+        self.stale
     }
 
     /// The last action chosen.
@@ -116,7 +131,7 @@ impl<D: FactoredPomdp + Sync, B: BeliefSample> PlannerActor<D, B> {
         }
         let _step =
             tracing::info_span!("step", episode = request.episode, step = request.step).entered();
-        let arena = match self.nets.read(belief) {
+        let arena = match self.nets.read(belief, &mut self.slots) {
             Ok(arena) => arena,
             Err(error) => {
                 tracing::error!(%error, "refused a belief arena");
@@ -141,6 +156,12 @@ impl<D: FactoredPomdp + Sync, B: BeliefSample> PlannerActor<D, B> {
             &MonotonicOf(time),
         );
         let elapsed = time.now().saturating_sub(started);
+        if let Err(error) = arena.still_current() {
+            self.stale += 1;
+            tracing::error!(%error, stale = self.stale, "the belief changed while it was planned on: plan thrown away");
+            self.belief = None;
+            return;
+        }
         let planning_us = elapsed.as_micros() as u64;
         let missed_deadline = elapsed > self.deadline;
         self.misses += u64::from(missed_deadline);

@@ -110,7 +110,7 @@ fn a_belief_for_other_networks_is_refused_and_the_request_waits() {
         episode: 0,
         step: 0,
         nets_per_set: 2,
-        nets: &nets,
+        sets: crate::wire::ArenaSets::Inline(&nets),
         particle_sets: &[0],
         state_len: 0,
         states: &[],

@@ -30,6 +30,7 @@
 
 pub mod iceoryx2;
 pub mod inproc;
+pub mod shared_sets;
 
 use std::time::Duration;
 

@@ -46,7 +46,7 @@ pub mod services;
 use std::fmt;
 
 pub use actor::Actor;
-pub use arena::{ArenaError, ArenaInput, ArenaShape, ArenaView, BeliefHeader};
+pub use arena::{ArenaError, ArenaInput, ArenaSets, ArenaShape, ArenaView, BeliefHeader, SlotSets};
 pub use codec::{Message, RejectReason, Rejections, WireError, decode, encode, encode_into};
 pub use frames::{DepthFrame, Frame, FrameHeader, RgbFrame};
 pub use messages::actor_to_supervisor::{EpisodeDone, Heartbeat, Status};

@@ -94,6 +94,14 @@ pub enum ArenaError {
         expected: u64,
     },
     /// The payload (or output buffer) is shorter than the layout.
+    /// A shared slot too small for the sets the header names.
+    #[error("shared slot of {have} floats where the sets need {need}")]
+    SlotShort {
+        /// Floats needed.
+        need: usize,
+        /// Floats in the slot.
+        have: usize,
+    },
     #[error("{have} floats where the arena needs {need}")]
     Short {
         /// Floats needed.

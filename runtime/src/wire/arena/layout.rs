@@ -5,6 +5,8 @@ use super::{ArenaError, MAX_NETS_PER_SET, SECTION_ALIGN};
 /// The shape of an arena: everything its layout depends on.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct ArenaShape {
+    /// The sets are in the payload (else in a shared slot: the payload has no sets section).
+    pub inline_sets: bool,
     /// Networks per set.
     pub nets_per_set: usize,
     /// Parameters of each network of a set (0 beyond `nets_per_set`).
@@ -20,10 +22,12 @@ pub struct ArenaShape {
 /// Where each section lies, in floats from the payload start.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct ArenaLayout {
-    /// Offset of each network within a set.
+    /// Offset of each network within a set (each a multiple of 16 floats: a cache line).
     pub net_offsets: [usize; MAX_NETS_PER_SET],
     /// Floats of one set including its padding.
     pub set_stride: usize,
+    /// Floats of all the sets (in the payload, or at the start of the shared slot).
+    pub sets_len: usize,
     /// Sets section (0).
     pub sets_offset: usize,
     /// Particle-set indices.
@@ -38,9 +42,55 @@ fn align(n: usize) -> Option<usize> {
     n.checked_next_multiple_of(SECTION_ALIGN)
 }
 
+/// A shared slot's sets: which slot, and the generation they were completed in.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct SlotSets {
+    /// The slot.
+    pub slot: u32,
+    /// The generation (even).
+    pub generation: u64,
+}
+
+/// Where an arena's sets come from.
+#[derive(Clone, Copy, Debug)]
+pub enum ArenaSets<'a> {
+    /// Copied into the payload: every distinct set's networks, set-major (net `n` of set `s`
+    /// is `nets[s * nets_per_set + n]`).
+    Inline(&'a [&'a [f32]]),
+    /// Already laid out in a shared slot, in the arena's set layout.
+    Slot {
+        /// The slot and generation.
+        at: SlotSets,
+        /// Distinct sets in it.
+        sets: usize,
+        /// Parameters of each network of a set.
+        net_params: &'a [usize],
+    },
+}
+
 impl ArenaShape {
-    /// A checked shape.
+    /// A checked shape with the sets in the payload.
     pub fn new(
+        net_params: &[usize],
+        sets: usize,
+        particles: usize,
+        state_len: usize,
+    ) -> Result<Self, ArenaError> {
+        Self::checked(true, net_params, sets, particles, state_len)
+    }
+
+    /// A checked shape with the sets in a shared slot.
+    pub fn with_slot_sets(
+        net_params: &[usize],
+        sets: usize,
+        particles: usize,
+        state_len: usize,
+    ) -> Result<Self, ArenaError> {
+        Self::checked(false, net_params, sets, particles, state_len)
+    }
+
+    fn checked(
+        inline_sets: bool,
         net_params: &[usize],
         sets: usize,
         particles: usize,
@@ -60,6 +110,7 @@ impl ArenaShape {
         let mut params = [0; MAX_NETS_PER_SET];
         params[..net_params.len()].copy_from_slice(net_params);
         let shape = Self {
+            inline_sets,
             nets_per_set: net_params.len(),
             net_params: params,
             sets,
@@ -73,15 +124,18 @@ impl ArenaShape {
     /// Where each section lies.
     pub fn layout(&self) -> Result<ArenaLayout, ArenaError> {
         let mut net_offsets = [0; MAX_NETS_PER_SET];
-        let mut set_len = 0usize;
+        let mut set_stride = 0usize;
         for (offset, &p) in net_offsets.iter_mut().zip(&self.net_params) {
-            *offset = set_len;
-            set_len = set_len.checked_add(p).ok_or(ArenaError::TooLarge)?;
+            *offset = set_stride;
+            set_stride = set_stride
+                .checked_add(p)
+                .and_then(align)
+                .ok_or(ArenaError::TooLarge)?;
         }
-        let set_stride = align(set_len).ok_or(ArenaError::TooLarge)?;
-        let sets_end = set_stride
+        let sets_bytes = set_stride
             .checked_mul(self.sets)
             .ok_or(ArenaError::TooLarge)?;
+        let sets_end = if self.inline_sets { sets_bytes } else { 0 };
         let particle_sets_offset = align(sets_end).ok_or(ArenaError::TooLarge)?;
         let indices_end = particle_sets_offset
             .checked_add(self.particles)
@@ -98,6 +152,7 @@ impl ArenaShape {
         Ok(ArenaLayout {
             net_offsets,
             set_stride,
+            sets_len: sets_bytes,
             sets_offset: 0,
             particle_sets_offset,
             states_offset,
@@ -122,8 +177,8 @@ pub struct ArenaInput<'a> {
     pub step: u32,
     /// Networks per set.
     pub nets_per_set: usize,
-    /// Every distinct set's networks, set-major: net `n` of set `s` is `nets[s * nets_per_set + n]`.
-    pub nets: &'a [&'a [f32]],
+    /// The distinct sets: their networks, or the shared slot they lie in.
+    pub sets: ArenaSets<'a>,
     /// Per particle, the index of its set.
     pub particle_sets: &'a [u32],
     /// State features per particle.
@@ -139,31 +194,54 @@ impl ArenaInput<'_> {
         if k == 0 || k > MAX_NETS_PER_SET {
             return Err(ArenaError::NetsPerSet { nets: k });
         }
-        if self.nets.len() % k != 0 {
-            return Err(ArenaError::Ragged {
-                nets: self.nets.len(),
-                per_set: k,
-            });
-        }
-        let sets = self.nets.len() / k;
-        if sets == 0 {
-            return Err(ArenaError::Empty);
-        }
-        let mut first = [0; MAX_NETS_PER_SET];
-        for (dst, net) in first.iter_mut().zip(self.nets) {
-            *dst = net.len();
-        }
-        let shape = ArenaShape::new(&first[..k], sets, self.particle_sets.len(), self.state_len)?;
-        for (i, net) in self.nets.iter().enumerate() {
-            if net.len() != first[i % k] {
-                return Err(ArenaError::ShapeMismatch {
-                    set: i / k,
-                    net: i % k,
-                    expected: first[i % k],
-                    found: net.len(),
-                });
+        let (shape, sets) = match self.sets {
+            ArenaSets::Inline(nets) => {
+                if nets.len() % k != 0 {
+                    return Err(ArenaError::Ragged {
+                        nets: nets.len(),
+                        per_set: k,
+                    });
+                }
+                let sets = nets.len() / k;
+                if sets == 0 {
+                    return Err(ArenaError::Empty);
+                }
+                let mut first = [0; MAX_NETS_PER_SET];
+                for (dst, net) in first.iter_mut().zip(nets) {
+                    *dst = net.len();
+                }
+                let shape =
+                    ArenaShape::new(&first[..k], sets, self.particle_sets.len(), self.state_len)?;
+                for (i, net) in nets.iter().enumerate() {
+                    if net.len() != first[i % k] {
+                        return Err(ArenaError::ShapeMismatch {
+                            set: i / k,
+                            net: i % k,
+                            expected: first[i % k],
+                            found: net.len(),
+                        });
+                    }
+                }
+                (shape, sets)
             }
-        }
+            ArenaSets::Slot {
+                sets, net_params, ..
+            } => {
+                if net_params.len() != k {
+                    return Err(ArenaError::Ragged {
+                        nets: net_params.len(),
+                        per_set: k,
+                    });
+                }
+                let shape = ArenaShape::with_slot_sets(
+                    net_params,
+                    sets,
+                    self.particle_sets.len(),
+                    self.state_len,
+                )?;
+                (shape, sets)
+            }
+        };
         if let Some((particle, &set)) = self
             .particle_sets
             .iter()

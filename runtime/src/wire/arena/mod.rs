@@ -6,9 +6,15 @@
 //!
 //! | Section | Content |
 //! |---|---|
-//! | sets | `sets` network sets, each `set_stride_bytes` long: its `nets_per_set` networks' parameters back to back (net `n` has `net_params[n]` floats) |
+//! | sets | `sets` network sets, each `set_stride_bytes` long: its `nets_per_set` networks' parameters, each net starting on a 64-byte boundary (net `n` has `net_params[n]` floats) |
 //! | particle sets | per particle, the index of its set, as the `u32` bit pattern of an `f32` |
 //! | states | per particle, `state_len` state features, each a `u16` as the bit pattern of an `f32` |
+//!
+//! The sets section is in the payload (`sets_slot == 0`), or not: the sets lie, in the same
+//! layout, at the start of the learner's shared slot `sets_slot - 1`, completed in generation
+//! `sets_generation` (see `crate::transport::shared_sets`), and the payload starts with the
+//! particle sets. This is the learner's own set store (its nets padded to cache lines the same
+//! way), so publishing a belief whose sets are in a slot writes only the particle table.
 //!
 //! Particles sharing networks (copy-on-write in the learner) share a set, so the arena holds
 //! each distinct set once.
@@ -16,11 +22,15 @@
 //! Guarantees: [`write_arena`] writes every one of exactly [`ArenaShape::floats`] floats (so it
 //! may be given memory whose earlier contents are arbitrary) and returns a header whose CRC-32
 //! digest covers every header field and every payload byte; it hashes each set right after
-//! copying it, while the set is in cache, rather than in a second pass over the arena. [`read_arena`] accepts
-//! a header and payload only if the header is self-consistent (magic, version, shape, offsets
-//! equal to the canonical layout), the payload is long enough, the digest matches, and every
-//! particle refers to an existing set; an [`ArenaView`] then cannot index out of bounds. Both
-//! are pure: no iceoryx2, no allocation.
+//! copying it, while the set is in cache, rather than in a second pass over the arena. Sets in
+//! a slot are not digested: the slot's generation says they are the ones completed for this
+//! belief, and a CRC over 277 MiB of weights would cost more than the whole publish (no reader
+//! checked it on the hot path either). [`read_arena`] accepts a header and payload only if the
+//! header is self-consistent (magic, version, shape, offsets equal to the canonical layout),
+//! the payload is long enough, the digest matches, and every particle refers to an existing
+//! set; an [`ArenaView`] then cannot index out of bounds (a view of slot sets indexes only the
+//! slot floats it was given, checked long enough by [`ArenaView::with_slot_sets`]). Both are
+//! pure: no iceoryx2, no allocation.
 
 mod error;
 mod layout;
@@ -28,7 +38,7 @@ mod read;
 mod write;
 
 pub use error::ArenaError;
-pub use layout::{ArenaInput, ArenaLayout, ArenaShape};
+pub use layout::{ArenaInput, ArenaLayout, ArenaSets, ArenaShape, SlotSets};
 pub use read::{ArenaView, read_arena, read_arena_structure};
 pub use write::write_arena;
 
@@ -37,8 +47,8 @@ use iceoryx2::prelude::ZeroCopySend;
 
 /// `b"RBLF"` little-endian.
 pub const ARENA_MAGIC: u32 = u32::from_le_bytes(*b"RBLF");
-/// Layout version of the arena.
-pub const ARENA_VERSION: u16 = 1;
+/// Layout version of the arena (2: nets padded to cache lines, sets in a shared slot or inline).
+pub const ARENA_VERSION: u16 = 2;
 /// Most networks per set (the learner has two: transition and observation).
 pub const MAX_NETS_PER_SET: usize = 4;
 /// Section alignment in floats (64 bytes).
@@ -47,10 +57,10 @@ pub const SECTION_ALIGN: usize = 16;
 /// The stream the arena travels on.
 pub const STREAM: Stream = Stream::Belief;
 
-/// Header of a belief arena (an iceoryx2 user header; 96 bytes, no padding).
+/// Header of a belief arena (an iceoryx2 user header; 104 bytes, no padding).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("robrl.BeliefHeader.v1")]
+#[type_name("robrl.BeliefHeader.v2")]
 pub struct BeliefHeader {
     /// [`ARENA_MAGIC`].
     pub magic: u32,
@@ -82,10 +92,13 @@ pub struct BeliefHeader {
     pub states_offset: u64,
     /// Bytes of payload covered by the digest.
     pub payload_bytes: u64,
-    /// CRC-32 of every other header field (little-endian, in order) then the payload bytes.
+    /// Generation of the shared slot's sets (0 when the sets are inline).
+    pub sets_generation: u64,
+    /// 0: the sets are in the payload; `s + 1`: in the learner's shared slot `s`.
+    pub sets_slot: u32,
+    /// CRC-32 of every other header field but `sets_generation` and `sets_slot`
+    /// (little-endian, in order) then the payload bytes.
     pub digest: u32,
-    /// Zero.
-    pub reserved: u32,
 }
 
 impl BeliefHeader {
@@ -114,17 +127,31 @@ impl BeliefHeader {
         for (dst, &p) in params.iter_mut().zip(&self.net_params) {
             *dst = p as usize;
         }
-        ArenaShape::new(
-            &params[..k],
+        let (sets, particles, state_len) = (
             self.sets as usize,
             self.particles as usize,
             self.state_len as usize,
-        )
+        );
+        match self.slot() {
+            None => ArenaShape::new(&params[..k], sets, particles, state_len),
+            Some(_) => ArenaShape::with_slot_sets(&params[..k], sets, particles, state_len),
+        }
+    }
+
+    /// The shared slot holding the sets and their generation, if they are not inline.
+    pub fn slot(&self) -> Option<SlotSets> {
+        self.sets_slot.checked_sub(1).map(|slot| SlotSets {
+            slot,
+            generation: self.sets_generation,
+        })
     }
 
     /// The header fields covered by the digest, little-endian, in declaration order.
-    fn digested_bytes(&self) -> [u8; 92] {
-        let mut b = [0u8; 92];
+    /// Where the sets lie (`sets_slot`, `sets_generation`) is not digested: the digest names
+    /// the belief laid out, the same when a restarted learner republishes it from a slot of
+    /// another generation; the generation is checked against the slot itself.
+    fn digested_bytes(&self) -> [u8; 88] {
+        let mut b = [0u8; 88];
         let mut at = 0;
         let mut put = |bytes: &[u8]| {
             b[at..at + bytes.len()].copy_from_slice(bytes);
@@ -147,12 +174,12 @@ impl BeliefHeader {
         put(&self.particle_sets_offset.to_le_bytes());
         put(&self.states_offset.to_le_bytes());
         put(&self.payload_bytes.to_le_bytes());
-        put(&self.reserved.to_le_bytes());
         b
     }
 }
 
-/// CRC-32 of `header` (all fields but `digest`) followed by `payload`'s bytes, little-endian.
+/// CRC-32 of `header` (all fields but `digest` and where the sets lie) followed by `payload`'s
+/// bytes, little-endian.
 pub fn digest(header: &BeliefHeader, payload: &[f32]) -> u32 {
     let mut hasher = Digester::new(header);
     hasher.update(payload);

@@ -9,6 +9,9 @@ pub struct ArenaView<'a> {
     shape: ArenaShape,
     layout: ArenaLayout,
     payload: &'a [f32],
+    /// The sets: the payload's sets section, or the shared slot's floats once given
+    /// ([`ArenaView::with_slot_sets`]; empty before).
+    sets: &'a [f32],
 }
 
 /// Validates `header` against `payload` (see the module guarantees) and borrows the weights.
@@ -62,10 +65,10 @@ fn check<'a>(
     )?;
     expect("states_offset", header.states_offset, layout.states_offset)?;
     expect("payload_bytes", header.payload_bytes, layout.len)?;
-    if header.reserved != 0 {
+    if header.sets_slot == 0 && header.sets_generation != 0 {
         return Err(ArenaError::Layout {
-            field: "reserved",
-            found: u64::from(header.reserved),
+            field: "sets_generation",
+            found: header.sets_generation,
             expected: 0,
         });
     }
@@ -104,15 +107,45 @@ fn check<'a>(
             });
         }
     }
+    let sets = if shape.inline_sets {
+        &payload[..layout.sets_len]
+    } else {
+        &[]
+    };
     Ok(ArenaView {
         header: *header,
         shape,
         layout,
         payload,
+        sets,
     })
 }
 
 impl<'a> ArenaView<'a> {
+    /// The view with its sets in `slot`, the floats of the shared slot the header names (laid
+    /// out from the slot's start); refused when they are fewer than the sets need. A view of
+    /// inline sets is returned as it is.
+    pub fn with_slot_sets<'b>(self, slot: &'b [f32]) -> Result<ArenaView<'b>, ArenaError>
+    where
+        'a: 'b,
+    {
+        if self.shape.inline_sets {
+            return Ok(self);
+        }
+        let sets = slot
+            .get(..self.layout.sets_len)
+            .ok_or(ArenaError::SlotShort {
+                need: self.layout.sets_len,
+                have: slot.len(),
+            })?;
+        Ok(ArenaView { sets, ..self })
+    }
+
+    /// The shared slot holding its sets, if they are not inline.
+    pub fn slot(&self) -> Option<super::SlotSets> {
+        self.header.slot()
+    }
+
     /// The header it was read with.
     pub fn header(&self) -> &BeliefHeader {
         &self.header
@@ -139,7 +172,7 @@ impl<'a> ArenaView<'a> {
             return None;
         }
         let start = set * self.layout.set_stride + self.layout.net_offsets[net];
-        Some(&self.payload[start..start + self.shape.net_params[net]])
+        self.sets.get(start..start + self.shape.net_params[net])
     }
 
     /// The set of `particle`.

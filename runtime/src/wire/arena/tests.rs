@@ -29,7 +29,7 @@ impl Fixture {
             episode: 2,
             step: 4,
             nets_per_set: 2,
-            nets: &refs,
+            sets: ArenaSets::Inline(&refs),
             particle_sets: &self.particle_sets,
             state_len: 2,
             states: &self.states,
@@ -97,7 +97,7 @@ fn sections_are_aligned_and_padding_is_zero() {
 
 #[test]
 fn the_header_is_padding_free() {
-    assert_eq!(std::mem::size_of::<BeliefHeader>(), 96);
+    assert_eq!(std::mem::size_of::<BeliefHeader>(), 104);
 }
 
 #[test]
@@ -203,7 +203,7 @@ fn bad_inputs_are_rejected_before_writing() {
             episode: 0,
             step: 0,
             nets_per_set: 2,
-            nets: &nets,
+            sets: ArenaSets::Inline(&nets),
             particle_sets: &particle_sets,
             state_len: 1,
             states: &states,
@@ -239,7 +239,7 @@ fn bad_inputs_are_rejected_before_writing() {
         episode: 0,
         step: 0,
         nets_per_set: 2,
-        nets: &nets,
+        sets: ArenaSets::Inline(&nets),
         particle_sets: &[0],
         state_len: 0,
         states: &[],
@@ -294,4 +294,102 @@ fn whatever_the_memory_held_the_arena_and_its_digest_are_the_same() {
         })
         .collect();
     assert!(written.windows(2).all(|w| w[0] == w[1]));
+}
+
+#[test]
+fn every_net_of_an_inline_set_starts_on_a_cache_line_and_the_gaps_are_zero() {
+    let (header, payload) = Fixture::new().write();
+    let view = read_arena(&header, &payload).expect("valid");
+    let stride = header.set_stride_bytes as usize / 4;
+    assert_eq!(stride, 32, "5 floats then 3, each padded to 16");
+    for set in 0..2 {
+        for net in 0..2 {
+            let at = view.net(set, net).expect("present").as_ptr() as usize;
+            assert_eq!(
+                (at - payload.as_ptr() as usize) % 64,
+                0,
+                "set {set} net {net}"
+            );
+        }
+    }
+    assert!(payload[5..16].iter().all(|v| v.to_bits() == 0));
+    assert!(payload[19..32].iter().all(|v| v.to_bits() == 0));
+}
+
+/// The fixture's two sets laid out as a shared slot holds them (the arena's set layout).
+fn slot_floats(fx: &Fixture) -> Vec<f32> {
+    let (header, payload) = fx.write();
+    let sets = 2 * header.set_stride_bytes as usize / 4;
+    payload[..sets].to_vec()
+}
+
+fn slot_input<'a>(fx: &'a Fixture, net_params: &'a [usize]) -> ArenaInput<'a> {
+    ArenaInput {
+        run: 9,
+        episode: 2,
+        step: 4,
+        nets_per_set: 2,
+        sets: ArenaSets::Slot {
+            at: SlotSets {
+                slot: 1,
+                generation: 6,
+            },
+            sets: 2,
+            net_params,
+        },
+        particle_sets: &fx.particle_sets,
+        state_len: 2,
+        states: &fx.states,
+    }
+}
+
+#[test]
+fn an_arena_of_slot_sets_carries_the_table_only_and_reads_the_nets_from_the_slot() {
+    let fx = Fixture::new();
+    let input = slot_input(&fx, &[5, 3]);
+    let len = input.shape().expect("valid").floats().expect("fits");
+    assert_eq!(
+        len,
+        16 + 6,
+        "3 particle sets padded to 16, then 6 state features"
+    );
+    let mut payload = vec![f32::NAN; len];
+    let header = write_arena(&input, &mut payload).expect("written");
+    assert_eq!((header.sets_slot, header.sets_generation), (2, 6));
+    assert_eq!(header.particle_sets_offset, 0);
+    let view = read_arena(&header, &payload).expect("valid");
+    assert_eq!(
+        view.slot(),
+        Some(SlotSets {
+            slot: 1,
+            generation: 6
+        })
+    );
+    assert_eq!(view.net(0, 0), None, "no sets until the slot is given");
+    let slot = slot_floats(&fx);
+    assert!(matches!(
+        view.with_slot_sets(&slot[..slot.len() - 1]),
+        Err(ArenaError::SlotShort { .. })
+    ));
+    let view = view.with_slot_sets(&slot).expect("long enough");
+    assert_eq!(view.particle_net(1, 1), Some(&fx.nets[1][..]));
+    assert_eq!(view.net(1, 0), Some(&fx.nets[2][..]));
+    assert!(
+        slot.as_ptr_range()
+            .contains(&view.net(1, 1).expect("in").as_ptr())
+    );
+    let state: Vec<u16> = view.particle_state(2).expect("present").collect();
+    assert_eq!(state, vec![u16::MAX, 5]);
+
+    let mut republished = header;
+    republished.sets_generation += 2;
+    let again = read_arena(&republished, &payload).expect("the same belief, another generation");
+    assert_eq!(again.slot().map(|s| s.generation), Some(8));
+    let mut inline_with_generation = header;
+    inline_with_generation.sets_slot = 0;
+    assert!(read_arena(&inline_with_generation, &payload).is_err());
+    assert!(matches!(
+        slot_input(&fx, &[5]).shape(),
+        Err(ArenaError::Ragged { .. })
+    ));
 }

@@ -1,12 +1,13 @@
 //! Laying an arena out in place.
 
 use super::{
-    ARENA_MAGIC, ARENA_VERSION, ArenaError, ArenaInput, ArenaLayout, ArenaShape, BeliefHeader,
-    Digester, MAX_NETS_PER_SET,
+    ARENA_MAGIC, ARENA_VERSION, ArenaError, ArenaInput, ArenaLayout, ArenaSets, ArenaShape,
+    BeliefHeader, Digester, MAX_NETS_PER_SET,
 };
 
 /// Lays `input` out into `out[..len]`, writing every float of it (whatever `out` held before),
-/// and returns the header with its digest. Each set is hashed right after it is copied.
+/// and returns the header with its digest. Each inline set is hashed right after it is copied;
+/// sets in a shared slot are named by the header, not copied.
 pub fn write_arena(input: &ArenaInput<'_>, out: &mut [f32]) -> Result<BeliefHeader, ArenaError> {
     let shape = input.shape()?;
     let layout = shape.layout()?;
@@ -20,20 +21,28 @@ pub fn write_arena(input: &ArenaInput<'_>, out: &mut [f32]) -> Result<BeliefHead
     header.run = input.run;
     header.episode = input.episode;
     header.step = input.step;
+    if let ArenaSets::Slot { at, .. } = input.sets {
+        header.sets_slot = at.slot.checked_add(1).ok_or(ArenaError::TooLarge)?;
+        header.sets_generation = at.generation;
+    }
     let mut hasher = Digester::new(&header);
     let (sets, rest) = out.split_at_mut(layout.particle_sets_offset);
-    let (used, padding) = sets.split_at_mut(layout.set_stride * shape.sets);
-    for (set, chunk) in used.chunks_mut(layout.set_stride).enumerate() {
-        let mut at = 0;
-        for net in &input.nets[set * k..(set + 1) * k] {
-            chunk[at..at + net.len()].copy_from_slice(net);
-            at += net.len();
+    if let ArenaSets::Inline(nets) = input.sets {
+        let (used, padding) = sets.split_at_mut(layout.sets_len);
+        for (set, chunk) in used.chunks_mut(layout.set_stride).enumerate() {
+            let mut end = 0;
+            for (n, net) in nets[set * k..(set + 1) * k].iter().enumerate() {
+                let at = layout.net_offsets[n];
+                chunk[end..at].fill(0.0);
+                chunk[at..at + net.len()].copy_from_slice(net);
+                end = at + net.len();
+            }
+            chunk[end..].fill(0.0);
+            hasher.update(chunk);
         }
-        chunk[at..].fill(0.0);
-        hasher.update(chunk);
+        padding.fill(0.0);
+        hasher.update(padding);
     }
-    padding.fill(0.0);
-    hasher.update(padding);
     let (indices, states) = rest.split_at_mut(layout.states_offset - layout.particle_sets_offset);
     for (slot, &set) in indices.iter_mut().zip(input.particle_sets) {
         *slot = f32::from_bits(set);
