@@ -174,7 +174,7 @@ fn valid_arena() -> &'static (BeliefHeader, Vec<f32>) {
             episode: 1,
             step: 2,
             nets_per_set: 2,
-            nets: &nets,
+            sets: robrl_runtime::wire::ArenaSets::Inline(&nets),
             particle_sets: &[0, 2, 1, 2],
             state_len: 3,
             states: &[1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12],
@@ -230,11 +230,12 @@ fn header_bytes(h: &BeliefHeader) -> Vec<u8> {
         h.particle_sets_offset,
         h.states_offset,
         h.payload_bytes,
+        h.sets_generation,
     ] {
         b.extend_from_slice(&v.to_le_bytes());
     }
+    b.extend_from_slice(&h.sets_slot.to_le_bytes());
     b.extend_from_slice(&h.digest.to_le_bytes());
-    b.extend_from_slice(&h.reserved.to_le_bytes());
     b
 }
 
@@ -267,8 +268,9 @@ fn header_from(b: &[u8]) -> BeliefHeader {
         particle_sets_offset: take(8),
         states_offset: take(8),
         payload_bytes: take(8),
+        sets_generation: take(8),
+        sets_slot: take(4) as u32,
         digest: take(4) as u32,
-        reserved: take(4) as u32,
     }
 }
 
@@ -391,7 +393,7 @@ proptest! {
 
     #[test]
     fn the_arena_reader_survives_random_headers_and_payloads(
-        header in proptest::collection::vec(any::<u8>(), 96),
+        header in proptest::collection::vec(any::<u8>(), 104),
         payload in proptest::collection::vec(any::<f32>(), 0..200),
     ) {
         read_everything(&header_from(&header), &payload);
@@ -399,7 +401,7 @@ proptest! {
 
     #[test]
     fn the_arena_reader_refuses_or_reads_mutated_arenas(
-        header_edits in proptest::collection::vec((0usize..96, 1u8..), 0..3),
+        header_edits in proptest::collection::vec((0usize..104, 1u8..), 0..3),
         payload_edits in proptest::collection::vec((any::<usize>(), any::<u32>()), 0..3),
         cut in proptest::option::of(any::<usize>()),
     ) {

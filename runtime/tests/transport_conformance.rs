@@ -217,7 +217,7 @@ impl Belief {
             episode: 1,
             step,
             nets_per_set: 2,
-            nets: &refs,
+            sets: robrl_runtime::wire::ArenaSets::Inline(&refs),
             particle_sets: &self.particle_sets,
             state_len: STATE_LEN,
             states: &self.states,
