@@ -32,7 +32,8 @@ pub struct StepTiming {
     pub journal_us: u64,
     /// Belief update after the step, microseconds (0 after the last step of an episode).
     pub update_us: u64,
-    /// Laying out and publishing the next belief arena, microseconds.
+    /// Laying out and publishing the next belief arena, microseconds (0 after the run's last
+    /// step, which publishes none).
     pub publish_us: u64,
 }
 
@@ -64,7 +65,8 @@ pub struct TimingSummary {
     pub handoff_max_us: f64,
     /// Median belief update, milliseconds.
     pub update_median_ms: f64,
-    /// Median arena layout and publish, milliseconds.
+    /// Median arena layout and publish over the steps that published a belief (the run's
+    /// last step publishes none), milliseconds.
     pub publish_median_ms: f64,
     /// Median journal append with fsync, milliseconds.
     pub journal_median_ms: f64,
@@ -104,7 +106,14 @@ impl TimingSummary {
                     .collect(),
             ) as f64
                 / 1e3,
-            publish_median_ms: median(all(|t| t.publish_us)) as f64 / 1e3,
+            publish_median_ms: median(
+                timings
+                    .iter()
+                    .filter(|t| t.publish_us > 0)
+                    .map(|t| t.publish_us)
+                    .collect(),
+            ) as f64
+                / 1e3,
             journal_median_ms: median(all(|t| t.journal_us)) as f64 / 1e3,
             outside_planning_median_ms: median(all(StepTiming::outside_planning_us)) as f64 / 1e3,
         }
@@ -162,5 +171,17 @@ mod tests {
         // Overhead + update + publish per step: 8.5, 1.5, 9.5 ms.
         assert_eq!(summary.outside_planning_median_ms, 8.5);
         assert_eq!(TimingSummary::of(&[]).steps, 0);
+    }
+
+    #[test]
+    fn the_publish_median_leaves_out_the_last_step_which_publishes_nothing() {
+        let step = |publish_us| StepTiming {
+            publish_us,
+            ..StepTiming::default()
+        };
+        // Three publishes of 300, 400 and 2,000 us, then the run's last step: the median is
+        // the middle publish, not the lower middle of four with a 0 among them.
+        let summary = TimingSummary::of(&[step(300), step(2_000), step(400), step(0)]);
+        assert_eq!(summary.publish_median_ms, 0.4);
     }
 }

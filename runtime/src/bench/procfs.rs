@@ -70,9 +70,19 @@ pub struct Peaks {
 }
 
 impl Peaks {
-    /// Takes in one sample (an actor not running at that instant is `None`).
-    pub fn record(&mut self, learner: Option<Memory>, planner: Option<Memory>) {
-        if learner.is_none() && planner.is_none() {
+    /// Takes in one sample: the learner, the planner, then the learner again (an actor not
+    /// running at that instant is `None`). A sample in which the learner ended between its two
+    /// reads is torn and left out: the pages the two share are counted half in the learner's
+    /// first read and whole in the planner's (its PSS grows as the learner unmaps them), a sum
+    /// that never existed.
+    pub fn record(
+        &mut self,
+        learner: Option<Memory>,
+        planner: Option<Memory>,
+        learner_after: Option<Memory>,
+    ) {
+        if (learner.is_none() && planner.is_none()) || learner.is_some() != learner_after.is_some()
+        {
             return;
         }
         let learner = learner.unwrap_or_default();
@@ -166,10 +176,13 @@ mod tests {
     fn peaks_keep_each_maximum_and_the_largest_sum_of_one_instant() {
         let m = |rss_kib, pss_kib| Some(Memory { rss_kib, pss_kib });
         let mut peaks = Peaks::default();
-        peaks.record(m(100, 90), m(10, 5));
-        peaks.record(m(50, 40), m(80, 70));
-        peaks.record(None, None);
-        peaks.record(None, m(20, 10));
+        peaks.record(m(100, 90), m(10, 5), m(100, 90));
+        peaks.record(m(50, 40), m(80, 70), m(50, 40));
+        peaks.record(None, None, None);
+        peaks.record(None, m(20, 10), None);
+        // The learner ended between its reads: the planner's 300 holds pages it no longer
+        // shares, the sample is left out.
+        peaks.record(m(60, 50), m(300, 300), None);
         assert_eq!(
             peaks.learner,
             Memory {

@@ -118,6 +118,7 @@ fn run_sampling(mut child: Child, out: &Path) -> Result<(Peaks, Duration), UpBen
         peaks.record(
             actor_memory(supervisor, "learner"),
             actor_memory(supervisor, "planner"),
+            actor_memory(supervisor, "learner"),
         );
         std::thread::sleep(SAMPLE_EVERY);
     }
