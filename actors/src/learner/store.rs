@@ -202,7 +202,7 @@ impl SetStore {
                 have: floats.len(),
             });
         }
-        if floats.as_ptr() as usize % ALIGN_BYTES != 0 {
+        if !(floats.as_ptr() as usize).is_multiple_of(ALIGN_BYTES) {
             return Err(StoreError::Misaligned);
         }
         Ok(Self {
