@@ -219,6 +219,7 @@ impl<D: FactoredPomdp> Agent for PomcpTrueAgent<D> {
         self.particles = (0..self.belief.particles)
             .map(|_| self.model.sample_initial_state(&mut rng))
             .collect();
+        self.tree.forget();
     }
 
     fn act(&mut self, ctx: &StepContext, clock: &dyn Clock) -> (Action, Option<SearchStats>) {
@@ -255,6 +256,9 @@ impl<D: FactoredPomdp> Agent for PomcpTrueAgent<D> {
             &mut rng,
         );
         self.particles = particles;
+        if self.planner.keep_subtree {
+            self.tree.advance(action, *obs);
+        }
         Some(stats)
     }
 }

@@ -5,7 +5,9 @@ use std::time::Duration;
 
 use robrl_actors::agent::{BeliefConfig, PomcpTrueAgent, RandomAgent, run_episode};
 use robrl_actors::clock::{MonotonicClock, SteppingClock};
-use robrl_actors::planner::{Forest, Plan, Pomcp, PomcpConfig, TreeSplit};
+use robrl_actors::planner::{
+    Forest, Plan, PlannerKind, Pomcp, PomcpConfig, Rollout, TreeSplit, domain_rollout, rollout,
+};
 use robrl_actors::seed::{Purpose, rng_for};
 use robrl_domains::{FeatureVec, Otd, Pomdp, Speedy};
 
@@ -48,9 +50,9 @@ fn deadline_stops_the_search_within_one_simulation() {
     // Each clock read advances 1 ms; a 10 ms deadline allows about ten simulations.
     let clock = SteppingClock::new(Duration::from_millis(1));
     let config = PomcpConfig {
-        exploration: 100.0,
         max_simulations: None,
         deadline: Some(Duration::from_millis(10)),
+        ..PomcpConfig::with_simulations(1, 100.0)
     };
     let mut rng = rng_for(0, 0, 0, Purpose::Plan);
     let plan = Pomcp::<FeatureVec>::new().search(&otd, |_| s0, 20, &config, &clock, &mut rng);
@@ -110,6 +112,101 @@ fn pomcp_true_mostly_serves_the_faster_human_first_in_std() {
         faster_first >= 4,
         "human 1 is faster: served first in {faster_first} of 6"
     );
+}
+
+#[test]
+fn the_default_rollout_policy_draws_as_the_papers_rollout() {
+    // OTD keeps the uniform default: the domain rollout is the paper's, draw for draw.
+    let otd = Otd::with_order([2, 0, 1]);
+    let s0 = otd.sample_initial_state(&mut rng_for(0, 0, 0, Purpose::World));
+    for seed in 0..20 {
+        let (mut a, mut b) = (
+            rng_for(seed, 0, 0, Purpose::Plan),
+            rng_for(seed, 0, 0, Purpose::Plan),
+        );
+        let uniform = rollout(&otd, s0, 0, 20, &mut a);
+        let domain = domain_rollout(&otd, s0, 0, 20, &mut b);
+        assert_eq!(uniform.to_bits(), domain.to_bits(), "seed {seed}");
+        assert_eq!(
+            rand::Rng::random::<u64>(&mut a),
+            rand::Rng::random::<u64>(&mut b)
+        );
+    }
+}
+
+#[test]
+fn the_std_rollout_policy_beats_uniform_rollouts_by_far() {
+    let speedy = Speedy::new(&[10, 30]).expect("valid");
+    let s0 = speedy.sample_initial_state(&mut rng_for(0, 0, 0, Purpose::World));
+    let mean = |kind: Rollout| {
+        let mut rng = rng_for(3, 0, 0, Purpose::Plan);
+        (0..500)
+            .map(|_| match kind {
+                Rollout::Uniform => rollout(&speedy, s0, 0, 20, &mut rng),
+                Rollout::Domain => domain_rollout(&speedy, s0, 0, 20, &mut rng),
+            })
+            .sum::<f64>()
+            / 500.0
+    };
+    let (uniform, domain) = (mean(Rollout::Uniform), mean(Rollout::Domain));
+    // The optimum is 75.895; measured: uniform about -375, the domain's policy about -148.
+    assert!(
+        domain > uniform + 150.0,
+        "domain {domain} vs uniform {uniform}"
+    );
+}
+
+#[test]
+fn a_kept_subtree_carries_its_visits_into_the_next_search() {
+    let speedy = Speedy::new(&[20, 30]).expect("valid");
+    let s0 = speedy.sample_initial_state(&mut rng_for(0, 0, 0, Purpose::World));
+    let config = PlannerKind::Guided.config(300.0, Some(2000), None);
+    let clock = MonotonicClock::start();
+    let mut tree = Pomcp::<FeatureVec>::new();
+    let mut rng = rng_for(1, 0, 0, Purpose::Plan);
+    let first = tree.search(&speedy, |_| s0, 20, &config, &clock, &mut rng);
+    let step = speedy.step(&s0, first.action, &mut rng);
+    assert!(tree.advance(first.action, step.obs));
+    let kept = tree.kept_visits();
+    assert!(
+        kept > 100,
+        "the executed action's subtree was searched: {kept}"
+    );
+    let second = tree.search(&speedy, |_| step.state, 19, &config, &clock, &mut rng);
+    let root_visits: u32 = second.root.iter().map(|(n, _)| n).sum();
+    assert_eq!(u64::from(root_visits), u64::from(kept) + 2000 - 1);
+    // An observation the tree never saw: the next search starts a new tree.
+    let mut unseen = step.obs;
+    unseen.set(0, 2);
+    unseen.set(8, 3);
+    assert!(!tree.advance(second.action, unseen));
+    assert_eq!(tree.kept_visits(), 0);
+    let fresh = tree.search(&speedy, |_| step.state, 19, &config, &clock, &mut rng);
+    let visits: u32 = fresh.root.iter().map(|(n, _)| n).sum();
+    assert_eq!(visits, 2000);
+    assert!(
+        fresh.stats.tree_nodes <= 2001,
+        "a new arena: {}",
+        fresh.stats.tree_nodes
+    );
+    tree.forget();
+    assert_eq!(tree.kept_visits(), 0);
+}
+
+#[test]
+fn the_guided_planner_plays_the_optimum_where_the_papers_falls_short() {
+    // (10, 30): optimum 75.895; the paper's planner at 4096 simulations scored 53.5 on average.
+    let speedy = Speedy::new(&[10, 30]).expect("valid");
+    for seed in 0..3 {
+        let config = PlannerKind::Guided.config(300.0, Some(4096), None);
+        let mut agent = PomcpTrueAgent::new(speedy.clone(), config, small_belief());
+        let episode = run_episode(&speedy, &mut agent, seed, 0, &MonotonicClock::start());
+        assert!(
+            (episode.discounted_return - 75.895).abs() < 1e-3,
+            "seed {seed}: {}",
+            episode.discounted_return
+        );
+    }
 }
 
 #[test]
@@ -189,9 +286,9 @@ fn every_tree_stops_at_the_same_deadline() {
     // Each clock read advances 1 ms; the caller's tree reads it once per simulation.
     let clock = SteppingClock::new(Duration::from_millis(1));
     let config = PomcpConfig {
-        exploration: 100.0,
         max_simulations: None,
         deadline: Some(Duration::from_millis(10)),
+        ..PomcpConfig::with_simulations(1, 100.0)
     };
     // On one thread the second tree starts after the deadline: its one simulation only.
     let plan = otd_forest(TreeSplit::trees(2).on_threads(1), &config, &clock);

@@ -70,4 +70,10 @@ pub trait FactoredPomdp: Pomdp<Obs = FeatureVec> + Clone + Sized {
     fn reward(&self, state: &FeatureVec, action: Action, next: &FeatureVec) -> f64;
     /// Whether `s'` ends the episode.
     fn is_terminal(&self, next: &FeatureVec) -> bool;
+    /// The rollout action from the state features `state` ([`Pomdp::rollout_action`] of the
+    /// domain and of every model of it, true or learned, so both plan with the same policy).
+    /// Uniform by default, with the same single draw as the paper's rollout.
+    fn rollout_policy<R: Rng + ?Sized>(&self, _state: &FeatureVec, rng: &mut R) -> Action {
+        rng.random_range(0..self.num_actions())
+    }
 }

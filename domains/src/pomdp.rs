@@ -51,6 +51,14 @@ pub trait Pomdp {
         action: Action,
         rng: &mut R,
     ) -> Transition<Self::State, Self::Obs>;
+    /// The action a planner's rollout takes from `state` when it asks the domain
+    /// (`robrl_actors::planner::Rollout::Domain`). Uniformly random by default: exactly one
+    /// `rng.random_range(0..num_actions())`, the draw of the paper's uniform rollout. A domain
+    /// may supply a better policy; it may read only what the agent's own model of a state holds
+    /// (so a learned model plans with it too).
+    fn rollout_action<R: Rng + ?Sized>(&self, _state: &Self::State, rng: &mut R) -> Action {
+        rng.random_range(0..self.num_actions())
+    }
     /// A short human-readable name of `action`, for logs and tables.
     fn action_name(&self, action: Action) -> String {
         format!("a{action}")

@@ -86,6 +86,11 @@ impl<D: SimulatedDomain> Pomdp for D {
         self.conclude(state, macro_action, &next, &outcome, rng)
     }
 
+    /// The domain's [`FactoredPomdp::rollout_policy`] on the agent's features of `state`.
+    fn rollout_action<R: Rng + ?Sized>(&self, state: &WorldState, rng: &mut R) -> Action {
+        self.rollout_policy(&self.features(state), rng)
+    }
+
     /// `Get<i>`, and `Deliver` with one human, `Del<j>` with several.
     fn action_name(&self, action: Action) -> String {
         match self.workspace().macro_action(action) {

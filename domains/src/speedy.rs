@@ -364,4 +364,81 @@ impl FactoredPomdp for Speedy {
     fn is_terminal(&self, next: &FeatureVec) -> bool {
         (0..N_TOOLS).all(|i| next.get(BASKET + i) == 0 && next.get(GONE + i) == 1)
     }
+
+    /// Serve or fetch ([`useful_actions`]), one of them uniformly; uniform over all actions
+    /// when none is useful (a learned model's state may be one the task never reaches).
+    fn rollout_policy<R: Rng + ?Sized>(&self, state: &FeatureVec, rng: &mut R) -> Action {
+        let (useful, n) = useful_actions(state);
+        if n == 0 {
+            rng.random_range(0..N_TOOLS + 2)
+        } else {
+            useful[rng.random_range(0..n)]
+        }
+    }
+}
+
+/// The actions of STD's rollout policy from the state features `state` (reads only the basket
+/// counts, the `gone` bits and the humans' next requests, which every model of STD holds):
+/// `Deliver(j)` when the basket holds human `j`'s next tool, and `Get-Tool(i)` when the table
+/// still has tool `i` and the basket holds fewer copies of it than humans now ask for it.
+/// Returns the actions (in index order) and how many there are.
+pub fn useful_actions(state: &FeatureVec) -> ([Action; N_TOOLS + 2], usize) {
+    let mut useful = [0; N_TOOLS + 2];
+    let mut n = 0;
+    for tool in 0..N_TOOLS {
+        let asking = (0..2)
+            .filter(|&j| usize::from(state.get(NEXT + j)) == tool)
+            .count();
+        let held = usize::from(state.get(BASKET + tool));
+        if state.get(GONE + tool) == 0 && held < asking {
+            useful[n] = tool;
+            n += 1;
+        }
+    }
+    for j in 0..2 {
+        let next = usize::from(state.get(NEXT + j));
+        if next < N_TOOLS && state.get(BASKET + next) > 0 {
+            useful[n] = N_TOOLS + j;
+            n += 1;
+        }
+    }
+    (useful, n)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::pomdp::Pomdp;
+
+    fn useful(speedy: &Speedy, actions: &[Action]) -> Vec<Action> {
+        let mut rng = rand_pcg::Pcg64Mcg::new(1);
+        let mut state = speedy.sample_initial_state(&mut rng);
+        for &a in actions {
+            state = speedy.step(&state, a, &mut rng).state;
+        }
+        let (useful, n) = useful_actions(&speedy.features(&state));
+        useful[..n].to_vec()
+    }
+
+    #[test]
+    fn the_rollout_policy_serves_or_fetches_what_is_asked_for() {
+        let speedy = Speedy::new(&[10, 30]).expect("valid");
+        let (get0, get1, del0, del1) = (0, 1, 3, 4);
+        assert_eq!(useful(&speedy, &[]), [get0], "both ask for tool 0");
+        assert_eq!(useful(&speedy, &[get0]), [get0, del0, del1]);
+        assert_eq!(
+            useful(&speedy, &[get0, get0]),
+            [del0, del1],
+            "tool 0 is gone"
+        );
+        // Human 0 served: it asks for tool 1; human 1 still for the copy in the basket.
+        assert_eq!(useful(&speedy, &[get0, get0, del0]), [get1, del1]);
+        // A state no task reaches (human 0 done, an empty basket, all tools gone): uniform.
+        let mut odd = speedy.initial_features();
+        odd.set(NEXT, 3);
+        for i in 0..N_TOOLS {
+            odd.set(GONE + i, 1);
+        }
+        assert_eq!(useful_actions(&odd).1, 0);
+    }
 }

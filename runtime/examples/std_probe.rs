@@ -221,11 +221,7 @@ fn trace(prior: &PriorEnsemble, world: &Speedy, args: &[String]) {
         reward_evidence,
         ..BeliefSettings::default()
     };
-    let config = PomcpConfig {
-        exploration,
-        max_simulations: Some(sims),
-        deadline: None,
-    };
+    let config = PomcpConfig::with_simulations(sims, exploration);
     let clock = MonotonicClock::start();
     let mut tree = Pomcp::new();
     let mut belief = Belief::from_prior(

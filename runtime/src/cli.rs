@@ -5,6 +5,7 @@ use std::path::PathBuf;
 use clap::{Args, Parser, Subcommand};
 
 use robrl_actors::learner::prior::PriorTraining;
+use robrl_actors::planner::{PlannerKind, UnknownPlanner};
 
 use crate::config::{ObservationMode, WorldMode};
 use crate::domain::{DomainKind, World, WorldParams};
@@ -99,6 +100,9 @@ pub struct ConfigArgs {
     /// planner.trees: root-parallel search trees, each with its share of the simulations.
     #[arg(long)]
     pub trees: Option<u64>,
+    /// planner.kind: paper (uniform rollouts) or guided (the domain's rollout policy).
+    #[arg(long, value_parser = parse_planner)]
+    pub planner: Option<PlannerKind>,
     /// learner.particles.
     #[arg(long)]
     pub particles: Option<u64>,
@@ -132,6 +136,7 @@ impl ConfigArgs {
             deadline_ms: self.deadline_ms,
             exploration: self.exploration,
             trees: self.trees,
+            kind: self.planner,
             particles: self.particles,
             prior_cache: self.prior_cache.clone(),
             mode: self.mode.map(|m| m.name().to_owned()),
@@ -214,13 +219,17 @@ pub struct ExperimentArgs {
     /// POMCP simulations per step.
     #[arg(long, default_value_t = 1024)]
     pub sims: u64,
-    /// UCB1 exploration constant (default: 300 for otd, 500 for std).
+    /// UCB1 exploration constant (default: 300; with --planner paper 300 for otd, 500 for std).
     #[arg(long, allow_negative_numbers = true)]
     pub exploration: Option<f64>,
     /// Root-parallel search trees per step (learners), each with its share of --sims, on up to
     /// as many threads as cores; the result does not depend on the threads.
     #[arg(long, default_value_t = 1)]
     pub trees: u64,
+    /// The planner: paper (uniform rollouts, a new tree every step: the paper's figures) or
+    /// guided (the domain's rollout policy, the subtree kept between steps).
+    #[arg(long, default_value = "guided", value_parser = parse_planner)]
+    pub planner: PlannerKind,
     /// Belief particles.
     #[arg(long, default_value_t = 1024)]
     pub particles: usize,
@@ -436,6 +445,7 @@ impl ExperimentArgs {
             deadline_ms: self.deadline_ms,
             exploration: self.exploration,
             trees: self.trees,
+            kind: self.planner,
         }
         .check(domain)?;
         let belief = BeliefParams {
@@ -486,6 +496,11 @@ impl ExperimentArgs {
 }
 
 /// One item of a comma-separated list of integers, spaces around it allowed (`0, 2, 1`).
+/// A planner by name (`--planner`).
+pub(crate) fn parse_planner(name: &str) -> Result<PlannerKind, UnknownPlanner> {
+    name.parse()
+}
+
 pub(crate) fn trimmed_u32(item: &str) -> Result<u32, std::num::ParseIntError> {
     item.trim().parse()
 }

@@ -166,6 +166,7 @@ impl<D: FactoredPomdp + Sync> Agent for BaAgent<D> {
 
     fn begin_episode(&mut self, run_seed: u64, episode: u64) {
         self.tracker.begin_episode(run_seed, episode);
+        self.forest.forget();
     }
 
     fn act(&mut self, ctx: &StepContext, clock: &dyn Clock) -> (Action, Option<SearchStats>) {
@@ -190,6 +191,9 @@ impl<D: FactoredPomdp + Sync> Agent for BaAgent<D> {
         reward: f64,
     ) -> Option<FilterStats> {
         let stats = self.tracker.observe(ctx, action, obs, reward);
+        if self.planner.keep_subtree {
+            self.forest.advance(action, *obs);
+        }
         Some(FilterStats {
             attempts: stats.attempts,
             accepted: stats.accepted,

@@ -259,6 +259,11 @@ impl<D: FactoredPomdp> Pomdp for BaModel<D> {
         }
     }
 
+    /// The domain's rollout policy on the particle's features.
+    fn rollout_action<R: Rng + ?Sized>(&self, state: &BaState, rng: &mut R) -> Action {
+        self.domain.rollout_policy(&state.features, rng)
+    }
+
     fn action_name(&self, action: Action) -> String {
         self.domain.action_name(action)
     }

@@ -127,6 +127,11 @@ impl<D: FactoredPomdp, V: BeliefView> Pomdp for SetModel<'_, D, V> {
         }
     }
 
+    /// The domain's rollout policy on the particle's features.
+    fn rollout_action<R: Rng + ?Sized>(&self, state: &SetState, rng: &mut R) -> Action {
+        self.model.domain().rollout_policy(&state.features, rng)
+    }
+
     fn action_name(&self, action: Action) -> String {
         self.model.action_name(action)
     }

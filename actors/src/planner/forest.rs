@@ -24,7 +24,7 @@ use rand::Rng;
 use robrl_domains::Pomdp;
 use serde::{Deserialize, Serialize};
 
-use super::pomcp::{Plan, Pomcp, PomcpConfig, SearchStats, Stop};
+use super::pomcp::{Plan, Pomcp, PomcpConfig, SearchStats, Settings, Stop};
 use crate::clock::Clock;
 
 /// How often the caller's thread reads the clock while only other threads still search.
@@ -146,6 +146,20 @@ impl<O: Copy + Eq + std::fmt::Debug + Send> Forest<O> {
         }
     }
 
+    /// Keeps in every tree the subtree of `action` and `obs` for the next search
+    /// ([`Pomcp::advance`]); returns how many trees had it.
+    pub fn advance(&mut self, action: robrl_domains::Action, obs: O) -> usize {
+        self.trees
+            .iter_mut()
+            .map(|tree| usize::from(tree.advance(action, obs)))
+            .sum()
+    }
+
+    /// Every tree's next search starts a new tree.
+    pub fn forget(&mut self) {
+        self.trees.iter_mut().for_each(Pomcp::forget);
+    }
+
     /// The trees and threads of this forest.
     pub fn split(&self) -> TreeSplit {
         self.split
@@ -207,7 +221,7 @@ impl<O: Copy + Eq + std::fmt::Debug + Send> Forest<O> {
             sample_root,
             seed,
             horizon,
-            exploration: config.exploration,
+            settings: config.settings(),
             stop: &stop,
         };
         let mut plans: Vec<(usize, Plan)> = Vec::with_capacity(budgets.len());
@@ -263,7 +277,7 @@ struct Grow<'a, Make, Sample, Seed> {
     sample_root: &'a Sample,
     seed: &'a Seed,
     horizon: usize,
-    exploration: f64,
+    settings: Settings,
     stop: &'a AtomicBool,
 }
 
@@ -292,7 +306,7 @@ impl<Make, Sample, Seed> Grow<'_, Make, Sample, Seed> {
                     &model,
                     |rng: &mut R| (self.sample_root)(&model, rng),
                     self.horizon,
-                    self.exploration,
+                    self.settings,
                     &mut rng,
                     |done| {
                         if job.budget.is_some_and(|budget| done >= budget) {

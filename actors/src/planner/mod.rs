@@ -47,7 +47,9 @@
 //! ```
 
 pub mod forest;
+pub mod kind;
 pub mod pomcp;
 
 pub use forest::{Forest, TreeSplit, merge};
-pub use pomcp::{Plan, Pomcp, PomcpConfig, SearchStats, rollout};
+pub use kind::{PlannerKind, UnknownPlanner};
+pub use pomcp::{Plan, Pomcp, PomcpConfig, Rollout, SearchStats, domain_rollout, rollout};

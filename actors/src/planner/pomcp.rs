@@ -2,15 +2,21 @@
 //!
 //! Guarantees:
 //! - Each simulation draws one state from the root belief and follows it through the tree and a
-//!   uniformly random rollout to the remaining horizon; tree actions are chosen by UCB1 with a
-//!   configurable exploration constant, untried actions first (in index order).
+//!   rollout to the remaining horizon; tree actions are chosen by UCB1 with a configurable
+//!   exploration constant, untried actions first (in index order). The rollout is uniformly
+//!   random ([`Rollout::Uniform`], the paper's) or the domain's policy ([`Rollout::Domain`],
+//!   [`Pomdp::rollout_action`]).
+//! - The tree is rebuilt for every search, unless the caller keeps the subtree of the executed
+//!   action and the real observation ([`Pomcp::advance`]): the next search then starts from
+//!   that node's statistics and adds its own simulations to them.
 //! - The executed action is the root action with the highest mean value.
 //! - Anytime: the search stops at the simulation budget or at the deadline read from the
 //!   injected [`Clock`], whichever comes first; the clock is read between simulations, so the
 //!   overshoot is at most one simulation. At least one simulation always runs, so a valid
 //!   action is always returned.
-//! - Deterministic: the same model, belief, generator state and simulation budget give the
-//!   same action and the same statistics (elapsed time aside).
+//! - Deterministic: the same model, belief, generator state, simulation budget and kept
+//!   subtree give the same action and the same statistics (elapsed time aside). With
+//!   [`Rollout::Uniform`] and no kept subtree a search is the paper's planner, draw for draw.
 //!
 //! The tree lives in two flat arenas (observation nodes and action nodes); children of an
 //! action are a linked list of observation nodes, searched linearly: branching on observations
@@ -24,7 +30,18 @@ use serde::{Deserialize, Serialize};
 
 use crate::clock::Clock;
 
-/// Budget and exploration of one search.
+/// How a simulation continues below the tree.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Rollout {
+    /// Uniformly random actions (docs/spec.md section 4, the paper's).
+    #[default]
+    Uniform,
+    /// The domain's rollout policy ([`Pomdp::rollout_action`]).
+    Domain,
+}
+
+/// Budget, exploration and rollout of one search, and whether an agent keeps the subtree.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct PomcpConfig {
     /// UCB1 exploration constant `c` in `Q + c * sqrt(ln N / n)`.
@@ -33,17 +50,42 @@ pub struct PomcpConfig {
     pub max_simulations: Option<u64>,
     /// Stop once this much time has passed on the clock (`None`: only the budget stops it).
     pub deadline: Option<Duration>,
+    /// The rollout below the tree.
+    #[serde(default)]
+    pub rollout: Rollout,
+    /// Whether an agent keeps the subtree of its executed action and real observation for its
+    /// next search ([`Pomcp::advance`]); the search itself only reads the tree it is given.
+    #[serde(default)]
+    pub keep_subtree: bool,
 }
 
 impl PomcpConfig {
-    /// A deterministic budget of `simulations` simulations and no deadline.
+    /// A deterministic budget of `simulations` simulations and no deadline, the paper's
+    /// planner (uniform rollouts, a new tree per search).
     pub fn with_simulations(simulations: u64, exploration: f64) -> Self {
         Self {
             exploration,
             max_simulations: Some(simulations),
             deadline: None,
+            rollout: Rollout::Uniform,
+            keep_subtree: false,
         }
     }
+
+    /// What the tree's simulations read.
+    pub(crate) fn settings(&self) -> Settings {
+        Settings {
+            exploration: self.exploration,
+            rollout: self.rollout,
+        }
+    }
+}
+
+/// What a simulation reads of the config.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) struct Settings {
+    pub(crate) exploration: f64,
+    pub(crate) rollout: Rollout,
 }
 
 /// What a search did.
@@ -107,6 +149,10 @@ pub struct Pomcp<O> {
     actions: Vec<ActionNode>,
     num_actions: usize,
     max_depth: u32,
+    /// The root of the last search.
+    root: u32,
+    /// The node the next search starts from ([`Self::advance`]); `None`: a new tree.
+    kept: Option<u32>,
 }
 
 impl<O: Copy + Eq + std::fmt::Debug> Default for Pomcp<O> {
@@ -123,7 +169,42 @@ impl<O: Copy + Eq + std::fmt::Debug> Pomcp<O> {
             actions: Vec::new(),
             num_actions: 0,
             max_depth: 0,
+            root: NONE,
+            kept: None,
         }
+    }
+
+    /// Keeps, for the next search, the subtree below the last search's root reached by
+    /// `action` and `obs` (the executed action and the real observation). Returns whether it
+    /// existed; if not, the next search starts a new tree. The discarded nodes stay in the
+    /// arenas until a search starts a new tree.
+    pub fn advance(&mut self, action: Action, obs: O) -> bool {
+        self.kept = None;
+        if self.root == NONE || action >= self.num_actions {
+            return false;
+        }
+        let action_id = self.nodes[self.root as usize].first_action as usize + action;
+        let mut cursor = self.actions[action_id].first_child;
+        while cursor != NONE {
+            let node = &self.nodes[cursor as usize];
+            if node.obs == Some(obs) {
+                self.kept = Some(cursor);
+                return true;
+            }
+            cursor = node.next_sibling;
+        }
+        false
+    }
+
+    /// The next search starts a new tree (an episode start).
+    pub fn forget(&mut self) {
+        self.kept = None;
+        self.root = NONE;
+    }
+
+    /// Visits already at the root the next search starts from (0 for a new tree).
+    pub fn kept_visits(&self) -> u32 {
+        self.kept.map_or(0, |node| self.nodes[node as usize].visits)
     }
 
     /// Runs one search from the belief `sample_root` draws from, with `horizon` steps left.
@@ -146,7 +227,7 @@ impl<O: Copy + Eq + std::fmt::Debug> Pomcp<O> {
             model,
             sample_root,
             horizon,
-            config.exploration,
+            config.settings(),
             rng,
             |done| {
                 if config.max_simulations.is_some_and(|max| done >= max) {
@@ -172,7 +253,7 @@ impl<O: Copy + Eq + std::fmt::Debug> Pomcp<O> {
         model: &P,
         mut sample_root: F,
         horizon: usize,
-        exploration: f64,
+        settings: Settings,
         rng: &mut R,
         mut stop: impl FnMut(u64) -> Option<Stop>,
     ) -> Plan
@@ -181,15 +262,21 @@ impl<O: Copy + Eq + std::fmt::Debug> Pomcp<O> {
         R: Rng + ?Sized,
         F: FnMut(&mut R) -> P::State,
     {
-        self.num_actions = model.num_actions();
-        self.nodes.clear();
-        self.actions.clear();
+        let root = match self.kept.take() {
+            Some(node) if self.num_actions == model.num_actions() => node,
+            _ => {
+                self.num_actions = model.num_actions();
+                self.nodes.clear();
+                self.actions.clear();
+                self.new_node(None)
+            }
+        };
+        self.root = root;
         self.max_depth = 0;
-        let root = self.new_node(None);
         let mut stats = SearchStats::default();
         loop {
             let state = sample_root(rng);
-            self.simulate(model, state, root, 0, horizon, exploration, rng);
+            self.simulate(model, state, root, 0, horizon, settings, rng);
             stats.simulations += 1;
             if let Some(why) = stop(stats.simulations) {
                 stats.hit_deadline = why == Stop::Deadline;
@@ -277,7 +364,7 @@ impl<O: Copy + Eq + std::fmt::Debug> Pomcp<O> {
         node: u32,
         depth: usize,
         horizon: usize,
-        exploration: f64,
+        settings: Settings,
         rng: &mut R,
     ) -> f64
     where
@@ -288,7 +375,7 @@ impl<O: Copy + Eq + std::fmt::Debug> Pomcp<O> {
             return 0.0;
         }
         self.max_depth = self.max_depth.max(depth as u32);
-        let action = self.select(node, exploration);
+        let action = self.select(node, settings.exploration);
         let step = model.step(&state, action, rng);
         let action_id = self.nodes[node as usize].first_action as usize + action;
         let future = if step.terminal || depth + 1 >= horizon {
@@ -297,17 +384,12 @@ impl<O: Copy + Eq + std::fmt::Debug> Pomcp<O> {
             let (child, created) = self.child(action_id, step.obs);
             if created {
                 self.nodes[child as usize].visits += 1;
-                rollout(model, step.state, depth + 1, horizon, rng)
+                match settings.rollout {
+                    Rollout::Uniform => rollout(model, step.state, depth + 1, horizon, rng),
+                    Rollout::Domain => domain_rollout(model, step.state, depth + 1, horizon, rng),
+                }
             } else {
-                self.simulate(
-                    model,
-                    step.state,
-                    child,
-                    depth + 1,
-                    horizon,
-                    exploration,
-                    rng,
-                )
+                self.simulate(model, step.state, child, depth + 1, horizon, settings, rng)
             }
         };
         let ret = step.reward + model.discount() * future;
@@ -336,6 +418,34 @@ where
     let mut discount = 1.0;
     for _ in depth..horizon {
         let action = rng.random_range(0..model.num_actions());
+        let step = model.step(&state, action, rng);
+        ret += discount * step.reward;
+        if step.terminal {
+            break;
+        }
+        discount *= model.discount();
+        state = step.state;
+    }
+    ret
+}
+
+/// Discounted return of the domain's rollout policy ([`Pomdp::rollout_action`]) from `state`
+/// until terminal or the horizon.
+pub fn domain_rollout<P, R>(
+    model: &P,
+    mut state: P::State,
+    depth: usize,
+    horizon: usize,
+    rng: &mut R,
+) -> f64
+where
+    P: Pomdp,
+    R: Rng + ?Sized,
+{
+    let mut ret = 0.0;
+    let mut discount = 1.0;
+    for _ in depth..horizon {
+        let action = model.rollout_action(&state, rng);
         let step = model.step(&state, action, rng);
         ret += discount * step.reward;
         if step.terminal {

@@ -81,10 +81,15 @@ impl<D: FactoredPomdp + Sync, B: BeliefSample> PlannerActor<D, B> {
         Self {
             model: BaModel::new(domain, spec, prior.particles()),
             nets,
+            // Every plan request is answered from a new tree (a restarted planner answers as
+            // the first would), so no planner keeps subtrees here.
             config: PomcpConfig {
-                exploration: planner.exploration,
-                max_simulations: planner.sims,
-                deadline: Some(search_deadline(planner.deadline)),
+                keep_subtree: false,
+                ..planner.kind.config(
+                    planner.exploration,
+                    planner.sims,
+                    Some(search_deadline(planner.deadline)),
+                )
             },
             deadline: planner.deadline,
             run: setup.run,

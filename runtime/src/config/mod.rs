@@ -25,6 +25,7 @@
 //! | `planner.sims` | unset | POMCP simulations per step; unset: until the deadline | >= 1 |
 //! | `planner.deadline_ms` | `2500` | planning deadline per step | 1..=600000 |
 //! | `planner.exploration` | `300` (otd), `500` (std) | UCB1 exploration constant | > 0, finite |
+//! | `planner.kind` | `paper` | `paper`: uniform rollouts (the paper's planner); `guided`: the domain's rollout policy (docs/planning.md; the planner actor plans every step from a new tree, so it does not keep subtrees); written to the resolved config only when not `paper` | `paper`, `guided` |
 //! | `planner.trees` | `1` | root-parallel search trees, each with its share of `planner.sims`, on up to as many threads as cores; merged in a fixed order, so the action does not depend on the threads (1: the one-tree search; written to the resolved config only when not 1, so older journals keep their fingerprint) | 1..=64 |
 //! | `learner.particles` | `1024` | belief particles | >= 1 |
 //! | `learner.attempts` | `32` | belief-update attempt cap, per particle | >= 1 |
@@ -229,6 +230,8 @@ pub struct PlannerSettings {
     pub exploration: f64,
     /// Root-parallel search trees.
     pub trees: usize,
+    /// The planner (`planner.kind`).
+    pub kind: robrl_actors::planner::PlannerKind,
 }
 
 /// `[learner]`, checked (through [`crate::params::BeliefParams`] and
@@ -364,6 +367,8 @@ pub struct Overrides {
     pub exploration: Option<f64>,
     /// `planner.trees`.
     pub trees: Option<u64>,
+    /// `planner.kind`.
+    pub kind: Option<robrl_actors::planner::PlannerKind>,
     /// `learner.particles`.
     pub particles: Option<u64>,
     /// `learner.prior_cache`.

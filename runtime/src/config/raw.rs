@@ -74,6 +74,10 @@ pub(crate) struct RawPlanner {
     /// fingerprint) it had before the key existed.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub trees: Option<u64>,
+    /// Unset and written only when not `paper`, so a config without it resolves to the
+    /// config (and the journal fingerprint) it had before the key existed.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub kind: Option<robrl_actors::planner::PlannerKind>,
 }
 
 impl Default for RawPlanner {
@@ -83,6 +87,7 @@ impl Default for RawPlanner {
             deadline_ms: 2500,
             exploration: None,
             trees: None,
+            kind: None,
         }
     }
 }

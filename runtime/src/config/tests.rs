@@ -496,3 +496,17 @@ fn the_resolved_config_writes_f32_settings_as_set() {
     assert!(text.contains("\nlr = 0.001\n"), "{text}");
     assert!(text.contains("\ndropout = 0.15\n"), "{text}");
 }
+
+#[test]
+fn the_planner_kind_is_the_papers_unless_set_and_written_only_when_not() {
+    use robrl_actors::planner::PlannerKind;
+    let paper = parse("").expect("defaults");
+    assert_eq!(paper.planner.kind, PlannerKind::Paper);
+    assert!(!paper.to_toml().expect("toml").contains("kind"));
+    let guided = parse("[planner]\nkind = \"guided\"\n").expect("a planner");
+    assert_eq!(guided.planner.kind, PlannerKind::Guided);
+    assert!(guided.to_toml().expect("toml").contains("kind = \"guided\""));
+    let e = error("[planner]\nkind = \"fast\"\n");
+    assert!(e.starts_with("robrl.toml:2") && e.contains("fast"), "{e}");
+    assert!(!e.contains('\n'), "one line: {e}");
+}

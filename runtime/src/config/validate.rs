@@ -8,6 +8,7 @@
 use std::time::Duration;
 
 use robrl_actors::camera::schedule::pause_between_steps_ns;
+use robrl_actors::planner::PlannerKind;
 
 use super::raw::{
     RawActors, RawConfig, RawLearner, RawPerception, RawPlanner, RawPrior, RawRun, RawSupervisor,
@@ -97,6 +98,7 @@ impl RawPlanner {
             deadline_ms: Some(self.deadline_ms),
             exploration: self.exploration,
             trees: self.trees.unwrap_or(1),
+            kind: self.kind.unwrap_or(PlannerKind::Paper),
         }
         .check(domain)?;
         Ok(PlannerSettings {
@@ -105,6 +107,7 @@ impl RawPlanner {
             deadline: Duration::from_millis(self.deadline_ms),
             exploration: checked.exploration,
             trees: checked.trees,
+            kind: checked.kind,
         })
     }
 }
@@ -319,6 +322,7 @@ pub(crate) fn apply(overrides: &Overrides, raw: &mut RawConfig) -> Vec<&'static 
     put("planner.deadline_ms", o.deadline_ms.is_some());
     put("planner.exploration", o.exploration.is_some());
     put("planner.trees", o.trees.is_some());
+    put("planner.kind", o.kind.is_some());
     put("learner.particles", o.particles.is_some());
     put("learner.prior_cache", o.prior_cache.is_some());
     put("world.mode", o.mode.is_some());
@@ -357,6 +361,9 @@ pub(crate) fn apply(overrides: &Overrides, raw: &mut RawConfig) -> Vec<&'static 
     }
     if let Some(v) = o.trees {
         raw.planner.trees = Some(v);
+    }
+    if let Some(v) = o.kind {
+        raw.planner.kind = Some(v);
     }
     if let Some(v) = o.particles {
         raw.learner.particles = v;
@@ -420,6 +427,7 @@ pub(crate) fn unchecked(config: &Config) -> RawConfig {
             deadline_ms: ms(config.planner.deadline),
             exploration: Some(config.planner.exploration),
             trees: (config.planner.trees != 1).then_some(config.planner.trees as u64),
+            kind: (config.planner.kind != PlannerKind::Paper).then_some(config.planner.kind),
         },
         learner: RawLearner {
             particles: config.learner.particles as u64,

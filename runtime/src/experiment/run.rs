@@ -12,7 +12,7 @@ use robrl_actors::clock::MonotonicClock;
 use robrl_actors::learner::Variant;
 use robrl_actors::learner::agent::BaAgent;
 use robrl_actors::learner::prior::{PriorEnsemble, expected_header};
-use robrl_actors::planner::{PomcpConfig, TreeSplit};
+use robrl_actors::planner::TreeSplit;
 use robrl_domains::FactoredPomdp;
 
 use super::spec::{AgentKind, ExperimentSpec};
@@ -129,6 +129,7 @@ pub fn config_json(
         "episodes": spec.episodes,
         "sims": if agent == AgentKind::Random { None } else { spec.planner.sims },
         "exploration": spec.planner.exploration,
+        "planner": (agent != AgentKind::Random).then(|| spec.planner.kind.name()),
         "trees": learner.then_some(spec.planner.trees),
         "particles": spec.belief.particles,
         "seed": spec.seed,
@@ -145,11 +146,11 @@ fn build_agent<D: FactoredPomdp + Sync + 'static>(
     kind: AgentKind,
     prior: Option<&PriorEnsemble>,
 ) -> Box<dyn Agent> {
-    let planner = PomcpConfig {
-        exploration: spec.planner.exploration,
-        max_simulations: spec.planner.sims,
-        deadline: spec.planner.deadline,
-    };
+    let planner = spec.planner.kind.config(
+        spec.planner.exploration,
+        spec.planner.sims,
+        spec.planner.deadline,
+    );
     match (kind, prior) {
         (AgentKind::Random, _) => Box::new(RandomAgent::new(world.num_actions())),
         (AgentKind::PomcpTrue, _) => {

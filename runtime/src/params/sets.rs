@@ -4,6 +4,7 @@ use std::time::Duration;
 
 use robrl_actors::learner::BeliefSettings;
 use robrl_actors::learner::prior::PriorTraining;
+use robrl_actors::planner::PlannerKind;
 
 use super::{Field, Number, ParamError, Problem, at_least_one, count, positive_finite, within};
 use crate::domain::{DomainKind, World, WorldError, WorldParams};
@@ -34,6 +35,8 @@ pub struct PlannerParams {
     pub exploration: Option<f64>,
     /// Root-parallel search trees, each with its share of the simulations.
     pub trees: u64,
+    /// The planner (`--planner`, `planner.kind`).
+    pub kind: PlannerKind,
 }
 
 /// The planner's settings, checked.
@@ -47,6 +50,8 @@ pub struct PlannerSettings {
     pub exploration: f64,
     /// Root-parallel search trees (1..=64; 1: the one-tree search).
     pub trees: usize,
+    /// The planner.
+    pub kind: PlannerKind,
 }
 
 impl PlannerParams {
@@ -63,7 +68,7 @@ impl PlannerParams {
         let exploration = positive_finite(
             Field::Exploration,
             self.exploration
-                .unwrap_or_else(|| domain.default_exploration()),
+                .unwrap_or_else(|| default_exploration(domain, self.kind)),
         )?;
         let trees = within(Field::Trees, self.trees, 1, MAX_TREES)? as usize;
         Ok(PlannerSettings {
@@ -71,7 +76,19 @@ impl PlannerParams {
             deadline,
             exploration,
             trees,
+            kind: self.kind,
         })
+    }
+}
+
+/// The exploration constant of `kind` on `domain` unless one is given: the paper planner's
+/// per-domain constant ([`DomainKind::default_exploration`], OTD 300, STD 500), and 300 for the
+/// guided planner on both (docs/planning.md: with informative rollouts STD's 500 over-explores,
+/// (30,30) scores 146.6 at 500 and its optimum 170.087 at 300).
+pub fn default_exploration(domain: DomainKind, kind: PlannerKind) -> f64 {
+    match kind {
+        PlannerKind::Paper => domain.default_exploration(),
+        PlannerKind::Guided => 300.0,
     }
 }
 

@@ -59,6 +59,7 @@ fn the_planner_ranges() {
         deadline_ms: Some(MAX_DEADLINE_MS),
         exploration: None,
         trees: 2,
+        kind: robrl_actors::planner::PlannerKind::Paper,
     };
     let checked = ok.check(DomainKind::Std).expect("valid");
     assert_eq!(checked.exploration, DomainKind::Std.default_exploration());
@@ -85,6 +86,18 @@ fn the_planner_ranges() {
     .unwrap_err();
     assert_eq!(e.field, Field::Exploration);
     assert_eq!(ok.check(DomainKind::Otd).expect("valid").trees, 2);
+    let guided = PlannerParams {
+        kind: robrl_actors::planner::PlannerKind::Guided,
+        ..ok.clone()
+    };
+    assert_eq!(
+        guided.check(DomainKind::Std).expect("valid").exploration,
+        300.0
+    );
+    assert_eq!(
+        guided.check(DomainKind::Otd).expect("valid").exploration,
+        300.0
+    );
     for trees in [0, MAX_TREES + 1] {
         let e = PlannerParams {
             trees,

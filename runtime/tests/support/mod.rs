@@ -115,6 +115,8 @@ pub fn experiment(
         .args(["--episodes", &episodes.to_string()])
         .args(["--sims", &sims.to_string(), "--particles", "48"])
         .args(["--attempts", "32", "--exploration", "300"])
+        // `robrl up`'s planner (the paper's unless the config says otherwise).
+        .args(["--planner", "paper"])
         .args(["--prior-epochs", "150", "--prior-samples", "400"])
         .args([
             "--prior-lr",
