@@ -108,7 +108,7 @@ fn bad_arguments_exit_2_with_one_line_and_write_nothing() {
             "--domain",
             "std",
             "--truth",
-            "20,20",
+            "20,25",
             "--out",
             o,
         ],
