@@ -505,7 +505,12 @@ fn the_planner_kind_is_the_papers_unless_set_and_written_only_when_not() {
     assert!(!paper.to_toml().expect("toml").contains("kind"));
     let guided = parse("[planner]\nkind = \"guided\"\n").expect("a planner");
     assert_eq!(guided.planner.kind, PlannerKind::Guided);
-    assert!(guided.to_toml().expect("toml").contains("kind = \"guided\""));
+    assert!(
+        guided
+            .to_toml()
+            .expect("toml")
+            .contains("kind = \"guided\"")
+    );
     let e = error("[planner]\nkind = \"fast\"\n");
     assert!(e.starts_with("robrl.toml:2") && e.contains("fast"), "{e}");
     assert!(!e.contains('\n'), "one line: {e}");
