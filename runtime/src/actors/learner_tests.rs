@@ -566,3 +566,57 @@ fn the_timings_of_a_long_run_keep_only_the_last_steps() {
     assert_eq!(kept.first(), steps.get(700));
     assert_eq!(kept.last(), steps.last());
 }
+
+/// The header of the first belief in `sent`.
+fn first_belief(sent: &[Sent]) -> Option<crate::wire::BeliefHeader> {
+    sent.iter().find_map(|s| match s {
+        Sent::Belief(b) => Some(*crate::transport::BeliefSample::header(b)),
+        _ => None,
+    })
+}
+
+#[test]
+fn the_belief_is_published_from_its_shared_slot_and_inline_when_the_slots_cannot_be_had() {
+    use crate::transport::shared_sets::slot_path;
+    let learn_a_step = |r: &Run| {
+        let mut l = learner(r);
+        let (_, first) = l.start::<NoBelief>().expect("starts");
+        let (_, sent) = l
+            .messages::<NoBelief>([
+                action(r.setup.run, 0, 0),
+                observation(r.setup.run, 0, 0, false),
+            ])
+            .expect("learns");
+        (
+            first_belief(&first),
+            first_belief(&sent),
+            l.core.core().belief().digest(),
+        )
+    };
+    let shared = run("slots-ok", 2);
+    let (before, after, digest) = learn_a_step(&shared);
+    let (before, after) = (before.expect("published"), after.expect("published"));
+    assert_eq!(
+        (before.sets_slot, after.sets_slot),
+        (1, 2),
+        "slot 0, then the update's slot 1"
+    );
+    assert!(after.sets_generation > 0 && after.sets_generation % 2 == 0);
+
+    // A full /dev/shm, as the learner meets it: slot 0's name is taken by a directory.
+    let blocked = run("slots-no", 2);
+    std::fs::create_dir(slot_path(&blocked.setup.prefix, 0)).expect("blocks the slot");
+    let (before, after, blocked_digest) = learn_a_step(&blocked);
+    std::fs::remove_dir(slot_path(&blocked.setup.prefix, 0)).expect("unblocks");
+    let (before, after) = (before.expect("published"), after.expect("published"));
+    assert_eq!(
+        (before.sets_slot, after.sets_slot),
+        (0, 0),
+        "the sets inline"
+    );
+    assert!(
+        after.payload_bytes > before.payload_bytes / 2,
+        "with their weights"
+    );
+    assert_eq!(blocked_digest, digest, "the same belief either way");
+}
