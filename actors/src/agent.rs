@@ -36,6 +36,9 @@ pub trait Agent {
     fn belief_digest(&self) -> Option<u64> {
         None
     }
+    /// Called once an episode has ended, with the whole episode (its last reward too, which
+    /// no [`Agent::observe`] call sees). Nothing by default; a model-free agent learns here.
+    fn end_episode(&mut self, _ctx: &StepContext, _record: &EpisodeRecord) {}
 }
 
 /// One step of an episode, as recorded.
@@ -104,11 +107,13 @@ pub fn run_episode<D: FactoredPomdp>(
         });
         state = step.state;
         if let AfterStep::Ended(end) = after {
-            return EpisodeRecord {
+            let record = EpisodeRecord {
                 discounted_return: end.ret,
                 steps,
                 terminal: end.terminal,
             };
+            agent.end_episode(&ctx, &record);
+            return record;
         }
     }
 }

@@ -24,6 +24,10 @@ pub enum Purpose {
     Prior = 6,
     /// The simulated cameras' noise.
     Camera = 7,
+    /// A model-free baseline's action choices (epsilon-greedy, policy sampling).
+    ModelFreePolicy = 8,
+    /// A model-free baseline's network initialisation and training draws (replay batches).
+    ModelFreeTraining = 9,
 }
 
 fn splitmix64(mut z: u64) -> u64 {
