@@ -356,6 +356,10 @@ pub struct ReportArgs {
     /// results.json files.
     #[arg(required = true)]
     pub files: Vec<PathBuf>,
+    /// Also draws the files' curves on one figure (PNG; a log episode axis past 100 episodes,
+    /// pomcp-true as the dashed upper bound).
+    #[arg(long, value_name = "PNG")]
+    pub plot: Option<PathBuf>,
 }
 
 /// Arguments of `robrl bench` (the figures and their JSON keys: docs/bench.md).

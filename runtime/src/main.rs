@@ -240,7 +240,46 @@ fn report(args: &ReportArgs) -> anyhow::Result<()> {
         results.agent = label;
     }
     let refs: Vec<_> = all.iter().collect();
-    say(&robrl_runtime::report::markdown_table(&refs));
+    let longest = refs.iter().map(|r| r.episodes()).max().unwrap_or(0);
+    let mut text = if longest > robrl_runtime::plot::LOG_AXIS_FROM {
+        let rows = robrl_runtime::report::log_spaced_episodes(longest);
+        robrl_runtime::report::markdown_table_episodes(&refs, &rows)
+    } else {
+        robrl_runtime::report::markdown_table(&refs)
+    };
+    // Sample efficiency against the exact optimum, for the results of a domain robrl solves.
+    let with_optimum: Vec<_> = refs
+        .iter()
+        .filter_map(|results| {
+            let domain: robrl_runtime::domain::DomainKind = results.domain.parse().ok()?;
+            let solved = robrl_runtime::optimum::solve(domain, &results.truth).ok()?;
+            Some((*results, solved.optimum.value))
+        })
+        .collect();
+    if !with_optimum.is_empty() {
+        text.push('\n');
+        text.push_str(&robrl_runtime::report::optimum_table(&with_optimum));
+    }
+    if let Some(png) = &args.plot {
+        let upper = refs.iter().find(|r| r.agent.starts_with("pomcp-true"));
+        let curves: Vec<robrl_runtime::plot::Curve> = refs
+            .iter()
+            .filter(|r| !r.agent.starts_with("pomcp-true"))
+            .map(|r| robrl_runtime::plot::Curve::from_results(r))
+            .collect();
+        let upper = upper.map(|r| {
+            robrl_runtime::plot::Curve::from_results(r)
+                .with_label(format!("{} (upper bound)", r.agent))
+        });
+        let title = format!(
+            "{} truth {:?}",
+            refs[0].domain.to_uppercase(),
+            refs[0].truth
+        );
+        robrl_runtime::plot::learning_curves_png(png, &title, &curves, upper.as_ref())?;
+        text.push_str(&format!("wrote {}\n", png.display()));
+    }
+    say(&text);
     Ok(())
 }
 

@@ -5,6 +5,11 @@
 //! fonts or fontconfig are needed. Fonts are registered lazily by
 //! [`learning_curves_png`]; [`register_fonts`] can be called to do it (and
 //! surface errors) up front.
+//!
+//! The episode axis is linear, or logarithmic ([`EpisodeAxis::Log`], chosen by
+//! [`EpisodeAxis::for_curves`] when a curve is longer than [`LOG_AXIS_FROM`] episodes) so that
+//! curves of 5 and of 5,000 episodes fit on one figure; a short experiment's figure is drawn
+//! exactly as before.
 
 use std::fs::File;
 use std::path::{Path, PathBuf};
@@ -18,6 +23,52 @@ use crate::store::{WriteError, write_atomic};
 
 /// Image size in pixels.
 pub const PLOT_SIZE: (u32, u32) = (1000, 600);
+
+/// Curves longer than this many episodes get a logarithmic episode axis.
+pub const LOG_AXIS_FROM: usize = 100;
+
+/// How episodes map to the x axis.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum EpisodeAxis {
+    /// x is the episode.
+    Linear,
+    /// x is `log10(episode)`, labelled 1, 2, 5, 10, 20, ...
+    Log,
+}
+
+impl EpisodeAxis {
+    /// Log when some curve is longer than [`LOG_AXIS_FROM`] episodes, else linear.
+    pub fn for_curves<'a>(curves: impl IntoIterator<Item = &'a Curve>) -> Self {
+        if curves.into_iter().any(|c| c.mean.len() > LOG_AXIS_FROM) {
+            Self::Log
+        } else {
+            Self::Linear
+        }
+    }
+
+    /// The x coordinate of the 1-based `episode`.
+    fn x(self, episode: usize) -> f64 {
+        match self {
+            Self::Linear => episode as f64,
+            Self::Log => (episode.max(1) as f64).log10(),
+        }
+    }
+}
+
+/// The episodes `1, 2, 5, 10, 20, 50, ...` up to `last`: the log axis' labels and grid.
+fn log_ticks(last: usize) -> Vec<usize> {
+    let mut ticks = Vec::new();
+    let mut decade = 1usize;
+    while decade <= last {
+        for k in [1, 2, 5] {
+            if k * decade <= last {
+                ticks.push(k * decade);
+            }
+        }
+        decade = decade.saturating_mul(10);
+    }
+    ticks
+}
 
 /// One learning curve: per-episode mean and standard error.
 #[derive(Debug, Clone, PartialEq)]
@@ -165,6 +216,18 @@ pub fn learning_curves_png(
     curves: &[Curve],
     upper_bound: Option<&Curve>,
 ) -> Result<(), PlotError> {
+    let axis = EpisodeAxis::for_curves(curves.iter().chain(upper_bound));
+    learning_curves_png_on(path, title, curves, upper_bound, axis)
+}
+
+/// [`learning_curves_png`] with the episode axis given.
+pub fn learning_curves_png_on(
+    path: &Path,
+    title: &str,
+    curves: &[Curve],
+    upper_bound: Option<&Curve>,
+    axis: EpisodeAxis,
+) -> Result<(), PlotError> {
     let all: Vec<&Curve> = curves.iter().chain(upper_bound).collect();
     if all.is_empty() {
         return Err(PlotError::NoCurves);
@@ -176,7 +239,7 @@ pub fn learning_curves_png(
 
     let mut draw_error = None;
     write_atomic(path, "png", |tmp| {
-        if let Err(error) = render(tmp, title, curves, upper_bound) {
+        if let Err(error) = render(tmp, title, curves, upper_bound, axis) {
             draw_error = Some(error);
             return Err(std::io::Error::other("drawing failed"));
         }
@@ -222,12 +285,12 @@ fn validate(c: &Curve) -> Result<(), PlotError> {
 }
 
 /// Axis ranges: x covers all episodes, y covers every band, padded.
-fn ranges(curves: &[&Curve]) -> ((f64, f64), (f64, f64)) {
+fn ranges(curves: &[&Curve], axis: EpisodeAxis) -> ((f64, f64), (f64, f64)) {
     let episodes = curves.iter().map(|c| c.mean.len()).max().unwrap_or(1);
-    let x = if episodes <= 1 {
-        (0.5, 1.5)
-    } else {
-        (1.0, episodes as f64)
+    let x = match axis {
+        EpisodeAxis::Linear if episodes <= 1 => (0.5, 1.5),
+        EpisodeAxis::Linear => (1.0, episodes as f64),
+        EpisodeAxis::Log => (-0.05, axis.x(episodes.max(2)) + 0.02),
     };
     let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
     for c in curves {
@@ -247,9 +310,15 @@ fn ranges(curves: &[&Curve]) -> ((f64, f64), (f64, f64)) {
 }
 
 /// Renders to `path` (whose extension selects PNG).
-fn render(path: &Path, title: &str, curves: &[Curve], upper_bound: Option<&Curve>) -> DrawResult {
+fn render(
+    path: &Path,
+    title: &str,
+    curves: &[Curve],
+    upper_bound: Option<&Curve>,
+    axis: EpisodeAxis,
+) -> DrawResult {
     let all: Vec<&Curve> = curves.iter().chain(upper_bound).collect();
-    let ((x0, x1), (y0, y1)) = ranges(&all);
+    let ((x0, x1), (y0, y1)) = ranges(&all, axis);
     let max_episodes = all.iter().map(|c| c.mean.len()).max().unwrap_or(1);
 
     let root = BitMapBackend::new(path, PLOT_SIZE).into_drawing_area();
@@ -261,22 +330,45 @@ fn render(path: &Path, title: &str, curves: &[Curve], upper_bound: Option<&Curve
         .y_label_area_size(70)
         .build_cartesian_2d(x0..x1, y0..y1)?;
 
-    let x_labels = max_episodes.clamp(2, 11);
     let decimals = tick_decimals(y1 - y0, 8);
-    chart
-        .configure_mesh()
-        .x_desc("episode")
+    let log_labels = log_ticks(max_episodes);
+    let (x_labels, x_desc) = match axis {
+        EpisodeAxis::Linear => (max_episodes.clamp(2, 11), "episode"),
+        // Ticks every 0.01 decade; only those at 1, 2, 5 x 10^k get a label.
+        EpisodeAxis::Log => (500, "episode (log scale)"),
+    };
+    if axis == EpisodeAxis::Log {
+        let grid = RGBColor(225, 225, 225);
+        for &e in &log_labels {
+            let x = axis.x(e);
+            chart.draw_series(std::iter::once(PathElement::new(
+                vec![(x, y0), (x, y1)],
+                grid.stroke_width(1),
+            )))?;
+        }
+    }
+    let log_label = |x: f64| -> String {
+        log_labels
+            .iter()
+            .find(|&&e| (axis.x(e) - x).abs() < 0.004)
+            .map_or_else(String::new, |e| e.to_string())
+    };
+    let mut mesh = chart.configure_mesh();
+    if axis == EpisodeAxis::Log {
+        mesh.disable_x_mesh();
+    }
+    mesh.x_desc(x_desc)
         .y_desc("discounted return")
         .axis_desc_style(("sans-serif", 20))
         .label_style(("sans-serif", 16))
         .x_labels(x_labels)
         .y_labels(8)
-        .x_label_formatter(&|x| {
-            if (x - x.round()).abs() < 1e-6 {
+        .x_label_formatter(&|x| match axis {
+            EpisodeAxis::Log => log_label(*x),
+            EpisodeAxis::Linear if (x - x.round()).abs() < 1e-6 => {
                 format!("{}", x.round() as i64)
-            } else {
-                String::new()
             }
+            EpisodeAxis::Linear => String::new(),
         })
         .y_label_formatter(&|y| format_tick(*y, decimals))
         .light_line_style(RGBColor(246, 246, 246))
@@ -287,7 +379,7 @@ fn render(path: &Path, title: &str, curves: &[Curve], upper_bound: Option<&Curve
         c.mean
             .iter()
             .enumerate()
-            .map(|(i, &m)| ((i + 1) as f64, m))
+            .map(|(i, &m)| (axis.x(i + 1), m))
             .collect()
     };
 
@@ -298,7 +390,7 @@ fn render(path: &Path, title: &str, curves: &[Curve], upper_bound: Option<&Curve
         .map(|(i, c)| (c, PALETTE[i % PALETTE.len()].mix(0.22)))
         .chain(upper_bound.map(|c| (c, BOUND_COLOR.mix(0.08))));
     for (c, colour) in bands {
-        draw_band(&mut chart, c, colour)?;
+        draw_band(&mut chart, c, colour, axis)?;
     }
 
     for (i, c) in curves.iter().enumerate() {
@@ -313,7 +405,7 @@ fn render(path: &Path, title: &str, curves: &[Curve], upper_bound: Option<&Curve
                     + PathElement::new(vec![(0, 0), (21, 0)], style)
             });
         if c.mean.len() == 1 {
-            draw_markers(&mut chart, c, colour)?;
+            draw_markers(&mut chart, c, colour, axis)?;
         }
     }
 
@@ -328,13 +420,13 @@ fn render(path: &Path, title: &str, curves: &[Curve], upper_bound: Option<&Curve
                     + PathElement::new(vec![(13, 0), (21, 0)], style)
             });
         if c.mean.len() == 1 {
-            draw_markers(&mut chart, c, BOUND_COLOR)?;
+            draw_markers(&mut chart, c, BOUND_COLOR, axis)?;
         }
     }
 
     chart
         .configure_series_labels()
-        .position(legend_position(&all, (x0, x1), (y0, y1)))
+        .position(legend_position(&all, (x0, x1), (y0, y1), axis))
         .background_style(WHITE.mix(0.85))
         .border_style(RGBColor(160, 160, 160))
         .label_font(("sans-serif", 18))
@@ -358,25 +450,25 @@ type DrawResult = Result<(), DrawError>;
 
 /// The ±1 standard-error band: a polygon, or a vertical bar for a single
 /// episode.
-fn draw_band(chart: &mut Chart<'_, '_>, c: &Curve, colour: RGBAColor) -> DrawResult {
+fn draw_band(
+    chart: &mut Chart<'_, '_>,
+    c: &Curve,
+    colour: RGBAColor,
+    axis: EpisodeAxis,
+) -> DrawResult {
     if c.mean.len() == 1 {
         let (m, s) = (c.mean[0], c.stderr[0]);
+        let x = axis.x(1);
         chart.draw_series(std::iter::once(Rectangle::new(
-            [(0.97, m - s), (1.03, m + s)],
+            [(x - 0.03, m - s), (x + 0.03, m + s)],
             colour.filled(),
         )))?;
         return Ok(());
     }
     let upper = c.mean.iter().zip(&c.stderr).map(|(m, s)| m + s);
     let lower = c.mean.iter().zip(&c.stderr).map(|(m, s)| m - s);
-    let mut poly: Vec<(f64, f64)> = upper
-        .enumerate()
-        .map(|(i, y)| ((i + 1) as f64, y))
-        .collect();
-    let lower: Vec<(f64, f64)> = lower
-        .enumerate()
-        .map(|(i, y)| ((i + 1) as f64, y))
-        .collect();
+    let mut poly: Vec<(f64, f64)> = upper.enumerate().map(|(i, y)| (axis.x(i + 1), y)).collect();
+    let lower: Vec<(f64, f64)> = lower.enumerate().map(|(i, y)| (axis.x(i + 1), y)).collect();
     poly.extend(lower.into_iter().rev());
     chart.draw_series(std::iter::once(Polygon::new(poly, colour.filled())))?;
     Ok(())
@@ -384,12 +476,17 @@ fn draw_band(chart: &mut Chart<'_, '_>, c: &Curve, colour: RGBAColor) -> DrawRes
 
 /// Point markers (used when a curve has a single episode and its line
 /// would be invisible).
-fn draw_markers(chart: &mut Chart<'_, '_>, c: &Curve, colour: RGBColor) -> DrawResult {
+fn draw_markers(
+    chart: &mut Chart<'_, '_>,
+    c: &Curve,
+    colour: RGBColor,
+    axis: EpisodeAxis,
+) -> DrawResult {
     chart.draw_series(
         c.mean
             .iter()
             .enumerate()
-            .map(|(i, &m)| Circle::new(((i + 1) as f64, m), 5, colour.filled())),
+            .map(|(i, &m)| Circle::new((axis.x(i + 1), m), 5, colour.filled())),
     )?;
     Ok(())
 }
@@ -415,7 +512,12 @@ fn format_tick(y: f64, decimals: usize) -> String {
 
 /// The legend corner whose region (35% of the width, 35% of the height)
 /// holds the fewest band points, preferring lower right, then upper right.
-fn legend_position(curves: &[&Curve], x: (f64, f64), y: (f64, f64)) -> SeriesLabelPosition {
+fn legend_position(
+    curves: &[&Curve],
+    x: (f64, f64),
+    y: (f64, f64),
+    axis: EpisodeAxis,
+) -> SeriesLabelPosition {
     let corners = [
         (SeriesLabelPosition::LowerRight, true, false),
         (SeriesLabelPosition::UpperRight, true, true),
@@ -435,7 +537,7 @@ fn legend_position(curves: &[&Curve], x: (f64, f64), y: (f64, f64)) -> SeriesLab
         curves
             .iter()
             .flat_map(|c| c.mean.iter().zip(&c.stderr).enumerate())
-            .filter(|(i, _)| in_x((i + 1) as f64))
+            .filter(|(i, _)| in_x(axis.x(i + 1)))
             .map(|(_, (m, s))| {
                 // Count the mean and both band edges.
                 [m - s, *m, m + s].into_iter().filter(|&v| in_y(v)).count()
@@ -495,6 +597,33 @@ mod tests {
         learning_curves_png(&path, "tiger: learning curves", &curves, Some(&bound)).unwrap();
         check_png(&path);
         if let Ok(keep) = std::env::var("ROBRL_KEEP_PLOT") {
+            std::fs::copy(&path, keep).unwrap();
+        }
+    }
+
+    #[test]
+    fn long_curves_get_a_log_episode_axis_labelled_one_two_five() {
+        let (short, bound) = demo_curves(10);
+        assert_eq!(EpisodeAxis::for_curves(&short), EpisodeAxis::Linear);
+        let long = Curve::new("drqn", vec![1.0; 3000], vec![0.1; 3000]);
+        assert_eq!(
+            EpisodeAxis::for_curves(short.iter().chain([&long])),
+            EpisodeAxis::Log
+        );
+        assert_eq!(EpisodeAxis::Log.x(1), 0.0);
+        assert!((EpisodeAxis::Log.x(1000) - 3.0).abs() < 1e-12);
+        assert_eq!(EpisodeAxis::Linear.x(7), 7.0);
+        assert_eq!(
+            log_ticks(3000),
+            vec![1, 2, 5, 10, 20, 50, 100, 200, 500, 1000, 2000]
+        );
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("log.png");
+        let mut curves = short;
+        curves.push(long);
+        learning_curves_png(&path, "log axis", &curves, Some(&bound)).unwrap();
+        check_png(&path);
+        if let Ok(keep) = std::env::var("ROBRL_KEEP_PLOT_LOG") {
             std::fs::copy(&path, keep).unwrap();
         }
     }

@@ -5,8 +5,109 @@
 //! The final row shows the mean of the per-episode means and, after `±`,
 //! the standard error over runs of each run's average return (see
 //! [`ExperimentResults::overall`]).
+//!
+//! [`episodes_to_reach`] and [`optimum_table`] measure sample efficiency: the first episode at
+//! which an agent's mean curve, averaged over a trailing window ([`smoothing_window`]), comes
+//! within a fraction of the optimum (90 %: within 10 % of it).
 
 use crate::results::ExperimentResults;
+
+/// Episodes of the trailing window a curve of `episodes` episodes is averaged over before it is
+/// compared with the optimum: `episodes / 20`, from 1 to 50 (1 for the paper's 10- and
+/// 20-episode curves, 50 for thousands of episodes).
+pub fn smoothing_window(episodes: usize) -> usize {
+    (episodes / 20).clamp(1, 50)
+}
+
+/// The 1-based first episode `e` (at least the window's length) at which the mean of the
+/// per-episode means over episodes `e - w + 1 ..= e` reaches `fraction` of `optimum`
+/// (`optimum - (1 - fraction) * |optimum|`), with `w` the [`smoothing_window`]; `None` if it
+/// never does.
+pub fn episodes_to_reach(
+    results: &ExperimentResults,
+    optimum: f64,
+    fraction: f64,
+) -> Option<usize> {
+    let mean = &results.mean;
+    let window = smoothing_window(mean.len());
+    let target = optimum - (1.0 - fraction) * optimum.abs();
+    let mut sum: f64 = mean.iter().take(window).sum();
+    if mean.len() < window {
+        return None;
+    }
+    for end in window..=mean.len() {
+        if end > window {
+            sum += mean[end - 1] - mean[end - 1 - window];
+        }
+        if sum / window as f64 >= target {
+            return Some(end);
+        }
+    }
+    None
+}
+
+/// A markdown table, one row per results set with its optimum: the episodes each needs to reach
+/// 90 % and 95 % of the optimum ([`episodes_to_reach`], `never` past its last episode), and the
+/// mean of its last window of episodes.
+pub fn optimum_table(rows: &[(&ExperimentResults, f64)]) -> String {
+    let mut grid = vec![vec![
+        "agent".to_string(),
+        "truth".to_string(),
+        "episodes".to_string(),
+        "optimum".to_string(),
+        "episodes to 90 %".to_string(),
+        "episodes to 95 %".to_string(),
+        "last window mean".to_string(),
+    ]];
+    for (results, optimum) in rows {
+        let reach = |fraction| {
+            episodes_to_reach(results, *optimum, fraction)
+                .map_or_else(|| "never".to_string(), |e| e.to_string())
+        };
+        let n = results.episodes();
+        let window = smoothing_window(n);
+        let last = if n == 0 {
+            "-".to_string()
+        } else {
+            let tail = &results.mean[n.saturating_sub(window)..];
+            format!(
+                "{} (last {window})",
+                two_decimals(tail.iter().sum::<f64>() / tail.len() as f64)
+            )
+        };
+        let truth: Vec<String> = results.truth.iter().map(u32::to_string).collect();
+        grid.push(vec![
+            results.agent.clone(),
+            truth.join(","),
+            n.to_string(),
+            format!("{optimum:.3}"),
+            reach(0.90),
+            reach(0.95),
+            last,
+        ]);
+    }
+    let mut out = render_markdown_plain(&grid);
+    out.push('\n');
+    out
+}
+
+/// The episodes a long curve's table shows: 1, 2, 5, 10, 20, 50, ... and the last.
+pub fn log_spaced_episodes(episodes: usize) -> Vec<usize> {
+    let mut list = Vec::new();
+    let mut decade = 1usize;
+    while decade <= episodes {
+        for k in [1, 2, 5] {
+            if k * decade <= episodes {
+                list.push(k * decade);
+            }
+        }
+        decade = decade.saturating_mul(10);
+    }
+    if list.last() != Some(&episodes) && episodes > 0 {
+        list.push(episodes);
+    }
+    list
+}
 
 /// Plain-text, space-aligned table (for terminals and logs).
 pub fn episode_table(results: &[&ExperimentResults]) -> String {
@@ -47,6 +148,28 @@ pub fn markdown_table(results: &[&ExperimentResults]) -> String {
 /// row still covers all episodes. Episodes past a column's length show `-`.
 pub fn markdown_table_episodes(results: &[&ExperimentResults], episodes: &[usize]) -> String {
     render_markdown(&build_grid(results, Some(episodes)))
+}
+
+/// A markdown table of `grid` (its first row the header) with no bold last row.
+fn render_markdown_plain(grid: &[Vec<String>]) -> String {
+    let widths = column_widths(grid);
+    let mut out = String::new();
+    for (i, row) in grid.iter().enumerate() {
+        let cells: Vec<String> = row
+            .iter()
+            .enumerate()
+            .map(|(c, cell)| format!("{cell:>w$}", w = widths[c]))
+            .collect();
+        out.push_str(&format!("| {} |\n", cells.join(" | ")));
+        if i == 0 {
+            let seps: Vec<String> = widths
+                .iter()
+                .map(|&w| format!("{}:", "-".repeat(w.max(3) - 1)))
+                .collect();
+            out.push_str(&format!("| {} |\n", seps.join(" | ")));
+        }
+    }
+    out
 }
 
 fn render_markdown(grid: &[Vec<String>]) -> String {
@@ -226,6 +349,56 @@ mod tests {
         let lines: Vec<&str> = sel.lines().collect();
         assert_eq!(lines.len(), 4, "{sel}");
         assert!(lines[2].contains("10.00 ± 0.00"), "{sel}");
+    }
+
+    #[test]
+    fn episodes_to_reach_uses_the_trailing_window() {
+        // Ten episodes: a window of one, the raw mean curve.
+        let short = results(
+            "factored",
+            &[&[
+                0.0, 50.0, 95.0, 100.0, 100.0, 100.0, 100.0, 100.0, 100.0, 100.0,
+            ]],
+        );
+        assert_eq!(smoothing_window(10), 1);
+        assert_eq!(episodes_to_reach(&short, 100.0, 0.9), Some(3));
+        assert_eq!(episodes_to_reach(&short, 100.0, 0.95), Some(3));
+        assert_eq!(episodes_to_reach(&short, 100.0, 0.999), Some(4));
+        assert_eq!(episodes_to_reach(&short, 200.0, 0.9), None);
+        // Two hundred episodes: a window of ten; one lucky episode is not enough.
+        let mut curve = vec![0.0; 200];
+        curve[20] = 100.0;
+        for v in curve.iter_mut().skip(100) {
+            *v = 100.0;
+        }
+        let long = results("drqn", &[&curve]);
+        assert_eq!(smoothing_window(200), 10);
+        assert_eq!(episodes_to_reach(&long, 100.0, 0.9), Some(109));
+        let table = optimum_table(&[(&long, 100.0), (&short, 100.0)]);
+        let lines: Vec<&str> = table.lines().collect();
+        assert_eq!(lines.len(), 4, "{table}");
+        assert!(
+            lines[2].contains("drqn") && lines[2].contains(" 109 ") && lines[2].contains("110 "),
+            "{table}"
+        );
+        assert!(lines[2].contains("100.00 (last 10)"), "{table}");
+        assert!(
+            lines[3].contains("factored") && lines[3].contains(" 3 "),
+            "{table}"
+        );
+        // A negative optimum: within 10 % of it.
+        let negative = results("x", &[&[-120.0, -105.0]]);
+        assert_eq!(episodes_to_reach(&negative, -100.0, 0.9), Some(2));
+    }
+
+    #[test]
+    fn log_spaced_episodes_end_at_the_last() {
+        assert_eq!(
+            log_spaced_episodes(3000),
+            vec![1, 2, 5, 10, 20, 50, 100, 200, 500, 1000, 2000, 3000]
+        );
+        assert_eq!(log_spaced_episodes(10), vec![1, 2, 5, 10]);
+        assert_eq!(log_spaced_episodes(0), Vec::<usize>::new());
     }
 
     #[test]

@@ -123,7 +123,9 @@ fn bad_arguments_exit_2_with_one_line_and_write_nothing() {
         &out,
     );
     assert!(
-        agent.contains("[possible values: pomcp-true, random, factored, baddr, trans, obs]"),
+        agent.contains(
+            "[possible values: pomcp-true, random, factored, baddr, trans, obs, drqn, rppo]"
+        ),
         "{agent}"
     );
     assert_usage_error(
@@ -485,7 +487,7 @@ fn help_lists_the_values_of_every_closed_set() {
     let experiment = help(&["experiment"]);
     for values in [
         "[possible values: otd, std]",
-        "[possible values: pomcp-true, random, factored, baddr, trans, obs]",
+        "[possible values: pomcp-true, random, factored, baddr, trans, obs, drqn, rppo]",
     ] {
         assert!(experiment.contains(values), "{values} in {experiment}");
     }

@@ -13,6 +13,7 @@ use robrl_actors::learner::Variant;
 use robrl_actors::learner::agent::BaAgent;
 use robrl_actors::learner::prior::{PriorEnsemble, expected_header};
 use robrl_actors::planner::TreeSplit;
+use robrl_baselines::{DrqnAgent, DrqnSettings, RppoAgent, RppoSettings};
 use robrl_domains::FactoredPomdp;
 
 use super::spec::{AgentKind, ExperimentSpec};
@@ -116,7 +117,7 @@ pub fn config_json(
     prior: Option<&Path>,
 ) -> serde_json::Value {
     let learner = matches!(agent, AgentKind::Learner(_));
-    serde_json::json!({
+    let mut config = serde_json::json!({
         "prior": prior.map(|p| p.display().to_string()),
         "prior_training": learner.then(|| crate::results::prior_training_json(&spec.prior)),
         "attempts_per_particle": learner.then_some(spec.belief.attempts_per_particle),
@@ -127,7 +128,7 @@ pub fn config_json(
         "prior_p_correct": spec.prior_world.p_correct(),
         "runs": spec.runs,
         "episodes": spec.episodes,
-        "sims": if agent == AgentKind::Random { None } else { spec.planner.sims },
+        "sims": if agent == AgentKind::Random || agent.model_free() { None } else { spec.planner.sims },
         "exploration": spec.planner.exploration,
         "planner": (agent != AgentKind::Random).then(|| spec.planner.kind.name()),
         "trees": learner.then_some(spec.planner.trees),
@@ -136,7 +137,20 @@ pub fn config_json(
         "deadline_ms": spec.planner.deadline.map(|d| d.as_millis() as u64),
         "horizon": robrl_domains::otd::HORIZON,
         "discount": robrl_domains::otd::GAMMA,
-    })
+    });
+    if let (Some(settings), Some(object)) = (model_free_settings(agent), config.as_object_mut()) {
+        object.insert("model_free".to_owned(), settings);
+    }
+    config
+}
+
+/// The hyper-parameters of a model-free baseline, as recorded in `results.json`.
+fn model_free_settings(agent: AgentKind) -> Option<serde_json::Value> {
+    match agent {
+        AgentKind::Drqn => serde_json::to_value(DrqnSettings::default()).ok(),
+        AgentKind::Rppo => serde_json::to_value(RppoSettings::default()).ok(),
+        _ => None,
+    }
 }
 
 fn build_agent<D: FactoredPomdp + Sync + 'static>(
@@ -167,6 +181,8 @@ fn build_agent<D: FactoredPomdp + Sync + 'static>(
         (AgentKind::Learner(_), None) => {
             unreachable!("a learner's prior is loaded before its runs")
         }
+        (AgentKind::Drqn, _) => Box::new(DrqnAgent::new(world, DrqnSettings::default())),
+        (AgentKind::Rppo, _) => Box::new(RppoAgent::new(world, RppoSettings::default())),
     }
 }
 

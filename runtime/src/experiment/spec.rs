@@ -6,7 +6,7 @@
 //! | Name | Default | Meaning | Range |
 //! |---|---|---|---|
 //! | domain | otd | `otd` or `std` | |
-//! | agent | pomcp-true | comma-separated agents | `pomcp-true`, `random`, `factored`, `baddr`, `trans`, `obs` |
+//! | agent | pomcp-true | comma-separated agents | `pomcp-true`, `random`, `factored`, `baddr`, `trans`, `obs`, `drqn`, `rppo` (model-free baselines, docs/baselines.md) |
 //! | truth | 0,1,2 (otd), 10,20 (std) | tool order / two speeds | a permutation / two speeds of {10,20,30} (equal: held out) |
 //! | runs | 1 | independent runs (seeds `seed..seed+runs`) | >= 1 |
 //! | episodes | 5 | episodes per run | 1..=10000 |
@@ -78,17 +78,23 @@ pub enum AgentKind {
     Random,
     /// A Bayes-adaptive learner of one variant (`factored`, `baddr`, `trans`, `obs`).
     Learner(Variant),
+    /// The model-free baseline DRQN (recurrent Q-network from episodic replay).
+    Drqn,
+    /// The model-free baseline recurrent PPO.
+    Rppo,
 }
 
 impl AgentKind {
     /// Every agent.
-    pub const ALL: [AgentKind; 6] = [
+    pub const ALL: [AgentKind; 8] = [
         Self::PomcpTrue,
         Self::Random,
         Self::Learner(Variant::Factored),
         Self::Learner(Variant::Baddr),
         Self::Learner(Variant::Trans),
         Self::Learner(Variant::Obs),
+        Self::Drqn,
+        Self::Rppo,
     ];
 
     /// Name as on the command line.
@@ -97,7 +103,14 @@ impl AgentKind {
             Self::PomcpTrue => "pomcp-true",
             Self::Random => "random",
             Self::Learner(variant) => variant.name(),
+            Self::Drqn => "drqn",
+            Self::Rppo => "rppo",
         }
+    }
+
+    /// A model-free baseline (no planner, no belief, no prior).
+    pub fn model_free(self) -> bool {
+        matches!(self, Self::Drqn | Self::Rppo)
     }
 }
 
