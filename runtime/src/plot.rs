@@ -334,8 +334,8 @@ fn render(
     let log_labels = log_ticks(max_episodes);
     let (x_labels, x_desc) = match axis {
         EpisodeAxis::Linear => (max_episodes.clamp(2, 11), "episode"),
-        // Ticks every 0.01 decade; only those at 1, 2, 5 x 10^k get a label.
-        EpisodeAxis::Log => (500, "episode (log scale)"),
+        // Ticks every 0.05 decade; only those at 1, 2, 5 x 10^k get a label.
+        EpisodeAxis::Log => (100, "episode (log scale)"),
     };
     if axis == EpisodeAxis::Log {
         let grid = RGBColor(225, 225, 225);
