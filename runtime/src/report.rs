@@ -375,7 +375,7 @@ mod tests {
         assert_eq!(smoothing_window(200), 10);
         assert_eq!(episodes_to_reach(&long, 100.0, 0.9), Some(109));
         let table = optimum_table(&[(&long, 100.0), (&short, 100.0)]);
-        let lines: Vec<&str> = table.lines().collect();
+        let lines: Vec<&str> = table.trim_end().lines().collect();
         assert_eq!(lines.len(), 4, "{table}");
         assert!(
             lines[2].contains("drqn") && lines[2].contains(" 109 ") && lines[2].contains("110 "),
