@@ -10,8 +10,7 @@ cargo build --release -p robrl-runtime
 R=$(mktemp -d)/robrl
 cp ./target/release/robrl "$R"
 Q=--quiet
-# The paper's figures are the paper's planner (docs/planning.md); robrl experiment's default is
-# the guided planner since issue 15.
+# The paper's figures are the paper's planner (docs/planning.md), the default; P names it anyway.
 P="--planner paper"
 
 # Issue 3: the paper's learning curves (pomcp-true alongside as the dotted upper bound).

@@ -219,16 +219,18 @@ pub struct ExperimentArgs {
     /// POMCP simulations per step.
     #[arg(long, default_value_t = 1024)]
     pub sims: u64,
-    /// UCB1 exploration constant (default: 300; with --planner paper 300 for otd, 500 for std).
+    /// UCB1 exploration constant (default: 300 for otd, 500 for std; with --planner guided 300).
     #[arg(long, allow_negative_numbers = true)]
     pub exploration: Option<f64>,
     /// Root-parallel search trees per step (learners), each with its share of --sims, on up to
     /// as many threads as cores; the result does not depend on the threads.
     #[arg(long, default_value_t = 1)]
     pub trees: u64,
-    /// The planner: paper (uniform rollouts, a new tree every step: the paper's figures) or
-    /// guided (the domain's rollout policy, the subtree kept between steps).
-    #[arg(long, default_value = "guided", value_parser = parse_planner)]
+    /// The planner: paper (uniform rollouts, a new tree every step: the paper's figures, and
+    /// the default of `robrl up` too, so both give the same returns) or guided (the domain's
+    /// rollout policy, the subtree kept between steps: near the optimum on every STD truth for
+    /// pomcp-true; not yet measured for the learners).
+    #[arg(long, default_value = "paper", value_parser = parse_planner)]
     pub planner: PlannerKind,
     /// Belief particles.
     #[arg(long, default_value_t = 1024)]
