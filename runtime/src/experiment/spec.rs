@@ -12,7 +12,7 @@
 //! | episodes | 5 | episodes per run | 1..=10000 |
 //! | sims | 1024 | POMCP simulations per step | >= 1 |
 //! | exploration | 300 (`--planner paper`: 300 otd, 500 std) | UCB1 constant | > 0, finite |
-//! | planner | guided | `paper`: uniform rollouts, a new tree every step (the paper's figures); `guided`: the domain's rollout policy, the subtree kept between steps (docs/planning.md) | `paper`, `guided` |
+//! | planner | paper | `paper`: uniform rollouts, a new tree every step (the paper's figures); `guided`: the domain's rollout policy, the subtree kept between steps (docs/planning.md) | `paper`, `guided` |
 //! | trees | 1 | root-parallel search trees of a learner, each with its share of `sims`, on up to as many threads as cores (the result does not depend on the threads) | 1..=64 |
 //! | particles | 1024 | belief particles | >= 1 |
 //! | seed | 0 | first run seed | |
