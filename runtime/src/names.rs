@@ -133,7 +133,16 @@ mod tests {
         assert_eq!(possible::<DomainKind>(), ["otd", "std"]);
         assert_eq!(
             possible::<AgentKind>(),
-            ["pomcp-true", "random", "factored", "baddr", "trans", "obs"]
+            [
+                "pomcp-true",
+                "random",
+                "factored",
+                "baddr",
+                "trans",
+                "obs",
+                "drqn",
+                "rppo"
+            ]
         );
         assert_eq!(
             possible::<Actor>(),
