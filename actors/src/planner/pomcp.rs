@@ -403,37 +403,21 @@ impl<O: Copy + Eq + std::fmt::Debug> Pomcp<O> {
 }
 
 /// Discounted return of a uniformly random policy from `state` until terminal or the horizon.
-pub fn rollout<P, R>(
-    model: &P,
-    mut state: P::State,
-    depth: usize,
-    horizon: usize,
-    rng: &mut R,
-) -> f64
+pub fn rollout<P, R>(model: &P, state: P::State, depth: usize, horizon: usize, rng: &mut R) -> f64
 where
     P: Pomdp,
     R: Rng + ?Sized,
 {
-    let mut ret = 0.0;
-    let mut discount = 1.0;
-    for _ in depth..horizon {
-        let action = rng.random_range(0..model.num_actions());
-        let step = model.step(&state, action, rng);
-        ret += discount * step.reward;
-        if step.terminal {
-            break;
-        }
-        discount *= model.discount();
-        state = step.state;
-    }
-    ret
+    rollout_by(model, state, depth, horizon, rng, |_, rng| {
+        rng.random_range(0..model.num_actions())
+    })
 }
 
 /// Discounted return of the domain's rollout policy ([`Pomdp::rollout_action`]) from `state`
 /// until terminal or the horizon.
 pub fn domain_rollout<P, R>(
     model: &P,
-    mut state: P::State,
+    state: P::State,
     depth: usize,
     horizon: usize,
     rng: &mut R,
@@ -442,10 +426,29 @@ where
     P: Pomdp,
     R: Rng + ?Sized,
 {
+    rollout_by(model, state, depth, horizon, rng, |state, rng| {
+        model.rollout_action(state, rng)
+    })
+}
+
+/// Discounted return of the policy `choose` from `state` until terminal or the horizon: each
+/// step draws its action (from `rng`) before the step itself.
+fn rollout_by<P, R>(
+    model: &P,
+    mut state: P::State,
+    depth: usize,
+    horizon: usize,
+    rng: &mut R,
+    mut choose: impl FnMut(&P::State, &mut R) -> Action,
+) -> f64
+where
+    P: Pomdp,
+    R: Rng + ?Sized,
+{
     let mut ret = 0.0;
     let mut discount = 1.0;
     for _ in depth..horizon {
-        let action = model.rollout_action(&state, rng);
+        let action = choose(&state, rng);
         let step = model.step(&state, action, rng);
         ret += discount * step.reward;
         if step.terminal {
