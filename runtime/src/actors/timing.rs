@@ -90,6 +90,11 @@ impl TimingSummary {
     pub fn of(timings: &[StepTiming]) -> Self {
         let all = |f: fn(&StepTiming) -> u64| timings.iter().map(f).collect::<Vec<_>>();
         let max = |f: fn(&StepTiming) -> u64| timings.iter().map(f).max().unwrap_or(0);
+        // A phase some steps skip (0: no update after an episode's last step, no publish after
+        // the run's last): the median of the steps that did it.
+        let median_done = |f: fn(&StepTiming) -> u64| {
+            median(timings.iter().map(f).filter(|&us| us > 0).collect())
+        };
         Self {
             steps: timings.len(),
             deadline_stops: timings.iter().filter(|t| t.hit_deadline).count(),
@@ -98,22 +103,8 @@ impl TimingSummary {
             overhead_median_ms: median(all(|t| t.overhead_us)) as f64 / 1e3,
             handoff_median_us: median(all(|t| t.handoff_ns)) as f64 / 1e3,
             handoff_max_us: max(|t| t.handoff_ns) as f64 / 1e3,
-            update_median_ms: median(
-                timings
-                    .iter()
-                    .filter(|t| t.update_us > 0)
-                    .map(|t| t.update_us)
-                    .collect(),
-            ) as f64
-                / 1e3,
-            publish_median_ms: median(
-                timings
-                    .iter()
-                    .filter(|t| t.publish_us > 0)
-                    .map(|t| t.publish_us)
-                    .collect(),
-            ) as f64
-                / 1e3,
+            update_median_ms: median_done(|t| t.update_us) as f64 / 1e3,
+            publish_median_ms: median_done(|t| t.publish_us) as f64 / 1e3,
             journal_median_ms: median(all(|t| t.journal_us)) as f64 / 1e3,
             outside_planning_median_ms: median(all(StepTiming::outside_planning_us)) as f64 / 1e3,
         }
