@@ -104,10 +104,6 @@ impl<D: FactoredPomdp + Sync, B: BeliefSample> PlannerActor<D, B> {
         }
     }
 
-    /// Plans thrown away because the learner wrote their belief's slot while they were made.
-    pub fn stale_plans(&self) -> u64 {
-        self.stale
-    }
 
     /// The last action chosen.
     pub fn answered(&self) -> Option<&ActionMsg> {

@@ -297,11 +297,6 @@ impl SlotMaps {
         }
         Ok(self.slots[index].as_ref().expect("opened above"))
     }
-
-    /// Slot `slot` if it is mapped.
-    pub fn mapped(&self, slot: u32) -> Option<&SlotReader> {
-        self.slots.get(slot as usize)?.as_ref()
-    }
 }
 
 #[cfg(test)]
