@@ -104,7 +104,6 @@ impl<D: FactoredPomdp + Sync, B: BeliefSample> PlannerActor<D, B> {
         }
     }
 
-
     /// The last action chosen.
     pub fn answered(&self) -> Option<&ActionMsg> {
         self.answered.as_ref()
