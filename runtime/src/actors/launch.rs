@@ -120,5 +120,5 @@ fn drive<T: Transport, C: ActorCore<T::Belief>>(
     mut core: C,
     stop: &AtomicBool,
 ) -> Result<Ended, ActorError> {
-    shell::run(transport, &mut core, stop, ShellSettings::default())
+    shell::run(transport, &mut core, stop, ShellSettings::supervised())
 }

@@ -112,6 +112,12 @@ pub struct ShellSettings {
     pub heartbeat: Duration,
     /// Longest wait before looking at the stop flag.
     pub stop_check: Duration,
+    /// After the core is done, how long the actor stays (beating, its publishers alive) for
+    /// SIGTERM before it exits on its own; either way it ends [`Ended::Done`]. A subscriber
+    /// that had not yet connected to a publisher loses the publisher's samples once the
+    /// process is gone, so a supervised learner waits here until the supervisor, having read
+    /// its last report, tells it to go. Zero (the default) exits at once.
+    pub linger: Duration,
 }
 
 impl Default for ShellSettings {
@@ -119,6 +125,17 @@ impl Default for ShellSettings {
         Self {
             heartbeat: Duration::from_millis(500),
             stop_check: Duration::from_millis(100),
+            linger: Duration::ZERO,
+        }
+    }
+}
+
+impl ShellSettings {
+    /// The settings of an actor run by the supervisor: it lingers up to 5 s once done.
+    pub fn supervised() -> Self {
+        Self {
+            linger: Duration::from_secs(5),
+            ..Self::default()
         }
     }
 }
@@ -348,7 +365,7 @@ fn run_counting<T: Transport, C: ActorCore<T::Belief>>(
     let started = core.start(&time, &mut out);
     let mut flow = settle(core, started, &mut out, transport, &time)?;
     if flow == Flow::Done {
-        return Ok(Ended::Done);
+        return linger(transport, stop, &settings, &time, &mut beat);
     }
     loop {
         if stop.load(Ordering::Relaxed) {
@@ -367,16 +384,44 @@ fn run_counting<T: Transport, C: ActorCore<T::Belief>>(
             next_beat = beat(transport)?;
         }
         if !wake.is_timeout() && wake_counting(transport, core, wake, &time, drops)? == Flow::Done {
-            tracing::info!("done");
-            return Ok(Ended::Done);
+            return linger(transport, stop, &settings, &time, &mut beat);
         }
         let ticked = core.on_tick(&time, &mut out);
         flow = settle(core, ticked, &mut out, transport, &time)?;
         if flow == Flow::Done {
-            tracing::info!("done");
-            return Ok(Ended::Done);
+            return linger(transport, stop, &settings, &time, &mut beat);
         }
     }
+}
+
+/// A done actor stays up to `settings.linger`, beating, until `stop` is set; it ends
+/// [`Ended::Done`] either way (its work is complete). Inputs are left unread.
+fn linger<T: Transport>(
+    transport: &mut T,
+    stop: &AtomicBool,
+    settings: &ShellSettings,
+    time: &RealTime,
+    beat: &mut impl FnMut(&mut T) -> Result<Duration, ActorError>,
+) -> Result<Ended, ActorError> {
+    tracing::info!(linger = ?settings.linger, "done");
+    let until = time.now() + settings.linger;
+    let mut next_beat = time.now();
+    while !stop.load(Ordering::Relaxed) {
+        let now = time.now();
+        if now >= until {
+            tracing::info!("not told to go within the linger: exiting");
+            break;
+        }
+        if now >= next_beat {
+            next_beat = beat(transport)?;
+        }
+        let timeout = until
+            .min(next_beat)
+            .saturating_sub(now)
+            .min(settings.stop_check);
+        std::thread::sleep(timeout);
+    }
+    Ok(Ended::Done)
 }
 
 #[cfg(test)]

@@ -97,3 +97,111 @@ fn a_wake_over_a_transport_counts_what_it_drops() {
     assert_eq!(drops.on(Stream::StepRequest), 2);
     assert_eq!(drops.total(), 2);
 }
+
+/// A core that is done as soon as it starts (a learner whose run is complete).
+struct DoneAtStart;
+
+impl<B> ActorCore<B> for DoneAtStart {
+    type Job = NoJob;
+
+    fn actor(&self) -> Actor {
+        Actor::Learner
+    }
+    fn run(&self) -> u64 {
+        OURS
+    }
+    fn subscriptions(&self) -> &'static [Stream] {
+        &[]
+    }
+    fn start(&mut self, _: &dyn Time, _: &mut Outbox<NoJob>) -> Result<Flow, ActorError> {
+        Ok(Flow::Done)
+    }
+    fn on_input(
+        &mut self,
+        _: Input<'_, B>,
+        _: &dyn Time,
+        _: &mut Outbox<NoJob>,
+    ) -> Result<(), ActorError> {
+        Ok(())
+    }
+    fn perform(
+        &mut self,
+        job: NoJob,
+        _: &mut dyn Loan,
+        _: &dyn Time,
+        _: &mut Outbox<NoJob>,
+    ) -> Result<(), ActorError> {
+        match job {}
+    }
+}
+
+fn lingering(linger: Duration) -> ShellSettings {
+    ShellSettings {
+        heartbeat: Duration::from_millis(10),
+        stop_check: Duration::from_millis(5),
+        linger,
+    }
+}
+
+fn heartbeats(t: &mut InprocTransport) -> usize {
+    let mut n = 0;
+    t.receive(|_: Heartbeat| n += 1).expect("receives");
+    n
+}
+
+#[test]
+fn a_done_actor_lingers_beating_and_then_exits_done_on_its_own() {
+    let prefix = RunPrefix::unique("shell-linger").expect("valid");
+    let mut watcher = InprocTransport::open(&prefix).expect("opens");
+    watcher.subscribe(Stream::Heartbeat).expect("subscribes");
+    let mut actor = InprocTransport::open(&prefix).expect("opens");
+    let stop = AtomicBool::new(false);
+    let ended = run(
+        &mut actor,
+        &mut DoneAtStart,
+        &stop,
+        lingering(Duration::from_millis(200)),
+    );
+    assert_eq!(ended.expect("runs"), Ended::Done);
+    assert!(
+        heartbeats(&mut watcher) >= 2,
+        "the start beat and at least one while lingering"
+    );
+}
+
+#[test]
+fn a_lingering_actor_exits_done_when_told_to_go() {
+    let prefix = RunPrefix::unique("shell-told").expect("valid");
+    let mut watcher = InprocTransport::open(&prefix).expect("opens");
+    watcher.subscribe(Stream::Heartbeat).expect("subscribes");
+    let stop = Arc::new(AtomicBool::new(false));
+    let flag = Arc::clone(&stop);
+    let actor = std::thread::spawn(move || {
+        let mut t = InprocTransport::open(&prefix).expect("opens");
+        run(
+            &mut t,
+            &mut DoneAtStart,
+            &flag,
+            lingering(Duration::from_secs(600)),
+        )
+    });
+    // Told to go once it is seen lingering: its second beat.
+    let mut seen = 0;
+    while seen < 2 {
+        seen += heartbeats(&mut watcher);
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    stop.store(true, Ordering::Relaxed);
+    let ended = actor.join().expect("no panic");
+    assert_eq!(
+        ended.expect("runs"),
+        Ended::Done,
+        "SIGTERM after done is no stop: the work is complete"
+    );
+}
+
+#[test]
+fn the_default_settings_never_linger_and_the_supervised_ones_do() {
+    assert_eq!(ShellSettings::default().linger, Duration::ZERO);
+    assert!(ShellSettings::supervised().linger >= Duration::from_secs(1));
+}

@@ -42,6 +42,8 @@ pub struct EpisodeStatus {
     pub deadline_misses: u32,
     /// The belief's digest after the episode.
     pub belief_digest: u64,
+    /// The run is complete with this episode.
+    pub last: bool,
 }
 
 /// A learner that made no progress within the bound.

@@ -244,6 +244,7 @@ pub fn episode_status(done: &EpisodeDone) -> EpisodeStatus {
         simulations: done.simulations,
         deadline_misses: done.deadline_misses,
         belief_digest: done.belief_digest,
+        last: done.last,
     }
 }
 

@@ -141,6 +141,7 @@ fn status_lines_count_episodes_from_one() {
         simulations: 14336,
         deadline_misses: 0,
         belief_digest: 0,
+        last: false,
     };
     assert_eq!(
         status_line(&status, Episodes::Count(5), 1),

@@ -9,7 +9,9 @@
 //! - **backoff**: `backoff_initial * 2^k`, capped at `backoff_max`, where `k` counts the crashes
 //!   since the actor was last up for `stable`;
 //! - **a finished run**: an actor exiting with status 0 on its own (not killed as hung) ends the
-//!   run: everything else is stopped and the outcome is [`Outcome::Completed`];
+//!   run: everything else is stopped and the outcome is [`Outcome::Completed`]; a learner that
+//!   reported the last episode ([`Event::RunReported`]) is sent SIGTERM, on which it exits
+//!   with status 0 (it waits for that, so its last report is never lost with its publisher);
 //! - **backoff reset**: an actor's crash streak (the exponent `k`) goes back to 0 when the
 //!   process that crashed had come up ([`Event::Ready`]: its first heartbeat, so it had
 //!   subscribed and published) and was not killed as hung, or had been running for at least
@@ -92,6 +94,13 @@ pub enum Event {
     },
     /// An actor (the learner) made no progress within the bound.
     NoProgress {
+        /// Which.
+        actor: Actor,
+    },
+    /// `actor` (the learner) reported the run's last episode and waits to be told to go: it
+    /// exits with status 0 on SIGTERM, so its report is sure to have reached the supervisor
+    /// before its publisher is gone.
+    RunReported {
         /// Which.
         actor: Actor,
     },
@@ -344,6 +353,16 @@ impl Policy {
                 Phase::Supervising => self.hung(actor),
                 _ => Vec::new(),
             },
+            Event::RunReported { actor } => {
+                let supervising = matches!(self.phase, Phase::Supervising);
+                let running =
+                    matches!(self.slot(actor).map(|s| s.life), Some(Life::Running { .. }));
+                if supervising && running {
+                    vec![Decision::Terminate { actor }]
+                } else {
+                    Vec::new()
+                }
+            }
             Event::StopRequested => match self.phase {
                 Phase::Supervising => self.begin_stopping(now, Outcome::Stopped, Vec::new()),
                 _ => Vec::new(),

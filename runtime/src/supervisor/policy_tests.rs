@@ -294,6 +294,44 @@ fn decision_table() {
             ],
         ),
         scenario(
+            "a learner that reported the last episode is told to go; its exit 0 completes the run",
+            &[W, L],
+            vec![
+                (0, started(W), vec![Ignore]),
+                (0, started(L), vec![Ignore]),
+                (
+                    500,
+                    Event::RunReported { actor: L },
+                    vec![Terminate { actor: L }],
+                ),
+                (
+                    510,
+                    exited(L, Exit::Code(0)),
+                    vec![StopAll { order: vec![W] }, Terminate { actor: W }],
+                ),
+                (
+                    520,
+                    exited(W, Exit::Code(0)),
+                    vec![exit(Outcome::Completed { by: L })],
+                ),
+            ],
+        ),
+        scenario(
+            "a run report of an actor that is not running, or while stopping, is ignored",
+            &[W, L],
+            vec![
+                (0, started(W), vec![Ignore]),
+                (100, Event::RunReported { actor: L }, vec![Ignore]),
+                (0, started(L), vec![Ignore]),
+                (
+                    200,
+                    StopRequested,
+                    vec![StopAll { order: vec![L, W] }, Terminate { actor: L }],
+                ),
+                (300, Event::RunReported { actor: L }, vec![Ignore]),
+            ],
+        ),
+        scenario(
             "a missed heartbeat kills; the exit is a crash even with status 0",
             &[W, C],
             vec![

@@ -516,7 +516,13 @@ impl Shell {
                 let done = status.episode.saturating_add(1);
                 self.episodes_done = Some(self.episodes_done.map_or(done, |d| d.max(done)));
                 let restarts = self.restarts;
+                let last = status.last;
                 self.record(Record::EpisodeDone { status, restarts });
+                if last {
+                    self.feed(Event::RunReported {
+                        actor: Actor::Learner,
+                    });
+                }
             }
         }
     }

@@ -418,6 +418,7 @@ async fn a_silent_process_is_killed_and_a_beating_replacement_is_not() {
             simulations: 1024,
             deadline_misses: 0,
             belief_digest: 0,
+            last: false,
         })
     };
     wait_file(&ready(dir.path(), "0")).await;

@@ -130,6 +130,7 @@ fn the_sequence_is_starting_ready_status_and_stopping_last() {
             simulations: 1,
             deadline_misses: 1,
             belief_digest: 5,
+            last: false,
         },
         restarts: 0,
     };

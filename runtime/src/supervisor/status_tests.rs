@@ -48,6 +48,7 @@ fn episode(episode: u64, ret: f64, misses: u32) -> Record {
             simulations: 100,
             deadline_misses: misses,
             belief_digest: 0xabc + episode,
+            last: false,
         },
         restarts: 0,
     }
