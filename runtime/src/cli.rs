@@ -165,6 +165,10 @@ pub struct UpArgs {
     /// or continuing it.
     #[arg(long)]
     pub fresh: bool,
+    /// Record every wire stream of the run into FILE (MCAP, for Foxglove, `robrl inspect` and
+    /// `robrl replay`).
+    #[arg(long, value_name = "FILE.mcap")]
+    pub record: Option<PathBuf>,
 }
 
 /// Arguments of `robrl check`: the config `robrl up` would run, with the same flags.

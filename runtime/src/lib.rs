@@ -17,6 +17,7 @@
 //! | [`params`] | the parameter sets the CLI and the config share, each with its `check()` |
 //! | [`experiment`] | in-process experiments (`robrl run`) and their output directory |
 //! | [`plot`], [`report`], [`results`] | learning-curve plots, tables, the results file |
+//! | [`record`] | recordings of a run (MCAP): the recorder of `robrl up --record` and their reader |
 //! | [`rundir`] | the runtime directory: control sockets and the iceoryx2 root of live runs |
 //! | [`service_cli`] | `robrl status` and `robrl stop`, clients of a running `robrl up` |
 //! | [`store`] | everything on disk: atomic writes, the journal, state files, cached priors |
@@ -38,6 +39,7 @@ pub mod names;
 pub mod optimum;
 pub mod params;
 pub mod plot;
+pub mod record;
 pub mod report;
 pub mod results;
 pub mod resume;

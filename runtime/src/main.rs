@@ -392,11 +392,15 @@ fn up(args: &UpArgs) -> anyhow::Result<u8> {
     ));
     // The user's mistakes (the output directory, a cached prior that does not fit) keep their
     // own type, so `main` gives them the usage exit code.
-    let report = robrl_runtime::up::up(&config, args.fresh, &bars).map_err(|e| match e {
-        robrl_runtime::up::UpError::OutDir(usage) => anyhow::Error::from(usage),
-        robrl_runtime::up::UpError::Prior(prior) => anyhow::Error::from(prior),
-        other => anyhow::Error::from(other),
-    })?;
+    let extras = robrl_runtime::up::UpExtras {
+        record: args.record.clone(),
+    };
+    let report =
+        robrl_runtime::up::up_with(&config, args.fresh, &bars, &extras).map_err(|e| match e {
+            robrl_runtime::up::UpError::OutDir(usage) => anyhow::Error::from(usage),
+            robrl_runtime::up::UpError::Prior(prior) => anyhow::Error::from(prior),
+            other => anyhow::Error::from(other),
+        })?;
     say(&journal_line(&report.journal));
     match report.outcome {
         robrl_runtime::supervisor::Outcome::Completed { .. } => {

@@ -43,6 +43,7 @@ use crate::actors::belief_arena::{BeliefArenaError, max_arena_floats};
 use crate::config::{Config, ConfigError};
 use crate::domain::World;
 use crate::experiment::UsageError;
+use crate::record::spawn_recorder;
 use crate::resume::{JournalPlan, ResumeError};
 use crate::store::prior::{PriorStoreError, Provenance, load_or_train};
 use crate::store::{LockError, RunLock, WriteError, write_atomic};
@@ -130,6 +131,9 @@ pub enum UpError {
     /// The control endpoint cannot listen (its directory, or another supervisor on it).
     #[error(transparent)]
     Control(#[from] crate::supervisor::control::ControlError),
+    /// The recording (`--record`) cannot be started.
+    #[error(transparent)]
+    Record(#[from] crate::record::RecordError),
 }
 
 /// The tag of `robrl up` run prefixes.
@@ -304,6 +308,23 @@ fn end_orphans_of(out: &Path) -> Result<(), UpError> {
 /// output directory's lock ([`RunLock`]) is held for the whole run: a second `robrl up` on it
 /// is refused.
 pub fn up(config: &Config, fresh: bool, progress: &dyn PriorProgress) -> Result<UpReport, UpError> {
+    up_with(config, fresh, progress, &UpExtras::default())
+}
+
+/// What `robrl up` does beside the run itself (off by default).
+#[derive(Clone, Debug, Default)]
+pub struct UpExtras {
+    /// Record every wire stream into this MCAP file (`--record`, [`crate::record`]).
+    pub record: Option<PathBuf>,
+}
+
+/// [`up`] with `extras`.
+pub fn up_with(
+    config: &Config,
+    fresh: bool,
+    progress: &dyn PriorProgress,
+    extras: &UpExtras,
+) -> Result<UpReport, UpError> {
     let out = config.run.out.clone();
     crate::store::private::restrict_umask();
     let preparing = PreparingStop::install().map_err(UpError::Signals)?;
@@ -360,8 +381,20 @@ pub fn up(config: &Config, fresh: bool, progress: &dyn PriorProgress) -> Result<
     // No respawn hook: a respawned actor's own node creation cleans the dead nodes of the
     // run (`cleanup_dead_nodes_on_creation` in its iceoryx2 config), so the supervisor does
     // not open a node of its own in the way of every restart (it cost 100-600 ms each).
-    let supervisor = Supervisor::new(&config.supervisor, &config.actors.start, commands)
-        .with_observer(service.observer(config, replay));
+    let recorder = match &extras.record {
+        Some(path) => Some(spawn_recorder(
+            prefix.clone(),
+            path,
+            run_metadata(config, &toml),
+        )?),
+        None => None,
+    };
+    let supervisor = Supervisor::new(&config.supervisor, &config.actors.start, commands);
+    let observer = service.observer(config, replay);
+    let supervisor = match &recorder {
+        Some(recorder) => supervisor.with_observer(recorder.observer(observer)),
+        None => supervisor.with_observer(observer),
+    };
     let (inputs_tx, inputs_rx) = mpsc::unbounded_channel();
     let quit = Arc::new(AtomicBool::new(false));
     let monitor = spawn_monitor(prefix.clone(), inputs_tx, Arc::clone(&quit));
@@ -393,6 +426,18 @@ pub fn up(config: &Config, fresh: bool, progress: &dyn PriorProgress) -> Result<
     if monitor.join().is_err() {
         tracing::warn!("the monitor thread panicked");
     }
+    if let (Some(recorder), Some(path)) = (recorder, &extras.record) {
+        match recorder.stop() {
+            Ok(recorded) => tracing::info!(
+                path = %path.display(),
+                messages = recorded.messages.values().sum::<u64>(),
+                "recorded the run"
+            ),
+            Err(e) => {
+                tracing::error!(path = %path.display(), error = %e, "the recording stopped early")
+            }
+        }
+    }
     if let Err(e) = remove_run_files(&prefix) {
         tracing::warn!(error = %e, "could not remove this run's shared memory files");
     }
@@ -419,6 +464,21 @@ pub fn up(config: &Config, fresh: bool, progress: &dyn PriorProgress) -> Result<
         timing: read_timing(&out.join("timings.json")),
         journal,
     })
+}
+
+/// What a recording says of its run (the metadata record `robrl.run`): the checked config as
+/// TOML (what `robrl replay` rebuilds the learner and the planner from) and the wire version.
+fn run_metadata(config: &Config, toml: &str) -> std::collections::BTreeMap<String, String> {
+    [
+        ("config", toml.to_owned()),
+        ("wire_version", crate::wire::WIRE_VERSION.to_string()),
+        ("domain", config.run.domain.name().to_owned()),
+        ("seed", config.run.seed.to_string()),
+        ("robrl", env!("CARGO_PKG_VERSION").to_owned()),
+    ]
+    .into_iter()
+    .map(|(k, v)| (k.to_owned(), v))
+    .collect()
 }
 
 /// A stop signal (SIGTERM, SIGINT) that comes while `robrl up` prepares (the journal checks, the

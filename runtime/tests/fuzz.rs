@@ -85,6 +85,7 @@ fn valid_frames() -> &'static [Vec<u8>] {
                 missed_deadline: true,
                 belief_digest: 0x1234_5678,
                 handoff_ns: 140_000,
+                root: Vec::new(),
             }),
             encode(&StepOutcome {
                 run,

@@ -261,6 +261,7 @@ fn control_messages_round_trip<F: Fixture>() {
             missed_deadline: false,
             belief_digest: 0xdead_beef,
             handoff_ns: 0,
+            root: Vec::new(),
         };
         let outcome = StepOutcome {
             run: 11,
@@ -642,6 +643,7 @@ fn second_party<F: Fixture>(fx: &F) {
         missed_deadline: false,
         belief_digest: 0xdead_beef,
         handoff_ns: 0,
+        root: Vec::new(),
     })
     .expect("sends");
     me.send(&Status {

@@ -18,6 +18,6 @@ pub use belief::{Belief, BeliefError, BeliefSettings, Evidence, Particle, Update
 pub use image::{ImageError, LearnerImage, ParticleImage};
 pub use model::{BaModel, BaState, NetsRef, ParticleNets};
 pub use online::{LearnerCore, StepReport};
-pub use sets::{BeliefSets, BeliefView, SetModel, SetState, plan_on, tree_rng};
+pub use sets::{BeliefSets, BeliefView, SetModel, SetState, plan_on, plan_with_root, tree_rng};
 pub use store::{SetLayout, SetMemory, SetStore, SharedSets, StoreError};
 pub use variant::{NetSpec, Variant};

@@ -27,7 +27,7 @@ use rand_pcg::Pcg64Mcg;
 use super::model::{BaModel, ModelScratch, NetsRef};
 use crate::agent::StepContext;
 use crate::clock::Clock;
-use crate::planner::{Forest, PomcpConfig, SearchStats};
+use crate::planner::{Forest, Plan, PomcpConfig, SearchStats};
 use crate::seed::{Purpose, derive_seed, derive_subseed};
 
 /// A belief as particles over network sets, readable in place.
@@ -154,15 +154,28 @@ pub fn plan_on<D: FactoredPomdp + Sync, V: BeliefView + Sync>(
     config: &PomcpConfig,
     clock: &dyn Clock,
 ) -> (Action, SearchStats) {
-    let plan = forest.search(
+    let plan = plan_with_root(forest, model, view, ctx, config, clock);
+    (plan.action, plan.stats)
+}
+
+/// [`plan_on`] with the whole [`Plan`]: the root statistics (visits and mean value per action,
+/// merged over the trees) beside the action and the search statistics.
+pub fn plan_with_root<D: FactoredPomdp + Sync, V: BeliefView + Sync>(
+    forest: &mut Forest<FeatureVec>,
+    model: &BaModel<D>,
+    view: &V,
+    ctx: &StepContext,
+    config: &PomcpConfig,
+    clock: &dyn Clock,
+) -> Plan {
+    forest.search(
         &|_| SetModel::new(model, view),
         &|model: &SetModel<'_, D, V>, rng: &mut Pcg64Mcg| model.sample_root(rng),
         &|tree| tree_rng(ctx, tree),
         ctx.steps_left,
         config,
         clock,
-    );
-    (plan.action, plan.stats)
+    )
 }
 
 /// A belief as distinct network sets (each once, in first-use order) and, per particle, its set

@@ -38,6 +38,7 @@ impl Pair {
             missed_deadline: false,
             belief_digest: 0,
             handoff_ns: 0,
+            root: Vec::new(),
         })
     }
 

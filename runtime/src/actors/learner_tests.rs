@@ -46,6 +46,7 @@ fn action(run: u64, episode: u32, step: u32) -> Msg {
         missed_deadline: false,
         belief_digest: 0,
         handoff_ns: 0,
+        root: Vec::new(),
     })
 }
 

@@ -20,7 +20,7 @@ use std::time::Duration;
 
 use robrl_actors::agent::StepContext;
 use robrl_actors::learner::prior::PriorEnsemble;
-use robrl_actors::learner::{BaModel, NetSpec, Variant, plan_on};
+use robrl_actors::learner::{BaModel, NetSpec, Variant, plan_with_root};
 use robrl_actors::planner::{Forest, PomcpConfig, TreeSplit};
 use robrl_domains::{FactoredPomdp, FeatureVec};
 
@@ -31,6 +31,7 @@ use super::shell::{ActorCore, ActorError, Flow};
 use crate::transport::BeliefSample;
 use crate::transport::shared_sets::SlotMaps;
 use crate::wire::Actor;
+use crate::wire::messages::planner_to_controller::RootAction;
 use crate::wire::{ActionMsg, PlanRequest, Stream};
 
 /// The search stops this much before the step's deadline, so that one last simulation and
@@ -147,7 +148,7 @@ impl<D: FactoredPomdp + Sync, B: BeliefSample> PlannerActor<D, B> {
             steps_left: request.steps_left as usize,
         };
         let started = time.now();
-        let (action, stats) = plan_on(
+        let plan = plan_with_root(
             &mut self.forest,
             &self.model,
             &arena,
@@ -155,6 +156,7 @@ impl<D: FactoredPomdp + Sync, B: BeliefSample> PlannerActor<D, B> {
             &self.config,
             &MonotonicOf(time),
         );
+        let (action, stats) = (plan.action, plan.stats);
         let elapsed = time.now().saturating_sub(started);
         if let Err(error) = arena.still_current() {
             self.stale += 1;
@@ -183,6 +185,11 @@ impl<D: FactoredPomdp + Sync, B: BeliefSample> PlannerActor<D, B> {
             missed_deadline,
             belief_digest: header.digest,
             handoff_ns,
+            root: plan
+                .root
+                .iter()
+                .map(|&(visits, value)| RootAction { visits, value })
+                .collect(),
         };
         tracing::debug!(
             episode = msg.episode,

@@ -244,6 +244,7 @@ mod tests {
             missed_deadline: false,
             belief_digest: 0xdead_beef,
             handoff_ns: 0,
+            root: Vec::new(),
         };
         let bytes = encode(&action).expect("encodes");
         let err = decode::<PlanRequest>(&bytes).expect_err("rejected");

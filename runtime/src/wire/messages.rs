@@ -9,12 +9,13 @@
 /// Learner to planner: what to plan next. (The belief itself travels as an arena,
 /// [`crate::wire::arena`].)
 pub mod learner_to_planner {
+    use schemars::JsonSchema;
     use serde::{Deserialize, Serialize};
 
     use crate::wire::{Message, Stream};
 
     /// Plan the action of `step` of `episode`.
-    #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+    #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
     pub struct PlanRequest {
         /// Run id.
         pub run: u64,
@@ -37,6 +38,7 @@ pub mod learner_to_planner {
 /// Learner to the producers of a step's data (perception, the controller): "I still need step
 /// `(episode, step)`" (the liveness re-request, see [`crate::actors::rerequest`]).
 pub mod learner_to_producers {
+    use schemars::JsonSchema;
     use serde::{Deserialize, Serialize};
 
     use crate::wire::{Message, Stream};
@@ -44,7 +46,7 @@ pub mod learner_to_producers {
     /// The learner has waited too long for the action or the observation of `(episode, step)`:
     /// whoever saved its part of that step publishes it again (perception its observation, the
     /// controller its step outcome); a repeat is harmless, every consumer is idempotent by key.
-    #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+    #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
     pub struct StepRequest {
         /// Run id.
         pub run: u64,
@@ -61,12 +63,13 @@ pub mod learner_to_producers {
 
 /// Planner to controller (the learner listens too, to journal the action).
 pub mod planner_to_controller {
+    use schemars::JsonSchema;
     use serde::{Deserialize, Serialize};
 
     use crate::wire::{Message, Stream};
 
     /// The action chosen for `(episode, step)`.
-    #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+    #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
     pub struct ActionMsg {
         /// Run id.
         pub run: u64,
@@ -89,6 +92,18 @@ pub mod planner_to_controller {
         pub belief_digest: u32,
         /// Nanoseconds from the belief's send until the planner could plan on it.
         pub handoff_ns: u64,
+        /// The search's root statistics, per action of the domain (index = action): what the
+        /// choice was made from (recorded, shown by `robrl inspect`; nothing acts on it).
+        pub root: Vec<RootAction>,
+    }
+
+    /// One root action of a search: its visits and mean value, summed and merged over the trees.
+    #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+    pub struct RootAction {
+        /// Simulations that took the action at the root.
+        pub visits: u32,
+        /// Mean discounted return of those simulations.
+        pub value: f64,
     }
 
     impl Message for ActionMsg {
@@ -98,12 +113,13 @@ pub mod planner_to_controller {
 
 /// Controller to perception: the robot's side of a completed macro-action.
 pub mod controller_to_perception {
+    use schemars::JsonSchema;
     use serde::{Deserialize, Serialize};
 
     use crate::wire::{Message, Stream};
 
     /// The macro-action of `(episode, step)` completed.
-    #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+    #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
     pub struct StepOutcome {
         /// Run id.
         pub run: u64,
@@ -126,12 +142,13 @@ pub mod controller_to_perception {
 
 /// Perception to learner: the assembled observation of a step.
 pub mod perception_to_learner {
+    use schemars::JsonSchema;
     use serde::{Deserialize, Serialize};
 
     use crate::wire::{Message, Stream};
 
     /// Who assembled an observation.
-    #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+    #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
     pub enum ObservationSource {
         /// The simulated world read it off its own state, bypassing the cameras
         /// (`world.observations = "ground-truth"`, a test path).
@@ -142,7 +159,7 @@ pub mod perception_to_learner {
 
     /// The observation `o` of `(episode, step)`: the robot part from the step outcome and the
     /// latest perception state, with the step's reward and whether the episode ended.
-    #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+    #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
     pub struct Observation {
         /// Run id.
         pub run: u64,
@@ -167,13 +184,14 @@ pub mod perception_to_learner {
 
 /// Controller to world: one primitive motion command.
 pub mod controller_to_world {
+    use schemars::JsonSchema;
     use serde::{Deserialize, Serialize};
 
     use crate::wire::{Message, Stream};
 
     /// A primitive of a macro-action: its action index and whether it is the final step that
     /// arrives and acts (the hand-over, the delivery).
-    #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+    #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
     pub struct WirePrimitive {
         /// The domain's action index of the macro-action.
         pub action: u32,
@@ -182,7 +200,7 @@ pub mod controller_to_world {
     }
 
     /// Command `seq` (from 0) of the macro-action of `(episode, step)`.
-    #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+    #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
     pub struct WorldCommand {
         /// Run id.
         pub run: u64,
@@ -203,13 +221,14 @@ pub mod controller_to_world {
 
 /// World to controller: a primitive command was carried out.
 pub mod world_to_controller {
+    use schemars::JsonSchema;
     use serde::{Deserialize, Serialize};
 
     use crate::wire::{Message, Stream};
 
     /// Command `seq` of `(episode, step)` is done (or was refused: `refused` names why, and the
     /// world did not move).
-    #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+    #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
     pub struct WorldReply {
         /// Run id.
         pub run: u64,
@@ -240,6 +259,7 @@ pub mod world_to_controller {
 
 /// World to perception: what only a simulation knows of a step.
 pub mod world_to_perception {
+    use schemars::JsonSchema;
     use serde::{Deserialize, Serialize};
 
     use crate::wire::{Message, Stream};
@@ -247,7 +267,7 @@ pub mod world_to_perception {
     /// The simulated task's score of `(episode, step)` and where its camera frames end. A real
     /// robot's reward comes from its task score; in simulation the world supplies it, and the
     /// tool each human took (a simulated basket sensor: it resolves an ambiguous basket in OTD).
-    #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+    #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
     pub struct SimScore {
         /// Run id.
         pub run: u64,
@@ -274,12 +294,13 @@ pub mod world_to_perception {
 
 /// Every actor to the supervisor.
 pub mod actor_to_supervisor {
+    use schemars::JsonSchema;
     use serde::{Deserialize, Serialize};
 
     use crate::wire::{Actor, Message, Stream};
 
     /// "I am alive": sent periodically; a gap longer than the deadline means hung.
-    #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+    #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
     pub struct Heartbeat {
         /// Which actor.
         pub actor: Actor,
@@ -294,7 +315,7 @@ pub mod actor_to_supervisor {
     }
 
     /// A human-readable status line (for logs only: nothing parses `text`).
-    #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+    #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
     pub struct Status {
         /// Which actor.
         pub actor: Actor,
@@ -307,7 +328,7 @@ pub mod actor_to_supervisor {
     }
 
     /// The learner finished an episode.
-    #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+    #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
     pub struct EpisodeDone {
         /// Run id.
         pub run: u64,

@@ -273,16 +273,17 @@ impl Qos {
 /// |---|---|---|---|---|---|---|
 /// | control (plan_request, action, step_outcome, observation, world_command, world_reply, episode_done, sim_score) | 1 | 4 | 2 | 1 | 2 | 4 |
 /// | step_request | 1 | 4 | 2 | 1 | 2 | 6 |
-/// | heartbeat, status | 1 | 16 | 2 | 1 | 12 | 2 |
-/// | depth_frame, rgb_frame | 8 | 8 | 2 | 1 | 2 | 2 |
-/// | belief | 1 | 1 | 2 | 1 | 2 | 2 |
+/// | heartbeat, status | 1 | 16 | 2 | 1 | 12 | 3 |
+/// | depth_frame, rgb_frame | 8 | 8 | 2 | 1 | 2 | 3 |
+/// | belief | 1 | 1 | 2 | 1 | 2 | 3 |
 ///
 /// Frame streams keep a whole step's burst (at most 8 frames per camera) as history, so a
 /// restarted perception actor reads the step in progress from the same frames.
 ///
 /// The belief is the big one (megabytes per sample): one buffered sample and two borrowed (the
-/// planner keeps the current belief while the next lands), two subscribers (the planner and a
-/// respawned planner before cleanup): 8 samples per publisher.
+/// planner keeps the current belief while the next lands), three subscribers (the planner, a
+/// respawned planner before cleanup, and the recorder of `robrl up --record`, which also
+/// subscribes to the frames, heartbeats and status lines): 11 samples per publisher.
 pub const fn qos(stream: Stream) -> Qos {
     let base = Qos {
         history: 1,
@@ -310,18 +311,18 @@ pub const fn qos(stream: Stream) -> Qos {
         Stream::Heartbeat | Stream::Status => Qos {
             subscriber_buffer: 16,
             max_publishers: 12,
-            max_subscribers: 2,
+            max_subscribers: 3,
             ..base
         },
         Stream::DepthFrame | Stream::RgbFrame => Qos {
             history: 8,
             subscriber_buffer: 8,
-            max_subscribers: 2,
+            max_subscribers: 3,
             ..base
         },
         Stream::Belief => Qos {
             subscriber_buffer: 1,
-            max_subscribers: 2,
+            max_subscribers: 3,
             ..base
         },
     }

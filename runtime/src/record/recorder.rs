@@ -1,0 +1,324 @@
+//! The recorder: a subscriber of every wire stream that writes what it receives into a
+//! [`McapSink`], with the supervisor's events and per-step timings beside them.
+//!
+//! [`record`] is the loop over any [`Transport`] (tested in-process, with an injected wall
+//! clock); [`spawn_recorder`] runs it on a thread of the supervisor's process over iceoryx2 for
+//! `robrl up --record`. Guarantees of the loop:
+//! - it subscribes to every stream and only receives: no actor waits for it, and a sample it is
+//!   too slow for is dropped from its own buffer (the oldest first), never held against a
+//!   publisher;
+//! - every control message is written as it decoded, every frame as a `foxglove.RawImage`,
+//!   every belief arena that validates as a [`BeliefSummary`] (one that does not is logged and
+//!   skipped), every supervisor event as it was sent, each on its own channel;
+//! - an observation closes its step: the step's [`StepTiming`] is written (when its action was
+//!   seen) and the chunk is flushed to the file ([`McapSink::end_of_step`]);
+//! - after `quit` it drains what is pending once more, then finishes the file.
+
+use std::collections::BTreeMap;
+use std::io::{Seek, Write};
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc;
+use std::time::Duration;
+
+use serde::Serialize;
+
+use super::encode::{BeliefSummary, RawImage, StepTiming, SupervisorEvent};
+use super::sink::{McapSink, SinkError};
+use super::topics::Topic;
+use crate::supervisor::{Observer, Record};
+use crate::transport::iceoryx2::Iceoryx2Transport;
+use crate::transport::{BeliefSample, Transport, TransportError};
+use crate::wire::messages::actor_to_supervisor::{EpisodeDone, Heartbeat, Status};
+use crate::wire::{
+    ActionMsg, DepthFrame, Message, Observation, PlanRequest, RgbFrame, RunPrefix, SimScore,
+    StepOutcome, StepRequest, Stream, WorldCommand, WorldReply,
+};
+
+/// The longest the recorder waits before it looks at the quit flag and the events again.
+pub const POLL: Duration = Duration::from_millis(50);
+
+/// Why the recorder stopped.
+#[derive(Debug, thiserror::Error)]
+pub enum RecordError {
+    /// Writing the file failed.
+    #[error(transparent)]
+    Sink(#[from] SinkError),
+    /// The transport failed.
+    #[error("the recorder's transport: {0}")]
+    Transport(#[from] TransportError),
+}
+
+/// What a recording holds, per channel.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct Recorded {
+    /// Messages written per channel.
+    pub messages: BTreeMap<Topic, u64>,
+    /// Belief arenas that did not validate (skipped).
+    pub bad_beliefs: u64,
+}
+
+/// The recorder's memory of the current steps, for their timings.
+#[derive(Debug, Default)]
+struct Steps {
+    requested: BTreeMap<(u32, u32), u64>,
+    acted: BTreeMap<(u32, u32), (u64, ActionMsg)>,
+}
+
+impl Steps {
+    /// Forgets everything before `(episode, step)`.
+    fn forget_before(&mut self, key: (u32, u32)) {
+        self.requested = self.requested.split_off(&key);
+        self.acted = self.acted.split_off(&key);
+    }
+}
+
+struct Loop<'a, W: Write + Seek> {
+    sink: &'a mut McapSink<W>,
+    now_ns: &'a dyn Fn() -> u64,
+    recorded: Recorded,
+    steps: Steps,
+    error: Option<SinkError>,
+}
+
+impl<W: Write + Seek> Loop<'_, W> {
+    fn put<T: Serialize>(&mut self, topic: Topic, publish_ns: Option<u64>, message: &T) {
+        if self.error.is_some() {
+            return;
+        }
+        let now = (self.now_ns)();
+        match self
+            .sink
+            .write(topic, now, publish_ns.unwrap_or(now), message)
+        {
+            Ok(()) => *self.recorded.messages.entry(topic).or_insert(0) += 1,
+            Err(e) => self.error = Some(e),
+        }
+    }
+
+    fn checked(&mut self) -> Result<(), RecordError> {
+        match self.error.take() {
+            Some(e) => Err(e.into()),
+            None => Ok(()),
+        }
+    }
+
+    /// Receives and writes every pending message of `M`'s stream; returns them.
+    fn pass<M: Message + Serialize, T: Transport>(
+        &mut self,
+        t: &mut T,
+    ) -> Result<Vec<M>, RecordError> {
+        let mut got = Vec::new();
+        t.receive(|m: M| got.push(m))?;
+        for m in &got {
+            self.put(Topic::Stream(M::STREAM), None, m);
+        }
+        self.checked()?;
+        Ok(got)
+    }
+
+    fn drain<T: Transport>(&mut self, t: &mut T) -> Result<(), RecordError> {
+        for request in self.pass::<PlanRequest, T>(t)? {
+            let now = (self.now_ns)();
+            self.steps
+                .requested
+                .insert((request.episode, request.step), now);
+        }
+        for action in self.pass::<ActionMsg, T>(t)? {
+            let now = (self.now_ns)();
+            self.steps
+                .acted
+                .insert((action.episode, action.step), (now, action));
+        }
+        self.pass::<StepOutcome, T>(t)?;
+        self.pass::<WorldCommand, T>(t)?;
+        self.pass::<WorldReply, T>(t)?;
+        self.pass::<SimScore, T>(t)?;
+        self.pass::<StepRequest, T>(t)?;
+        self.pass::<Heartbeat, T>(t)?;
+        self.pass::<Status, T>(t)?;
+        self.pass::<EpisodeDone, T>(t)?;
+        let mut depth = Vec::new();
+        t.receive_frames(|f: &DepthFrame| depth.push(RawImage::of_depth(f)))?;
+        for image in &depth {
+            let capture = image.timestamp.ns();
+            self.put(Topic::Stream(Stream::DepthFrame), Some(capture), image);
+        }
+        let mut rgb = Vec::new();
+        t.receive_frames(|f: &RgbFrame| rgb.push(RawImage::of_rgb(f)))?;
+        for image in &rgb {
+            let capture = image.timestamp.ns();
+            self.put(Topic::Stream(Stream::RgbFrame), Some(capture), image);
+        }
+        if let Some(belief) = t.receive_belief()? {
+            match belief.view() {
+                Ok(view) => {
+                    let summary = BeliefSummary::of(&view);
+                    drop(belief);
+                    self.put(Topic::Stream(Stream::Belief), None, &summary);
+                }
+                Err(error) => {
+                    tracing::warn!(%error, "the recorder skipped a belief arena that does not validate");
+                    self.recorded.bad_beliefs += 1;
+                }
+            }
+        }
+        self.checked()?;
+        // Observations last: they close their steps.
+        for observation in self.pass::<Observation, T>(t)? {
+            self.close_step(&observation)?;
+        }
+        Ok(())
+    }
+
+    fn close_step(&mut self, observation: &Observation) -> Result<(), RecordError> {
+        let key = (observation.episode, observation.step);
+        let now = (self.now_ns)();
+        if let Some((acted, action)) = self.steps.acted.get(&key) {
+            let timing = StepTiming::of(
+                action,
+                self.steps.requested.get(&key).copied(),
+                Some(*acted),
+                now,
+            );
+            self.put(Topic::Timing, None, &timing);
+            self.checked()?;
+        }
+        self.steps.forget_before(key);
+        self.sink.end_of_step()?;
+        Ok(())
+    }
+
+    fn events(&mut self, events: &mpsc::Receiver<SupervisorEvent>) -> Result<(), RecordError> {
+        while let Ok(event) = events.try_recv() {
+            self.put(Topic::Supervisor, None, &event);
+        }
+        self.checked()
+    }
+}
+
+/// Records from `t` into `sink` until `quit` is set (then drains once more and returns what was
+/// written; the caller finishes the sink). `events` are the supervisor's; `now_ns` the wall
+/// clock in ns since the Unix epoch.
+pub fn record<T: Transport, W: Write + Seek>(
+    t: &mut T,
+    sink: &mut McapSink<W>,
+    events: &mpsc::Receiver<SupervisorEvent>,
+    quit: &AtomicBool,
+    now_ns: &dyn Fn() -> u64,
+) -> Result<Recorded, RecordError> {
+    for stream in Stream::ALL {
+        t.subscribe(stream)?;
+    }
+    let mut recorder = Loop {
+        sink,
+        now_ns,
+        recorded: Recorded::default(),
+        steps: Steps::default(),
+        error: None,
+    };
+    loop {
+        let stop = quit.load(Ordering::Relaxed);
+        t.wait(if stop { Duration::ZERO } else { POLL })?;
+        recorder.events(events)?;
+        recorder.drain(t)?;
+        if stop {
+            return Ok(recorder.recorded);
+        }
+    }
+}
+
+/// The wall clock in ns since the Unix epoch.
+pub fn wall_ns() -> u64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_nanos() as u64)
+}
+
+/// A running recorder of `robrl up --record`.
+pub struct RecorderThread {
+    handle: std::thread::JoinHandle<Result<Recorded, RecordError>>,
+    events: mpsc::Sender<SupervisorEvent>,
+    quit: Arc<AtomicBool>,
+    path: PathBuf,
+}
+
+impl RecorderThread {
+    /// An observer that passes every record to `inner` and a copy to the recorder.
+    pub fn observer<O: Observer>(&self, inner: O) -> Tee<O> {
+        Tee {
+            inner,
+            events: self.events.clone(),
+        }
+    }
+
+    /// Stops the recorder, lets it drain and finish the file; returns what it wrote.
+    pub fn stop(self) -> Result<Recorded, RecordError> {
+        self.quit.store(true, Ordering::Relaxed);
+        drop(self.events);
+        match self.handle.join() {
+            Ok(result) => result,
+            Err(_) => {
+                tracing::error!(path = %self.path.display(), "the recorder thread panicked");
+                Ok(Recorded::default())
+            }
+        }
+    }
+}
+
+/// Creates the recording at `path` (failing at once if it cannot be), writes `metadata` as the
+/// record `robrl.run`, and records the run `prefix` on a thread of its own over an iceoryx2
+/// endpoint named `recorder`, until [`RecorderThread::stop`].
+pub fn spawn_recorder(
+    prefix: RunPrefix,
+    path: &Path,
+    metadata: BTreeMap<String, String>,
+) -> Result<RecorderThread, RecordError> {
+    let mut sink = McapSink::create(path)?;
+    sink.metadata(super::read::RUN_METADATA, metadata)?;
+    sink.end_of_step()?;
+    let (events, events_rx) = mpsc::channel();
+    let quit = Arc::new(AtomicBool::new(false));
+    let flag = Arc::clone(&quit);
+    let handle = std::thread::Builder::new()
+        .name("recorder".into())
+        .spawn(move || {
+            let recorded = Iceoryx2Transport::open(&prefix, "recorder")
+                .map_err(RecordError::from)
+                .and_then(|mut t| record(&mut t, &mut sink, &events_rx, &flag, &wall_ns));
+            // The file is finished whatever stopped the loop: what was written stays readable.
+            let finished = sink.finish();
+            let recorded = recorded?;
+            finished?;
+            Ok(recorded)
+        })
+        .map_err(|e| RecordError::Sink(SinkError::Mcap(mcap::McapError::Io(e))))?;
+    Ok(RecorderThread {
+        handle,
+        events,
+        quit,
+        path: path.to_path_buf(),
+    })
+}
+
+/// An [`Observer`] that also sends every record to the recorder.
+pub struct Tee<O> {
+    inner: O,
+    events: mpsc::Sender<SupervisorEvent>,
+}
+
+impl<O: Observer> Observer for Tee<O> {
+    fn record(&mut self, at: Duration, record: &Record) {
+        self.inner.record(at, record);
+        let _ = self.events.send(SupervisorEvent::of(at, record));
+    }
+
+    fn input(&mut self, at: Duration, input: &crate::supervisor::Input) {
+        self.inner.input(at, input);
+    }
+}
+
+#[cfg(test)]
+#[path = "recorder_tests.rs"]
+mod tests;

@@ -1,0 +1,143 @@
+//! The MCAP writer of a recording: every [`Topic`]'s schema and channel written up front, JSON
+//! messages, and a chunk closed and flushed at the end of each step.
+//!
+//! Guarantees: channel ids are the [`Topic::all`] order from 1; [`McapSink::end_of_step`]
+//! finishes the open chunk and flushes it to the file, so a recording killed mid-run reads back
+//! up to its last finished chunk; [`McapSink::finish`] writes the summary (statistics, chunk and
+//! message indexes) that seeking readers use. Every failure is a [`SinkError`] naming the file.
+
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::io::{BufWriter, Seek, Write};
+use std::path::{Path, PathBuf};
+
+use serde::Serialize;
+
+use super::topics::{MESSAGE_ENCODING, PROFILE, SCHEMA_ENCODING, Topic};
+
+/// Largest chunk before the writer starts another one within a step (uncompressed bytes).
+pub const CHUNK_BYTES: u64 = 8 << 20;
+
+/// A failure to write the recording.
+#[derive(Debug, thiserror::Error)]
+pub enum SinkError {
+    /// The file could not be created.
+    #[error("creating the recording {}: {source}", path.display())]
+    Create {
+        /// The file.
+        path: PathBuf,
+        /// The cause.
+        #[source]
+        source: std::io::Error,
+    },
+    /// The MCAP writer failed (an I/O error underneath, mostly).
+    #[error("writing the recording: {0}")]
+    Mcap(#[from] mcap::McapError),
+    /// A message could not be serialized (a bug: every recorded type serializes).
+    #[error("serializing a message of {topic}: {source}")]
+    Json {
+        /// The channel.
+        topic: String,
+        /// The cause.
+        #[source]
+        source: serde_json::Error,
+    },
+}
+
+/// An MCAP file being written.
+pub struct McapSink<W: Write + Seek> {
+    writer: mcap::Writer<W>,
+    channels: BTreeMap<Topic, u16>,
+    sequence: u32,
+    buffer: Vec<u8>,
+}
+
+impl McapSink<BufWriter<File>> {
+    /// Creates (or truncates) the recording at `path`.
+    pub fn create(path: &Path) -> Result<Self, SinkError> {
+        let file = File::create(path).map_err(|source| SinkError::Create {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        Self::new(BufWriter::with_capacity(1 << 20, file))
+    }
+}
+
+impl<W: Write + Seek> McapSink<W> {
+    /// A recording written to `w`, its schemas and channels first.
+    pub fn new(w: W) -> Result<Self, SinkError> {
+        let options = mcap::WriteOptions::new()
+            .compression(None)
+            .profile(PROFILE)
+            .chunk_size(Some(CHUNK_BYTES));
+        let mut writer = options.create(w)?;
+        let mut channels = BTreeMap::new();
+        for topic in Topic::all() {
+            let schema = serde_json::to_vec(&topic.schema()).map_err(|source| SinkError::Json {
+                topic: topic.name(),
+                source,
+            })?;
+            let schema_id = writer.add_schema(topic.schema_name(), SCHEMA_ENCODING, &schema)?;
+            let id =
+                writer.add_channel(schema_id, &topic.name(), MESSAGE_ENCODING, &BTreeMap::new())?;
+            channels.insert(topic, id);
+        }
+        Ok(Self {
+            writer,
+            channels,
+            sequence: 0,
+            buffer: Vec::with_capacity(1 << 16),
+        })
+    }
+
+    /// Writes a metadata record `name` (written at once, outside any chunk).
+    pub fn metadata(
+        &mut self,
+        name: &str,
+        entries: BTreeMap<String, String>,
+    ) -> Result<(), SinkError> {
+        self.writer.write_metadata(&mcap::records::Metadata {
+            name: name.to_owned(),
+            metadata: entries,
+        })?;
+        Ok(())
+    }
+
+    /// Writes `message` as JSON on `topic`, received at `log_ns`, published at `publish_ns`.
+    pub fn write<T: Serialize>(
+        &mut self,
+        topic: Topic,
+        log_ns: u64,
+        publish_ns: u64,
+        message: &T,
+    ) -> Result<(), SinkError> {
+        self.buffer.clear();
+        serde_json::to_writer(&mut self.buffer, message).map_err(|source| SinkError::Json {
+            topic: topic.name(),
+            source,
+        })?;
+        let header = mcap::records::MessageHeader {
+            channel_id: self.channels[&topic],
+            sequence: self.sequence,
+            log_time: log_ns,
+            publish_time: publish_ns,
+        };
+        self.sequence = self.sequence.wrapping_add(1);
+        self.writer.write_to_known_channel(&header, &self.buffer)?;
+        Ok(())
+    }
+
+    /// Closes the open chunk and flushes the file.
+    pub fn end_of_step(&mut self) -> Result<(), SinkError> {
+        self.writer.flush()?;
+        Ok(())
+    }
+
+    /// Writes the summary and the footer and flushes; the recording is complete.
+    pub fn finish(mut self) -> Result<W, SinkError> {
+        self.writer.finish()?;
+        let mut w = self.writer.into_inner();
+        w.flush().map_err(mcap::McapError::from)?;
+        Ok(w)
+    }
+}

@@ -1,0 +1,136 @@
+//! `robrl up --record`: a real run recorded over iceoryx2, read back with the `mcap` crate's
+//! reader ([`Recording`]); the returns equal the unrecorded run's; a recorder killed mid-run
+//! leaves a file that reads up to its last complete chunk; a bad path is one line.
+
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+use robrl_runtime::record::Recording;
+use robrl_runtime::record::Topic;
+use robrl_runtime::wire::{ActionMsg, EpisodeDone, Observation, Stream};
+
+mod support;
+use support::{RUN_LIMIT, SmallRun, assert_success, finish, journal_records, returns, robrl};
+
+fn config(dir: &Path, name: &str, episodes: u64) -> (PathBuf, PathBuf) {
+    let out = dir.join(name);
+    let path = dir.join(format!("{name}.toml"));
+    SmallRun {
+        domain: "otd",
+        truth: "0,2,1",
+        episodes,
+        sims: 200,
+        seed: 3,
+        out: Some(&out),
+        cache: &dir.join("priors"),
+        extra: "",
+    }
+    .write(&path);
+    (path, out)
+}
+
+fn spawn_up(config: &Path, extra: &[&str]) -> std::process::Child {
+    robrl()
+        .args(["up", "--quiet", "--config"])
+        .arg(config)
+        .args(extra)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("robrl up starts")
+}
+
+#[test]
+fn a_recorded_run_reads_back_whole_and_returns_what_the_unrecorded_run_does() {
+    let dir = tempfile::tempdir().unwrap();
+    let (plain, plain_out) = config(dir.path(), "plain", 2);
+    let output = finish(spawn_up(&plain, &[]));
+    assert_success(&output, "robrl up");
+    let (recorded, recorded_out) = config(dir.path(), "recorded", 2);
+    let file = dir.path().join("run.mcap");
+    let output = finish(spawn_up(&recorded, &["--record", file.to_str().unwrap()]));
+    assert_success(&output, "robrl up --record");
+    let want = returns(&plain_out.join("results.json"));
+    assert_eq!(returns(&recorded_out.join("results.json")), want);
+
+    let recording = Recording::open(&file).expect("the recording reads");
+    assert_eq!(recording.damage, None, "a finished recording is whole");
+    assert_eq!(recording.channels.len(), Topic::all().count());
+    for channel in recording.channels.values() {
+        assert!(!channel.schema.is_empty(), "{} has a schema", channel.topic);
+    }
+    let config = &recording.run_metadata().expect("robrl.run")["config"];
+    assert!(config.contains("seed = 3"), "{config}");
+    let done: Vec<(u64, EpisodeDone)> = recording
+        .decode(Topic::Stream(Stream::EpisodeDone))
+        .unwrap();
+    let got: Vec<f64> = done.iter().map(|(_, d)| d.ret).collect();
+    assert_eq!(got, want, "the recorded episode returns");
+    let steps: u32 = done.iter().map(|(_, d)| d.steps).sum();
+    let actions: Vec<(u64, ActionMsg)> = recording.decode(Topic::Stream(Stream::Action)).unwrap();
+    let mut keys: Vec<(u32, u32)> = actions.iter().map(|(_, a)| (a.episode, a.step)).collect();
+    keys.dedup();
+    assert_eq!(keys.len(), steps as usize, "one action per step");
+    assert!(
+        actions.iter().all(|(_, a)| !a.root.is_empty()),
+        "root statistics"
+    );
+    let observations: Vec<(u64, Observation)> = recording
+        .decode(Topic::Stream(Stream::Observation))
+        .unwrap();
+    assert!(observations.len() >= steps as usize);
+    let counts = recording.counts();
+    for topic in [
+        Topic::Stream(Stream::DepthFrame),
+        Topic::Stream(Stream::RgbFrame),
+        Topic::Stream(Stream::Belief),
+        Topic::Stream(Stream::Heartbeat),
+        Topic::Supervisor,
+        Topic::Timing,
+    ] {
+        let id = recording.channel_of(&topic.name()).unwrap();
+        assert!(counts[&id] > 0, "{topic:?} has messages");
+    }
+}
+
+#[test]
+fn a_recorder_killed_mid_run_leaves_a_file_that_reads_to_its_last_chunk() {
+    let dir = tempfile::tempdir().unwrap();
+    let (path, out) = config(dir.path(), "killed", 3);
+    let file = dir.path().join("killed.mcap");
+    let mut child = spawn_up(&path, &["--record", file.to_str().unwrap()]);
+    let started = Instant::now();
+    while journal_records(&out) < 6 && started.elapsed() < RUN_LIMIT {
+        assert!(child.try_wait().unwrap().is_none(), "the run ended early");
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    child.kill().expect("SIGKILL robrl up");
+    let _ = child.wait();
+    let recording = Recording::open(&file).expect("a killed recording still reads");
+    assert!(recording.damage.is_some(), "it has no footer");
+    let observations: Vec<(u64, Observation)> = recording
+        .decode(Topic::Stream(Stream::Observation))
+        .expect("every message that reads decodes");
+    assert!(
+        !observations.is_empty(),
+        "the steps before the kill are there"
+    );
+    assert!(recording.run_metadata().is_some());
+}
+
+#[test]
+fn a_recording_that_cannot_be_created_is_one_line_and_no_run() {
+    let dir = tempfile::tempdir().unwrap();
+    let (path, out) = config(dir.path(), "nowhere", 1);
+    let output = finish(spawn_up(&path, &["--record", "/nonexistent/dir/run.mcap"]));
+    assert!(!output.status.success());
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    let errors: Vec<&str> = stderr.lines().filter(|l| l.contains("error")).collect();
+    assert!(
+        errors
+            .iter()
+            .any(|l| l.contains("creating the recording /nonexistent/dir/run.mcap")),
+        "{stderr}"
+    );
+    assert!(!out.join("results.json").exists());
+}
