@@ -511,6 +511,6 @@ mod tests {
             assert!(q.subscriber_buffer >= q.history, "{s}");
             assert!(q.max_publishers >= 2 && q.max_subscribers >= 2, "{s}");
         }
-        assert_eq!(qos(Stream::Belief).preallocated_samples(), 8);
+        assert_eq!(qos(Stream::Belief).preallocated_samples(), 11);
     }
 }
