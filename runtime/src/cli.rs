@@ -60,6 +60,22 @@ pub enum Command {
     /// Stops a running `robrl up` cleanly, as SIGTERM does (the journal is kept: the same
     /// `robrl up` again resumes), and waits until it has stopped.
     Stop(StopArgs),
+    /// Summarises a recording of `robrl up --record` (channels, counts, episodes, restarts,
+    /// deadline misses), shows one step in full, or plots the run.
+    Inspect(InspectArgs),
+}
+
+/// Arguments of `robrl inspect`.
+#[derive(Debug, Args, Clone)]
+pub struct InspectArgs {
+    /// The recording (MCAP).
+    pub file: PathBuf,
+    /// Show one step: EPISODE:STEP, both from 0 (as on the wire).
+    #[arg(long, value_name = "E:S", value_parser = crate::inspect::parse_step)]
+    pub step: Option<crate::inspect::StepKey>,
+    /// Also draw the run (returns, planning time, belief concentration) into this PNG.
+    #[arg(long, value_name = "OUT.png")]
+    pub plot: Option<PathBuf>,
 }
 
 /// The config of `robrl up` and `robrl check`: a file (or the embedded default) and the flags

@@ -17,6 +17,7 @@
 //! | [`params`] | the parameter sets the CLI and the config share, each with its `check()` |
 //! | [`experiment`] | in-process experiments (`robrl run`) and their output directory |
 //! | [`plot`], [`report`], [`results`] | learning-curve plots, tables, the results file |
+//! | [`inspect`] | `robrl inspect`: a recording summarised, one step in full, the run plotted |
 //! | [`record`] | recordings of a run (MCAP): the recorder of `robrl up --record` and their reader |
 //! | [`rundir`] | the runtime directory: control sockets and the iceoryx2 root of live runs |
 //! | [`service_cli`] | `robrl status` and `robrl stop`, clients of a running `robrl up` |
@@ -34,6 +35,7 @@ pub mod config;
 pub mod domain;
 pub mod error_line;
 pub mod experiment;
+pub mod inspect;
 pub mod logging;
 pub mod names;
 pub mod optimum;

@@ -363,6 +363,31 @@ impl robrl_runtime::up::PriorProgress for UpBars {
 
 /// `robrl up`; its exit status: 0 completed, 143/130 stopped by SIGTERM/SIGINT, 1 escalated,
 /// 65 damaged stored data, 74 a full or unwritable store (see `UpReport::exit_code`).
+/// `robrl inspect`: the summary (or one step) on stdout, the plot if asked.
+fn inspect(args: &robrl_runtime::cli::InspectArgs) -> anyhow::Result<()> {
+    use robrl_runtime::inspect::{RecordedRun, step, summary};
+    let recording = robrl_runtime::record::Recording::open(&args.file)?;
+    let run = RecordedRun::of(&recording)?;
+    match args.step {
+        Some(key) => match step(&run, key) {
+            Some(text) => say(&text),
+            None => anyhow::bail!(
+                "{}: nothing of episode {} step {} is recorded",
+                args.file.display(),
+                key.0,
+                key.1
+            ),
+        },
+        None => say(&summary(&recording, &run)),
+    }
+    if let Some(path) = &args.plot {
+        let title = format!("robrl run {}", args.file.display());
+        robrl_runtime::record::plot::plot_run(&run, &title, path)?;
+        say(&format!("plot: {}\n", path.display()));
+    }
+    Ok(())
+}
+
 fn up(args: &UpArgs) -> anyhow::Result<u8> {
     let config = args.config.load().map_err(config_error)?;
     let _process = tracing::info_span!(
@@ -606,6 +631,7 @@ fn main() -> ExitCode {
         Command::Chaos(args) => return robrl_runtime::chaos::command(args),
         Command::Status(args) => service_cli(robrl_runtime::service_cli::status(args)),
         Command::Stop(args) => service_cli(robrl_runtime::service_cli::stop(args)),
+        Command::Inspect(args) => inspect(args),
     };
     match outcome {
         Ok(()) => ExitCode::SUCCESS,

@@ -8,6 +8,7 @@
 //! | [`encode`] | the pure conversions of wire samples into the recorded messages (images, belief summaries, timings) |
 //! | [`sink`] | the MCAP writer: schemas and channels up front, one chunk per step |
 //! | [`recorder`] | the recorder loop over any transport, and its thread in the supervisor process |
+//! | [`plot`] | the PNG of a recorded run (returns, planning time, belief concentration) |
 //! | [`read`] | a recording read back, damaged files included |
 //!
 //! Guarantees:
@@ -25,6 +26,7 @@
 //!   [`read::Recording`]) up to the last complete chunk.
 
 pub mod encode;
+pub mod plot;
 pub mod read;
 pub mod recorder;
 pub mod sink;

@@ -1,0 +1,171 @@
+//! The plot of a recorded run (`robrl inspect FILE.mcap --plot out.png`): three panels, the
+//! return of every finished episode, the planning time of every step, and the belief's
+//! concentration on every state feature over the steps (the largest share of particles that
+//! agree on the feature's value: 1 where the belief is certain).
+//!
+//! Guarantees: the PNG is a pure function of the [`RecordedRun`]; text uses the fonts embedded
+//! in the binary ([`crate::plot::register_fonts`]); a run with nothing to plot is an error, not
+//! an empty picture.
+
+use std::path::Path;
+
+use plotters::prelude::*;
+
+use crate::inspect::RecordedRun;
+use crate::plot::{PlotError, register_fonts};
+
+/// Size of the PNG in pixels.
+pub const SIZE: (u32, u32) = (1200, 1350);
+
+const PALETTE: [RGBColor; 8] = [
+    RGBColor(31, 119, 180),
+    RGBColor(255, 127, 14),
+    RGBColor(44, 160, 44),
+    RGBColor(214, 39, 40),
+    RGBColor(148, 103, 189),
+    RGBColor(140, 86, 75),
+    RGBColor(227, 119, 194),
+    RGBColor(127, 127, 127),
+];
+
+/// Why a run could not be plotted.
+#[derive(Debug, thiserror::Error)]
+pub enum RunPlotError {
+    /// The recording has no step to plot.
+    #[error("the recording has no step to plot")]
+    Empty,
+    /// Drawing or writing failed.
+    #[error(transparent)]
+    Plot(#[from] PlotError),
+}
+
+fn range(values: impl Iterator<Item = f64>) -> (f64, f64) {
+    let (lo, hi) = values
+        .filter(|v| v.is_finite())
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
+            (lo.min(v), hi.max(v))
+        });
+    if !lo.is_finite() {
+        return (0.0, 1.0);
+    }
+    let pad = ((hi - lo) * 0.08).max(1e-3);
+    (lo - pad, hi + pad)
+}
+
+/// Draws `run` into the PNG at `path`.
+pub fn plot_run(run: &RecordedRun, title: &str, path: &Path) -> Result<(), RunPlotError> {
+    if run.actions.is_empty() && run.episodes.is_empty() && run.beliefs.is_empty() {
+        return Err(RunPlotError::Empty);
+    }
+    register_fonts()?;
+    draw(run, title, path).map_err(|source| {
+        RunPlotError::Plot(PlotError::Draw {
+            path: path.to_path_buf(),
+            source,
+        })
+    })
+}
+
+fn draw(run: &RecordedRun, title: &str, path: &Path) -> Result<(), crate::plot::DrawError> {
+    let root = BitMapBackend::new(path, SIZE).into_drawing_area();
+    root.fill(&WHITE)?;
+    let root = root.titled(title, ("sans-serif", 28))?;
+    let panels = root.split_evenly((3, 1));
+
+    // Returns per episode.
+    let returns: Vec<(f64, f64)> = run
+        .episodes
+        .iter()
+        .map(|e| (f64::from(e.episode) + 1.0, e.ret))
+        .collect();
+    let (y0, y1) = range(returns.iter().map(|p| p.1));
+    let x1 = returns.len().max(1) as f64 + 0.5;
+    let mut chart = ChartBuilder::on(&panels[0])
+        .margin(14)
+        .x_label_area_size(40)
+        .y_label_area_size(70)
+        .build_cartesian_2d(0.5..x1, y0..y1)?;
+    chart
+        .configure_mesh()
+        .x_desc("episode")
+        .y_desc("discounted return")
+        .label_style(("sans-serif", 15))
+        .axis_desc_style(("sans-serif", 17))
+        .draw()?;
+    chart.draw_series(LineSeries::new(returns.clone(), PALETTE[0].stroke_width(2)))?;
+    chart.draw_series(
+        returns
+            .iter()
+            .map(|&p| Circle::new(p, 5, PALETTE[0].filled())),
+    )?;
+
+    // Planning time per step (steps numbered over the whole run).
+    let planning: Vec<(f64, f64)> = run
+        .actions
+        .values()
+        .enumerate()
+        .map(|(i, a)| (i as f64 + 1.0, a.planning_us as f64 / 1e3))
+        .collect();
+    let (_, p1) = range(planning.iter().map(|p| p.1));
+    let n = planning.len().max(1) as f64;
+    let mut chart = ChartBuilder::on(&panels[1])
+        .margin(14)
+        .x_label_area_size(40)
+        .y_label_area_size(70)
+        .build_cartesian_2d(0.0..n + 1.0, 0.0..p1.max(1.0))?;
+    chart
+        .configure_mesh()
+        .x_desc("step of the run")
+        .y_desc("planning (ms)")
+        .label_style(("sans-serif", 15))
+        .axis_desc_style(("sans-serif", 17))
+        .draw()?;
+    chart.draw_series(LineSeries::new(planning, PALETTE[1].stroke_width(2)))?;
+
+    // Belief concentration per state feature.
+    let features = run
+        .beliefs
+        .values()
+        .map(|b| b.concentration.len())
+        .max()
+        .unwrap_or(0);
+    let m = run.beliefs.len().max(1) as f64;
+    let mut chart = ChartBuilder::on(&panels[2])
+        .margin(14)
+        .x_label_area_size(40)
+        .y_label_area_size(70)
+        .build_cartesian_2d(0.0..m + 1.0, 0.0..1.05)?;
+    chart
+        .configure_mesh()
+        .x_desc("belief update of the run")
+        .y_desc("concentration (largest share)")
+        .label_style(("sans-serif", 15))
+        .axis_desc_style(("sans-serif", 17))
+        .draw()?;
+    for f in 0..features {
+        let colour = PALETTE[f % PALETTE.len()];
+        let points: Vec<(f64, f64)> = run
+            .beliefs
+            .values()
+            .enumerate()
+            .filter_map(|(i, b)| b.concentration.get(f).map(|&c| (i as f64 + 1.0, c)))
+            .collect();
+        chart
+            .draw_series(LineSeries::new(points, colour.stroke_width(2)))?
+            .label(format!("state feature {f}"))
+            .legend(move |(x, y)| {
+                PathElement::new(vec![(x, y), (x + 18, y)], colour.stroke_width(3))
+            });
+    }
+    if features > 0 {
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .label_font(("sans-serif", 14))
+            .position(SeriesLabelPosition::LowerRight)
+            .draw()?;
+    }
+    root.present()?;
+    Ok(())
+}
