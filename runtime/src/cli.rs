@@ -63,6 +63,16 @@ pub enum Command {
     /// Summarises a recording of `robrl up --record` (channels, counts, episodes, restarts,
     /// deadline misses), shows one step in full, or plots the run.
     Inspect(InspectArgs),
+    /// Feeds a recording's observations to a fresh learner and planner and checks that every
+    /// action and each episode's final belief digest equal the recording's.
+    Replay(ReplayArgs),
+}
+
+/// Arguments of `robrl replay`.
+#[derive(Debug, Args, Clone)]
+pub struct ReplayArgs {
+    /// The recording (MCAP) of `robrl up --record`.
+    pub file: PathBuf,
 }
 
 /// Arguments of `robrl inspect`.

@@ -19,6 +19,7 @@
 //! | [`plot`], [`report`], [`results`] | learning-curve plots, tables, the results file |
 //! | [`inspect`] | `robrl inspect`: a recording summarised, one step in full, the run plotted |
 //! | [`record`] | recordings of a run (MCAP): the recorder of `robrl up --record` and their reader |
+//! | [`replay`] | `robrl replay`: a recording's observations fed to a fresh learner and planner, every action checked |
 //! | [`rundir`] | the runtime directory: control sockets and the iceoryx2 root of live runs |
 //! | [`service_cli`] | `robrl status` and `robrl stop`, clients of a running `robrl up` |
 //! | [`store`] | everything on disk: atomic writes, the journal, state files, cached priors |
@@ -42,6 +43,7 @@ pub mod optimum;
 pub mod params;
 pub mod plot;
 pub mod record;
+pub mod replay;
 pub mod report;
 pub mod results;
 pub mod resume;

@@ -388,6 +388,35 @@ fn inspect(args: &robrl_runtime::cli::InspectArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// `robrl replay`: `Ok(false)` when the replay diverged (named on stdout).
+fn replay(args: &robrl_runtime::cli::ReplayArgs) -> anyhow::Result<bool> {
+    let recording = robrl_runtime::record::Recording::open(&args.file)?;
+    if let Some(damage) = &recording.damage {
+        say(&format!("warning: {}: {damage}\n", args.file.display()));
+    }
+    let report = robrl_runtime::replay::replay(&recording)?;
+    match &report.divergence {
+        Some(d) => {
+            say(&format!(
+                "diverged at episode {} step {}: {} ({} step(s) equal before it)\n",
+                d.at.0, d.at.1, d.what, report.steps
+            ));
+            Ok(false)
+        }
+        None => {
+            say(&format!(
+                "replayed {} step(s): every action equals the recording's; {} episode digest(s) equal{}\n",
+                report.steps,
+                report.episodes,
+                report
+                    .digest
+                    .map_or(String::new(), |d| format!(", the last {d:016x}"))
+            ));
+            Ok(true)
+        }
+    }
+}
+
 fn up(args: &UpArgs) -> anyhow::Result<u8> {
     let config = args.config.load().map_err(config_error)?;
     let _process = tracing::info_span!(
@@ -632,6 +661,11 @@ fn main() -> ExitCode {
         Command::Status(args) => service_cli(robrl_runtime::service_cli::status(args)),
         Command::Stop(args) => service_cli(robrl_runtime::service_cli::stop(args)),
         Command::Inspect(args) => inspect(args),
+        Command::Replay(args) => match replay(args) {
+            Ok(true) => Ok(()),
+            Ok(false) => return ExitCode::from(1),
+            Err(e) => Err(e),
+        },
     };
     match outcome {
         Ok(()) => ExitCode::SUCCESS,

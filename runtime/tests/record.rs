@@ -91,6 +91,62 @@ fn a_recorded_run_reads_back_whole_and_returns_what_the_unrecorded_run_does() {
         let id = recording.channel_of(&topic.name()).unwrap();
         assert!(counts[&id] > 0, "{topic:?} has messages");
     }
+
+    // `robrl replay`: the recording replays identically; a tampered action is named.
+    let output = robrl().arg("replay").arg(&file).output().unwrap();
+    assert_success(&output, "robrl replay");
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    assert!(
+        stdout.contains("every action equals the recording's; 2 episode digest(s) equal"),
+        "{stdout}"
+    );
+    let bytes = std::fs::read(&file).unwrap();
+    let first = actions[0].1.action;
+    let needle = format!("\"action\":{first},\"simulations\"");
+    let at = bytes
+        .windows(needle.len())
+        .position(|w| w == needle.as_bytes())
+        .expect("the first action's JSON");
+    let mut tampered = bytes.clone();
+    tampered[at + 9] = b'0' + ((first + 1) % 4) as u8;
+    let bad = dir.path().join("tampered.mcap");
+    std::fs::write(&bad, tampered).unwrap();
+    let output = robrl().arg("replay").arg(&bad).output().unwrap();
+    assert_eq!(output.status.code(), Some(1));
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    assert!(
+        stdout.contains(&format!(
+            "diverged at episode 0 step 0: action {} recorded",
+            (first + 1) % 4
+        )),
+        "{stdout}"
+    );
+    // `robrl inspect` reads it and says what is in it.
+    let output = robrl().arg("inspect").arg(&file).output().unwrap();
+    assert_success(&output, "robrl inspect");
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    assert!(stdout.contains("episodes: 2"), "{stdout}");
+    assert!(
+        stdout.contains("/robrl/depth_frame    foxglove.RawImage"),
+        "{stdout}"
+    );
+}
+
+#[test]
+fn a_truncated_recording_is_one_line_for_inspect_and_replay() {
+    let dir = tempfile::tempdir().unwrap();
+    let junk = dir.path().join("junk.mcap");
+    std::fs::write(&junk, b"\x89MCAP0\r\n\x01garbage").unwrap();
+    for command in ["inspect", "replay"] {
+        let output = robrl().arg(command).arg(&junk).output().unwrap();
+        assert!(!output.status.success(), "{command}");
+        let stderr = String::from_utf8_lossy(&output.stderr);
+        assert_eq!(stderr.lines().count(), 1, "{command}: {stderr}");
+        assert!(
+            stderr.contains("not an MCAP recording"),
+            "{command}: {stderr}"
+        );
+    }
 }
 
 #[test]
