@@ -127,14 +127,11 @@ pub fn summary(recording: &Recording, run: &RecordedRun) -> String {
         recording.path.display(),
         recording.messages.len()
     );
-    match &recording.damage {
-        Some(damage) => {
-            let _ = writeln!(
-                out,
-                "damaged: {damage} (read up to its last complete chunk)"
-            );
-        }
-        None => {}
+    if let Some(damage) = &recording.damage {
+        let _ = writeln!(
+            out,
+            "damaged: {damage} (read up to its last complete chunk)"
+        );
     }
     let counts = recording.counts();
     let width = recording

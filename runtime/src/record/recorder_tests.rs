@@ -72,7 +72,7 @@ fn two_steps(rx: &mut InprocTransport, sink: &mut McapSink<Cursor<Vec<u8>>>) -> 
             episode: 0,
             step,
             nets_per_set: 1,
-            nets: &[&net],
+            sets: crate::wire::ArenaSets::Inline(&[&net]),
             particle_sets: &[0, 0],
             state_len: 2,
             states: &states,
