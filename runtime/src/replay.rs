@@ -120,10 +120,13 @@ fn replay_on<D: FactoredPomdp + Sync>(
         attempts_per_particle: config.learner.attempts_per_particle,
         ..BeliefSettings::default()
     };
+    // As the planner actor searches, without its deadline.
     let planner = PomcpConfig {
-        exploration: config.planner.exploration,
-        max_simulations: config.planner.sims,
-        deadline: None,
+        keep_subtree: false,
+        ..config
+            .planner
+            .kind
+            .config(config.planner.exploration, config.planner.sims, None)
     };
     let (horizon, discount) = (domain.horizon(), domain.discount());
     let mut agent = BaAgent::new(domain, &prior, planner, settings)
