@@ -15,6 +15,9 @@ pub enum DomainError {
     /// Not two speeds, or a speed outside the speed set.
     #[error("speeds {0:?} must be two values from {1:?}")]
     Speeds(Vec<u32>, Vec<u32>),
+    /// An OTD stage duration outside `1..=MAX_STAGE_DURATION`.
+    #[error("stage duration must be in 1..={max}, got {0}", max = crate::otd::MAX_STAGE_DURATION)]
+    StageDuration(u32),
     /// `p_correct` outside `[0, 1]`.
     #[error("p_correct must be in [0, 1], got {0}")]
     Probability(f64),

@@ -4,6 +4,10 @@
 //! `[room, basket_0 .. basket_{T-1}, stage seen]`, the stage seen only in the work room. With
 //! `p_correct < 1` the basket bits of an observation all read 0 with probability
 //! `1 - p_correct`, and the basket observation leaves the known `O_r`.
+//!
+//! The human's stage duration is docs/spec.md's 15 unless a world sets another
+//! ([`Otd::with_stage_duration`], a held-out truth); the prior's hypotheses always keep 15, so a
+//! prior never depends on the world's duration.
 
 use rand::Rng;
 
@@ -18,6 +22,10 @@ use crate::workspace::{
 };
 
 pub use crate::simulated::{DELIVERY_REWARD, GAMMA, HORIZON, TIME_CARDINALITY};
+
+/// The longest stage duration a world may set, in primitive steps (beyond it no episode of
+/// [`HORIZON`] macro-actions reaches the last stage).
+pub const MAX_STAGE_DURATION: u32 = 100;
 
 /// An OTD instance: the number of tools, the true order, and the observation accuracy.
 #[derive(Clone, Debug, PartialEq)]
@@ -92,6 +100,22 @@ impl Otd {
         self.p_correct = p_correct;
         self.known_obs = self.known_obs_for(p_correct);
         Ok(self)
+    }
+
+    /// Sets the human's stage duration in primitive steps (docs/spec.md: 15), in
+    /// `1..=MAX_STAGE_DURATION`. The prior's hypotheses ([`FactoredPomdp::prior_hypotheses`])
+    /// keep docs/spec.md's duration whatever this is.
+    pub fn with_stage_duration(mut self, duration: u32) -> Result<Self, DomainError> {
+        if !(1..=MAX_STAGE_DURATION).contains(&duration) {
+            return Err(DomainError::StageDuration(duration));
+        }
+        self.workspace.humans[0].duration = duration as i16;
+        Ok(self)
+    }
+
+    /// The human's stage duration in primitive steps.
+    pub fn stage_duration(&self) -> u32 {
+        self.workspace.humans[0].duration as u32
     }
 
     fn known_obs_for(&self, p_correct: f64) -> Vec<usize> {
@@ -287,5 +311,57 @@ impl FactoredPomdp for Otd {
 
     fn is_terminal(&self, next: &FeatureVec) -> bool {
         usize::from(next.get(self.stage_index())) >= self.n_tools()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::pomdp::Pomdp;
+    use rand::SeedableRng;
+    use rand_pcg::Pcg64Mcg;
+
+    /// Primitive steps until the human leaves stage 0 when the robot delivers its tool at
+    /// once and then keeps offering it (Get-Tool of the first tool, then Deliver repeatedly).
+    fn first_stage_end(otd: &Otd) -> u16 {
+        let mut rng = Pcg64Mcg::seed_from_u64(0);
+        let mut state = otd.sample_initial_state(&mut rng);
+        let first = usize::from(otd.order()[0]);
+        state = otd.step(&state, first, &mut rng).state;
+        while state.humans[0].stage == 0 {
+            state = otd.step(&state, otd.n_tools(), &mut rng).state;
+        }
+        state.t
+    }
+
+    #[test]
+    fn a_stage_duration_sets_the_world_human_only() {
+        let spec = Otd::with_order([0, 2, 1]);
+        assert_eq!(spec.stage_duration(), 15);
+        let slow = spec.clone().with_stage_duration(25).expect("in range");
+        assert_eq!(slow.stage_duration(), 25);
+        assert_eq!(first_stage_end(&spec), 15);
+        assert_eq!(first_stage_end(&slow), 25);
+        for hypothesis in slow.prior_hypotheses() {
+            assert_eq!(
+                hypothesis.stage_duration(),
+                15,
+                "the prior keeps the spec's"
+            );
+        }
+    }
+
+    #[test]
+    fn stage_durations_out_of_range_are_refused() {
+        for bad in [0, MAX_STAGE_DURATION + 1] {
+            let e = Otd::with_order([0, 1, 2])
+                .with_stage_duration(bad)
+                .unwrap_err();
+            assert_eq!(e, DomainError::StageDuration(bad));
+            assert_eq!(
+                e.to_string(),
+                format!("stage duration must be in 1..={MAX_STAGE_DURATION}, got {bad}")
+            );
+        }
     }
 }

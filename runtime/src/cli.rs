@@ -308,10 +308,19 @@ pub struct ExperimentArgs {
     /// particle's networks as the prior made them, a diagnostic).
     #[arg(long, default_value_t = 0.001)]
     pub online_lr: f32,
+    /// SGD steps per accepted particle and real step, each on the same tuple with a fresh
+    /// dropout mask (docs/spec.md section 4: 1; more is not the paper's method, see the README's
+    /// "Learning beyond the prior").
+    #[arg(long, default_value_t = 1)]
+    pub online_steps: u64,
     /// Experimental (std only): the state carries each human's clock, steps since its stage
     /// began, which the networks read (a deviation from docs/spec.md section 3; see the README on STD).
     #[arg(long)]
     pub human_clocks: bool,
+    /// The world's human stage duration in primitive steps (otd only; default docs/spec.md's
+    /// 15): a held-out truth, the prior keeps 15.
+    #[arg(long)]
+    pub stage_duration: Option<u32>,
 }
 
 /// How prior ensembles are trained.
@@ -463,6 +472,7 @@ impl ExperimentArgs {
                 truth: self.truth.clone(),
                 p_correct,
                 human_clocks: self.human_clocks,
+                stage_duration: self.stage_duration,
                 ..WorldParams::new(domain)
             },
             tools: self.tools,
@@ -488,6 +498,7 @@ impl ExperimentArgs {
             particles: self.particles as u64,
             attempts: self.attempts,
             online_lr: self.online_lr,
+            online_steps: self.online_steps,
             reward_evidence: self.reward_evidence,
         }
         .check()?;

@@ -84,6 +84,12 @@ pub enum WorldError {
     /// An observation accuracy below 1 on a domain without noisy observations.
     #[error("only the otd domain has an imperfect observation variant")]
     NoImperfectObservations,
+    /// The OTD stage duration is out of range.
+    #[error(transparent)]
+    StageDuration(DomainError),
+    /// A stage duration on a domain whose humans' speeds are its truth.
+    #[error("only the otd domain has a stage duration (std's speeds are its truth)")]
+    NoStageDuration,
     /// Human clocks on a domain without them.
     #[error("only the std domain has human clocks")]
     NoHumanClocks,
@@ -100,6 +106,9 @@ pub struct WorldParams {
     pub p_correct: f64,
     /// Whether the STD state carries the humans' clocks (std only).
     pub human_clocks: bool,
+    /// The OTD human's stage duration (otd only); `None`: docs/spec.md's 15. A world setting
+    /// only: a prior's hypotheses keep 15.
+    pub stage_duration: Option<u32>,
 }
 
 impl WorldParams {
@@ -110,6 +119,7 @@ impl WorldParams {
             truth: None,
             p_correct: 1.0,
             human_clocks: false,
+            stage_duration: None,
         }
     }
 
@@ -121,7 +131,8 @@ impl WorldParams {
             .unwrap_or_else(|| self.domain.default_truth());
         let world = World::build(self.domain, &truth)?
             .with_p_correct(self.p_correct)?
-            .with_human_clocks(self.human_clocks)?;
+            .with_human_clocks(self.human_clocks)?
+            .with_stage_duration(self.stage_duration)?;
         Ok((world, truth))
     }
 }
@@ -165,6 +176,27 @@ impl World {
             _ if !on => Ok(self),
             World::Std(speedy) => Ok(World::Std(speedy.with_human_clocks())),
             World::Otd(_) => Err(WorldError::NoHumanClocks),
+        }
+    }
+
+    /// The same world with the OTD human's stage duration `duration` (OTD only; `None` leaves
+    /// any world as it is).
+    pub fn with_stage_duration(self, duration: Option<u32>) -> Result<Self, WorldError> {
+        match (self, duration) {
+            (world, None) => Ok(world),
+            (World::Otd(otd), Some(d)) => otd
+                .with_stage_duration(d)
+                .map(World::Otd)
+                .map_err(WorldError::StageDuration),
+            (World::Std(_), Some(_)) => Err(WorldError::NoStageDuration),
+        }
+    }
+
+    /// The OTD human's stage duration (`None` for STD, whose speeds are its truth).
+    pub fn stage_duration(&self) -> Option<u32> {
+        match self {
+            World::Otd(otd) => Some(otd.stage_duration()),
+            World::Std(_) => None,
         }
     }
 
@@ -261,5 +293,34 @@ mod tests {
             ..WorldParams::new(DomainKind::Std)
         };
         assert!(clocked.check().expect("std has clocks").0.human_clocks());
+    }
+
+    #[test]
+    fn a_stage_duration_is_an_otd_world_setting_only() {
+        let slow = WorldParams {
+            stage_duration: Some(25),
+            ..WorldParams::new(DomainKind::Otd)
+        };
+        let (world, _) = slow.check().expect("in range");
+        assert_eq!(world.stage_duration(), Some(25));
+        assert_eq!(
+            world.prior_params(),
+            WorldParams::new(DomainKind::Otd)
+                .check()
+                .expect("default")
+                .0
+                .prior_params(),
+            "the prior's cache key ignores the world's duration"
+        );
+        let zero = WorldParams {
+            stage_duration: Some(0),
+            ..slow.clone()
+        };
+        assert!(matches!(zero.check(), Err(WorldError::StageDuration(_))));
+        let std = WorldParams {
+            stage_duration: Some(25),
+            ..WorldParams::new(DomainKind::Std)
+        };
+        assert_eq!(std.check(), Err(WorldError::NoStageDuration));
     }
 }

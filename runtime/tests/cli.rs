@@ -62,6 +62,12 @@ fn bad_arguments_exit_2_with_one_line_and_write_nothing() {
         "--online-lr",
         &out,
     );
+    let duration = assert_usage_error(
+        &["experiment", "--stage-duration", "0", "--out", o],
+        "--stage-duration",
+        &out,
+    );
+    assert!(duration.contains("must be in 1..=100, got 0"), "{duration}");
     assert_usage_error(
         &[
             "experiment",
@@ -726,6 +732,18 @@ fn a_truth_is_never_silently_a_new_task_and_options_fit_the_domain() {
             "--p-correct",
         ),
         (&["up", "--human-clocks", "--out", o][..], "--human-clocks"),
+        (
+            &[
+                "experiment",
+                "--domain",
+                "std",
+                "--stage-duration",
+                "25",
+                "--out",
+                o,
+            ][..],
+            "--stage-duration",
+        ),
     ] {
         let line = assert_usage_error(args, flag, &out);
         assert!(line.contains("std"), "{args:?} names the domain: {line}");

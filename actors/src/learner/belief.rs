@@ -5,7 +5,9 @@
 //! (known parts exact), compare the known part of the observation first (no observation-net
 //! pass on a mismatch), then the sampled learned part; on acceptance the particle gets its own
 //! copy of the networks and one SGD step on `(s, a, s', o)` (learning rate 0.001), until `P`
-//! particles are accepted.
+//! particles are accepted. [`BeliefSettings::sgd_steps`] above 1 (not the paper's method; the
+//! README's "Learning beyond the prior") gives each such copy that many SGD steps on the same
+//! tuple, each with a fresh dropout mask; 1 makes exactly the paper's draws and weights.
 //!
 //! The attempts are capped at `attempts_per_particle * P`. Fallback, counted in
 //! [`UpdateStats`]: if some particles were accepted, the belief is refilled by resampling them
@@ -31,6 +33,7 @@ use rand::Rng;
 use robrl_domains::{Action, FactoredPomdp, FeatureVec};
 use serde::{Deserialize, Serialize};
 
+use super::mlp::{MlpMut, MlpShape};
 use super::model::{BaModel, ModelScratch, NetsRef};
 use super::store::{SetLayout, SetMemory, SetStore, StoreError};
 use crate::filter::acceptance_rate;
@@ -44,6 +47,9 @@ pub struct BeliefSettings {
     pub attempts_per_particle: u64,
     /// Online SGD learning rate.
     pub learning_rate: f32,
+    /// SGD steps per accepted particle and real step (docs/spec.md section 4: 1).
+    #[serde(default = "paper_sgd_steps")]
+    pub sgd_steps: u32,
     /// Also reject proposals whose reward differs from the real one (off in the paper's
     /// method, where only observations are evidence; an experiment for STD, where the speeds
     /// show in the waiting penalties but hardly in the observations).
@@ -65,12 +71,20 @@ impl<'a> From<&'a FeatureVec> for Evidence<'a> {
     }
 }
 
+/// The paper's SGD steps per accepted particle.
+pub const PAPER_SGD_STEPS: u32 = 1;
+
+fn paper_sgd_steps() -> u32 {
+    PAPER_SGD_STEPS
+}
+
 impl Default for BeliefSettings {
     fn default() -> Self {
         Self {
             particles: 1024,
             attempts_per_particle: 32,
             learning_rate: 0.001,
+            sgd_steps: PAPER_SGD_STEPS,
             reward_evidence: false,
         }
     }
@@ -324,6 +338,7 @@ impl Belief {
             action,
             obs,
             learning_rate: settings.learning_rate,
+            sgd_steps: settings.sgd_steps,
         };
         let target = self.particles.len();
         let cap = settings
@@ -404,12 +419,14 @@ struct RealStep<'a, D: FactoredPomdp> {
     action: Action,
     obs: &'a FeatureVec,
     learning_rate: f32,
+    sgd_steps: u32,
 }
 
 impl<D: FactoredPomdp> RealStep<'_, D> {
     /// `particle` moved to `next`, with a new set of its own in `dst`: its networks from `src`
     /// after one SGD step on `(s, a, s', o)` (the transition net, then the observation net),
-    /// each written once.
+    /// each written once; then `sgd_steps - 1` more steps in place on the same tuple (the
+    /// transition net's, then the observation net's).
     fn learned<R: Rng + ?Sized>(
         &self,
         particle: &Particle,
@@ -424,7 +441,8 @@ impl<D: FactoredPomdp> RealStep<'_, D> {
         let (set, floats) = dst
             .push()
             .expect("the next store holds P sets and an update makes at most P");
-        let (transition, observation) = src.layout().split_mut(floats);
+        let layout = src.layout();
+        let (transition, observation) = layout.split_mut(floats);
         let (lr, spec) = (self.learning_rate, self.model.spec());
         spec.encode_transition_input(state, self.action, &mut scratch.input);
         spec.encode_transition_targets(state, &next, &mut scratch.classes);
@@ -436,6 +454,14 @@ impl<D: FactoredPomdp> RealStep<'_, D> {
             &mut scratch.net,
             transition,
         );
+        more_steps(
+            layout.transition(),
+            transition,
+            self.sgd_steps,
+            lr,
+            scratch,
+            rng,
+        );
         spec.encode_observation_input(state, self.action, &next, &mut scratch.input);
         spec.encode_observation_targets(self.obs, &mut scratch.classes);
         from.observation.sgd_step_into(
@@ -446,10 +472,36 @@ impl<D: FactoredPomdp> RealStep<'_, D> {
             &mut scratch.net,
             observation,
         );
+        more_steps(
+            layout.observation(),
+            observation,
+            self.sgd_steps,
+            lr,
+            scratch,
+            rng,
+        );
         Particle {
             features: next,
             initial: particle.initial,
             set,
         }
+    }
+}
+
+/// Steps 2..=`sgd_steps` of one network on the sample in `scratch` (input and classes), in place.
+fn more_steps<R: Rng + ?Sized>(
+    shape: &MlpShape,
+    params: &mut [f32],
+    sgd_steps: u32,
+    lr: f32,
+    scratch: &mut ModelScratch,
+    rng: &mut R,
+) {
+    if sgd_steps <= 1 {
+        return;
+    }
+    let mut net = MlpMut::new(shape, params).expect("a set of the layout has its shapes");
+    for _ in 1..sgd_steps {
+        net.sgd_step(&scratch.input, &scratch.classes, lr, rng, &mut scratch.net);
     }
 }

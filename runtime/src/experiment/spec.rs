@@ -20,6 +20,7 @@
 //! | jobs | cores | runs in parallel | >= 1 |
 //! | p-correct | 1 | probability the basket is observed correctly (otd) | [0, 1] |
 //! | prior-p-correct | p-correct | the same, in the prior's training data | [0, 1] |
+//! | stage-duration | 15 | the world's OTD human stage duration (a held-out truth: the prior keeps 15) | 1..=100, otd |
 //! | prior-epochs | 2000 | full-batch epochs per prior member | >= 1 |
 //! | prior-samples | 3000 (otd), 10000 (std) | random-policy transitions per prior member | >= 1 |
 //! | prior-lr | 0.1 | prior training learning rate | > 0, finite |
@@ -29,6 +30,7 @@
 //! | prior | none | a prior file (from `robrl prior`) to use instead of the cache | one learner agent |
 //! | attempts | 32 | belief-update attempt cap per particle | >= 1 |
 //! | online-lr | 0.001 | SGD step per accepted particle | >= 0, finite |
+//! | online-steps | 1 | SGD steps per accepted particle and real step (more: not the paper's method) | 1..=64 |
 //! | reward-evidence | off | the belief update also matches rewards (experimental) | flag |
 
 use std::path::PathBuf;

@@ -15,6 +15,8 @@ pub enum Field {
     HumanClocks,
     /// `--p-correct`.
     PCorrect,
+    /// `--stage-duration` (otd only: the world's human stage duration).
+    StageDuration,
     /// `--prior-p-correct`.
     PriorPCorrect,
     /// `run.episodes`, `--episodes`.
@@ -35,6 +37,8 @@ pub enum Field {
     Attempts,
     /// `--online-lr`.
     OnlineLr,
+    /// `--online-steps`.
+    OnlineSteps,
     /// `learner.prior_cache`, `--prior-cache`.
     PriorCache,
     /// `learner.snapshot_every`.
@@ -91,7 +95,13 @@ impl Field {
             Field::Truth => "run.truth",
             Field::Tools => "run.tools",
             Field::HumanClocks => "run.human_clocks",
-            Field::PCorrect | Field::PriorPCorrect | Field::OnlineLr => return None,
+            Field::PCorrect
+            | Field::PriorPCorrect
+            | Field::OnlineLr
+            | Field::OnlineSteps
+            | Field::StageDuration => {
+                return None;
+            }
             Field::Episodes => "run.episodes",
             Field::Out => "run.out",
             Field::Sims => "planner.sims",
@@ -134,6 +144,7 @@ impl Field {
             Field::Tools => "tools",
             Field::HumanClocks => "human-clocks",
             Field::PCorrect => "p-correct",
+            Field::StageDuration => "stage-duration",
             Field::PriorPCorrect => "prior-p-correct",
             Field::Episodes => "episodes",
             Field::Out => "out",
@@ -144,6 +155,7 @@ impl Field {
             Field::Particles => "particles",
             Field::Attempts => "attempts",
             Field::OnlineLr => "online-lr",
+            Field::OnlineSteps => "online-steps",
             Field::PriorCache => "prior-cache",
             Field::PriorEpochs => "prior-epochs",
             Field::PriorSamples => "prior-samples",

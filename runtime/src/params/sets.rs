@@ -21,6 +21,9 @@ pub const DEFAULT_TOOLS: u64 = 3;
 /// The most root-parallel search trees per step.
 pub const MAX_TREES: u64 = 64;
 
+/// The most SGD steps per accepted particle and real step.
+pub const MAX_ONLINE_STEPS: u64 = 64;
+
 /// The widest hidden layer of the networks.
 pub const MAX_HIDDEN: u64 = 4096;
 
@@ -101,6 +104,8 @@ pub struct BeliefParams {
     pub attempts: u64,
     /// Online SGD learning rate per accepted particle.
     pub online_lr: f32,
+    /// SGD steps per accepted particle and real step.
+    pub online_steps: u64,
     /// Rewards count as evidence in the belief update (experimental).
     pub reward_evidence: bool,
 }
@@ -113,6 +118,7 @@ impl Default for BeliefParams {
             particles: settings.particles as u64,
             attempts: settings.attempts_per_particle,
             online_lr: settings.learning_rate,
+            online_steps: u64::from(settings.sgd_steps),
             reward_evidence: settings.reward_evidence,
         }
     }
@@ -132,6 +138,7 @@ impl BeliefParams {
             particles: count(Field::Particles, self.particles)?,
             attempts_per_particle: at_least_one(Field::Attempts, self.attempts)?,
             learning_rate: lr,
+            sgd_steps: within(Field::OnlineSteps, self.online_steps, 1, MAX_ONLINE_STEPS)? as u32,
             reward_evidence: self.reward_evidence,
         })
     }
@@ -296,6 +303,7 @@ pub fn check_world(
             WorldError::Truth(_) => Field::Truth,
             WorldError::PCorrect(_) | WorldError::NoImperfectObservations => p_correct,
             WorldError::NoHumanClocks => Field::HumanClocks,
+            WorldError::StageDuration(_) | WorldError::NoStageDuration => Field::StageDuration,
         };
         ParamError::new(field, e)
     })

@@ -177,11 +177,28 @@ fn the_prior_and_belief_ranges() {
     );
     let e = BeliefParams {
         attempts: 0,
-        ..belief
+        ..belief.clone()
     }
     .check()
     .unwrap_err();
     assert_eq!(e.field, Field::Attempts);
+    for (steps, message) in [
+        (0, "online-steps: must be >= 1 (got 0)"),
+        (65, "online-steps: must be <= 64 (got 65)"),
+    ] {
+        let e = BeliefParams {
+            online_steps: steps,
+            ..belief.clone()
+        }
+        .check()
+        .unwrap_err();
+        assert_eq!(e.to_string(), message);
+    }
+    let eight = BeliefParams {
+        online_steps: 8,
+        ..belief
+    };
+    assert_eq!(eight.check().expect("in range").sgd_steps, 8);
 }
 
 #[test]
