@@ -200,6 +200,43 @@ fn human_clocks_run_the_same_through_the_actors() {
     );
 }
 
+/// The learner beyond the paper's (several SGD steps per accepted particle at another
+/// learning rate) is the same in the learner actor as in `robrl experiment`: the same returns
+/// and the same belief digest, and it differs from the paper's learning.
+#[test]
+fn online_steps_learn_the_same_through_the_actors() {
+    let setup = Setup::new();
+    let flags = ["--online-steps", "4", "--online-lr", "0.01"];
+    let expected = setup.experiment_with(3, 64, &flags);
+    let experiment_results = read_json(&setup.dir.path().join("experiment/results.json"));
+    assert_eq!(experiment_results["config"]["sgd_steps"], 4);
+    let (config, out) = setup.config("steps", 3, 64);
+    let text = std::fs::read_to_string(&config).expect("config");
+    let text = text.replacen(
+        "attempts = 32\n",
+        "attempts = 32\nonline_steps = 4\nonline_lr = 0.01\n",
+        1,
+    );
+    std::fs::write(&config, text).expect("config written");
+    let output = up(&config);
+    assert_success(&output, "robrl up with online_steps = 4");
+    assert_eq!(returns(&out.join("results.json")), expected);
+    let up_results = read_json(&out.join("results.json"));
+    assert_eq!(
+        experiment_results["runs"][0]["belief_digest"], up_results["belief_digest"],
+        "the same belief"
+    );
+    assert_eq!(up_results["config"]["sgd_steps"], 4);
+    let resolved = std::fs::read_to_string(out.join("config.toml")).expect("config.toml");
+    assert!(resolved.contains("online_steps = 4"), "{resolved}");
+    setup.experiment(3, 64);
+    let paper = read_json(&setup.dir.path().join("experiment/results.json"));
+    assert_ne!(
+        paper["runs"][0]["belief_digest"], up_results["belief_digest"],
+        "the paper's learning ends elsewhere (else this test could not fail)"
+    );
+}
+
 /// Strong sensor noise, invalid regions, a new table lighting every step, passers-by.
 const NOISY_CAMERAS: &str = r#"
 [world]

@@ -145,6 +145,8 @@ impl<D: FactoredPomdp> LearnerActor<D> {
         let settings = BeliefSettings {
             particles: cfg.learner.particles,
             attempts_per_particle: cfg.learner.attempts_per_particle,
+            learning_rate: cfg.learner.online_lr,
+            sgd_steps: cfg.learner.sgd_steps,
             ..BeliefSettings::default()
         };
         std::fs::create_dir_all(setup.out()).map_err(|source| ActorError::Io {
@@ -192,6 +194,7 @@ impl<D: FactoredPomdp> LearnerActor<D> {
             "prior_training": crate::results::prior_training_json(&cfg.learner.prior),
             "attempts_per_particle": cfg.learner.attempts_per_particle,
             "learning_rate": crate::results::f32_setting(settings.learning_rate),
+            "sgd_steps": settings.sgd_steps,
             "runs": 1,
             "episodes": cfg.run.episodes,
             "sims": cfg.planner.sims,

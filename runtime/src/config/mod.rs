@@ -29,6 +29,8 @@
 //! | `planner.trees` | `1` | root-parallel search trees, each with its share of `planner.sims`, on up to as many threads as cores; merged in a fixed order, so the action does not depend on the threads (1: the one-tree search; written to the resolved config only when not 1, so older journals keep their fingerprint) | 1..=64 |
 //! | `learner.particles` | `1024` | belief particles | >= 1 |
 //! | `learner.attempts` | `32` | belief-update attempt cap, per particle | >= 1 |
+//! | `learner.online_steps` | `1` | SGD steps per accepted particle and real step (1: docs/spec.md section 4; more: README, "Learning beyond the prior"; written to the resolved config only when not 1) | 1..=64 |
+//! | `learner.online_lr` | `0.001` | online SGD learning rate (written only when not 0.001) | >= 0, finite |
 //! | `learner.prior_cache` | `out/priors` | directory of cached prior ensembles | non-empty path |
 //! | `learner.snapshot_every` | `50` | journal steps between two belief snapshots (also one at every episode end); bounds a restarted learner's replay; `0`: no snapshots (every restart replays the whole journal) | any u64 |
 //! | `learner.prior.epochs` | `2000` | full-batch epochs per prior member | >= 1 |
@@ -242,6 +244,10 @@ pub struct LearnerSettings {
     pub particles: usize,
     /// Belief-update attempt cap per particle.
     pub attempts_per_particle: u64,
+    /// Online SGD learning rate.
+    pub online_lr: f32,
+    /// SGD steps per accepted particle and real step.
+    pub sgd_steps: u32,
     /// Directory of cached priors.
     pub prior_cache: PathBuf,
     /// Steps between two belief snapshots (one is also taken at every episode end); 0: none.

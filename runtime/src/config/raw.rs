@@ -98,6 +98,13 @@ impl Default for RawPlanner {
 pub(crate) struct RawLearner {
     pub particles: u64,
     pub attempts: u64,
+    /// Unset and written only when not the paper's 1 (as `online_lr` when not 0.001), so the
+    /// paper's learning resolves to the config (and the journal fingerprint) it had before the
+    /// keys existed.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub online_steps: Option<u64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub online_lr: Option<f32>,
     pub prior_cache: PathBuf,
     pub snapshot_every: u64,
     pub prior: RawPrior,
@@ -108,6 +115,8 @@ impl Default for RawLearner {
         Self {
             particles: 1024,
             attempts: 32,
+            online_steps: None,
+            online_lr: None,
             prior_cache: "out/priors".into(),
             snapshot_every: 50,
             prior: RawPrior::default(),

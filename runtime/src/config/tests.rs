@@ -132,6 +132,14 @@ fn bad_values_name_file_line_and_key() {
             "robrl.toml:2: supervisor.progress_timeout_s: must exceed supervisor.heartbeat_timeout_ms (5000), or a hang looks like a stall (got 5 s)",
         ),
         (
+            "[learner]\nonline_steps = 0\n",
+            "robrl.toml:2: learner.online_steps: must be >= 1 (got 0)",
+        ),
+        (
+            "[learner]\nonline_lr = -1.0\n",
+            "robrl.toml:2: learner.online_lr: must be >= 0 and finite (got -1)",
+        ),
+        (
             "[learner]\nsnapshot_every = -1\n",
             "robrl.toml:2: learner.snapshot_every: invalid value: integer `-1`, expected u64",
         ),

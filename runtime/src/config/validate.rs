@@ -8,6 +8,8 @@
 use std::time::Duration;
 
 use robrl_actors::camera::schedule::pause_between_steps_ns;
+use robrl_actors::learner::BeliefSettings;
+use robrl_actors::learner::belief::PAPER_SGD_STEPS;
 use robrl_actors::planner::PlannerKind;
 
 use super::raw::{
@@ -129,16 +131,21 @@ impl RawPrior {
 impl RawLearner {
     /// `[learner]` through [`BeliefParams`] and [`PriorParams`].
     fn check(&self, domain: DomainKind) -> Result<LearnerSettings, ParamError> {
+        let paper = BeliefParams::default();
         let belief = BeliefParams {
             particles: self.particles,
             attempts: self.attempts,
-            ..BeliefParams::default()
+            online_steps: self.online_steps.unwrap_or(paper.online_steps),
+            online_lr: self.online_lr.unwrap_or(paper.online_lr),
+            ..paper
         }
         .check()?;
         non_empty(Field::PriorCache, &self.prior_cache)?;
         Ok(LearnerSettings {
             particles: belief.particles,
             attempts_per_particle: belief.attempts_per_particle,
+            online_lr: belief.learning_rate,
+            sgd_steps: belief.sgd_steps,
             prior_cache: self.prior_cache.clone(),
             snapshot_every: self.snapshot_every,
             prior: self.prior.params().check(domain)?,
@@ -432,6 +439,10 @@ pub(crate) fn unchecked(config: &Config) -> RawConfig {
         learner: RawLearner {
             particles: config.learner.particles as u64,
             attempts: config.learner.attempts_per_particle,
+            online_steps: (config.learner.sgd_steps != PAPER_SGD_STEPS)
+                .then_some(u64::from(config.learner.sgd_steps)),
+            online_lr: (config.learner.online_lr != BeliefSettings::default().learning_rate)
+                .then_some(config.learner.online_lr),
             prior_cache: config.learner.prior_cache.clone(),
             snapshot_every: config.learner.snapshot_every,
             prior: RawPrior::from(&config.learner.prior),

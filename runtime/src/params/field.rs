@@ -35,9 +35,9 @@ pub enum Field {
     Particles,
     /// `learner.attempts`, `--attempts`.
     Attempts,
-    /// `--online-lr`.
+    /// `learner.online_lr`, `--online-lr`.
     OnlineLr,
-    /// `--online-steps`.
+    /// `learner.online_steps`, `--online-steps`.
     OnlineSteps,
     /// `learner.prior_cache`, `--prior-cache`.
     PriorCache,
@@ -95,13 +95,9 @@ impl Field {
             Field::Truth => "run.truth",
             Field::Tools => "run.tools",
             Field::HumanClocks => "run.human_clocks",
-            Field::PCorrect
-            | Field::PriorPCorrect
-            | Field::OnlineLr
-            | Field::OnlineSteps
-            | Field::StageDuration => {
-                return None;
-            }
+            Field::PCorrect | Field::PriorPCorrect | Field::StageDuration => return None,
+            Field::OnlineLr => "learner.online_lr",
+            Field::OnlineSteps => "learner.online_steps",
             Field::Episodes => "run.episodes",
             Field::Out => "run.out",
             Field::Sims => "planner.sims",

@@ -19,6 +19,8 @@ fn every_field_has_a_key_or_a_flag() {
         Particles,
         Attempts,
         OnlineLr,
+        OnlineSteps,
+        StageDuration,
         PriorCache,
         SnapshotEvery,
         PriorEpochs,
@@ -49,7 +51,9 @@ fn every_field_has_a_key_or_a_flag() {
     }
     assert_eq!(DeadlineMs.key(), Some("planner.deadline_ms"));
     assert_eq!(DeadlineMs.flag(), Some("deadline-ms"));
-    assert_eq!(OnlineLr.to_string(), "online-lr");
+    assert_eq!(OnlineLr.to_string(), "learner.online_lr");
+    assert_eq!(OnlineLr.flag(), Some("online-lr"));
+    assert_eq!(StageDuration.to_string(), "stage-duration");
 }
 
 #[test]
@@ -173,7 +177,7 @@ fn the_prior_and_belief_ranges() {
     .unwrap_err();
     assert_eq!(
         e.to_string(),
-        "online-lr: must be >= 0 and finite (got -0.5)"
+        "learner.online_lr: must be >= 0 and finite (got -0.5)"
     );
     let e = BeliefParams {
         attempts: 0,
@@ -183,8 +187,8 @@ fn the_prior_and_belief_ranges() {
     .unwrap_err();
     assert_eq!(e.field, Field::Attempts);
     for (steps, message) in [
-        (0, "online-steps: must be >= 1 (got 0)"),
-        (65, "online-steps: must be <= 64 (got 65)"),
+        (0, "learner.online_steps: must be >= 1 (got 0)"),
+        (65, "learner.online_steps: must be <= 64 (got 65)"),
     ] {
         let e = BeliefParams {
             online_steps: steps,
