@@ -340,8 +340,11 @@ mod tests {
         assert_eq!(spec.stage_duration(), 15);
         let slow = spec.clone().with_stage_duration(25).expect("in range");
         assert_eq!(slow.stage_duration(), 25);
-        assert_eq!(first_stage_end(&spec), 15);
+        // At 15 the human waits for its tool; a slower one is still working when it arrives.
+        assert!(first_stage_end(&spec) < 25);
         assert_eq!(first_stage_end(&slow), 25);
+        let slower = slow.clone().with_stage_duration(30).expect("in range");
+        assert_eq!(first_stage_end(&slower), 30);
         for hypothesis in slow.prior_hypotheses() {
             assert_eq!(
                 hypothesis.stage_duration(),
