@@ -59,11 +59,8 @@ fn main() {
         ..BeliefSettings::default()
     };
     let sims = args.get(8).map_or(1024, |s| s.parse().expect("sims"));
-    let planner = PomcpConfig {
-        exploration: 300.0,
-        max_simulations: Some(sims),
-        deadline: None,
-    };
+    // The paper's planner, as `robrl experiment` runs it by default.
+    let planner = PomcpConfig::with_simulations(sims, 300.0);
     // The learner is built on the prior's world (the default order, SPEC's duration), as
     // `robrl experiment` builds it: it reads only the structure.
     let mut agent = BaAgent::new(Otd::with_order([0, 1, 2]), &prior, planner, settings);
