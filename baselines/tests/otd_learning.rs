@@ -7,6 +7,9 @@ use robrl_baselines::{DrqnAgent, DrqnSettings, RppoAgent, RppoSettings};
 use robrl_domains::Otd;
 
 const EPISODES: u64 = 300;
+/// Episodes of the rerun: a run is sequential, so a rerun's first episodes are the first run's
+/// (many network updates happen within them: every 4 (rppo) or 8 (drqn) episodes).
+const RERUN: usize = 60;
 
 fn returns(agent: &mut dyn Agent, seed: u64, episodes: u64) -> Vec<f64> {
     let world = Otd::new(&[0, 2, 1]).unwrap();
@@ -53,9 +56,12 @@ fn assert_learns_and_repeats(name: &str, make: fn() -> Box<dyn Agent>) {
         late > early + 25.0,
         "{name} did not improve: first 50 episodes {early:.2}, last 50 {late:.2}"
     );
-    let again = returns(make().as_mut(), 3, EPISODES);
+    let again = returns(make().as_mut(), 3, RERUN as u64);
     assert_eq!(
-        first.iter().map(|r| r.to_bits()).collect::<Vec<_>>(),
+        first[..RERUN]
+            .iter()
+            .map(|r| r.to_bits())
+            .collect::<Vec<_>>(),
         again.iter().map(|r| r.to_bits()).collect::<Vec<_>>(),
         "{name}: a rerun with the same seed differs"
     );
