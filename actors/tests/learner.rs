@@ -9,7 +9,8 @@ use robrl_actors::learner::prior::{
     PriorEnsemble, PriorError, PriorTraining, expected_header, train_ensemble,
 };
 use robrl_actors::learner::{
-    BaModel, Belief, BeliefSettings, NetSpec, SetMemory, SharedSets, StoreError, Variant,
+    BaModel, Belief, BeliefSettings, NetSpec, Particle, SetMemory, SetStore, SharedSets,
+    StoreError, UpdateStats, Variant,
 };
 use robrl_domains::{FactoredPomdp, FeatureVec, Otd, Pomdp};
 
@@ -561,4 +562,84 @@ fn a_belief_moved_into_shared_memory_updates_bitwise_as_on_the_heap_alternating_
         ],
         "each update writes the other slot and seals it"
     );
+}
+
+/// A chunked update's belief after two real steps on `threads` threads: every particle's
+/// state and set, every set's weights, and the summed statistics.
+fn chunked(chunks: u32, threads: usize) -> (Vec<(FeatureVec, u32)>, Vec<f32>, Vec<UpdateStats>) {
+    let model = model(factored_prior());
+    let mut rng = Pcg64Mcg::seed_from_u64(21);
+    let mut belief = Belief::from_prior(&model, 100, &mut rng);
+    let settings = BeliefSettings {
+        particles: 100,
+        update_chunks: chunks,
+        ..BeliefSettings::default()
+    };
+    let stats = [
+        (0, FeatureVec::from_slice(&[0, 1, 0, 0, 0])),
+        (3, FeatureVec::from_slice(&[1, 1, 0, 0, 0])),
+    ]
+    .map(|(action, obs)| {
+        belief.update_with_threads(&model, action, &obs, &settings, &mut rng, threads)
+    })
+    .to_vec();
+    let particles = belief
+        .particles()
+        .iter()
+        .map(|p| (p.features, p.set))
+        .collect();
+    (particles, belief.sets().floats().to_vec(), stats)
+}
+
+#[test]
+fn a_chunked_update_gives_the_same_belief_on_any_number_of_threads() {
+    let one = chunked(4, 1);
+    assert_eq!(one, chunked(4, 2), "2 threads");
+    assert_eq!(one, chunked(4, 7), "more threads than chunks");
+    let (particles, _, stats) = &one;
+    assert_eq!(particles.len(), 100);
+    assert!(stats.iter().all(|s| s.accepted > 0 && s.attempts >= 100));
+    assert_ne!(
+        one,
+        chunked(1, 1),
+        "chunks draw other streams than the paper's update"
+    );
+    assert_eq!(
+        chunked(1, 1),
+        chunked(1, 2),
+        "one chunk never uses a thread"
+    );
+}
+
+#[test]
+fn a_chunked_update_keeps_the_belief_well_formed() {
+    for chunks in [2, 3, 100, 1000] {
+        let (particles, floats, _) = chunked(chunks, 2);
+        assert_eq!(particles.len(), 100, "{chunks} chunks: P particles");
+        // The sets are in first-use order and each is named (what a restored belief must be).
+        let model = model(factored_prior());
+        let mut rng = Pcg64Mcg::seed_from_u64(21);
+        let layout = Belief::from_prior(&model, 1, &mut rng)
+            .sets()
+            .layout()
+            .clone();
+        let stride = layout.stride();
+        assert_eq!(floats.len() % stride, 0);
+        let sets = std::sync::Arc::new(
+            SetStore::from_nets(
+                std::sync::Arc::clone(&layout),
+                floats.chunks(stride).map(|set| layout.nets(set)),
+            )
+            .expect("sets of the layout"),
+        );
+        let table = particles
+            .iter()
+            .map(|&(features, set)| Particle {
+                features,
+                initial: features,
+                set,
+            })
+            .collect();
+        Belief::from_parts(table, sets).expect("first-use order, every set named");
+    }
 }

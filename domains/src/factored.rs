@@ -12,8 +12,9 @@ use rand::Rng;
 use crate::features::{FeatureSpec, FeatureVec};
 use crate::pomdp::{Action, Pomdp};
 
-/// A tool-delivery style POMDP with a known robot part and a learned human part.
-pub trait FactoredPomdp: Pomdp<Obs = FeatureVec> + Clone + Sized {
+/// A tool-delivery style POMDP with a known robot part and a learned human part (shared
+/// across threads: a chunked belief update reads it from each of its chunks).
+pub trait FactoredPomdp: Pomdp<Obs = FeatureVec> + Clone + Sized + Send + Sync {
     /// Domain name used in files and on the command line (`otd`, `std`).
     fn name(&self) -> &'static str;
     /// The hidden truth of this instance as small integers (a tool order, two speeds).

@@ -313,6 +313,11 @@ pub struct ExperimentArgs {
     /// "Learning beyond the prior").
     #[arg(long, default_value_t = 1)]
     pub online_steps: u64,
+    /// Chunks the belief update is split into, each with its own random stream, run on the
+    /// cores at once (1: the paper's draws; the result depends on the chunks, never on the
+    /// cores; README, "Performance").
+    #[arg(long, default_value_t = 1)]
+    pub update_chunks: u64,
     /// Experimental (std only): the state carries each human's clock, steps since its stage
     /// began, which the networks read (a deviation from docs/spec.md section 3; see the README on STD).
     #[arg(long)]
@@ -499,6 +504,7 @@ impl ExperimentArgs {
             attempts: self.attempts,
             online_lr: self.online_lr,
             online_steps: self.online_steps,
+            update_chunks: self.update_chunks,
             reward_evidence: self.reward_evidence,
         }
         .check()?;

@@ -17,6 +17,13 @@
 //! not. Weights persist across episodes; [`Belief::reset_states`]
 //! only resets states to each particle's `s0`.
 //!
+//! Chunks ([`BeliefSettings::update_chunks`], 1 in the paper's method): with `C > 1` the `P`
+//! acceptances are split into `C` shares (`P * (c + 1) / C - P * c / C`), chunk `c` draws with
+//! its own stream (the `c`-th of `C` seeds taken from the update's generator) and does all of
+//! the above, fallbacks included, for its share alone; the chunks run on the cores at once and
+//! their particles are joined in chunk order, so the result depends on `C`, never on the
+//! number of threads.
+//!
 //! Representation: a particle table (per particle its state, its `s0` and the index of its
 //! network set) over a [`SetStore`] of the distinct sets. The update reads the drawn
 //! particles' sets in place from the current store and writes each accepted particle's
@@ -33,9 +40,9 @@ use rand::Rng;
 use robrl_domains::{Action, FactoredPomdp, FeatureVec};
 use serde::{Deserialize, Serialize};
 
-use super::mlp::{MlpMut, MlpShape};
-use super::model::{BaModel, ModelScratch, NetsRef};
+use super::model::{BaModel, NetsRef};
 use super::store::{SetLayout, SetMemory, SetStore, StoreError};
+use super::update::{ChunkBuffers, Draw, RealStep, chunk_shares, merge_particles};
 use crate::filter::acceptance_rate;
 
 /// Settings of the belief.
@@ -50,6 +57,11 @@ pub struct BeliefSettings {
     /// SGD steps per accepted particle and real step (docs/spec.md section 4: 1).
     #[serde(default = "paper_sgd_steps")]
     pub sgd_steps: u32,
+    /// Independent chunks the update's `P` acceptances are split into, each with its own
+    /// random stream, run on the cores in parallel (1: the paper's draws, one stream; the
+    /// result depends on the chunks, never on the threads).
+    #[serde(default = "one_chunk")]
+    pub update_chunks: u32,
     /// Also reject proposals whose reward differs from the real one (off in the paper's
     /// method, where only observations are evidence; an experiment for STD, where the speeds
     /// show in the waiting penalties but hardly in the observations).
@@ -78,6 +90,10 @@ fn paper_sgd_steps() -> u32 {
     PAPER_SGD_STEPS
 }
 
+fn one_chunk() -> u32 {
+    1
+}
+
 impl Default for BeliefSettings {
     fn default() -> Self {
         Self {
@@ -85,6 +101,7 @@ impl Default for BeliefSettings {
             attempts_per_particle: 32,
             learning_rate: 0.001,
             sgd_steps: PAPER_SGD_STEPS,
+            update_chunks: 1,
             reward_evidence: false,
         }
     }
@@ -141,16 +158,6 @@ pub enum BeliefError {
     Order,
 }
 
-/// Buffers of the update, kept across updates so a warm update allocates nothing.
-#[derive(Debug, Default)]
-struct UpdateBuffers {
-    scratch: ModelScratch,
-    accepted: Vec<Particle>,
-    /// Proposals kept for the unmatched fallback: (particle index, s'), known part matching first.
-    matched_known: Vec<(usize, FeatureVec)>,
-    unmatched: Vec<(usize, FeatureVec)>,
-}
-
 /// The belief: `P` particles over a store of their distinct network sets.
 #[derive(Debug)]
 pub struct Belief {
@@ -158,7 +165,8 @@ pub struct Belief {
     sets: Arc<SetStore>,
     /// The store the next update writes into (the one before `sets`), if not given away.
     spare: Option<Arc<SetStore>>,
-    buffers: UpdateBuffers,
+    /// Per chunk of the update, its buffers (kept across updates).
+    chunks: Vec<ChunkBuffers>,
 }
 
 impl Clone for Belief {
@@ -169,7 +177,7 @@ impl Clone for Belief {
             particles: self.particles.clone(),
             sets: Arc::clone(&self.sets),
             spare: None,
-            buffers: UpdateBuffers::default(),
+            chunks: Vec::new(),
         }
     }
 }
@@ -238,7 +246,7 @@ impl Belief {
             particles,
             sets,
             spare: None,
-            buffers: UpdateBuffers::default(),
+            chunks: Vec::new(),
         }
     }
 
@@ -331,177 +339,55 @@ impl Belief {
         settings: &BeliefSettings,
         rng: &mut R,
     ) -> UpdateStats {
+        self.update_with_threads(model, action, evidence, settings, rng, cores())
+    }
+
+    /// [`Belief::update`] with its chunks on up to `threads` threads instead of one per core;
+    /// the result is the same for every `threads` (tested).
+    pub fn update_with_threads<'e, D: FactoredPomdp, R: Rng + ?Sized>(
+        &mut self,
+        model: &BaModel<D>,
+        action: Action,
+        evidence: impl Into<Evidence<'e>>,
+        settings: &BeliefSettings,
+        rng: &mut R,
+        threads: usize,
+    ) -> UpdateStats {
         let evidence = evidence.into();
-        let obs = evidence.obs;
-        let real = RealStep {
-            model,
-            action,
-            obs,
-            learning_rate: settings.learning_rate,
-            sgd_steps: settings.sgd_steps,
-        };
         let target = self.particles.len();
-        let cap = settings
-            .attempts_per_particle
-            .saturating_mul(target as u64)
-            .max(1);
+        let shares = chunk_shares(target, settings.update_chunks);
         let mut next = self.take_spare(target);
         // Unique by `take_spare`: `make_mut` never copies here.
         let dst = Arc::make_mut(&mut next);
         dst.clear();
-        let (particles, src) = (&self.particles, &*self.sets);
-        let UpdateBuffers {
-            scratch,
-            accepted,
-            matched_known,
-            unmatched,
-        } = &mut self.buffers;
-        accepted.clear();
-        matched_known.clear();
-        unmatched.clear();
-        let mut stats = UpdateStats::default();
-        while accepted.len() < target && stats.attempts < cap {
-            stats.attempts += 1;
-            let index = rng.random_range(0..particles.len());
-            let particle = &particles[index];
-            let s = &particle.features;
-            let nets = src.nets(particle.set);
-            let next = model.sample_next(s, action, nets, scratch, rng);
-            let mut candidate = model.known_observation(&next);
-            let reward_differs = evidence
-                .reward
-                .is_some_and(|r| model.domain().reward(s, action, &next) != r);
-            if reward_differs || !model.known_part_matches(&candidate, obs) {
-                stats.rejected_known += 1;
-                if unmatched.len() < target {
-                    unmatched.push((index, next));
-                }
-                continue;
-            }
-            model.sample_observation(s, action, &next, nets, &mut candidate, scratch, rng);
-            if candidate == *obs {
-                accepted.push(real.learned(particle, next, src, dst, scratch, rng));
-            } else if matched_known.len() < target {
-                matched_known.push((index, next));
-            }
+        if self.chunks.len() < shares.len() {
+            self.chunks.resize_with(shares.len(), ChunkBuffers::default);
         }
-        stats.accepted = accepted.len() as u64;
-        if accepted.is_empty() {
-            stats.fallback_unmatched = true;
-            let pool = if matched_known.is_empty() {
-                &*unmatched
-            } else {
-                &*matched_known
-            };
-            for &(index, next) in pool {
-                accepted.push(real.learned(&particles[index], next, src, dst, scratch, rng));
-            }
-        }
-        if accepted.len() < target {
-            stats.fallback_resampled |= !stats.fallback_unmatched;
-            let distinct = accepted.len();
-            while accepted.len() < target {
-                let copy = accepted[rng.random_range(0..distinct)];
-                accepted.push(copy);
-            }
-        }
+        let draw = Draw {
+            real: RealStep {
+                model,
+                action,
+                obs: evidence.obs,
+                learning_rate: settings.learning_rate,
+                sgd_steps: settings.sgd_steps,
+            },
+            reward: evidence.reward,
+            particles: &self.particles,
+            src: &self.sets,
+            attempts_per_particle: settings.attempts_per_particle,
+        };
+        let chunks = &mut self.chunks[..shares.len()];
+        let (stats, filled) = draw.all(dst.regions(&shares), chunks, rng, threads);
+        let shifts = dst.close_regions(&shares, &filled);
         dst.seal();
-        std::mem::swap(&mut self.particles, accepted);
+        merge_particles(&mut self.particles, chunks, &shifts);
         let previous = std::mem::replace(&mut self.sets, next);
         self.spare = Some(previous);
         stats
     }
 }
 
-/// The real step `(a, o)` of one update, which every accepted or kept proposal learns from.
-struct RealStep<'a, D: FactoredPomdp> {
-    model: &'a BaModel<D>,
-    action: Action,
-    obs: &'a FeatureVec,
-    learning_rate: f32,
-    sgd_steps: u32,
-}
-
-impl<D: FactoredPomdp> RealStep<'_, D> {
-    /// `particle` moved to `next`, with a new set of its own in `dst`: its networks from `src`
-    /// after one SGD step on `(s, a, s', o)` (the transition net, then the observation net),
-    /// each written once; then `sgd_steps - 1` more steps in place on the same tuple (the
-    /// transition net's, then the observation net's).
-    fn learned<R: Rng + ?Sized>(
-        &self,
-        particle: &Particle,
-        next: FeatureVec,
-        src: &SetStore,
-        dst: &mut SetStore,
-        scratch: &mut ModelScratch,
-        rng: &mut R,
-    ) -> Particle {
-        let state = &particle.features;
-        let from = src.nets(particle.set);
-        let (set, floats) = dst
-            .push()
-            .expect("the next store holds P sets and an update makes at most P");
-        let layout = src.layout();
-        let (transition, observation) = layout.split_mut(floats);
-        let (lr, spec) = (self.learning_rate, self.model.spec());
-        spec.encode_transition_input(state, self.action, &mut scratch.input);
-        spec.encode_transition_targets(state, &next, &mut scratch.classes);
-        from.transition.sgd_step_into(
-            &scratch.input,
-            &scratch.classes,
-            lr,
-            rng,
-            &mut scratch.net,
-            transition,
-        );
-        more_steps(
-            layout.transition(),
-            transition,
-            self.sgd_steps,
-            lr,
-            scratch,
-            rng,
-        );
-        spec.encode_observation_input(state, self.action, &next, &mut scratch.input);
-        spec.encode_observation_targets(self.obs, &mut scratch.classes);
-        from.observation.sgd_step_into(
-            &scratch.input,
-            &scratch.classes,
-            lr,
-            rng,
-            &mut scratch.net,
-            observation,
-        );
-        more_steps(
-            layout.observation(),
-            observation,
-            self.sgd_steps,
-            lr,
-            scratch,
-            rng,
-        );
-        Particle {
-            features: next,
-            initial: particle.initial,
-            set,
-        }
-    }
-}
-
-/// Steps 2..=`sgd_steps` of one network on the sample in `scratch` (input and classes), in place.
-fn more_steps<R: Rng + ?Sized>(
-    shape: &MlpShape,
-    params: &mut [f32],
-    sgd_steps: u32,
-    lr: f32,
-    scratch: &mut ModelScratch,
-    rng: &mut R,
-) {
-    if sgd_steps <= 1 {
-        return;
-    }
-    let mut net = MlpMut::new(shape, params).expect("a set of the layout has its shapes");
-    for _ in 1..sgd_steps {
-        net.sgd_step(&scratch.input, &scratch.classes, lr, rng, &mut scratch.net);
-    }
+/// Cores to run an update's chunks on.
+fn cores() -> usize {
+    std::thread::available_parallelism().map_or(1, usize::from)
 }

@@ -12,6 +12,7 @@ pub mod online;
 pub mod prior;
 pub mod sets;
 pub mod store;
+mod update;
 pub mod variant;
 
 pub use belief::{Belief, BeliefError, BeliefSettings, Evidence, Particle, UpdateStats};

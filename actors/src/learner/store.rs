@@ -346,6 +346,116 @@ impl SetStore {
     }
 }
 
+/// A part of a cleared store that one writer fills with up to `capacity` sets, numbered from
+/// `first` ([`SetStore::regions`]: the chunks of a chunked belief update, each writing its own
+/// region, on threads of their own).
+#[derive(Debug)]
+pub struct Region<'a> {
+    floats: &'a mut [f32],
+    stride: usize,
+    first: u32,
+    capacity: usize,
+    len: usize,
+}
+
+impl Region<'_> {
+    /// A new set at the region's end: its index in the store and its floats, to be written
+    /// whole (as [`SetStore::push`]). `None` when the region is full.
+    pub fn push(&mut self) -> Option<(u32, &mut [f32])> {
+        if self.len == self.capacity {
+            return None;
+        }
+        let index = self.first + self.len as u32;
+        let start = self.len * self.stride;
+        self.len += 1;
+        Some((index, &mut self.floats[start..start + self.stride]))
+    }
+
+    /// Sets written.
+    pub fn len(&self) -> usize {
+        self.len
+    }
+
+    /// Sets it can hold.
+    pub fn capacity(&self) -> usize {
+        self.capacity
+    }
+
+    /// `true` before the first push.
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+}
+
+impl SetStore {
+    /// Splits a cleared store into consecutive regions of `shares[c]` sets (region `c`'s sets
+    /// numbered from the sum of the shares before it). Write them, then hand their lengths to
+    /// [`SetStore::close_regions`].
+    ///
+    /// # Panics
+    /// If the store holds sets, or the shares exceed its capacity.
+    pub fn regions(&mut self, shares: &[usize]) -> Vec<Region<'_>> {
+        assert!(
+            self.len == 0,
+            "regions of a store holding {} sets",
+            self.len
+        );
+        let total: usize = shares.iter().sum();
+        assert!(
+            total <= self.capacity,
+            "regions of {total} sets in a store of {}",
+            self.capacity
+        );
+        let stride = self.layout.stride;
+        let base = self.base;
+        let mut rest = &mut self.buffer.floats_mut()[base..base + total * stride];
+        let mut first = 0u32;
+        shares
+            .iter()
+            .map(|&share| {
+                let (floats, tail) = std::mem::take(&mut rest).split_at_mut(share * stride);
+                rest = tail;
+                let region = Region {
+                    floats,
+                    stride,
+                    first,
+                    capacity: share,
+                    len: 0,
+                };
+                first += share as u32;
+                region
+            })
+            .collect()
+    }
+
+    /// Ends a write by [`SetStore::regions`] of `shares` whose regions hold `filled[c]` sets:
+    /// the sets move down to be consecutive (in region order) and the store holds them all.
+    /// Returns per region how far its set indices moved down (the unfilled places before it).
+    ///
+    /// # Panics
+    /// If the lengths do not fit the shares.
+    pub fn close_regions(&mut self, shares: &[usize], filled: &[usize]) -> Vec<u32> {
+        assert_eq!(shares.len(), filled.len(), "one length per region");
+        let stride = self.layout.stride;
+        let base = self.base;
+        let floats = self.buffer.floats_mut();
+        let (mut from, mut to) = (0usize, 0usize);
+        let mut shifts = Vec::with_capacity(shares.len());
+        for (&share, &len) in shares.iter().zip(filled) {
+            assert!(len <= share, "a region of {share} sets holds {len}");
+            shifts.push((from - to) as u32);
+            if from != to && len > 0 {
+                let src = base + from * stride;
+                floats.copy_within(src..src + len * stride, base + to * stride);
+            }
+            from += share;
+            to += len;
+        }
+        self.len = to;
+        shifts
+    }
+}
+
 impl Clone for SetStore {
     /// A store of the same capacity holding copies of the same sets, in a heap buffer of its
     /// own (aligned anew: a plain copy of the `Vec` could land on another alignment).
@@ -452,5 +562,32 @@ mod tests {
             store.nets(0).transition.params(),
             nets(3, 3).transition.params()
         );
+    }
+
+    #[test]
+    fn regions_are_written_apart_and_closed_into_consecutive_sets() {
+        let layout = Arc::new(SetLayout::of(&nets(1, 3)).expect("valid"));
+        let stride = layout.stride();
+        let mut store = SetStore::with_capacity(layout, 7);
+        let shares = [3, 2, 2];
+        let mut regions = store.regions(&shares);
+        // Region 0 fills 2 of 3, region 1 both, region 2 one: set value = its index + 1.
+        for (region, n) in regions.iter_mut().zip([2, 2, 1]) {
+            for _ in 0..n {
+                let (index, floats) = region.push().expect("room");
+                floats.fill(index as f32 + 1.0);
+            }
+        }
+        assert_eq!(regions[1].push().map(|(i, _)| i), None, "region 1 is full");
+        let filled: Vec<usize> = regions.iter().map(Region::len).collect();
+        assert_eq!(filled, [2, 2, 1]);
+        drop(regions);
+        let shifts = store.close_regions(&shares, &filled);
+        assert_eq!(shifts, [0, 1, 1], "one hole before regions 1 and 2");
+        assert_eq!(store.len(), 5);
+        let firsts: Vec<f32> = (0..5).map(|s| store.set(s)[0]).collect();
+        assert_eq!(firsts, [1.0, 2.0, 4.0, 5.0, 6.0], "indices 0,1 | 3,4 | 5");
+        assert!(store.set(2).iter().all(|&x| x == 4.0), "whole sets moved");
+        assert_eq!(store.floats().len(), 5 * stride);
     }
 }

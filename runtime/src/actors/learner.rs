@@ -147,6 +147,7 @@ impl<D: FactoredPomdp> LearnerActor<D> {
             attempts_per_particle: cfg.learner.attempts_per_particle,
             learning_rate: cfg.learner.online_lr,
             sgd_steps: cfg.learner.sgd_steps,
+            update_chunks: cfg.learner.update_chunks,
             ..BeliefSettings::default()
         };
         std::fs::create_dir_all(setup.out()).map_err(|source| ActorError::Io {
@@ -195,6 +196,7 @@ impl<D: FactoredPomdp> LearnerActor<D> {
             "attempts_per_particle": cfg.learner.attempts_per_particle,
             "learning_rate": crate::results::f32_setting(settings.learning_rate),
             "sgd_steps": settings.sgd_steps,
+            "update_chunks": settings.update_chunks,
             "runs": 1,
             "episodes": cfg.run.episodes,
             "sims": cfg.planner.sims,

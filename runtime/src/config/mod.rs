@@ -30,6 +30,7 @@
 //! | `learner.particles` | `1024` | belief particles | >= 1 |
 //! | `learner.attempts` | `32` | belief-update attempt cap, per particle | >= 1 |
 //! | `learner.online_steps` | `1` | SGD steps per accepted particle and real step (1: docs/spec.md section 4; more: README, "Learning beyond the prior"; written to the resolved config only when not 1) | 1..=64 |
+//! | `learner.update_chunks` | `1` | chunks the belief update is split into, each with its own random stream, run on the cores at once (1: the paper's draws; written to the resolved config only when not 1) | 1..=256 |
 //! | `learner.online_lr` | `0.001` | online SGD learning rate (written only when not 0.001) | >= 0, finite |
 //! | `learner.prior_cache` | `out/priors` | directory of cached prior ensembles | non-empty path |
 //! | `learner.snapshot_every` | `50` | journal steps between two belief snapshots (also one at every episode end); bounds a restarted learner's replay; `0`: no snapshots (every restart replays the whole journal) | any u64 |
@@ -248,6 +249,8 @@ pub struct LearnerSettings {
     pub online_lr: f32,
     /// SGD steps per accepted particle and real step.
     pub sgd_steps: u32,
+    /// Chunks of the belief update, run on the cores at once (1: the paper's draws).
+    pub update_chunks: u32,
     /// Directory of cached priors.
     pub prior_cache: PathBuf,
     /// Steps between two belief snapshots (one is also taken at every episode end); 0: none.

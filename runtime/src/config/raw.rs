@@ -103,6 +103,9 @@ pub(crate) struct RawLearner {
     /// keys existed.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub online_steps: Option<u64>,
+    /// Unset and written only when not 1 (the paper's draws), for the same reason.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub update_chunks: Option<u64>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub online_lr: Option<f32>,
     pub prior_cache: PathBuf,
@@ -116,6 +119,7 @@ impl Default for RawLearner {
             particles: 1024,
             attempts: 32,
             online_steps: None,
+            update_chunks: None,
             online_lr: None,
             prior_cache: "out/priors".into(),
             snapshot_every: 50,

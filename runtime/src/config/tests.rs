@@ -132,6 +132,10 @@ fn bad_values_name_file_line_and_key() {
             "robrl.toml:2: supervisor.progress_timeout_s: must exceed supervisor.heartbeat_timeout_ms (5000), or a hang looks like a stall (got 5 s)",
         ),
         (
+            "[learner]\nupdate_chunks = 0\n",
+            "robrl.toml:2: learner.update_chunks: must be >= 1 (got 0)",
+        ),
+        (
             "[learner]\nonline_steps = 0\n",
             "robrl.toml:2: learner.online_steps: must be >= 1 (got 0)",
         ),

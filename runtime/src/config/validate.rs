@@ -136,6 +136,7 @@ impl RawLearner {
             particles: self.particles,
             attempts: self.attempts,
             online_steps: self.online_steps.unwrap_or(paper.online_steps),
+            update_chunks: self.update_chunks.unwrap_or(paper.update_chunks),
             online_lr: self.online_lr.unwrap_or(paper.online_lr),
             ..paper
         }
@@ -146,6 +147,7 @@ impl RawLearner {
             attempts_per_particle: belief.attempts_per_particle,
             online_lr: belief.learning_rate,
             sgd_steps: belief.sgd_steps,
+            update_chunks: belief.update_chunks,
             prior_cache: self.prior_cache.clone(),
             snapshot_every: self.snapshot_every,
             prior: self.prior.params().check(domain)?,
@@ -441,6 +443,8 @@ pub(crate) fn unchecked(config: &Config) -> RawConfig {
             attempts: config.learner.attempts_per_particle,
             online_steps: (config.learner.sgd_steps != PAPER_SGD_STEPS)
                 .then_some(u64::from(config.learner.sgd_steps)),
+            update_chunks: (config.learner.update_chunks != 1)
+                .then_some(u64::from(config.learner.update_chunks)),
             online_lr: (config.learner.online_lr != BeliefSettings::default().learning_rate)
                 .then_some(config.learner.online_lr),
             prior_cache: config.learner.prior_cache.clone(),

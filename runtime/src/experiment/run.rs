@@ -124,6 +124,7 @@ pub fn config_json(
         "reward_evidence": learner.then_some(spec.belief.reward_evidence),
         "learning_rate": learner.then(|| crate::results::f32_setting(spec.belief.learning_rate)),
         "sgd_steps": learner.then_some(spec.belief.sgd_steps),
+        "update_chunks": learner.then_some(spec.belief.update_chunks),
         "human_clocks": spec.world.human_clocks(),
         "p_correct": spec.world.p_correct(),
         "stage_duration": spec.world.stage_duration(),

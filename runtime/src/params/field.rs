@@ -39,6 +39,8 @@ pub enum Field {
     OnlineLr,
     /// `learner.online_steps`, `--online-steps`.
     OnlineSteps,
+    /// `learner.update_chunks`, `--update-chunks`.
+    UpdateChunks,
     /// `learner.prior_cache`, `--prior-cache`.
     PriorCache,
     /// `learner.snapshot_every`.
@@ -98,6 +100,7 @@ impl Field {
             Field::PCorrect | Field::PriorPCorrect | Field::StageDuration => return None,
             Field::OnlineLr => "learner.online_lr",
             Field::OnlineSteps => "learner.online_steps",
+            Field::UpdateChunks => "learner.update_chunks",
             Field::Episodes => "run.episodes",
             Field::Out => "run.out",
             Field::Sims => "planner.sims",
@@ -152,6 +155,7 @@ impl Field {
             Field::Attempts => "attempts",
             Field::OnlineLr => "online-lr",
             Field::OnlineSteps => "online-steps",
+            Field::UpdateChunks => "update-chunks",
             Field::PriorCache => "prior-cache",
             Field::PriorEpochs => "prior-epochs",
             Field::PriorSamples => "prior-samples",

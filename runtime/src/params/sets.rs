@@ -23,6 +23,8 @@ pub const MAX_TREES: u64 = 64;
 
 /// The most SGD steps per accepted particle and real step.
 pub const MAX_ONLINE_STEPS: u64 = 64;
+/// Most chunks of a belief update (`--update-chunks`).
+pub const MAX_UPDATE_CHUNKS: u64 = 256;
 
 /// The widest hidden layer of the networks.
 pub const MAX_HIDDEN: u64 = 4096;
@@ -106,6 +108,8 @@ pub struct BeliefParams {
     pub online_lr: f32,
     /// SGD steps per accepted particle and real step.
     pub online_steps: u64,
+    /// Chunks of the belief update, run on the cores at once (1: the paper's draws).
+    pub update_chunks: u64,
     /// Rewards count as evidence in the belief update (experimental).
     pub reward_evidence: bool,
 }
@@ -119,6 +123,7 @@ impl Default for BeliefParams {
             attempts: settings.attempts_per_particle,
             online_lr: settings.learning_rate,
             online_steps: u64::from(settings.sgd_steps),
+            update_chunks: u64::from(settings.update_chunks),
             reward_evidence: settings.reward_evidence,
         }
     }
@@ -139,6 +144,12 @@ impl BeliefParams {
             attempts_per_particle: at_least_one(Field::Attempts, self.attempts)?,
             learning_rate: lr,
             sgd_steps: within(Field::OnlineSteps, self.online_steps, 1, MAX_ONLINE_STEPS)? as u32,
+            update_chunks: within(
+                Field::UpdateChunks,
+                self.update_chunks,
+                1,
+                MAX_UPDATE_CHUNKS,
+            )? as u32,
             reward_evidence: self.reward_evidence,
         })
     }

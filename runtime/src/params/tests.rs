@@ -20,6 +20,7 @@ fn every_field_has_a_key_or_a_flag() {
         Attempts,
         OnlineLr,
         OnlineSteps,
+        UpdateChunks,
         StageDuration,
         PriorCache,
         SnapshotEvery,
@@ -198,11 +199,25 @@ fn the_prior_and_belief_ranges() {
         .unwrap_err();
         assert_eq!(e.to_string(), message);
     }
+    for (chunks, message) in [
+        (0, "learner.update_chunks: must be >= 1 (got 0)"),
+        (257, "learner.update_chunks: must be <= 256 (got 257)"),
+    ] {
+        let e = BeliefParams {
+            update_chunks: chunks,
+            ..belief.clone()
+        }
+        .check()
+        .unwrap_err();
+        assert_eq!(e.to_string(), message);
+    }
     let eight = BeliefParams {
         online_steps: 8,
+        update_chunks: 2,
         ..belief
     };
-    assert_eq!(eight.check().expect("in range").sgd_steps, 8);
+    let checked = eight.check().expect("in range");
+    assert_eq!((checked.sgd_steps, checked.update_chunks), (8, 2));
 }
 
 #[test]
