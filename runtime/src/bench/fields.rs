@@ -61,6 +61,10 @@ fields! {
         "belief update, P = 1024, median over the episode's updates";
     BELIEF_UPDATE_P1024_FIRST_MS = "belief_update_p1024_first_ms", Learner, "ms",
         "belief update, P = 1024, the first one";
+    BELIEF_UPDATE_P1024_CHUNKED_MS = "belief_update_p1024_chunked_ms", Learner, "ms",
+        "belief update, P = 1024, in one chunk per core on the cores (median)";
+    BELIEF_UPDATE_CHUNKS = "belief_update_chunks", Learner, "",
+        "chunks (= cores) of that update";
     BELIEF_UPDATES = "belief_updates", Learner, "",
         "belief updates measured";
     BELIEF_UPDATE_ACCEPTANCE_PCT = "belief_update_acceptance_pct", Learner, "%",

@@ -74,12 +74,13 @@ impl EpisodeTimes {
     }
 }
 
-/// Up to `steps` real steps of the learning agent with `particles` particles and `sims`
-/// simulations per search split over `trees` root-parallel trees, in one episode of the true
-/// OTD world (0, 1, 2) seeded by `seed`.
+/// Up to `steps` real steps of the learning agent with `particles` particles updated in
+/// `update_chunks` chunks and `sims` simulations per search split over `trees` root-parallel
+/// trees, in one episode of the true OTD world (0, 1, 2) seeded by `seed`.
 pub fn episode_times(
     prior: &PriorEnsemble,
     particles: usize,
+    update_chunks: u32,
     sims: u64,
     trees: usize,
     steps: usize,
@@ -89,6 +90,7 @@ pub fn episode_times(
     let planner = PomcpConfig::with_simulations(sims, DomainKind::Otd.default_exploration());
     let settings = BeliefSettings {
         particles,
+        update_chunks,
         ..BeliefSettings::default()
     };
     let mut agent =
@@ -172,6 +174,7 @@ pub fn figures(settings: &BenchSettings, prior: &PriorEnsemble, progress: Progre
     let large = episode_times(
         prior,
         settings.particles,
+        1,
         settings.sims,
         settings.trees,
         settings.ba_steps,
@@ -214,6 +217,7 @@ pub fn figures(settings: &BenchSettings, prior: &PriorEnsemble, progress: Progre
         episode_times(
             prior,
             settings.particles,
+            1,
             settings.sims,
             1,
             settings.ba_steps,
@@ -227,6 +231,28 @@ pub fn figures(settings: &BenchSettings, prior: &PriorEnsemble, progress: Progre
         );
     }
 
+    let cores = std::thread::available_parallelism().map_or(1, usize::from) as u32;
+    progress(&format!(
+        "bench: learner: the same at P = {} with the update in {cores} chunks",
+        settings.particles
+    ));
+    let chunked = episode_times(
+        prior,
+        settings.particles,
+        cores,
+        settings.sims,
+        settings.trees,
+        settings.ba_steps,
+        0,
+    );
+    figures.set(fields::BELIEF_UPDATE_CHUNKS, u64::from(cores));
+    if !chunked.update_ns.is_empty() {
+        figures.number(
+            fields::BELIEF_UPDATE_P1024_CHUNKED_MS,
+            median(chunked.update_ns) as f64 / 1e6,
+        );
+    }
+
     progress(&format!(
         "bench: learner: {} real steps at P = {}, {} tree(s)",
         settings.ba_steps, settings.small_particles, settings.trees
@@ -234,6 +260,7 @@ pub fn figures(settings: &BenchSettings, prior: &PriorEnsemble, progress: Progre
     let small = episode_times(
         prior,
         settings.small_particles,
+        1,
         settings.sims,
         settings.trees,
         settings.ba_steps,
