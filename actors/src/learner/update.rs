@@ -37,6 +37,9 @@ pub(super) struct ChunkBuffers {
     unmatched: Vec<(usize, FeatureVec)>,
 }
 
+/// One chunk's work: its region of the next store, its buffers and its seed.
+type Job<'r, 'b> = (Region<'r>, &'b mut ChunkBuffers, u64);
+
 /// What every chunk of one update reads: the real step, the current particles and sets.
 pub(super) struct Draw<'a, D: FactoredPomdp> {
     pub(super) real: RealStep<'a, D>,
@@ -64,19 +67,19 @@ impl<D: FactoredPomdp> Draw<'_, D> {
             return (stats, vec![region.len()]);
         }
         let seeds: Vec<u64> = chunks.iter().map(|_| rng.next_u64()).collect();
-        let jobs: Vec<(Region<'_>, &mut ChunkBuffers, u64)> = regions
+        let jobs: Vec<Job<'_, '_>> = regions
             .into_iter()
             .zip(chunks.iter_mut())
             .zip(seeds)
             .map(|((region, buffers), seed)| (region, buffers, seed))
             .collect();
         let groups = threads.clamp(1, jobs.len());
-        let mut by_group: Vec<Vec<(usize, (Region<'_>, &mut ChunkBuffers, u64))>> =
+        let mut by_group: Vec<Vec<(usize, Job<'_, '_>)>> =
             (0..groups).map(|_| Vec::new()).collect();
         for (c, job) in jobs.into_iter().enumerate() {
             by_group[c % groups].push((c, job));
         }
-        let run = |group: Vec<(usize, (Region<'_>, &mut ChunkBuffers, u64))>| {
+        let run = |group: Vec<(usize, Job<'_, '_>)>| {
             group
                 .into_iter()
                 .map(|(c, (mut region, buffers, seed))| {
