@@ -384,8 +384,8 @@ pub fn up_with(
     let recorder = match &extras.record {
         Some(path) => Some(spawn_recorder(
             prefix.clone(),
-            path,
-            run_metadata(config, &toml),
+            Some((path.as_path(), run_metadata(config, &toml))),
+            None,
         )?),
         None => None,
     };

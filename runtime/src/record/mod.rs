@@ -1,13 +1,16 @@
 //! Recordings of a run: `robrl up --record FILE.mcap` writes every wire stream of the run into
-//! an MCAP file (the recording format of ROS 2 and Foxglove), and [`read`] reads one back for
-//! `robrl inspect` and `robrl replay`.
+//! an MCAP file (the recording format of ROS 2 and Foxglove), [`read`] reads one back for
+//! `robrl inspect` and `robrl replay`, and `robrl up --live ADDR` serves the same channels live
+//! to Foxglove ([`live`]).
 //!
 //! | Module | What |
 //! |---|---|
 //! | [`topics`] | the recorded channels: one per wire stream, plus supervisor events and step timings, each with its schema |
 //! | [`encode`] | the pure conversions of wire samples into the recorded messages (images, belief summaries, timings) |
 //! | [`sink`] | the MCAP writer: schemas and channels up front, one chunk per step |
+//! | [`output`] | where the recorder's messages go: the file, the live view, or both |
 //! | [`recorder`] | the recorder loop over any transport, and its thread in the supervisor process |
+//! | [`live`] | the live view of `robrl up --live`: the same channels over the Foxglove WebSocket protocol |
 //! | [`plot`] | the PNG of a recorded run (returns, planning time, belief concentration) |
 //! | [`read`] | a recording read back, damaged files included |
 //!
@@ -26,6 +29,8 @@
 //!   [`read::Recording`]) up to the last complete chunk.
 
 pub mod encode;
+pub mod live;
+pub mod output;
 pub mod plot;
 pub mod read;
 pub mod recorder;

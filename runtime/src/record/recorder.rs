@@ -1,22 +1,24 @@
-//! The recorder: a subscriber of every wire stream that writes what it receives into a
-//! [`McapSink`], with the supervisor's events and per-step timings beside them.
+//! The recorder: a subscriber of every wire stream that writes what it receives into an
+//! [`Output`] (the [`McapSink`] of a recording, the live view, or both), with the supervisor's
+//! events and per-step timings beside them.
 //!
 //! [`record`] is the loop over any [`Transport`] (tested in-process, with an injected wall
 //! clock); [`spawn_recorder`] runs it on a thread of the supervisor's process over iceoryx2 for
-//! `robrl up --record`. Guarantees of the loop:
+//! `robrl up --record` and `--live`. Guarantees of the loop:
 //! - it subscribes to every stream and only receives: no actor waits for it, and a sample it is
 //!   too slow for is dropped from its own buffer (the oldest first), never held against a
 //!   publisher;
 //! - every control message is written as it decoded, every frame as a `foxglove.RawImage`,
 //!   every belief arena that validates as a [`BeliefSummary`] (one that does not is logged and
-//!   skipped), every supervisor event as it was sent, each on its own channel;
+//!   skipped), every supervisor event as it was sent, each on its own channel, each converted
+//!   and serialized once and only while its output wants it ([`Output::wants`]);
 //! - an observation closes its step: the step's [`StepTiming`] is written (when its action was
-//!   seen) and the chunk is flushed to the file ([`McapSink::end_of_step`]);
+//!   seen) and the output is told the step ended ([`Output::end_of_step`]: the file's chunk is
+//!   flushed);
 //! - after `quit` it drains what is pending once more, then finishes the file.
 
 use std::collections::BTreeMap;
-use std::io::{Seek, Write};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc;
@@ -25,6 +27,8 @@ use std::time::Duration;
 use serde::Serialize;
 
 use super::encode::{BeliefSummary, RawImage, StepTiming, SupervisorEvent};
+use super::live::LiveFeed;
+use super::output::Output;
 use super::sink::{McapSink, SinkError};
 use super::topics::Topic;
 use crate::supervisor::{Observer, Record};
@@ -74,23 +78,32 @@ impl Steps {
     }
 }
 
-struct Loop<'a, W: Write + Seek> {
-    sink: &'a mut McapSink<W>,
+struct Loop<'a, O: Output> {
+    out: &'a mut O,
     now_ns: &'a dyn Fn() -> u64,
     recorded: Recorded,
     steps: Steps,
     error: Option<SinkError>,
+    json: Vec<u8>,
 }
 
-impl<W: Write + Seek> Loop<'_, W> {
+impl<O: Output> Loop<'_, O> {
     fn put<T: Serialize>(&mut self, topic: Topic, publish_ns: Option<u64>, message: &T) {
-        if self.error.is_some() {
+        if self.error.is_some() || !self.out.wants(topic) {
             return;
         }
         let now = (self.now_ns)();
+        self.json.clear();
+        if let Err(source) = serde_json::to_writer(&mut self.json, message) {
+            self.error = Some(SinkError::Json {
+                topic: topic.name(),
+                source,
+            });
+            return;
+        }
         match self
-            .sink
-            .write(topic, now, publish_ns.unwrap_or(now), message)
+            .out
+            .write(topic, now, publish_ns.unwrap_or(now), &self.json)
         {
             Ok(()) => *self.recorded.messages.entry(topic).or_insert(0) += 1,
             Err(e) => self.error = Some(e),
@@ -139,19 +152,30 @@ impl<W: Write + Seek> Loop<'_, W> {
         self.pass::<Heartbeat, T>(t)?;
         self.pass::<Status, T>(t)?;
         self.pass::<EpisodeDone, T>(t)?;
+        let wanted = |topic| self.out.wants(Topic::Stream(topic));
+        let (want_depth, want_rgb) = (wanted(Stream::DepthFrame), wanted(Stream::RgbFrame));
+        let want_belief = wanted(Stream::Belief);
         let mut depth = Vec::new();
-        t.receive_frames(|f: &DepthFrame| depth.push(RawImage::of_depth(f)))?;
+        t.receive_frames(|f: &DepthFrame| {
+            if want_depth {
+                depth.push(RawImage::of_depth(f));
+            }
+        })?;
         for image in &depth {
             let capture = image.timestamp.ns();
             self.put(Topic::Stream(Stream::DepthFrame), Some(capture), image);
         }
         let mut rgb = Vec::new();
-        t.receive_frames(|f: &RgbFrame| rgb.push(RawImage::of_rgb(f)))?;
+        t.receive_frames(|f: &RgbFrame| {
+            if want_rgb {
+                rgb.push(RawImage::of_rgb(f));
+            }
+        })?;
         for image in &rgb {
             let capture = image.timestamp.ns();
             self.put(Topic::Stream(Stream::RgbFrame), Some(capture), image);
         }
-        if let Some(belief) = t.receive_belief()? {
+        if let Some(belief) = t.receive_belief()?.filter(|_| want_belief) {
             match belief.view() {
                 Ok(view) => {
                     let summary = BeliefSummary::of(&view);
@@ -186,7 +210,7 @@ impl<W: Write + Seek> Loop<'_, W> {
             self.checked()?;
         }
         self.steps.forget_before(key);
-        self.sink.end_of_step()?;
+        self.out.end_of_step()?;
         Ok(())
     }
 
@@ -198,12 +222,12 @@ impl<W: Write + Seek> Loop<'_, W> {
     }
 }
 
-/// Records from `t` into `sink` until `quit` is set (then drains once more and returns what was
-/// written; the caller finishes the sink). `events` are the supervisor's; `now_ns` the wall
+/// Records from `t` into `out` until `quit` is set (then drains once more and returns what was
+/// written; the caller finishes a file). `events` are the supervisor's; `now_ns` the wall
 /// clock in ns since the Unix epoch.
-pub fn record<T: Transport, W: Write + Seek>(
+pub fn record<T: Transport, O: Output>(
     t: &mut T,
-    sink: &mut McapSink<W>,
+    out: &mut O,
     events: &mpsc::Receiver<SupervisorEvent>,
     quit: &AtomicBool,
     now_ns: &dyn Fn() -> u64,
@@ -212,11 +236,12 @@ pub fn record<T: Transport, W: Write + Seek>(
         t.subscribe(stream)?;
     }
     let mut recorder = Loop {
-        sink,
+        out,
         now_ns,
         recorded: Recorded::default(),
         steps: Steps::default(),
         error: None,
+        json: Vec::with_capacity(1 << 16),
     };
     loop {
         let stop = quit.load(Ordering::Relaxed);
@@ -236,12 +261,11 @@ pub fn wall_ns() -> u64 {
         .map_or(0, |d| d.as_nanos() as u64)
 }
 
-/// A running recorder of `robrl up --record`.
+/// A running recorder of `robrl up --record` and `--live`.
 pub struct RecorderThread {
     handle: std::thread::JoinHandle<Result<Recorded, RecordError>>,
     events: mpsc::Sender<SupervisorEvent>,
     quit: Arc<AtomicBool>,
-    path: PathBuf,
 }
 
 impl RecorderThread {
@@ -253,42 +277,51 @@ impl RecorderThread {
         }
     }
 
-    /// Stops the recorder, lets it drain and finish the file; returns what it wrote.
+    /// Stops the recorder, lets it drain and finish the file; returns what it wrote (to the file
+    /// and the live view).
     pub fn stop(self) -> Result<Recorded, RecordError> {
         self.quit.store(true, Ordering::Relaxed);
         drop(self.events);
         match self.handle.join() {
             Ok(result) => result,
             Err(_) => {
-                tracing::error!(path = %self.path.display(), "the recorder thread panicked");
+                tracing::error!("the recorder thread panicked");
                 Ok(Recorded::default())
             }
         }
     }
 }
 
-/// Creates the recording at `path` (failing at once if it cannot be), writes `metadata` as the
-/// record `robrl.run`, and records the run `prefix` on a thread of its own over an iceoryx2
-/// endpoint named `recorder`, until [`RecorderThread::stop`].
+/// Records the run `prefix` on a thread of its own over an iceoryx2 endpoint named `recorder`,
+/// until [`RecorderThread::stop`], into the recording `file` (its path and the metadata written
+/// as the record `robrl.run`; created here, failing at once if it cannot be) and the `live`
+/// view.
 pub fn spawn_recorder(
     prefix: RunPrefix,
-    path: &Path,
-    metadata: BTreeMap<String, String>,
+    file: Option<(&Path, BTreeMap<String, String>)>,
+    live: Option<LiveFeed>,
 ) -> Result<RecorderThread, RecordError> {
-    let mut sink = McapSink::create(path)?;
-    sink.metadata(super::read::RUN_METADATA, metadata)?;
-    sink.end_of_step()?;
+    let sink = match file {
+        Some((path, metadata)) => {
+            let mut sink = McapSink::create(path)?;
+            sink.metadata(super::read::RUN_METADATA, metadata)?;
+            sink.end_of_step()?;
+            Some(sink)
+        }
+        None => None,
+    };
     let (events, events_rx) = mpsc::channel();
     let quit = Arc::new(AtomicBool::new(false));
     let flag = Arc::clone(&quit);
     let handle = std::thread::Builder::new()
         .name("recorder".into())
         .spawn(move || {
+            let mut out = (sink, live);
             let recorded = Iceoryx2Transport::open(&prefix, "recorder")
                 .map_err(RecordError::from)
-                .and_then(|mut t| record(&mut t, &mut sink, &events_rx, &flag, &wall_ns));
+                .and_then(|mut t| record(&mut t, &mut out, &events_rx, &flag, &wall_ns));
             // The file is finished whatever stopped the loop: what was written stays readable.
-            let finished = sink.finish();
+            let finished = out.0.map(McapSink::finish).transpose();
             let recorded = recorded?;
             finished?;
             Ok(recorded)
@@ -298,7 +331,6 @@ pub fn spawn_recorder(
         handle,
         events,
         quit,
-        path: path.to_path_buf(),
     })
 }
 

@@ -49,7 +49,7 @@ fn observation(episode: u32, step: u32) -> Observation {
 
 /// Publishes two steps (request, belief, frames, action, observation each) on `tx`, draining
 /// the recorder `rx` into `sink` after each, as its loop would between wakes.
-fn two_steps(rx: &mut InprocTransport, sink: &mut McapSink<Cursor<Vec<u8>>>) -> Recorded {
+fn two_steps<O: Output>(rx: &mut InprocTransport, sink: &mut O) -> Recorded {
     let prefix = rx.prefix().clone();
     let mut tx = InprocTransport::open(&prefix).unwrap();
     let (events_tx, events) = mpsc::channel();
@@ -164,7 +164,50 @@ fn every_stream_is_recorded_on_its_channel_and_reads_back() {
     for (topic, n) in recorded.messages {
         let id = recording.channel_of(&topic.name()).unwrap();
         assert_eq!(counts[&id], n, "{topic:?}");
+        // The live view advertises the same ids.
+        assert_eq!(id, topic.channel_id(), "{topic:?}");
     }
+}
+
+/// An output that wants the actions only.
+#[derive(Default)]
+struct ActionsOnly {
+    got: Vec<(Topic, ActionMsg)>,
+    steps: u32,
+}
+
+impl Output for ActionsOnly {
+    fn wants(&self, topic: Topic) -> bool {
+        topic == Topic::Stream(Stream::Action)
+    }
+
+    fn write(&mut self, topic: Topic, _: u64, _: u64, message: &[u8]) -> Result<(), SinkError> {
+        self.got
+            .push((topic, serde_json::from_slice(message).unwrap()));
+        Ok(())
+    }
+
+    fn end_of_step(&mut self) -> Result<(), SinkError> {
+        self.steps += 1;
+        Ok(())
+    }
+}
+
+#[test]
+fn an_output_is_handed_only_what_it_wants_and_every_step_end() {
+    let mut rx = recorder_endpoint("rec-want");
+    let mut out = ActionsOnly::default();
+    let recorded = two_steps(&mut rx, &mut out);
+    let action_topic = Topic::Stream(Stream::Action);
+    assert_eq!(recorded.messages, BTreeMap::from([(action_topic, 2)]));
+    assert_eq!(
+        out.got,
+        vec![
+            (action_topic, action(0, 0, 0)),
+            (action_topic, action(0, 1, 1))
+        ]
+    );
+    assert_eq!(out.steps, 2);
 }
 
 #[test]

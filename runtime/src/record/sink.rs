@@ -11,8 +11,7 @@ use std::fs::File;
 use std::io::{BufWriter, Seek, Write};
 use std::path::{Path, PathBuf};
 
-use serde::Serialize;
-
+use super::output::Output;
 use super::topics::{MESSAGE_ENCODING, PROFILE, SCHEMA_ENCODING, Topic};
 
 /// Largest chunk before the writer starts another one within a step (uncompressed bytes).
@@ -49,7 +48,6 @@ pub struct McapSink<W: Write + Seek> {
     writer: mcap::Writer<W>,
     channels: BTreeMap<Topic, u16>,
     sequence: u32,
-    buffer: Vec<u8>,
 }
 
 impl McapSink<BufWriter<File>> {
@@ -86,7 +84,6 @@ impl<W: Write + Seek> McapSink<W> {
             writer,
             channels,
             sequence: 0,
-            buffer: Vec::with_capacity(1 << 16),
         })
     }
 
@@ -103,19 +100,28 @@ impl<W: Write + Seek> McapSink<W> {
         Ok(())
     }
 
-    /// Writes `message` as JSON on `topic`, received at `log_ns`, published at `publish_ns`.
-    pub fn write<T: Serialize>(
+    /// Writes the summary and the footer and flushes; the recording is complete.
+    pub fn finish(mut self) -> Result<W, SinkError> {
+        self.writer.finish()?;
+        let mut w = self.writer.into_inner();
+        w.flush().map_err(mcap::McapError::from)?;
+        Ok(w)
+    }
+}
+
+/// Every message goes into the file; each step's chunk is closed and flushed at its end.
+impl<W: Write + Seek> Output for McapSink<W> {
+    fn wants(&self, _: Topic) -> bool {
+        true
+    }
+
+    fn write(
         &mut self,
         topic: Topic,
         log_ns: u64,
         publish_ns: u64,
-        message: &T,
+        message: &[u8],
     ) -> Result<(), SinkError> {
-        self.buffer.clear();
-        serde_json::to_writer(&mut self.buffer, message).map_err(|source| SinkError::Json {
-            topic: topic.name(),
-            source,
-        })?;
         let header = mcap::records::MessageHeader {
             channel_id: self.channels[&topic],
             sequence: self.sequence,
@@ -123,21 +129,12 @@ impl<W: Write + Seek> McapSink<W> {
             publish_time: publish_ns,
         };
         self.sequence = self.sequence.wrapping_add(1);
-        self.writer.write_to_known_channel(&header, &self.buffer)?;
+        self.writer.write_to_known_channel(&header, message)?;
         Ok(())
     }
 
-    /// Closes the open chunk and flushes the file.
-    pub fn end_of_step(&mut self) -> Result<(), SinkError> {
+    fn end_of_step(&mut self) -> Result<(), SinkError> {
         self.writer.flush()?;
         Ok(())
-    }
-
-    /// Writes the summary and the footer and flushes; the recording is complete.
-    pub fn finish(mut self) -> Result<W, SinkError> {
-        self.writer.finish()?;
-        let mut w = self.writer.into_inner();
-        w.flush().map_err(mcap::McapError::from)?;
-        Ok(w)
     }
 }

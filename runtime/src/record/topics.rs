@@ -52,6 +52,20 @@ impl Topic {
         }
     }
 
+    /// The channel id: the topic's place in [`Topic::all`], from 1 (the recording's channel ids
+    /// and the live view's).
+    pub fn channel_id(self) -> u16 {
+        Topic::all()
+            .position(|t| t == self)
+            .map_or(0, |i| i as u16 + 1)
+    }
+
+    /// The topic of a channel id.
+    pub fn of_channel_id(id: u64) -> Option<Topic> {
+        let index = usize::try_from(id.checked_sub(1)?).ok()?;
+        Topic::all().nth(index)
+    }
+
     /// The channel of a topic name, if it is one of robrl's.
     pub fn from_name(name: &str) -> Option<Topic> {
         Topic::all().find(|t| t.name() == name)
@@ -123,6 +137,12 @@ mod tests {
             assert_eq!(Topic::from_name(&topic.name()), Some(topic));
         }
         assert_eq!(Topic::from_name("/camera/depth"), None);
+        for (topic, id) in Topic::all().zip(1u16..) {
+            assert_eq!(topic.channel_id(), id);
+            assert_eq!(Topic::of_channel_id(u64::from(id)), Some(topic));
+        }
+        assert_eq!(Topic::of_channel_id(0), None);
+        assert_eq!(Topic::of_channel_id(Topic::all().count() as u64 + 1), None);
     }
 
     #[test]
