@@ -195,7 +195,20 @@ pub struct UpArgs {
     /// `robrl replay`).
     #[arg(long, value_name = "FILE.mcap")]
     pub record: Option<PathBuf>,
+    /// Serve the channels of --record live at ADDR (IP:PORT; default 127.0.0.1:8765) over the
+    /// Foxglove WebSocket protocol, for Foxglove Studio: the cameras, the observation, the plan
+    /// and the belief as the robot acts.
+    #[arg(
+        long,
+        value_name = "ADDR",
+        num_args = 0..=1,
+        default_missing_value = DEFAULT_LIVE
+    )]
+    pub live: Option<std::net::SocketAddr>,
 }
+
+/// Where `robrl up --live` listens without an address: this machine only.
+pub const DEFAULT_LIVE: &str = "127.0.0.1:8765";
 
 /// Arguments of `robrl check`: the config `robrl up` would run, with the same flags.
 #[derive(Debug, Args, Clone)]

@@ -448,6 +448,7 @@ fn up(args: &UpArgs) -> anyhow::Result<u8> {
     // own type, so `main` gives them the usage exit code.
     let extras = robrl_runtime::up::UpExtras {
         record: args.record.clone(),
+        live: args.live,
     };
     let report =
         robrl_runtime::up::up_with(&config, args.fresh, &bars, &extras).map_err(|e| match e {

@@ -43,6 +43,7 @@ use crate::actors::belief_arena::{BeliefArenaError, max_arena_floats};
 use crate::config::{Config, ConfigError};
 use crate::domain::World;
 use crate::experiment::UsageError;
+use crate::record::live::LiveServer;
 use crate::record::spawn_recorder;
 use crate::resume::{JournalPlan, ResumeError};
 use crate::store::prior::{PriorStoreError, Provenance, load_or_train};
@@ -134,6 +135,9 @@ pub enum UpError {
     /// The recording (`--record`) cannot be started.
     #[error(transparent)]
     Record(#[from] crate::record::RecordError),
+    /// The live view (`--live`) cannot listen.
+    #[error(transparent)]
+    Live(#[from] crate::record::live::LiveError),
 }
 
 /// The tag of `robrl up` run prefixes.
@@ -316,6 +320,9 @@ pub fn up(config: &Config, fresh: bool, progress: &dyn PriorProgress) -> Result<
 pub struct UpExtras {
     /// Record every wire stream into this MCAP file (`--record`, [`crate::record`]).
     pub record: Option<PathBuf>,
+    /// Serve the recording's channels live over the Foxglove WebSocket protocol on this address
+    /// (`--live`, [`crate::record::live`]).
+    pub live: Option<std::net::SocketAddr>,
 }
 
 /// [`up`] with `extras`.
@@ -341,6 +348,8 @@ pub fn up_with(
         );
     }
     end_orphans_of(&out)?;
+    // Listening before the prior is prepared: an address in use fails the run at once.
+    let live = extras.live.map(LiveServer::bind).transpose()?;
     remove_stale_temporaries_of(&out);
     let journal = prepare_journal(&out, config, fresh)?;
     let (resumed, replay) = match &journal {
@@ -381,13 +390,18 @@ pub fn up_with(
     // No respawn hook: a respawned actor's own node creation cleans the dead nodes of the
     // run (`cleanup_dead_nodes_on_creation` in its iceoryx2 config), so the supervisor does
     // not open a node of its own in the way of every restart (it cost 100-600 ms each).
-    let recorder = match &extras.record {
-        Some(path) => Some(spawn_recorder(
+    let recorder = if extras.record.is_some() || live.is_some() {
+        let file = extras
+            .record
+            .as_deref()
+            .map(|path| (path, run_metadata(config, &toml)));
+        Some(spawn_recorder(
             prefix.clone(),
-            Some((path.as_path(), run_metadata(config, &toml))),
-            None,
-        )?),
-        None => None,
+            file,
+            live.as_ref().map(LiveServer::feed),
+        )?)
+    } else {
+        None
     };
     let supervisor = Supervisor::new(&config.supervisor, &config.actors.start, commands);
     let observer = service.observer(config, replay);
@@ -426,17 +440,28 @@ pub fn up_with(
     if monitor.join().is_err() {
         tracing::warn!("the monitor thread panicked");
     }
-    if let (Some(recorder), Some(path)) = (recorder, &extras.record) {
+    if let Some(recorder) = recorder {
+        let path = extras.record.as_deref().unwrap_or(Path::new("(none)"));
         match recorder.stop() {
-            Ok(recorded) => tracing::info!(
+            Ok(recorded) if extras.record.is_some() => tracing::info!(
                 path = %path.display(),
                 messages = recorded.messages.values().sum::<u64>(),
                 "recorded the run"
             ),
+            Ok(_) => {}
             Err(e) => {
-                tracing::error!(path = %path.display(), error = %e, "the recording stopped early")
+                tracing::error!(path = %path.display(), error = %e, "the recorder stopped early")
             }
         }
+    }
+    if let Some(live) = live {
+        let stats = live.stop();
+        tracing::info!(
+            clients = stats.clients,
+            sent = stats.sent,
+            dropped = stats.dropped,
+            "live view closed"
+        );
     }
     if let Err(e) = remove_run_files(&prefix) {
         tracing::warn!(error = %e, "could not remove this run's shared memory files");
