@@ -460,6 +460,7 @@ pub fn up_with(
             clients = stats.clients,
             sent = stats.sent,
             dropped = stats.dropped,
+            unsent = stats.queued,
             "live view closed"
         );
     }

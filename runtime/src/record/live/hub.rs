@@ -6,8 +6,8 @@
 //!   the message's bytes once among the clients and pushes them into each subscribed client's
 //!   [`DropQueue`], which drops that client's oldest messages (counted) when it falls behind;
 //! - [`Hub::wants`] is one atomic load, true exactly while some client subscribes to the topic;
-//! - every message dropped for a client and every message sent to one is counted in
-//!   [`Hub::stats`], whether the client is still connected or has left.
+//! - every message queued for a client is counted in [`Hub::stats`] once: sent, dropped or still
+//!   queued, whether the client is still connected or has left.
 
 use std::collections::BTreeMap;
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -41,6 +41,9 @@ pub struct LiveStats {
     pub sent: u64,
     /// Messages dropped for clients that read too slowly.
     pub dropped: u64,
+    /// Messages still queued for the clients connected when the statistics were taken (at
+    /// [`LiveServer::stop`](super::LiveServer::stop): never sent).
+    pub queued: u64,
 }
 
 #[derive(Debug)]
@@ -202,6 +205,7 @@ impl Hub {
         for client in self.clients().iter() {
             stats.sent += client.sent();
             stats.dropped += client.dropped();
+            stats.queued += client.state().queue.len() as u64;
         }
         stats
     }
@@ -248,7 +252,8 @@ mod tests {
             LiveStats {
                 clients: 2,
                 sent: 2,
-                dropped: 0
+                dropped: 0,
+                queued: 0
             }
         );
     }
@@ -269,7 +274,9 @@ mod tests {
         let slow_got: Vec<u64> = slow.take().into_iter().map(|m| m.log_ns).collect();
         assert_eq!(slow_got, vec![4, 5]);
         assert_eq!((slow.dropped(), fast.dropped()), (4, 0));
-        assert_eq!(hub.stats().dropped, 4);
+        assert_eq!((hub.stats().dropped, hub.stats().queued), (4, 0));
+        hub.publish(DEPTH, 6, b"12345");
+        assert_eq!(hub.stats().queued, 2, "one each");
         hub.leave(&slow);
         assert_eq!(hub.stats().dropped, 4, "counted once after it left");
     }

@@ -10,7 +10,8 @@
 //!   queue dropped while it was slow;
 //! - no network I/O happens on the recorder's thread: it only calls [`Hub::publish`] through
 //!   the [`LiveFeed`];
-//! - [`LiveServer::stop`] closes the listener and every connection and returns the counts.
+//! - [`LiveServer::stop`] closes the listener and every connection and returns the counts
+//!   (what was still queued for a client then is counted as queued, never sent).
 
 use std::net::SocketAddr;
 use std::sync::Arc;
@@ -323,7 +324,10 @@ mod tests {
         );
         drop(ws);
         let stats = server.stop();
-        assert_eq!((stats.clients, stats.sent, stats.dropped), (1, 1, 0));
+        assert_eq!(
+            (stats.clients, stats.sent, stats.dropped, stats.queued),
+            (1, 1, 0, 0)
+        );
     }
 
     #[test]
