@@ -66,6 +66,31 @@ pub enum Command {
     /// Feeds a recording's observations to a fresh learner and planner and checks that every
     /// action and each episode's final belief digest equal the recording's.
     Replay(ReplayArgs),
+    /// Runs perception on the camera frames of an MCAP file: a recording of `robrl up --record`
+    /// step by step (each observation checked against the recorded one), or the depth and
+    /// colour topics of a ROS 2 bag (`sensor_msgs/msg/Image` in CDR) as one stream.
+    Perceive(PerceiveArgs),
+}
+
+/// Arguments of `robrl perceive`.
+#[derive(Debug, Args, Clone)]
+pub struct PerceiveArgs {
+    /// The MCAP file: a recording of `robrl up --record`, or a ROS 2 bag.
+    pub file: PathBuf,
+    /// The depth camera's topic (16UC1 or 32FC1 images); with --rgb-topic, the frames are read
+    /// as one stream without steps.
+    #[arg(long, value_name = "TOPIC", requires = "rgb_topic")]
+    pub depth_topic: Option<String>,
+    /// The table camera's topic (rgb8 or bgr8 images).
+    #[arg(long, value_name = "TOPIC", requires = "depth_topic")]
+    pub rgb_topic: Option<String>,
+    /// Perception settings and workspace (TOML, as for `robrl up`) of a stream; default: the
+    /// recording's own config, else the embedded deploy/robrl.toml.
+    #[arg(long = "config", value_name = "FILE", requires = "depth_topic")]
+    pub config: Option<PathBuf>,
+    /// The human the depth camera faces throughout a stream, from 0.
+    #[arg(long, default_value_t = 0, requires = "depth_topic")]
+    pub facing: usize,
 }
 
 /// Arguments of `robrl replay`.

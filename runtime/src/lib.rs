@@ -19,6 +19,7 @@
 //! | [`plot`], [`report`], [`results`] | learning-curve plots, tables, the results file |
 //! | [`inspect`] | `robrl inspect`: a recording summarised, one step in full, the run plotted |
 //! | [`record`] | recordings of a run (MCAP): the recorder of `robrl up --record` and their reader |
+//! | [`cameras`] | perception on recorded cameras (robrl recordings, ROS 2 bags): `robrl perceive` |
 //! | [`replay`] | `robrl replay`: a recording's observations fed to a fresh learner and planner, every action checked |
 //! | [`rundir`] | the runtime directory: control sockets and the iceoryx2 root of live runs |
 //! | [`service_cli`] | `robrl status` and `robrl stop`, clients of a running `robrl up` |
@@ -30,6 +31,7 @@
 
 pub mod actors;
 pub mod bench;
+pub mod cameras;
 pub mod chaos;
 pub mod cli;
 pub mod config;

@@ -667,6 +667,17 @@ fn main() -> ExitCode {
             Ok(false) => return ExitCode::from(1),
             Err(e) => Err(e),
         },
+        // A recorded step perceived otherwise than recorded: named on stdout, exit 1.
+        Command::Perceive(args) => match robrl_runtime::cameras::command::perceive(args) {
+            Ok(perceived) => {
+                say(&perceived.text);
+                if !perceived.agrees {
+                    return ExitCode::from(1);
+                }
+                Ok(())
+            }
+            Err(e) => Err(e.into()),
+        },
     };
     match outcome {
         Ok(()) => ExitCode::SUCCESS,

@@ -5,7 +5,7 @@
 //! Guarantees: the replay is a pure function of the recording and the run's cached prior (the
 //! planner searches with the run's simulation budget, without a deadline, so nothing depends on
 //! this machine's speed); it stops at the first divergence and names it (the step, what was
-//! recorded, what the replay gave); a recording without its config, of a run planned against a
+//! recorded, what the replay gave); a recording without its config ([`ReadError::NoConfig`]), of a run planned against a
 //! deadline rather than a budget, or with no step is a [`ReplayError`] in one line.
 
 use std::collections::BTreeMap;
@@ -19,7 +19,6 @@ use robrl_actors::planner::{PomcpConfig, TreeSplit};
 use robrl_domains::{FactoredPomdp, FeatureVec};
 
 use crate::actors::setup::{RunSetup, SetupError};
-use crate::config::{Config, Origin, Overrides};
 use crate::domain::World;
 use crate::inspect::{RecordedRun, StepKey};
 use crate::record::{ReadError, Recording};
@@ -28,20 +27,9 @@ use crate::wire::RunPrefix;
 /// Why a recording cannot be replayed.
 #[derive(Debug, thiserror::Error)]
 pub enum ReplayError {
-    /// The recording cannot be read.
+    /// The recording, or its config, cannot be read.
     #[error(transparent)]
     Read(#[from] ReadError),
-    /// It carries no config (not a recording of `robrl up --record`).
-    #[error("{0}: no run config in the recording (not made by robrl up --record)")]
-    NoConfig(String),
-    /// Its config does not check.
-    #[error("{file}: the recorded config: {reason}")]
-    Config {
-        /// The recording.
-        file: String,
-        /// What is wrong.
-        reason: String,
-    },
     /// The run planned against a deadline: the searches cannot be repeated.
     #[error(
         "{0}: the run planned against a deadline (no planner.sims): only a run with a simulation budget replays exactly"
@@ -80,16 +68,7 @@ pub struct ReplayReport {
 /// Replays `recording`.
 pub fn replay(recording: &Recording) -> Result<ReplayReport, ReplayError> {
     let file = recording.path.display().to_string();
-    let text = recording
-        .run_metadata()
-        .and_then(|m| m.get("config"))
-        .ok_or_else(|| ReplayError::NoConfig(file.clone()))?;
-    let config = Config::parse(text, &Origin::Embedded, &Overrides::default()).map_err(|e| {
-        ReplayError::Config {
-            file: file.clone(),
-            reason: e.to_string(),
-        }
-    })?;
+    let config = recording.config()?;
     if config.planner.sims.is_none() {
         return Err(ReplayError::Deadline(file));
     }

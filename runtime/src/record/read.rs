@@ -13,6 +13,7 @@ use std::path::{Path, PathBuf};
 use serde::de::DeserializeOwned;
 
 use super::topics::Topic;
+use crate::config::{Config, Origin, Overrides};
 
 /// The metadata record of a robrl recording that describes the run.
 pub const RUN_METADATA: &str = "robrl.run";
@@ -46,6 +47,20 @@ pub enum ReadError {
         topic: String,
         /// Its position among the channel's messages, from 0.
         index: usize,
+        /// What is wrong.
+        reason: String,
+    },
+    /// It carries no run config (not a recording of `robrl up --record`).
+    #[error("{}: no run config in the recording (not made by robrl up --record)", path.display())]
+    NoConfig {
+        /// The file.
+        path: PathBuf,
+    },
+    /// Its run config does not check.
+    #[error("{}: the recorded config: {reason}", path.display())]
+    Config {
+        /// The file.
+        path: PathBuf,
         /// What is wrong.
         reason: String,
     },
@@ -225,6 +240,22 @@ impl Recording {
                     })
             })
             .collect()
+    }
+
+    /// The checked config of the recorded run (`robrl.run`'s `config`).
+    pub fn config(&self) -> Result<Config, ReadError> {
+        let text = self
+            .run_metadata()
+            .and_then(|m| m.get("config"))
+            .ok_or_else(|| ReadError::NoConfig {
+                path: self.path.clone(),
+            })?;
+        Config::parse(text, &Origin::Embedded, &Overrides::default()).map_err(|e| {
+            ReadError::Config {
+                path: self.path.clone(),
+                reason: e.to_string(),
+            }
+        })
     }
 
     /// The run's metadata (`robrl.run`), if the recording is robrl's.
