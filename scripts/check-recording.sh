@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Records a 5-episode OTD run with noisy cameras and reads the file with an independent reader
-# (the Python `mcap` package, installed here with pip), robrl inspect, and robrl replay.
+# (the Python `mcap` package, installed here with pip), robrl inspect, and robrl perceive
+# (perception on the recorded frames, every observation checked).
 #
 #   scripts/check-recording.sh [OUT_DIR]      # default: out/check-recording
 set -euo pipefail
@@ -18,3 +19,4 @@ TOML
   --sims "${SIMS:-1000}" --out "$out/run" --record "$out/run.mcap"
 python3 scripts/read_recording.py "$out/run.mcap"
 "$robrl" inspect "$out/run.mcap" --plot "$out/run.png"
+"$robrl" perceive "$out/run.mcap"

@@ -18,6 +18,7 @@ use super::{perceive_steps, perceive_stream};
 use crate::cli::PerceiveArgs;
 use crate::config::{Config, ConfigError, Overrides};
 use crate::record::{ReadError, Recording};
+use robrl_actors::camera::{DEPTH_HEIGHT, DEPTH_WIDTH};
 
 /// Why `robrl perceive` failed.
 #[derive(Debug, thiserror::Error)]
@@ -54,10 +55,8 @@ pub fn perceive(args: &PerceiveArgs) -> Result<Perceived, CommandError> {
     }
     let (Some(depth), Some(table)) = (&args.depth_topic, &args.rgb_topic) else {
         let config = recording.config()?;
-        let size = (
-            config.perception.depth.width,
-            config.perception.depth.height,
-        );
+        // The recorded frames are wire frames, of the wire's size whatever the config says.
+        let size = (DEPTH_WIDTH, DEPTH_HEIGHT);
         let frames = CameraFrames::read(&recording, &CameraTopics::robrl(), size)?;
         let report = perceive_steps(&recording, config, &frames)?;
         text.push_str(&describe_steps(&report));
@@ -135,7 +134,7 @@ pub fn describe_stream(report: &StreamReport, topics: &CameraTopics) -> String {
     }
     let _ = match &report.w_step {
         Ok(n) => writeln!(text, "w_step of human {}: {n}", report.facing),
-        Err(e) => writeln!(text, "w_step of human {}: unreliable: {e}", report.facing),
+        Err(e) => writeln!(text, "{e}"),
     };
     let _ = writeln!(
         text,
