@@ -238,14 +238,11 @@ pub fn perceive_stream(
         World::Std(d) => d.workspace(),
     };
     let humans = ws.humans.len();
-    if facing >= humans {
-        return Err(PerceiveError::Facing { facing, humans });
-    }
     let mut counter = StepCounter::new(config.perception.depth, humans)?;
     let start = frames.depth.first().map_or(0, |s| s.meta.timestamp_ns);
     counter
         .watch(Some(facing), start)
-        .expect("a human of the workspace");
+        .map_err(|_| PerceiveError::Facing { facing, humans })?;
     let (w, h) = (
         config.perception.depth.width,
         config.perception.depth.height,
