@@ -52,6 +52,9 @@ pub enum RecordError {
     /// The transport failed.
     #[error("the recorder's transport: {0}")]
     Transport(#[from] TransportError),
+    /// The recorder's thread ended before it had subscribed to the streams.
+    #[error("the recorder's thread ended before it subscribed to the streams")]
+    EndedBeforeSubscribing,
 }
 
 /// What a recording holds, per channel.
@@ -232,9 +235,27 @@ pub fn record<T: Transport, O: Output>(
     quit: &AtomicBool,
     now_ns: &dyn Fn() -> u64,
 ) -> Result<Recorded, RecordError> {
+    subscribe_all(t)?;
+    record_subscribed(t, out, events, quit, now_ns)
+}
+
+/// Subscribes `t` to every stream: from here on nothing published is missed (but what a
+/// too-slow recorder's own buffer drops).
+fn subscribe_all<T: Transport>(t: &mut T) -> Result<(), RecordError> {
     for stream in Stream::ALL {
         t.subscribe(stream)?;
     }
+    Ok(())
+}
+
+/// [`record`] on a transport already subscribed to every stream.
+fn record_subscribed<T: Transport, O: Output>(
+    t: &mut T,
+    out: &mut O,
+    events: &mpsc::Receiver<SupervisorEvent>,
+    quit: &AtomicBool,
+    now_ns: &dyn Fn() -> u64,
+) -> Result<Recorded, RecordError> {
     let mut recorder = Loop {
         out,
         now_ns,
@@ -313,13 +334,26 @@ pub fn spawn_recorder(
     let (events, events_rx) = mpsc::channel();
     let quit = Arc::new(AtomicBool::new(false));
     let flag = Arc::clone(&quit);
+    // The thread says when it has subscribed to every stream (or why it could not): the
+    // actors start only after that, so the recording holds the first step's frames too.
+    let (ready_tx, ready_rx) = mpsc::sync_channel::<Option<RecordError>>(1);
     let handle = std::thread::Builder::new()
         .name("recorder".into())
         .spawn(move || {
             let mut out = (sink, live);
-            let recorded = Iceoryx2Transport::open(&prefix, "recorder")
+            let opened = Iceoryx2Transport::open(&prefix, "recorder")
                 .map_err(RecordError::from)
-                .and_then(|mut t| record(&mut t, &mut out, &events_rx, &flag, &wall_ns));
+                .and_then(|mut t| subscribe_all(&mut t).map(|()| t));
+            let recorded = match opened {
+                Ok(mut t) => {
+                    let _ = ready_tx.send(None);
+                    record_subscribed(&mut t, &mut out, &events_rx, &flag, &wall_ns)
+                }
+                Err(error) => {
+                    let _ = ready_tx.send(Some(error));
+                    Ok(Recorded::default())
+                }
+            };
             // The file is finished whatever stopped the loop: what was written stays readable.
             let finished = out.0.map(McapSink::finish).transpose();
             let recorded = recorded?;
@@ -327,6 +361,17 @@ pub fn spawn_recorder(
             Ok(recorded)
         })
         .map_err(|e| RecordError::Sink(SinkError::Mcap(mcap::McapError::Io(e))))?;
+    match ready_rx.recv() {
+        Ok(None) => {}
+        Ok(Some(error)) => {
+            let _ = handle.join();
+            return Err(error);
+        }
+        // The thread panicked before it said: joining it names nothing more.
+        Err(mpsc::RecvError) => {
+            return Err(RecordError::EndedBeforeSubscribing);
+        }
+    }
     Ok(RecorderThread {
         handle,
         events,

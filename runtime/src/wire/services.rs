@@ -274,11 +274,14 @@ impl Qos {
 /// | control (plan_request, action, step_outcome, observation, world_command, world_reply, episode_done, sim_score) | 1 | 4 | 2 | 1 | 2 | 4 |
 /// | step_request | 1 | 4 | 2 | 1 | 2 | 6 |
 /// | heartbeat, status | 1 | 16 | 2 | 1 | 12 | 3 |
-/// | depth_frame, rgb_frame | 8 | 8 | 2 | 1 | 2 | 3 |
+/// | depth_frame, rgb_frame | 8 | 32 | 2 | 1 | 2 | 3 |
 /// | belief | 1 | 1 | 2 | 1 | 2 | 3 |
 ///
 /// Frame streams keep a whole step's burst (at most 8 frames per camera) as history, so a
-/// restarted perception actor reads the step in progress from the same frames.
+/// restarted perception actor reads the step in progress from the same frames, and buffer four
+/// bursts, so the recorder of `robrl up --record` (which writes a megabyte per step and is no
+/// actor the run waits for) can fall up to three steps behind on a loaded machine without
+/// losing a frame.
 ///
 /// The belief is the big one (megabytes per sample): one buffered sample and two borrowed (the
 /// planner keeps the current belief while the next lands), three subscribers (the planner, a
@@ -316,7 +319,7 @@ pub const fn qos(stream: Stream) -> Qos {
         },
         Stream::DepthFrame | Stream::RgbFrame => Qos {
             history: 8,
-            subscriber_buffer: 8,
+            subscriber_buffer: 32,
             max_subscribers: 3,
             ..base
         },
