@@ -10,17 +10,25 @@
 //!     # the factored agent step by step (same draws as `robrl experiment` run SEED): action,
 //!     # reward, share of particles with b_speed = 1, root values, and per episode the
 //!     # particles' nearest prior member; ONLY=k,.. keeps only those prior members
+//! std_probe agent PRIOR 10,20 EPISODES SEED SIMS paper|guided [FROM]
+//!     # the factored agent exactly as `robrl experiment --agent factored --runs 1 --seed SEED
+//!     # --planner K` runs it (one tree): per episode its return, and for episodes >= FROM
+//!     # every step's action, reward, tree depth and belief update (accepted / attempts,
+//!     # fallback)
 //! ```
 
 use std::sync::Arc;
 
 use rand::SeedableRng;
 use rand_pcg::Pcg64Mcg;
+use robrl_actors::agent::run_episode;
 use robrl_actors::clock::MonotonicClock;
+use robrl_actors::learner::agent::BaAgent;
 use robrl_actors::learner::prior::{PriorEnsemble, PriorMember};
 use robrl_actors::learner::{
     BaModel, BaState, Belief, BeliefSets, BeliefSettings, NetSpec, SetModel,
 };
+use robrl_actors::planner::PlannerKind;
 use robrl_actors::planner::{Pomcp, PomcpConfig};
 use robrl_actors::seed::{Purpose, rng_for};
 use robrl_domains::{FactoredPomdp, FeatureVec, Pomdp, Speedy, discounted_return};
@@ -54,6 +62,7 @@ fn main() {
     match args[1].as_str() {
         "nets" => nets(&prior, &world, args.get(4).map_or(OPTIMAL, String::as_str)),
         "trace" => trace(&prior, &world, &args[4..]),
+        "agent" => agent(&prior, &world, &args[4..]),
         "loss" => {
             for m in &prior.members {
                 println!("{:?} final loss {:?}", m.truth, m.final_loss);
@@ -68,6 +77,73 @@ fn main() {
             args[5].parse().expect("action"),
         ),
         other => panic!("unknown mode {other}"),
+    }
+}
+
+fn agent(prior: &PriorEnsemble, world: &Speedy, args: &[String]) {
+    let episodes: u64 = args[0].parse().expect("episodes");
+    let seed: u64 = args[1].parse().expect("seed");
+    let sims: u64 = args[2].parse().expect("sims");
+    let kind = match args[3].as_str() {
+        "paper" => PlannerKind::Paper,
+        "guided" => PlannerKind::Guided,
+        other => panic!("unknown planner {other}"),
+    };
+    let from: u64 = args.get(4).map_or(u64::MAX, |x| x.parse().expect("from"));
+    // The experiment's exploration: 300 guided, 500 with the paper's planner on STD.
+    let exploration = if kind == PlannerKind::Guided {
+        300.0
+    } else {
+        500.0
+    };
+    let planner = kind.config(exploration, Some(sims), None);
+    // Built on the prior's world, as `robrl experiment` builds it (it reads only the structure).
+    let prior_world = if world.has_human_clocks() {
+        Speedy::new(&[10, 20]).expect("speeds").with_human_clocks()
+    } else {
+        Speedy::new(&[10, 20]).expect("speeds")
+    };
+    let mut agent = BaAgent::new(prior_world, prior, planner, BeliefSettings::default());
+    let clock = MonotonicClock::start();
+    for episode in 0..episodes {
+        // b_speed is carried by each particle across episodes (reset keeps it): the share
+        // before the episode is the belief it starts from.
+        let fast0 = agent.belief().map_or(f64::NAN, |belief| {
+            belief
+                .particles()
+                .iter()
+                .filter(|p| p.features.get(11) == 1)
+                .count() as f64
+                / belief.len() as f64
+        });
+        let record = run_episode(world, &mut agent, seed, episode, &clock);
+        println!(
+            "episode {:>2}: return {:>8.2}, {} steps, b_speed = 1 in {:.2} of the particles before it",
+            episode + 1,
+            record.discounted_return,
+            record.steps.len(),
+            fast0
+        );
+        if episode + 1 < from {
+            continue;
+        }
+        for (k, step) in record.steps.iter().enumerate() {
+            let depth = step.search.as_ref().map_or(0, |s| s.max_depth);
+            let filter = step.filter.as_ref().map_or(String::from("-"), |f| {
+                format!(
+                    "{}/{}{}",
+                    f.accepted,
+                    f.attempts,
+                    if f.fallback { " FALLBACK" } else { "" }
+                )
+            });
+            println!(
+                "  {k:>2} {:<8} r={:>6.1} depth={depth:>2} obs={:?} update={filter}",
+                world.action_name(step.action),
+                step.reward,
+                step.obs
+            );
+        }
     }
 }
 
