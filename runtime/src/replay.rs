@@ -13,7 +13,6 @@ use std::collections::BTreeMap;
 use robrl_actors::agent::Agent;
 use robrl_actors::clock::MonotonicClock;
 use robrl_actors::episode::{AfterStep, EpisodeBook, StepResult};
-use robrl_actors::learner::BeliefSettings;
 use robrl_actors::learner::agent::BaAgent;
 use robrl_actors::planner::{PomcpConfig, TreeSplit};
 use robrl_domains::{FactoredPomdp, FeatureVec};
@@ -94,11 +93,8 @@ fn replay_on<D: FactoredPomdp + Sync>(
 ) -> Result<ReplayReport, ReplayError> {
     let config = &setup.config;
     let prior = setup.load_prior(&domain)?;
-    let settings = BeliefSettings {
-        particles: config.learner.particles,
-        attempts_per_particle: config.learner.attempts_per_particle,
-        ..BeliefSettings::default()
-    };
+    // As the learner actor updates (online steps, rate and chunks included).
+    let settings = config.learner.belief_settings();
     // As the planner actor searches, without its deadline.
     let planner = PomcpConfig {
         keep_subtree: false,

@@ -133,6 +133,32 @@ fn a_recorded_run_reads_back_whole_and_returns_what_the_unrecorded_run_does() {
 }
 
 #[test]
+fn a_run_with_online_steps_and_update_chunks_replays_as_it_learned() {
+    // The learner's own update settings are the recording's too: a replay that updated with
+    // the paper's defaults diverges at the first step the learned networks decide.
+    let dir = tempfile::tempdir().unwrap();
+    let (path, _) = config(dir.path(), "learned", 2);
+    let text = std::fs::read_to_string(&path).unwrap();
+    let text = text.replacen(
+        "attempts = 32\n",
+        "attempts = 32\nupdate_chunks = 2\nonline_steps = 2\nonline_lr = 0.01\n",
+        1,
+    );
+    assert!(text.contains("update_chunks = 2"), "{text}");
+    std::fs::write(&path, text).unwrap();
+    let file = dir.path().join("learned.mcap");
+    let output = finish(spawn_up(&path, &["--record", file.to_str().unwrap()]));
+    assert_success(&output, "robrl up --record");
+    let output = robrl().arg("replay").arg(&file).output().unwrap();
+    assert_success(&output, "robrl replay");
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    assert!(
+        stdout.contains("every action equals the recording's; 2 episode digest(s) equal"),
+        "{stdout}"
+    );
+}
+
+#[test]
 fn a_truncated_recording_is_one_line_for_inspect_and_replay() {
     let dir = tempfile::tempdir().unwrap();
     let junk = dir.path().join("junk.mcap");

@@ -34,7 +34,6 @@ use std::path::PathBuf;
 use std::time::Duration;
 
 use robrl_actors::episode::StepResult;
-use robrl_actors::learner::BeliefSettings;
 use robrl_actors::learner::online::{LearnerCore, StepReport};
 use robrl_actors::learner::prior::PriorEnsemble;
 use robrl_domains::{FactoredPomdp, FeatureVec};
@@ -142,14 +141,7 @@ impl<D: FactoredPomdp> LearnerActor<D> {
     /// the run's journal, whose records are replayed at start.
     pub fn new(setup: &RunSetup, domain: D, prior: &PriorEnsemble) -> Result<Self, ActorError> {
         let cfg = &setup.config;
-        let settings = BeliefSettings {
-            particles: cfg.learner.particles,
-            attempts_per_particle: cfg.learner.attempts_per_particle,
-            learning_rate: cfg.learner.online_lr,
-            sgd_steps: cfg.learner.sgd_steps,
-            update_chunks: cfg.learner.update_chunks,
-            ..BeliefSettings::default()
-        };
+        let settings = cfg.learner.belief_settings();
         std::fs::create_dir_all(setup.out()).map_err(|source| ActorError::Io {
             path: setup.out().to_path_buf(),
             source,

@@ -89,6 +89,7 @@ use std::path::{Path, PathBuf};
 use std::str::FromStr;
 use std::time::Duration;
 
+use robrl_actors::learner::BeliefSettings;
 use robrl_actors::learner::prior::PriorTraining;
 
 use crate::domain::{DomainKind, World};
@@ -257,6 +258,21 @@ pub struct LearnerSettings {
     pub snapshot_every: u64,
     /// Prior ensemble training.
     pub prior: PriorTraining,
+}
+
+impl LearnerSettings {
+    /// The belief update these settings describe: the one place the learner actor and
+    /// `robrl replay` take it from, so a replay updates as the recorded run did.
+    pub fn belief_settings(&self) -> BeliefSettings {
+        BeliefSettings {
+            particles: self.particles,
+            attempts_per_particle: self.attempts_per_particle,
+            learning_rate: self.online_lr,
+            sgd_steps: self.sgd_steps,
+            update_chunks: self.update_chunks,
+            ..BeliefSettings::default()
+        }
+    }
 }
 
 /// `[world]`, checked.
