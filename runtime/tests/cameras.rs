@@ -5,7 +5,7 @@
 //! MCAP, a missing topic, an unsupported encoding and a truncated message are one line each.
 
 use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use rand::SeedableRng;
 use robrl_actors::camera::{
@@ -18,7 +18,7 @@ use robrl_runtime::record::{Recording, Topic};
 use robrl_runtime::wire::{EpisodeDone, Observation, ObservationSource, Stream};
 
 mod support;
-use support::{SmallRun, assert_success, finish, robrl};
+use support::{assert_success, finish, otd_run, robrl, spawn_up_quiet};
 
 /// The definition `ros2 bag record` stores as the schema of `sensor_msgs/msg/Image`.
 const IMAGE_MSG: &str = "std_msgs/Header header\nuint32 height\nuint32 width\nstring encoding\n\
@@ -209,23 +209,6 @@ fn seconds(ns: u64) -> String {
     format!("{}.{:09} s", ns / 1_000_000_000, ns % 1_000_000_000)
 }
 
-fn small_config(dir: &Path, name: &str, extra: &str) -> (PathBuf, PathBuf) {
-    let out = dir.join(name);
-    let path = dir.join(format!("{name}.toml"));
-    SmallRun {
-        domain: "otd",
-        truth: "0, 2, 1",
-        episodes: 2,
-        sims: 200,
-        seed: 3,
-        out: Some(&out),
-        cache: &dir.join("priors"),
-        extra,
-    }
-    .write(&path);
-    (path, out)
-}
-
 /// The bag of the first test: depth as 16UC1 (little-endian CDR) and 32FC1 (big-endian CDR
 /// and pixels), colour as rgb8 and bgr8; returns what the frames were drawn with.
 fn write_camera_bag(path: &Path) -> (Vec<u64>, Readings) {
@@ -306,7 +289,7 @@ fn perceive(file: &Path, args: &[&str]) -> std::process::Output {
 #[test]
 fn a_ros2_bag_gives_the_counts_and_table_readings_its_frames_were_drawn_with() {
     let dir = tempfile::tempdir().unwrap();
-    let (config, _) = small_config(dir.path(), "bag", "");
+    let (config, _) = otd_run(dir.path(), "bag", 2, "");
     let bag = dir.path().join("robot.mcap");
     let (approaches, readings) = write_camera_bag(&bag);
     assert_eq!(approaches.len(), 3);
@@ -365,19 +348,12 @@ fn a_ros2_bag_gives_the_counts_and_table_readings_its_frames_were_drawn_with() {
 #[test]
 fn a_noisy_camera_recording_is_perceived_as_the_live_run_perceived_it() {
     let dir = tempfile::tempdir().unwrap();
-    let (config, _) = small_config(dir.path(), "noisy", "\n[world]\ncameras = \"noisy\"\n");
+    let (config, _) = otd_run(dir.path(), "noisy", 2, "\n[world]\ncameras = \"noisy\"\n");
     let file = dir.path().join("noisy.mcap");
-    let output = finish(
-        robrl()
-            .args(["up", "--quiet", "--config"])
-            .arg(&config)
-            .arg("--record")
-            .arg(&file)
-            .stdout(std::process::Stdio::piped())
-            .stderr(std::process::Stdio::piped())
-            .spawn()
-            .expect("robrl up starts"),
-    );
+    let output = finish(spawn_up_quiet(
+        &config,
+        &["--record", file.to_str().unwrap()],
+    ));
     assert_success(&output, "robrl up --record");
     let recording = Recording::open(&file).unwrap();
     let observed: BTreeMap<(u32, u32), Observation> = recording

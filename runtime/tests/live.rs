@@ -4,7 +4,6 @@
 //! in use one line and no run.
 
 use std::net::{SocketAddr, TcpListener, TcpStream};
-use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 use robrl_runtime::record::encode::RawImage;
@@ -13,35 +12,7 @@ use tokio_tungstenite::tungstenite::client::IntoClientRequest;
 use tokio_tungstenite::tungstenite::{self, Message, WebSocket};
 
 mod support;
-use support::{RUN_LIMIT, SmallRun, assert_success, finish, returns, robrl};
-
-fn config(dir: &Path, name: &str, episodes: u64) -> (PathBuf, PathBuf) {
-    let out = dir.join(name);
-    let path = dir.join(format!("{name}.toml"));
-    SmallRun {
-        domain: "otd",
-        truth: "0,2,1",
-        episodes,
-        sims: 200,
-        seed: 3,
-        out: Some(&out),
-        cache: &dir.join("priors"),
-        extra: "",
-    }
-    .write(&path);
-    (path, out)
-}
-
-fn spawn_up(config: &Path, extra: &[&str]) -> std::process::Child {
-    robrl()
-        .args(["up", "--quiet", "--config"])
-        .arg(config)
-        .args(extra)
-        .stdout(std::process::Stdio::piped())
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .expect("robrl up starts")
-}
+use support::{RUN_LIMIT, assert_success, finish, otd_run, returns, robrl, spawn_up_quiet};
 
 /// A loopback port nothing listens on (as the kernel hands one out).
 fn free_port() -> SocketAddr {
@@ -89,14 +60,14 @@ fn text(ws: &mut WebSocket<TcpStream>) -> serde_json::Value {
 #[test]
 fn a_foxglove_client_watches_the_run_and_the_run_returns_what_it_does_unwatched() {
     let dir = tempfile::tempdir().unwrap();
-    let (plain, plain_out) = config(dir.path(), "plain", 2);
-    let output = finish(spawn_up(&plain, &[]));
+    let (plain, plain_out) = otd_run(dir.path(), "plain", 2, "");
+    let output = finish(spawn_up_quiet(&plain, &[]));
     assert_success(&output, "robrl up");
     let want = returns(&plain_out.join("results.json"));
 
-    let (live, live_out) = config(dir.path(), "live", 2);
+    let (live, live_out) = otd_run(dir.path(), "live", 2, "");
     let addr = free_port();
-    let mut child = spawn_up(&live, &["--live", &addr.to_string()]);
+    let mut child = spawn_up_quiet(&live, &["--live", &addr.to_string()]);
     let mut ws = connect(addr, &mut child);
     let info = text(&mut ws);
     assert_eq!(info["op"], "serverInfo");
@@ -155,7 +126,7 @@ fn a_foxglove_client_watches_the_run_and_the_run_returns_what_it_does_unwatched(
 #[test]
 fn a_bad_address_is_a_usage_error_and_one_in_use_is_one_line_and_no_run() {
     let dir = tempfile::tempdir().unwrap();
-    let (path, out) = config(dir.path(), "nowhere", 1);
+    let (path, out) = otd_run(dir.path(), "nowhere", 1, "");
     let output = robrl()
         .args(["up", "--quiet", "--config"])
         .arg(&path)
@@ -174,7 +145,7 @@ fn a_bad_address_is_a_usage_error_and_one_in_use_is_one_line_and_no_run() {
 
     let taken = TcpListener::bind("127.0.0.1:0").unwrap();
     let addr = taken.local_addr().unwrap();
-    let output = finish(spawn_up(&path, &["--live", &addr.to_string()]));
+    let output = finish(spawn_up_quiet(&path, &["--live", &addr.to_string()]));
     assert!(!output.status.success());
     let stderr = String::from_utf8_lossy(&output.stderr);
     let errors: Vec<&str> = stderr.lines().filter(|l| l.contains("error")).collect();

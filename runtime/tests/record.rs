@@ -2,7 +2,6 @@
 //! reader ([`Recording`]); the returns equal the unrecorded run's; a recorder killed mid-run
 //! leaves a file that reads up to its last complete chunk; a bad path is one line.
 
-use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 use robrl_runtime::record::Recording;
@@ -10,45 +9,22 @@ use robrl_runtime::record::Topic;
 use robrl_runtime::wire::{ActionMsg, EpisodeDone, Observation, Stream};
 
 mod support;
-use support::{RUN_LIMIT, SmallRun, assert_success, finish, journal_records, returns, robrl};
-
-fn config(dir: &Path, name: &str, episodes: u64) -> (PathBuf, PathBuf) {
-    let out = dir.join(name);
-    let path = dir.join(format!("{name}.toml"));
-    SmallRun {
-        domain: "otd",
-        truth: "0,2,1",
-        episodes,
-        sims: 200,
-        seed: 3,
-        out: Some(&out),
-        cache: &dir.join("priors"),
-        extra: "",
-    }
-    .write(&path);
-    (path, out)
-}
-
-fn spawn_up(config: &Path, extra: &[&str]) -> std::process::Child {
-    robrl()
-        .args(["up", "--quiet", "--config"])
-        .arg(config)
-        .args(extra)
-        .stdout(std::process::Stdio::piped())
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .expect("robrl up starts")
-}
+use support::{
+    RUN_LIMIT, assert_success, finish, journal_records, otd_run, returns, robrl, spawn_up_quiet,
+};
 
 #[test]
 fn a_recorded_run_reads_back_whole_and_returns_what_the_unrecorded_run_does() {
     let dir = tempfile::tempdir().unwrap();
-    let (plain, plain_out) = config(dir.path(), "plain", 2);
-    let output = finish(spawn_up(&plain, &[]));
+    let (plain, plain_out) = otd_run(dir.path(), "plain", 2, "");
+    let output = finish(spawn_up_quiet(&plain, &[]));
     assert_success(&output, "robrl up");
-    let (recorded, recorded_out) = config(dir.path(), "recorded", 2);
+    let (recorded, recorded_out) = otd_run(dir.path(), "recorded", 2, "");
     let file = dir.path().join("run.mcap");
-    let output = finish(spawn_up(&recorded, &["--record", file.to_str().unwrap()]));
+    let output = finish(spawn_up_quiet(
+        &recorded,
+        &["--record", file.to_str().unwrap()],
+    ));
     assert_success(&output, "robrl up --record");
     let want = returns(&plain_out.join("results.json"));
     assert_eq!(returns(&recorded_out.join("results.json")), want);
@@ -137,7 +113,7 @@ fn a_run_with_online_steps_and_update_chunks_replays_as_it_learned() {
     // The learner's own update settings are the recording's too: a replay that updated with
     // the paper's defaults diverges at the first step the learned networks decide.
     let dir = tempfile::tempdir().unwrap();
-    let (path, _) = config(dir.path(), "learned", 2);
+    let (path, _) = otd_run(dir.path(), "learned", 2, "");
     let text = std::fs::read_to_string(&path).unwrap();
     let text = text.replacen(
         "attempts = 32\n",
@@ -147,7 +123,7 @@ fn a_run_with_online_steps_and_update_chunks_replays_as_it_learned() {
     assert!(text.contains("update_chunks = 2"), "{text}");
     std::fs::write(&path, text).unwrap();
     let file = dir.path().join("learned.mcap");
-    let output = finish(spawn_up(&path, &["--record", file.to_str().unwrap()]));
+    let output = finish(spawn_up_quiet(&path, &["--record", file.to_str().unwrap()]));
     assert_success(&output, "robrl up --record");
     let output = robrl().arg("replay").arg(&file).output().unwrap();
     assert_success(&output, "robrl replay");
@@ -178,9 +154,9 @@ fn a_truncated_recording_is_one_line_for_inspect_and_replay() {
 #[test]
 fn a_recorder_killed_mid_run_leaves_a_file_that_reads_to_its_last_chunk() {
     let dir = tempfile::tempdir().unwrap();
-    let (path, out) = config(dir.path(), "killed", 3);
+    let (path, out) = otd_run(dir.path(), "killed", 3, "");
     let file = dir.path().join("killed.mcap");
-    let mut child = spawn_up(&path, &["--record", file.to_str().unwrap()]);
+    let mut child = spawn_up_quiet(&path, &["--record", file.to_str().unwrap()]);
     let started = Instant::now();
     while journal_records(&out) < 6 && started.elapsed() < RUN_LIMIT {
         assert!(child.try_wait().unwrap().is_none(), "the run ended early");
@@ -203,8 +179,11 @@ fn a_recorder_killed_mid_run_leaves_a_file_that_reads_to_its_last_chunk() {
 #[test]
 fn a_recording_that_cannot_be_created_is_one_line_and_no_run() {
     let dir = tempfile::tempdir().unwrap();
-    let (path, out) = config(dir.path(), "nowhere", 1);
-    let output = finish(spawn_up(&path, &["--record", "/nonexistent/dir/run.mcap"]));
+    let (path, out) = otd_run(dir.path(), "nowhere", 1, "");
+    let output = finish(spawn_up_quiet(
+        &path,
+        &["--record", "/nonexistent/dir/run.mcap"],
+    ));
     assert!(!output.status.success());
     let stderr = String::from_utf8_lossy(&output.stderr);
     let errors: Vec<&str> = stderr.lines().filter(|l| l.contains("error")).collect();

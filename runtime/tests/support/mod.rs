@@ -4,7 +4,7 @@
 // Each test binary uses its own subset of these helpers.
 #![allow(dead_code)]
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output};
 use std::time::Duration;
 
@@ -351,4 +351,36 @@ pub fn as_user(uid: u32, program: impl AsRef<std::ffi::OsStr>) -> Command {
         .arg("--clear-groups")
         .arg(program);
     command
+}
+
+/// The small OTD (0,2,1) learning run of the recording, live-view and camera tests (2 hundred
+/// simulations, seed 3): writes `dir/name.toml` with `extra` appended and returns it with the
+/// run's output directory `dir/name`; the prior is cached in `dir/priors`.
+pub fn otd_run(dir: &Path, name: &str, episodes: u64, extra: &str) -> (PathBuf, PathBuf) {
+    let out = dir.join(name);
+    let path = dir.join(format!("{name}.toml"));
+    SmallRun {
+        domain: "otd",
+        truth: "0,2,1",
+        episodes,
+        sims: 200,
+        seed: 3,
+        out: Some(&out),
+        cache: &dir.join("priors"),
+        extra,
+    }
+    .write(&path);
+    (path, out)
+}
+
+/// `robrl up --quiet --config CONFIG EXTRA..`, its output piped.
+pub fn spawn_up_quiet(config: &Path, extra: &[&str]) -> Child {
+    robrl()
+        .args(["up", "--quiet", "--config"])
+        .arg(config)
+        .args(extra)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("robrl up starts")
 }
