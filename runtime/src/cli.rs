@@ -98,6 +98,14 @@ pub struct PerceiveArgs {
 pub struct ReplayArgs {
     /// The recording (MCAP) of `robrl up --record`.
     pub file: PathBuf,
+    /// Repeat and check the searches from this step on (EPISODE:STEP, both from 0); the steps
+    /// before it only rebuild the belief (recorded actions and observations, no search).
+    #[arg(long, value_name = "E:S", value_parser = crate::inspect::parse_step)]
+    pub from_step: Option<crate::inspect::StepKey>,
+    /// Start the learner from one of the run's belief snapshots (`belief.snap` or
+    /// `belief.snap.prev` of its output directory) instead of the recording's first step.
+    #[arg(long, value_name = "FILE")]
+    pub snapshot: Option<PathBuf>,
 }
 
 /// Arguments of `robrl inspect`.

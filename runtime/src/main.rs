@@ -394,11 +394,31 @@ fn replay(args: &robrl_runtime::cli::ReplayArgs) -> anyhow::Result<bool> {
     if let Some(damage) = &recording.damage {
         say(&format!("warning: {}: {damage}\n", args.file.display()));
     }
-    let report = robrl_runtime::replay::replay(&recording)?;
+    let start = robrl_runtime::replay::ReplayStart {
+        from_step: args.from_step,
+        snapshot: args.snapshot.clone(),
+    };
+    let report = robrl_runtime::replay::replay_from(&recording, &start)?;
+    if let Some((e, s)) = report.snapshot {
+        say(&format!(
+            "learner restored from the snapshot at episode {e} step {s}\n"
+        ));
+    }
+    if report.rebuilt > 0 {
+        say(&format!(
+            "belief rebuilt from {} recorded step(s) (updates only, no search)\n",
+            report.rebuilt
+        ));
+    }
     match &report.divergence {
         Some(d) => {
+            let phase = if d.rebuilding {
+                " while rebuilding the belief"
+            } else {
+                ""
+            };
             say(&format!(
-                "diverged at episode {} step {}: {} ({} step(s) equal before it)\n",
+                "diverged{phase} at episode {} step {}: {} ({} step(s) equal before it)\n",
                 d.at.0, d.at.1, d.what, report.steps
             ));
             Ok(false)

@@ -1,26 +1,45 @@
 //! `robrl replay FILE.mcap`: feeds a recording's observations to a fresh learner and planner in
-//! this process (the agent of `robrl experiment`, built from the config the recording carries)
-//! and checks that every action and every episode's final belief digest equal the recording's.
+//! this process (the learner actor's [`LearnerCore`] and the planner's [`plan_on`], built from
+//! the config the recording carries) and checks that every action and every episode's final
+//! belief digest equal the recording's.
 //!
-//! Guarantees: the replay is a pure function of the recording and the run's cached prior (the
-//! planner searches with the run's simulation budget, without a deadline, so nothing depends on
-//! this machine's speed); it stops at the first divergence and names it (the step, what was
-//! recorded, what the replay gave); a recording without its config ([`ReadError::NoConfig`]), of a run planned against a
-//! deadline rather than a budget, or with no step is a [`ReplayError`] in one line.
+//! Where it starts ([`ReplayStart`]):
+//! - at the recording's first step, the belief drawn from the prior (the default);
+//! - `--from-step E:S`: the steps before `E:S` only rebuild the belief (the recorded action
+//!   and observation fed to the learner, no search; every episode ended on the way must still
+//!   end in its recorded digest), and the searches are repeated and checked from `E:S` on;
+//! - `--snapshot FILE`: the learner restored from one of the run's belief snapshots
+//!   (`belief.snap`, `belief.snap.prev` of its output directory), which must be of the
+//!   recording's run: its fingerprint that of the recorded config, and the journal records it
+//!   covers (their CRC) the recording's first steps. With `--from-step` too, the steps from
+//!   the snapshot to `E:S` rebuild the belief.
+//!
+//! Guarantees: the replay is a pure function of the recording, the start and the run's cached
+//! prior (the planner searches with the run's simulation budget, without a deadline, so
+//! nothing depends on this machine's speed); it stops at the first divergence and names it (the
+//! step, what was recorded, what the replay gave, and whether it was found while rebuilding);
+//! a recording without its config ([`ReadError::NoConfig`]), of a run planned against a deadline
+//! rather than a budget, with no step, a start the recording does not hold, a snapshot that
+//! does not read or is of another run, and a recorded action or observation the domain does
+//! not have are each a [`ReplayError`] in one line.
 
 use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
 
-use robrl_actors::agent::Agent;
 use robrl_actors::clock::MonotonicClock;
-use robrl_actors::episode::{AfterStep, EpisodeBook, StepResult};
-use robrl_actors::learner::agent::BaAgent;
-use robrl_actors::planner::{PomcpConfig, TreeSplit};
+use robrl_actors::episode::StepResult;
+use robrl_actors::learner::prior::PriorEnsemble;
+use robrl_actors::learner::{BeliefSets, LearnerCore, plan_on};
+use robrl_actors::planner::{Forest, PomcpConfig, TreeSplit};
 use robrl_domains::{FactoredPomdp, FeatureVec};
 
 use crate::actors::setup::{RunSetup, SetupError};
+use crate::config::Config;
 use crate::domain::World;
 use crate::inspect::{RecordedRun, StepKey};
 use crate::record::{ReadError, Recording};
+use crate::store::StepRecord;
+use crate::store::snapshot;
 use crate::wire::RunPrefix;
 
 /// Why a recording cannot be replayed.
@@ -40,6 +59,52 @@ pub enum ReplayError {
     /// Nothing to replay.
     #[error("{0}: no step is recorded")]
     Empty(String),
+    /// `--from-step` names a step the recording does not hold.
+    #[error("{file}: --from-step {}:{}: no such step is recorded (the last is {}:{})", .step.0, .step.1, .last.0, .last.1)]
+    NoStep {
+        /// The recording.
+        file: String,
+        /// The step asked for.
+        step: StepKey,
+        /// The recording's last step.
+        last: StepKey,
+    },
+    /// `--from-step` is before the snapshot's step.
+    #[error("--from-step {}:{} is before the snapshot's step {}:{}: a snapshot only goes forward", .step.0, .step.1, .snapshot.0, .snapshot.1)]
+    BeforeSnapshot {
+        /// The step asked for.
+        step: StepKey,
+        /// Where the snapshot is.
+        snapshot: StepKey,
+    },
+    /// The snapshot does not read, or is not of the recording's run.
+    #[error("snapshot {path}: {why}")]
+    Snapshot {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong.
+        why: String,
+    },
+    /// A recorded step the domain cannot take (a damaged or foreign recording).
+    #[error("{file}: episode {} step {}: {why}", .at.0, .at.1)]
+    BadStep {
+        /// The recording.
+        file: String,
+        /// The step.
+        at: StepKey,
+        /// What is wrong.
+        why: String,
+    },
+}
+
+/// Where a replay starts (the module doc).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct ReplayStart {
+    /// The first step whose search is repeated and checked; the steps before it only rebuild
+    /// the belief. `None`: the first step the learner is at.
+    pub from_step: Option<StepKey>,
+    /// A belief snapshot of the recorded run to restore the learner from.
+    pub snapshot: Option<PathBuf>,
 }
 
 /// The first place where the replay differs from the recording.
@@ -49,12 +114,20 @@ pub struct Divergence {
     pub at: StepKey,
     /// What differs.
     pub what: String,
+    /// Found while rebuilding the belief (before the start step: no search was repeated).
+    pub rebuilding: bool,
 }
 
 /// What a replay found.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ReplayReport {
-    /// Steps replayed (equal to the recording's up to the divergence, if any).
+    /// Where the learner began: the snapshot's step, or the recording's first.
+    pub learner_from: StepKey,
+    /// The snapshot's step, when the learner was restored from one.
+    pub snapshot: Option<StepKey>,
+    /// Steps only learned from, to rebuild the belief at the start step.
+    pub rebuilt: usize,
+    /// Steps replayed (searched and checked; equal to the recording's up to the divergence).
     pub steps: usize,
     /// Episodes whose final digest was checked.
     pub episodes: usize,
@@ -64,132 +137,289 @@ pub struct ReplayReport {
     pub divergence: Option<Divergence>,
 }
 
-/// Replays `recording`.
+/// Replays `recording` from the recording's first step.
 pub fn replay(recording: &Recording) -> Result<ReplayReport, ReplayError> {
+    replay_from(recording, &ReplayStart::default())
+}
+
+/// Replays `recording` from `start`.
+pub fn replay_from(
+    recording: &Recording,
+    start: &ReplayStart,
+) -> Result<ReplayReport, ReplayError> {
     let file = recording.path.display().to_string();
     let config = recording.config()?;
     if config.planner.sims.is_none() {
         return Err(ReplayError::Deadline(file));
     }
     let run = RecordedRun::of(recording)?;
-    if run.actions.is_empty() {
+    let Some((&last, _)) = run.actions.last_key_value() else {
         return Err(ReplayError::Empty(file));
+    };
+    if let Some(step) = start.from_step
+        && !(run.actions.contains_key(&step) && run.observations.contains_key(&step))
+    {
+        return Err(ReplayError::NoStep { file, step, last });
     }
     let setup = RunSetup::new(
         config.clone(),
         RunPrefix::new("replay").expect("a valid prefix"),
     )
     .map_err(ReplayError::Prior)?;
+    let replay = Replay {
+        file,
+        run: &run,
+        last,
+        start,
+    };
     match config.run.world().clone() {
-        World::Otd(d) => replay_on(&setup, d, &run),
-        World::Std(d) => replay_on(&setup, d, &run),
+        World::Otd(d) => replay.on(&setup, d),
+        World::Std(d) => replay.on(&setup, d),
     }
 }
 
-fn replay_on<D: FactoredPomdp + Sync>(
-    setup: &RunSetup,
-    domain: D,
-    run: &RecordedRun,
-) -> Result<ReplayReport, ReplayError> {
-    let config = &setup.config;
-    let prior = setup.load_prior(&domain)?;
-    // As the learner actor updates (online steps, rate and chunks included).
-    let settings = config.learner.belief_settings();
-    // As the planner actor searches, without its deadline.
-    let planner = PomcpConfig {
-        keep_subtree: false,
-        ..config
-            .planner
-            .kind
-            .config(config.planner.exploration, config.planner.sims, None)
-    };
-    let (horizon, discount) = (domain.horizon(), domain.discount());
-    let mut agent = BaAgent::new(domain, &prior, planner, settings)
-        .with_trees(TreeSplit::trees(config.planner.trees));
-    let digests: BTreeMap<u32, (u64, bool)> = run
-        .episodes
-        .iter()
-        .map(|e| (e.episode, (e.belief_digest, e.last)))
-        .collect();
-    let seed = config.run.seed;
-    let clock = MonotonicClock::start();
-    let mut report = ReplayReport {
-        steps: 0,
-        episodes: 0,
-        digest: None,
-        divergence: None,
-    };
-    let last_episode = run.actions.keys().map(|k| k.0).max().unwrap_or(0);
-    // As the learner does: the next episode begins (the states reset) as soon as one ends, and
-    // the digest the learner reports is taken after that.
-    agent.begin_episode(seed, 0);
-    for episode in 0..=last_episode {
-        let mut book = EpisodeBook::for_episode(seed, horizon, discount, u64::from(episode));
-        loop {
-            let ctx = book.context();
-            let key = (episode, ctx.step as u32);
+/// One replay's inputs.
+struct Replay<'a> {
+    file: String,
+    run: &'a RecordedRun,
+    /// The recording's last step.
+    last: StepKey,
+    start: &'a ReplayStart,
+}
+
+impl Replay<'_> {
+    fn on<D: FactoredPomdp + Sync>(
+        &self,
+        setup: &RunSetup,
+        domain: D,
+    ) -> Result<ReplayReport, ReplayError> {
+        let config = &setup.config;
+        let prior = setup.load_prior(&domain)?;
+        let mut core = match &self.start.snapshot {
+            None => LearnerCore::new(
+                domain.clone(),
+                &prior,
+                config.learner.belief_settings(),
+                config.run.seed,
+                config.run.episodes.limit(),
+            ),
+            Some(path) => self.restore(path, config, domain.clone(), &prior)?,
+        };
+        let learner_from = key_of(&core);
+        let from = self.start.from_step.unwrap_or(learner_from);
+        if from < learner_from {
+            return Err(ReplayError::BeforeSnapshot {
+                step: from,
+                snapshot: learner_from,
+            });
+        }
+        if let (Some(path), None) = (&self.start.snapshot, self.start.from_step)
+            && !self.run.actions.contains_key(&from)
+        {
+            return Err(ReplayError::Snapshot {
+                path: path.clone(),
+                why: format!(
+                    "it is at episode {} step {}, past the recording's last step {}:{}: nothing to replay",
+                    from.0, from.1, self.last.0, self.last.1
+                ),
+            });
+        }
+        // As the planner actor searches (one new tree per step), without its deadline.
+        let planner = PomcpConfig {
+            keep_subtree: false,
+            ..config
+                .planner
+                .kind
+                .config(config.planner.exploration, config.planner.sims, None)
+        };
+        let mut forest = Forest::new(TreeSplit::trees(config.planner.trees));
+        let digests: BTreeMap<u32, u64> = self
+            .run
+            .episodes
+            .iter()
+            .map(|e| (e.episode, e.belief_digest))
+            .collect();
+        let clock = MonotonicClock::start();
+        let mut report = ReplayReport {
+            learner_from,
+            snapshot: self.start.snapshot.as_ref().map(|_| learner_from),
+            rebuilt: 0,
+            steps: 0,
+            episodes: 0,
+            digest: None,
+            divergence: None,
+        };
+        while !core.complete() {
+            let ctx = core.book().context();
+            let key = key_of(&core);
             let (Some(recorded), Some(observation)) =
-                (run.actions.get(&key), run.observations.get(&key))
+                (self.run.actions.get(&key), self.run.observations.get(&key))
             else {
                 // The recording ends here (a run stopped mid-episode).
-                return Ok(report);
+                break;
             };
-            if recorded.hit_deadline {
-                report.divergence = Some(Divergence {
-                    at: key,
-                    what: "the recorded search stopped at its deadline: not repeatable".into(),
-                });
-                return Ok(report);
-            }
-            let (action, _) = agent.act(&ctx, &clock);
-            if action as u32 != recorded.action {
-                report.divergence = Some(Divergence {
-                    at: key,
-                    what: format!("action {} recorded, {} replayed", recorded.action, action),
-                });
-                return Ok(report);
-            }
-            report.steps += 1;
+            let rebuilding = key < from;
+            let diverged = |what: String| Divergence {
+                at: key,
+                what,
+                rebuilding,
+            };
+            let obs = self.checked(&domain, key, recorded.action, &observation.obs)?;
+            let action = if rebuilding {
+                report.rebuilt += 1;
+                recorded.action as usize
+            } else {
+                if recorded.hit_deadline {
+                    report.divergence = Some(diverged(
+                        "the recorded search stopped at its deadline: not repeatable".into(),
+                    ));
+                    break;
+                }
+                let sets = BeliefSets::of(core.belief());
+                let (action, _) = plan_on(&mut forest, core.model(), &sets, &ctx, &planner, &clock);
+                if action as u32 != recorded.action {
+                    report.divergence = Some(diverged(format!(
+                        "action {} recorded, {action} replayed",
+                        recorded.action
+                    )));
+                    break;
+                }
+                report.steps += 1;
+                action
+            };
             let result = StepResult {
                 reward: observation.reward,
                 terminal: observation.terminal,
                 simulations: recorded.simulations,
                 missed_deadline: recorded.missed_deadline,
             };
-            let Ok(after) = book.record(&result) else {
-                return Ok(report);
-            };
-            match after {
-                AfterStep::Learn(ctx) => {
-                    let obs = FeatureVec::from_slice(&observation.obs);
-                    agent.observe(&ctx, action, &obs, observation.reward);
-                }
-                AfterStep::Ended(_) => {
-                    // The book here is of one episode: whether the run went on is the
-                    // recording's word.
-                    let Some(&(want, last)) = digests.get(&episode) else {
-                        return Ok(report);
-                    };
-                    if !last {
-                        agent.begin_episode(seed, u64::from(episode) + 1);
-                    }
-                    if let Some(got) = agent.belief_digest() {
-                        if want != got {
-                            report.divergence = Some(Divergence {
-                                at: key,
-                                what: format!(
-                                    "belief digest after episode {episode}: {want:016x} recorded, {got:016x} replayed"
-                                ),
-                            });
-                            return Ok(report);
-                        }
-                        report.episodes += 1;
-                        report.digest = Some(got);
-                    }
-                    break;
-                }
+            let stepped = core
+                .step(action, &obs, &result)
+                .map_err(|e| ReplayError::BadStep {
+                    file: self.file.clone(),
+                    at: key,
+                    why: e.to_string(),
+                })?;
+            if stepped.ended.is_none() {
+                continue;
             }
+            // The learner reports its digest once the next episode began, as here.
+            let Some(&want) = digests.get(&key.0) else {
+                break;
+            };
+            let got = core.belief().digest();
+            if want != got {
+                report.divergence = Some(diverged(format!(
+                    "belief digest after episode {}: {want:016x} recorded, {got:016x} replayed",
+                    key.0
+                )));
+                break;
+            }
+            report.episodes += 1;
+            report.digest = Some(got);
         }
+        Ok(report)
     }
-    Ok(report)
+
+    /// The learner of `path`'s snapshot, checked to be of the recording's run.
+    fn restore<D: FactoredPomdp>(
+        &self,
+        path: &Path,
+        config: &Config,
+        domain: D,
+        prior: &PriorEnsemble,
+    ) -> Result<LearnerCore<D>, ReplayError> {
+        let refused = |why: String| ReplayError::Snapshot {
+            path: path.to_path_buf(),
+            why,
+        };
+        let bytes = std::fs::read(path).map_err(|e| refused(e.to_string()))?;
+        let snap = snapshot::decode(&bytes)
+            .map_err(|damage| refused(format!("{damage} at byte {}", damage.offset())))?;
+        let fingerprint = crate::config::fingerprint::belief_fingerprint(config)
+            .map_err(|e| refused(format!("the recorded config: {e}")))?;
+        snap.fits(fingerprint, &self.journal())
+            .map_err(|misfit| refused(format!("not of this recording's run: {misfit}")))?;
+        LearnerCore::restore(
+            domain,
+            prior,
+            config.learner.belief_settings(),
+            config.run.seed,
+            config.run.episodes.limit(),
+            &snap.image,
+        )
+        .map_err(|e| refused(e.to_string()))
+    }
+
+    /// The journal the run's learner wrote, from the recorded actions and observations (what a
+    /// snapshot's journal CRC covers).
+    fn journal(&self) -> Vec<StepRecord> {
+        self.run
+            .actions
+            .iter()
+            .map_while(|(key, action)| {
+                let obs = self.run.observations.get(key)?;
+                Some(StepRecord {
+                    episode: obs.episode,
+                    step: obs.step,
+                    action: action.action,
+                    obs: obs.obs.clone(),
+                    reward: obs.reward,
+                    terminal: obs.terminal,
+                    simulations: action.simulations,
+                    hit_deadline: action.hit_deadline,
+                    missed_deadline: action.missed_deadline,
+                    belief_digest: action.belief_digest,
+                })
+            })
+            .collect()
+    }
+
+    /// The recorded step as the domain's: its action one of the domain's, its observation of the
+    /// domain's features, each in range.
+    fn checked<D: FactoredPomdp>(
+        &self,
+        domain: &D,
+        at: StepKey,
+        action: u32,
+        obs: &[u16],
+    ) -> Result<FeatureVec, ReplayError> {
+        let bad = |why: String| ReplayError::BadStep {
+            file: self.file.clone(),
+            at,
+            why,
+        };
+        if action as usize >= domain.num_actions() {
+            return Err(bad(format!(
+                "action {action} recorded, the domain has {}",
+                domain.num_actions()
+            )));
+        }
+        let schema = domain.obs_schema();
+        if obs.len() != schema.len() {
+            return Err(bad(format!(
+                "an observation of {} features, the domain's have {}",
+                obs.len(),
+                schema.len()
+            )));
+        }
+        if let Some((index, (value, spec))) = obs
+            .iter()
+            .zip(schema)
+            .enumerate()
+            .find(|(_, (v, spec))| **v >= spec.cardinality)
+        {
+            return Err(bad(format!(
+                "observation feature {index} is {value}, must be below {}",
+                spec.cardinality
+            )));
+        }
+        Ok(FeatureVec::from_slice(obs))
+    }
+}
+
+/// The step `core` awaits, as the wire numbers it.
+fn key_of<D: FactoredPomdp>(core: &LearnerCore<D>) -> StepKey {
+    let at = core.cursor();
+    (at.episode as u32, at.step as u32)
 }

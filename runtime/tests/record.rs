@@ -97,6 +97,94 @@ fn a_recorded_run_reads_back_whole_and_returns_what_the_unrecorded_run_does() {
         )),
         "{stdout}"
     );
+    // `--from-step`: episode 0 and two steps of episode 1 only rebuild the belief.
+    let output = robrl()
+        .arg("replay")
+        .arg(&file)
+        .args(["--from-step", "1:2"])
+        .output()
+        .unwrap();
+    assert_success(&output, "robrl replay --from-step 1:2");
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    let first_steps = done[0].1.steps as usize;
+    assert!(
+        stdout.contains(&format!(
+            "belief rebuilt from {} recorded step(s)",
+            first_steps + 2
+        )),
+        "{stdout}"
+    );
+    assert!(
+        stdout.contains(&format!(
+            "replayed {} step(s): every action equals the recording's; 2 episode digest(s) equal",
+            steps as usize - first_steps - 2
+        )),
+        "{stdout}"
+    );
+    // The tampered first action is caught while rebuilding: episode 0 ends in another belief.
+    let output = robrl()
+        .arg("replay")
+        .arg(&bad)
+        .args(["--from-step", "1:0"])
+        .output()
+        .unwrap();
+    assert_eq!(output.status.code(), Some(1));
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    assert!(
+        stdout.contains("diverged while rebuilding the belief at episode 0 step")
+            && stdout.contains("belief digest after episode 0"),
+        "{stdout}"
+    );
+    // `--snapshot`: the learner's snapshot after episode 0 (the older generation) starts the
+    // replay at episode 1; the tampered recording's journal is not the one it was taken after.
+    let snap = recorded_out.join("belief.snap.prev");
+    let output = robrl()
+        .arg("replay")
+        .arg(&file)
+        .arg("--snapshot")
+        .arg(&snap)
+        .output()
+        .unwrap();
+    assert_success(&output, "robrl replay --snapshot");
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    assert!(
+        stdout.contains("learner restored from the snapshot at episode 1 step 0")
+            && stdout.contains(&format!(
+                "replayed {} step(s): every action equals the recording's; 1 episode digest(s) equal",
+                steps as usize - first_steps
+            )),
+        "{stdout}"
+    );
+    let output = robrl()
+        .arg("replay")
+        .arg(&bad)
+        .arg("--snapshot")
+        .arg(&snap)
+        .output()
+        .unwrap();
+    assert_one_line_error(&output, "not of this recording's run: the journal's first");
+    for (args, want) in [
+        (
+            vec!["--from-step", "7:0"],
+            "--from-step 7:0: no such step is recorded",
+        ),
+        (
+            vec!["--snapshot", snap.to_str().unwrap(), "--from-step", "0:3"],
+            "--from-step 0:3 is before the snapshot's step 1:0",
+        ),
+        (
+            vec!["--snapshot", file.to_str().unwrap()],
+            "not a robrl snapshot of format",
+        ),
+    ] {
+        let output = robrl()
+            .arg("replay")
+            .arg(&file)
+            .args(&args)
+            .output()
+            .unwrap();
+        assert_one_line_error(&output, want);
+    }
     // `robrl inspect` reads it and says what is in it.
     let output = robrl().arg("inspect").arg(&file).output().unwrap();
     assert_success(&output, "robrl inspect");
@@ -194,4 +282,12 @@ fn a_recording_that_cannot_be_created_is_one_line_and_no_run() {
         "{stderr}"
     );
     assert!(!out.join("results.json").exists());
+}
+
+/// Asserts `output` failed with exit 1 and one stderr line containing `want`.
+fn assert_one_line_error(output: &std::process::Output, want: &str) {
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert_eq!(output.status.code(), Some(1), "{want}: {stderr}");
+    assert_eq!(stderr.lines().count(), 1, "{want}: {stderr}");
+    assert!(stderr.contains(want), "{want}: {stderr}");
 }

@@ -19,6 +19,7 @@ use robrl_domains::{Action, FactoredPomdp, FeatureVec};
 use super::agent::BeliefTracker;
 use super::belief::{Belief, BeliefSettings, UpdateStats};
 use super::image::{ImageError, ImageFit, LearnerImage};
+use super::model::BaModel;
 use super::prior::PriorEnsemble;
 use super::store::{SetMemory, StoreError};
 use crate::episode::{AfterStep, BookError, Cursor, EpisodeBook, EpisodeSummary, StepResult};
@@ -104,6 +105,11 @@ impl<D: FactoredPomdp> LearnerCore<D> {
     /// The image of the learner now (no weights copied; see [`LearnerImage`]).
     pub fn image(&self) -> LearnerImage {
         LearnerImage::of(self.belief(), &self.book)
+    }
+
+    /// The model the belief is planned on (the planner's side: [`super::plan_on`]).
+    pub fn model(&self) -> &BaModel<D> {
+        self.tracker.model()
     }
 
     /// The step awaited.
