@@ -466,9 +466,10 @@ fn up(args: &UpArgs) -> anyhow::Result<u8> {
     ));
     // The user's mistakes (the output directory, a cached prior that does not fit) keep their
     // own type, so `main` gives them the usage exit code.
+    // The flags override the config's [record] keys.
     let extras = robrl_runtime::up::UpExtras {
-        record: args.record.clone(),
-        live: args.live,
+        record: args.record.clone().or_else(|| config.record.file.clone()),
+        live: args.live.or(config.record.live),
     };
     let report =
         robrl_runtime::up::up_with(&config, args.fresh, &bars, &extras).map_err(|e| match e {

@@ -19,7 +19,8 @@
 //! nothing depends on this machine's speed); it stops at the first divergence and names it (the
 //! step, what was recorded, what the replay gave, and whether it was found while rebuilding);
 //! a recording without its config ([`ReadError::NoConfig`]), of a run planned against a deadline
-//! rather than a budget, with no step, a start the recording does not hold, a snapshot that
+//! rather than a budget, with no step, not from the run's first step (a resumed run), with a
+//! step missing between recorded ones, a start the recording does not hold, a snapshot that
 //! does not read or is of another run, and a recorded action or observation the domain does
 //! not have are each a [`ReplayError`] in one line.
 
@@ -59,6 +60,22 @@ pub enum ReplayError {
     /// Nothing to replay.
     #[error("{0}: no step is recorded")]
     Empty(String),
+    /// The recording does not start at the run's first step.
+    #[error("{file}: the recording starts at episode {} step {}, not at the run's first step (a resumed run is recorded from where it went on): only a recording from the run's start replays", .first.0, .first.1)]
+    StartsLate {
+        /// The recording.
+        file: String,
+        /// Its first step.
+        first: StepKey,
+    },
+    /// A step is missing between recorded ones (the recorder lost it).
+    #[error("{file}: episode {} step {} is not recorded, but later steps are: the replay cannot go past it", .at.0, .at.1)]
+    Gap {
+        /// The recording.
+        file: String,
+        /// The missing step.
+        at: StepKey,
+    },
     /// `--from-step` names a step the recording does not hold.
     #[error("{file}: --from-step {}:{}: no such step is recorded (the last is {}:{})", .step.0, .step.1, .last.0, .last.1)]
     NoStep {
@@ -153,9 +170,14 @@ pub fn replay_from(
         return Err(ReplayError::Deadline(file));
     }
     let run = RecordedRun::of(recording)?;
-    let Some((&last, _)) = run.actions.last_key_value() else {
+    let (Some((&first, _)), Some((&last, _))) =
+        (run.actions.first_key_value(), run.actions.last_key_value())
+    else {
         return Err(ReplayError::Empty(file));
     };
+    if first != (0, 0) {
+        return Err(ReplayError::StartsLate { file, first });
+    }
     if let Some(step) = start.from_step
         && !(run.actions.contains_key(&step) && run.observations.contains_key(&step))
     {
@@ -255,6 +277,12 @@ impl Replay<'_> {
             let (Some(recorded), Some(observation)) =
                 (self.run.actions.get(&key), self.run.observations.get(&key))
             else {
+                if key < self.last {
+                    return Err(ReplayError::Gap {
+                        file: self.file.clone(),
+                        at: key,
+                    });
+                }
                 // The recording ends here (a run stopped mid-episode).
                 break;
             };

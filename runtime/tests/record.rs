@@ -223,6 +223,40 @@ fn a_run_with_online_steps_and_update_chunks_replays_as_it_learned() {
 }
 
 #[test]
+fn a_continued_run_keeps_the_earlier_recording_and_its_own_is_refused_by_replay() {
+    // The same out and the same recording path, one episode then two: the second `robrl up`
+    // continues the run (episode 1 on) and records over the first recording's path, named by
+    // the config's `record.file` this time (a `--record` flag would override it).
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("run.mcap");
+    let (one, _) = otd_run(dir.path(), "run", 1, "");
+    let output = finish(spawn_up_quiet(&one, &["--record", file.to_str().unwrap()]));
+    assert_success(&output, "robrl up --record (1 episode)");
+    let first = std::fs::read(&file).unwrap();
+    let key = format!("\n[record]\nfile = {:?}\n", file.to_str().unwrap());
+    let (two, _) = otd_run(dir.path(), "run", 2, &key);
+    let output = finish(spawn_up_quiet(&two, &[]));
+    assert_success(
+        &output,
+        "robrl up with record.file (continued to 2 episodes)",
+    );
+    let kept: Vec<_> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| {
+            p.file_name()
+                .is_some_and(|n| n.to_string_lossy().starts_with("run.earlier-"))
+        })
+        .collect();
+    assert_eq!(kept.len(), 1, "the first recording kept aside: {kept:?}");
+    assert_eq!(std::fs::read(&kept[0]).unwrap(), first, "kept whole");
+    let output = robrl().arg("replay").arg(&kept[0]).output().unwrap();
+    assert_success(&output, "robrl replay of the first recording");
+    let output = robrl().arg("replay").arg(&file).output().unwrap();
+    assert_one_line_error(&output, "the recording starts at episode 1 step 0");
+}
+
+#[test]
 fn a_truncated_recording_is_one_line_for_inspect_and_replay() {
     let dir = tempfile::tempdir().unwrap();
     let junk = dir.path().join("junk.mcap");

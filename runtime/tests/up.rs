@@ -343,6 +343,12 @@ fn bad_configs_exit_2_with_one_line_naming_the_key() {
         ("[planner]\nsimz = 3\n", "simz"),
         ("[learner]\nparticles = 0\n", "particles"),
         ("[run]\ndomain = \"chess\"\n", "domain"),
+        (
+            "[record]\nlive = \"localhost:x\"\n",
+            "record.live: must be IP:PORT",
+        ),
+        ("[record]\nfile = \"\"\n", "record.file: must not be empty"),
+        ("[record]\nfiles = \"a.mcap\"\n", "files"),
     ];
     for (i, (text, key)) in cases.iter().enumerate() {
         let path = dir.path().join(format!("bad{i}.toml"));

@@ -14,6 +14,7 @@
 //! | `learner.snapshot_every` | how often the belief is saved, not what it is |
 //! | `world.mode`, `world.time_scale` | pacing only (lockstep and realtime see the same steps) |
 //! | `supervisor.*`, `actors.*` | how the processes are run |
+//! | `record.*` | what is recorded and watched, not what is learned |
 //!
 //! Guarantees: the fingerprint depends on nothing else (not the run prefix, not the order of
 //! keys in a file, not comments); two configs with the same [`BeliefKeys`] have the same
@@ -35,6 +36,7 @@ const NOT_BELIEF: &[&str] = &[
     "world.time_scale",
     "supervisor",
     "actors",
+    "record",
 ];
 
 /// Why a config's belief keys cannot be had.
@@ -165,6 +167,18 @@ mod tests {
                 .fingerprint(),
             a.fingerprint(),
             "how often the belief is saved does not change it"
+        );
+        let recorded = Config::parse(
+            "[record]\nfile = \"run.mcap\"\nlive = \"127.0.0.1:9\"\n",
+            &super::super::Origin::Embedded,
+            &Overrides::default(),
+        )
+        .expect("a [record] table parses");
+        assert_eq!(recorded.record.file, Some("run.mcap".into()));
+        assert_eq!(
+            BeliefKeys::of(&recorded).expect("keys").fingerprint(),
+            a.fingerprint(),
+            "what is recorded does not change the belief"
         );
     }
 

@@ -76,6 +76,8 @@
 //! | `perception.table.stream.max_blind_ns` | `250000000` | longest span without a trusted table frame | > 0 |
 //! | `perception.table.stream.frozen_after_frames` | `5` | identical frames after which the table camera is reported frozen | >= 1 |
 //! | `actors.start` | `["world", "perception", "controller", "planner", "learner"]` (without `perception` when `world.observations = "ground-truth"`) | actors to run, in start order (stopped in reverse) | non-empty, distinct, of `world`, `controller`, `learner`, `planner`, `perception`; `perception` exactly when `world.observations = "perception"` |
+//! | `record.file` | unset | record every wire stream into this MCAP file, as `robrl up --record` (the flag overrides it); a file already there is kept aside as `NAME.earlier-...`, never truncated | non-empty path |
+//! | `record.live` | unset | serve the recording's channels live (Foxglove WebSocket) at this address, as `robrl up --live` | `IP:PORT` |
 
 mod error;
 pub mod fingerprint;
@@ -350,6 +352,20 @@ pub struct Config {
     pub perception: PerceptionSettings,
     /// `[actors]`.
     pub actors: ActorSettings,
+    /// `[record]`.
+    pub record: RecordSettings,
+}
+
+/// `[record]`: what `robrl up` records and serves live without `--record` and `--live` (the
+/// flags override the keys). Neither decides the belief (not in the journal's fingerprint).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct RecordSettings {
+    /// `record.file`: record every wire stream into this MCAP file (an earlier file there is
+    /// kept aside, never truncated). Unset: no recording.
+    pub file: Option<PathBuf>,
+    /// `record.live`: serve the recording's channels live at this address (Foxglove WebSocket).
+    /// Unset: no live view.
+    pub live: Option<std::net::SocketAddr>,
 }
 
 /// `[perception]`, checked by the cores' own validation.

@@ -20,6 +20,17 @@ pub(crate) struct RawConfig {
     pub supervisor: RawSupervisor,
     pub perception: RawPerception,
     pub actors: RawActors,
+    pub record: RawRecord,
+}
+
+/// `[record]`: both keys unset by default (no recording, no live view).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default, expecting = "a [record] table")]
+pub(crate) struct RawRecord {
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub file: Option<PathBuf>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub live: Option<String>,
 }
 
 /// `[perception]`: the cores' own settings tables (validated by them, see

@@ -89,7 +89,7 @@ fn bad_values_name_file_line_and_key() {
         ),
         (
             "[plannr]\nsims = 1\n",
-            "robrl.toml:1: unknown key 'plannr' in the top level (expected one of run, planner, learner, world, supervisor, perception, actors)",
+            "robrl.toml:1: unknown key 'plannr' in the top level (expected one of run, planner, learner, world, supervisor, perception, actors, record)",
         ),
         (
             "[learner.prior]\nepochs = 1.5\n",

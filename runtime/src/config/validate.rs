@@ -13,12 +13,12 @@ use robrl_actors::learner::belief::PAPER_SGD_STEPS;
 use robrl_actors::planner::PlannerKind;
 
 use super::raw::{
-    RawActors, RawConfig, RawLearner, RawPerception, RawPlanner, RawPrior, RawRun, RawSupervisor,
-    RawWorld,
+    RawActors, RawConfig, RawLearner, RawPerception, RawPlanner, RawPrior, RawRecord, RawRun,
+    RawSupervisor, RawWorld,
 };
 use super::{
     ActorSettings, Config, LearnerSettings, ObservationMode, Overrides, PerceptionSettings,
-    PlannerSettings, RunSettings, SupervisorSettings, WorldSettings,
+    PlannerSettings, RecordSettings, RunSettings, SupervisorSettings, WorldSettings,
 };
 use crate::domain::{DomainKind, WorldParams};
 use crate::names::parse_name;
@@ -47,7 +47,9 @@ pub(crate) fn check(raw: &RawConfig) -> Result<Config, ParamError> {
         ));
     }
     let perception = raw.perception.check(&run, &world)?;
+    let record = raw.record.check()?;
     Ok(Config {
+        record,
         learner: raw.learner.check(run.domain)?,
         perception,
         world,
@@ -56,6 +58,28 @@ pub(crate) fn check(raw: &RawConfig) -> Result<Config, ParamError> {
         planner,
         supervisor,
     })
+}
+
+impl RawRecord {
+    /// `[record]`: a non-empty file, an `IP:PORT` address.
+    fn check(&self) -> Result<RecordSettings, ParamError> {
+        if let Some(file) = &self.file {
+            non_empty(Field::RecordFile, file)?;
+        }
+        let live = self
+            .live
+            .as_deref()
+            .map(|text| {
+                text.parse().map_err(|_| {
+                    ParamError::new(Field::RecordLive, Problem::NotAnAddress(text.to_owned()))
+                })
+            })
+            .transpose()?;
+        Ok(RecordSettings {
+            file: self.file.clone(),
+            live,
+        })
+    }
 }
 
 impl RawRun {
@@ -471,6 +495,10 @@ pub(crate) fn unchecked(config: &Config) -> RawConfig {
         perception: RawPerception {
             depth: config.perception.depth,
             table: config.perception.table.clone(),
+        },
+        record: RawRecord {
+            file: config.record.file.clone(),
+            live: config.record.live.map(|a| a.to_string()),
         },
         actors: RawActors {
             start: Some(

@@ -87,6 +87,10 @@ pub enum Field {
     Table,
     /// `actors.start`.
     ActorsStart,
+    /// `record.file`, `robrl up --record`.
+    RecordFile,
+    /// `record.live`, `robrl up --live`.
+    RecordLive,
 }
 
 impl Field {
@@ -132,6 +136,8 @@ impl Field {
             Field::Depth => "perception.depth",
             Field::Table => "perception.table",
             Field::ActorsStart => "actors.start",
+            Field::RecordFile => "record.file",
+            Field::RecordLive => "record.live",
         })
     }
 

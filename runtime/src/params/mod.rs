@@ -117,6 +117,9 @@ pub enum Problem {
     /// An empty path.
     #[error("must not be empty")]
     Empty,
+    /// Not a socket address.
+    #[error("must be IP:PORT, e.g. 127.0.0.1:8765 (got {0:?})")]
+    NotAnAddress(String),
     /// A name no value has.
     #[error(transparent)]
     Unknown(#[from] UnknownName),

@@ -51,12 +51,34 @@ pub struct McapSink<W: Write + Seek> {
 }
 
 impl McapSink<BufWriter<File>> {
-    /// Creates (or truncates) the recording at `path`.
+    /// Creates the recording at `path`. A file or symbolic link already there (an earlier
+    /// run's recording, or this run's before a restart of `robrl up`) is moved aside first,
+    /// tagged `earlier` ([`crate::store::move_aside`]), never truncated; anything else there (a
+    /// device such as `/dev/null`, a pipe, a directory) is refused: the writer seeks.
     pub fn create(path: &Path) -> Result<Self, SinkError> {
-        let file = File::create(path).map_err(|source| SinkError::Create {
+        let failed = |source| SinkError::Create {
             path: path.to_path_buf(),
             source,
-        })?;
+        };
+        if let Ok(there) = std::fs::symlink_metadata(path) {
+            let kind = there.file_type();
+            if !(kind.is_file() || kind.is_symlink()) {
+                return Err(failed(std::io::Error::other(
+                    "not a regular file (a recording is written with seeks)",
+                )));
+            }
+            let kept = crate::store::move_aside(path, "earlier").map_err(failed)?;
+            tracing::info!(
+                kept = %kept.display(),
+                "an earlier recording at {} kept aside",
+                path.display()
+            );
+        }
+        let file = std::fs::OpenOptions::new()
+            .write(true)
+            .create_new(true)
+            .open(path)
+            .map_err(failed)?;
         Self::new(BufWriter::with_capacity(1 << 20, file))
     }
 }
@@ -136,5 +158,45 @@ impl<W: Write + Seek> Output for McapSink<W> {
     fn end_of_step(&mut self) -> Result<(), SinkError> {
         self.writer.flush()?;
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_recording_already_at_the_path_is_kept_aside_not_truncated() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("run.mcap");
+        std::fs::write(&path, b"the earlier recording").unwrap();
+        let sink = McapSink::create(&path).expect("created");
+        drop(sink.finish().expect("finished"));
+        let kept: Vec<PathBuf> = std::fs::read_dir(dir.path())
+            .unwrap()
+            .map(|e| e.unwrap().path())
+            .filter(|p| p != &path)
+            .collect();
+        assert_eq!(kept.len(), 1, "{kept:?}");
+        let name = kept[0].file_name().unwrap().to_string_lossy().into_owned();
+        assert!(
+            name.starts_with("run.earlier-") && name.ends_with(".mcap"),
+            "{name}"
+        );
+        assert_eq!(std::fs::read(&kept[0]).unwrap(), b"the earlier recording");
+        let new = std::fs::read(&path).unwrap();
+        assert!(new.starts_with(b"\x89MCAP0\r\n"), "a new recording");
+    }
+
+    #[test]
+    fn a_device_or_a_directory_is_refused_and_left_alone() {
+        let dir = tempfile::tempdir().unwrap();
+        for path in [Path::new("/dev/null"), dir.path()] {
+            let Err(error) = McapSink::create(path) else {
+                panic!("{} refused", path.display());
+            };
+            assert!(error.to_string().contains("not a regular file"), "{error}");
+            assert!(path.exists());
+        }
     }
 }
