@@ -74,6 +74,24 @@ fn belief_shares_networks_until_updated_and_keeps_them_across_episodes() {
         belief.distinct_networks() <= prior.members.len(),
         "copies share the members' weights"
     );
+    // Each particle's member is the one whose networks it holds: one set per member.
+    let mut set_of_member = std::collections::BTreeMap::new();
+    for particle in belief.particles() {
+        assert!((particle.member as usize) < prior.members.len());
+        let set = *set_of_member.entry(particle.member).or_insert(particle.set);
+        assert_eq!(
+            set, particle.set,
+            "member {} holds one set",
+            particle.member
+        );
+    }
+    assert_eq!(
+        set_of_member.len(),
+        belief.distinct_networks(),
+        "distinct members hold distinct sets"
+    );
+    let members_before: std::collections::BTreeSet<u16> =
+        belief.particles().iter().map(|p| p.member).collect();
     let shared_bytes = belief.network_bytes();
     let obs = FeatureVec::from_slice(&[0, 1, 0, 0, 0]);
     let settings = BeliefSettings {
@@ -97,16 +115,28 @@ fn belief_shares_networks_until_updated_and_keeps_them_across_episodes() {
             "the observed basket holds tool 0"
         );
     }
-    let before: Vec<_> = belief.particles().iter().map(|p| p.set).collect();
+    assert!(
+        belief
+            .particles()
+            .iter()
+            .all(|p| members_before.contains(&p.member)),
+        "an updated particle keeps its parent's member"
+    );
+    let before: Vec<_> = belief
+        .particles()
+        .iter()
+        .map(|p| (p.set, p.member))
+        .collect();
     let store = std::sync::Arc::clone(belief.sets());
     belief.reset_states();
     assert!(
         std::sync::Arc::ptr_eq(belief.sets(), &store),
         "weights kept"
     );
-    for (particle, set) in belief.particles().iter().zip(&before) {
+    for (particle, (set, member)) in belief.particles().iter().zip(&before) {
         assert_eq!(particle.features, particle.initial, "state back to s0");
         assert_eq!(particle.set, *set, "each particle keeps its networks");
+        assert_eq!(particle.member, *member, "and its member");
     }
 }
 
@@ -638,6 +668,7 @@ fn a_chunked_update_keeps_the_belief_well_formed() {
                 features,
                 initial: features,
                 set,
+                member: 0,
             })
             .collect();
         Belief::from_parts(table, sets).expect("first-use order, every set named");

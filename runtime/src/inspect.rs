@@ -198,6 +198,21 @@ pub fn median(values: &[f64]) -> Option<f64> {
     })
 }
 
+/// `m0: 512, m3: 300, unknown: 12`.
+fn member_counts(members: &[[u32; 2]]) -> String {
+    members
+        .iter()
+        .map(|&[m, n]| {
+            if m == u32::from(u16::MAX) {
+                format!("unknown: {n}")
+            } else {
+                format!("m{m}: {n}")
+            }
+        })
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
 /// One step in full, or `None` if the recording has nothing of it.
 pub fn step(run: &RecordedRun, key: StepKey) -> Option<String> {
     let action = run.actions.get(&key);
@@ -221,6 +236,13 @@ pub fn step(run: &RecordedRun, key: StepKey) -> Option<String> {
                 .map(|c| (c * 100.0).round() / 100.0)
                 .collect::<Vec<_>>()
         );
+        if !b.members.is_empty() {
+            let _ = writeln!(
+                out,
+                "particles per prior member: {}",
+                member_counts(&b.members)
+            );
+        }
     }
     if let Some(a) = action {
         let _ = writeln!(

@@ -177,6 +177,7 @@ fn valid_arena() -> &'static (BeliefHeader, Vec<f32>) {
             nets_per_set: 2,
             sets: robrl_runtime::wire::ArenaSets::Inline(&nets),
             particle_sets: &[0, 2, 1, 2],
+            particle_members: &[0, 1, 0, 3],
             state_len: 3,
             states: &[1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12],
         };
@@ -327,6 +328,7 @@ fn snapshot_bytes() -> &'static Vec<u8> {
             set,
             state: FeatureVec::from_slice(state),
             initial: FeatureVec::from_slice(&[0, 0, 0]),
+            member: 1,
         };
         let image = LearnerImage {
             book: EpisodeBook::new(5, 10, 0.95, 2),

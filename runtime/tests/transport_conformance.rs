@@ -186,6 +186,7 @@ fn request(step: u32) -> PlanRequest {
 struct Belief {
     nets: Vec<Vec<f32>>,
     particle_sets: Vec<u32>,
+    members: Vec<u16>,
     states: Vec<u16>,
 }
 
@@ -204,6 +205,7 @@ impl Belief {
         Self {
             nets,
             particle_sets: (0..particles).map(|p| (p * 7 % sets) as u32).collect(),
+            members: (0..particles).map(|p| (p % 6) as u16).collect(),
             states: (0..particles * STATE_LEN)
                 .map(|i| (i % 97) as u16)
                 .collect(),
@@ -219,6 +221,7 @@ impl Belief {
             nets_per_set: 2,
             sets: robrl_runtime::wire::ArenaSets::Inline(&refs),
             particle_sets: &self.particle_sets,
+            particle_members: &self.members,
             state_len: STATE_LEN,
             states: &self.states,
         };

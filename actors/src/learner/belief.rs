@@ -138,6 +138,10 @@ pub struct Particle {
     pub initial: FeatureVec,
     /// Index of its network set in the belief's [`SetStore`].
     pub set: u32,
+    /// The prior member its networks descend from (the index it was drawn with from the
+    /// prior; every update's copy keeps its parent's). Lineage only: nothing the learner or the
+    /// planner does reads it, so it is not in the belief's digest.
+    pub member: u16,
 }
 
 /// A particle table that does not fit its set store.
@@ -210,6 +214,7 @@ impl Belief {
                     features: state.features,
                     initial: state.features,
                     set,
+                    member: u16::try_from(member).unwrap_or(u16::MAX),
                 }
             })
             .collect();

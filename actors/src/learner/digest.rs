@@ -129,6 +129,7 @@ mod tests {
             features: FeatureVec::from_slice(state),
             initial: FeatureVec::from_slice(&[0, 0]),
             set,
+            member: 0,
         }
     }
 

@@ -32,6 +32,8 @@ pub struct ParticleImage {
     pub state: FeatureVec,
     /// The state it resets to at an episode start.
     pub initial: FeatureVec,
+    /// The prior member its networks descend from ([`Particle::member`]).
+    pub member: u16,
 }
 
 /// The whole state of a learner (see the module doc).
@@ -137,6 +139,7 @@ impl LearnerImage {
                 set: p.set,
                 state: p.features,
                 initial: p.initial,
+                member: p.member,
             })
             .collect();
         Self {
@@ -194,6 +197,7 @@ impl LearnerImage {
                 features: p.state,
                 initial: p.initial,
                 set: p.set,
+                member: p.member,
             })
             .collect();
         Belief::from_parts(particles, Arc::clone(&self.sets)).map_err(|e| match e {

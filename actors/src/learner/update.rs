@@ -289,6 +289,7 @@ impl<D: FactoredPomdp> RealStep<'_, D> {
             features: next,
             initial: particle.initial,
             set,
+            member: particle.member,
         }
     }
 }

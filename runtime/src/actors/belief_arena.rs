@@ -126,6 +126,7 @@ pub enum BeliefArenaError {
 pub struct BeliefLayout<'a> {
     sets: LaidSets<'a>,
     particle_sets: Vec<u32>,
+    particle_members: Vec<u16>,
     state_len: usize,
     states: Vec<u16>,
 }
@@ -173,6 +174,7 @@ impl<'a> BeliefLayout<'a> {
             ),
         };
         let particle_sets = particles.iter().map(|p| p.set).collect();
+        let particle_members = particles.iter().map(|p| p.member).collect();
         let mut states = Vec::with_capacity(particles.len() * state_len);
         for particle in particles {
             states.extend_from_slice(particle.features.as_slice());
@@ -180,6 +182,7 @@ impl<'a> BeliefLayout<'a> {
         Self {
             sets,
             particle_sets,
+            particle_members,
             state_len,
             states,
         }
@@ -211,6 +214,7 @@ impl<'a> BeliefLayout<'a> {
             nets_per_set: NETS_PER_SET,
             sets,
             particle_sets: &self.particle_sets,
+            particle_members: &self.particle_members,
             state_len: self.state_len,
             states: &self.states,
         }
@@ -424,6 +428,7 @@ mod tests {
                 nets_per_set: per_set,
                 sets: ArenaSets::Inline(nets),
                 particle_sets: &[0],
+                particle_members: &[0],
                 state_len: states.len(),
                 states,
             }

@@ -112,6 +112,7 @@ fn a_belief_for_other_networks_is_refused_and_the_request_waits() {
         nets_per_set: 2,
         sets: crate::wire::ArenaSets::Inline(&nets),
         particle_sets: &[0],
+        particle_members: &[0],
         state_len: 0,
         states: &[],
     })

@@ -159,6 +159,11 @@ pub struct BeliefSummary {
     /// Per state feature, the largest share of particles that agree on one value (1 = the
     /// belief is certain of the feature).
     pub concentration: Vec<f64>,
+    /// `[member, particles]` pairs in member order: how many particles hold networks that
+    /// descend from each prior member (member 65535: unknown, a belief restored from a snapshot
+    /// that did not keep members). Empty in recordings made before members were kept.
+    #[serde(default)]
+    pub members: Vec<[u32; 2]>,
 }
 
 impl BeliefSummary {
@@ -169,11 +174,15 @@ impl BeliefSummary {
         let features = header.state_len as usize;
         let mut counts: Vec<std::collections::BTreeMap<u16, u32>> =
             vec![Default::default(); features];
+        let mut members = std::collections::BTreeMap::<u16, u32>::new();
         for p in 0..particles {
             if let Some(state) = view.particle_state(p) {
                 for (f, value) in state.enumerate() {
                     *counts[f].entry(value).or_insert(0) += 1;
                 }
+            }
+            if let Some(member) = view.particle_member(p) {
+                *members.entry(member).or_insert(0) += 1;
             }
         }
         let concentration = counts
@@ -199,6 +208,10 @@ impl BeliefSummary {
                 .map(|c| c.into_iter().map(|(v, n)| [u32::from(v), n]).collect())
                 .collect(),
             concentration,
+            members: members
+                .into_iter()
+                .map(|(m, n)| [u32::from(m), n])
+                .collect(),
         }
     }
 }

@@ -1,7 +1,9 @@
-//! The plot of a recorded run (`robrl inspect FILE.mcap --plot out.png`): three panels, the
-//! return of every finished episode, the planning time of every step, and the belief's
+//! The plot of a recorded run (`robrl inspect FILE.mcap --plot out.png`): four panels, the
+//! return of every finished episode, the planning time of every step, the belief's
 //! concentration on every state feature over the steps (the largest share of particles that
-//! agree on the feature's value: 1 where the belief is certain).
+//! agree on the feature's value: 1 where the belief is certain), and the share of particles
+//! whose networks descend from each prior member over the steps (the [`MEMBER_LINES`] members
+//! with the largest final share; a recording made before members were kept leaves it empty).
 //!
 //! Guarantees: the PNG is a pure function of the [`RecordedRun`]; text uses the fonts embedded
 //! in the binary ([`crate::plot::register_fonts`]); a run with nothing to plot is an error, not
@@ -15,7 +17,10 @@ use crate::inspect::RecordedRun;
 use crate::plot::{PlotError, register_fonts};
 
 /// Size of the PNG in pixels.
-pub const SIZE: (u32, u32) = (1200, 1350);
+pub const SIZE: (u32, u32) = (1200, 1750);
+
+/// Prior members drawn in the last panel at most (those with the largest final share).
+pub const MEMBER_LINES: usize = 8;
 
 const PALETTE: [RGBColor; 8] = [
     RGBColor(31, 119, 180),
@@ -70,7 +75,7 @@ fn draw(run: &RecordedRun, title: &str, path: &Path) -> Result<(), crate::plot::
     let root = BitMapBackend::new(path, SIZE).into_drawing_area();
     root.fill(&WHITE)?;
     let root = root.titled(title, ("sans-serif", 28))?;
-    let panels = root.split_evenly((3, 1));
+    let panels = root.split_evenly((4, 1));
 
     // Returns per episode.
     let returns: Vec<(f64, f64)> = run
@@ -164,6 +169,71 @@ fn draw(run: &RecordedRun, title: &str, path: &Path) -> Result<(), crate::plot::
             .border_style(BLACK)
             .label_font(("sans-serif", 14))
             .position(SeriesLabelPosition::LowerRight)
+            .draw()?;
+    }
+
+    // Particles per prior member: each member's share over the updates.
+    let shares: Vec<std::collections::BTreeMap<u32, f64>> = run
+        .beliefs
+        .values()
+        .map(|b| {
+            let total = f64::from(b.particles.max(1));
+            b.members
+                .iter()
+                .map(|&[m, n]| (m, f64::from(n) / total))
+                .collect()
+        })
+        .collect();
+    let mut members: Vec<(u32, f64)> = shares
+        .iter()
+        .flat_map(|s| s.keys().copied())
+        .collect::<std::collections::BTreeSet<_>>()
+        .into_iter()
+        .map(|m| {
+            let last = shares.last().and_then(|s| s.get(&m)).copied();
+            (m, last.unwrap_or(0.0))
+        })
+        .collect();
+    members.sort_by(|a, b| b.1.total_cmp(&a.1).then(a.0.cmp(&b.0)));
+    members.truncate(MEMBER_LINES);
+    let mut chart = ChartBuilder::on(&panels[3])
+        .margin(14)
+        .x_label_area_size(40)
+        .y_label_area_size(70)
+        .build_cartesian_2d(0.0..m + 1.0, 0.0..1.05)?;
+    chart
+        .configure_mesh()
+        .x_desc("belief update of the run")
+        .y_desc("share of particles per prior member")
+        .label_style(("sans-serif", 15))
+        .axis_desc_style(("sans-serif", 17))
+        .draw()?;
+    for (i, &(member, _)) in members.iter().enumerate() {
+        let colour = PALETTE[i % PALETTE.len()];
+        let points: Vec<(f64, f64)> = shares
+            .iter()
+            .enumerate()
+            .map(|(i, s)| (i as f64 + 1.0, s.get(&member).copied().unwrap_or(0.0)))
+            .collect();
+        let label = if member == u32::from(u16::MAX) {
+            "unknown member".to_owned()
+        } else {
+            format!("prior member {member}")
+        };
+        chart
+            .draw_series(LineSeries::new(points, colour.stroke_width(2)))?
+            .label(label)
+            .legend(move |(x, y)| {
+                PathElement::new(vec![(x, y), (x + 18, y)], colour.stroke_width(3))
+            });
+    }
+    if !members.is_empty() {
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .label_font(("sans-serif", 14))
+            .position(SeriesLabelPosition::UpperLeft)
             .draw()?;
     }
     root.present()?;

@@ -74,6 +74,7 @@ fn two_steps<O: Output>(rx: &mut InprocTransport, sink: &mut O) -> Recorded {
             nets_per_set: 1,
             sets: crate::wire::ArenaSets::Inline(&[&net]),
             particle_sets: &[0, 0],
+            particle_members: &[1, 0],
             state_len: 2,
             states: &states,
         })
@@ -147,6 +148,11 @@ fn every_stream_is_recorded_on_its_channel_and_reads_back() {
         vec![vec![[1, 2]], vec![[3, 1], [4, 1]]]
     );
     assert_eq!(beliefs[1].1.concentration, vec![1.0, 0.5]);
+    assert_eq!(
+        beliefs[1].1.members,
+        vec![[0, 1], [1, 1]],
+        "a particle of member 0 and one of member 1"
+    );
     let depth: Vec<(u64, RawImage)> = recording.decode(Topic::Stream(Stream::DepthFrame)).unwrap();
     assert_eq!(depth.len(), 2);
     assert_eq!(&depth[0].1.pixels().unwrap()[..2], &1234u16.to_le_bytes());

@@ -239,7 +239,15 @@ struct Meta {
     observation: MlpShape,
     sets: u32,
     particles: Vec<(u32, Vec<u16>, Vec<u16>)>,
+    /// Each particle's prior member ([`ParticleImage::member`]). Last and defaulted: a
+    /// snapshot written before members were kept (an array one element shorter) reads with
+    /// every member [`UNKNOWN_MEMBER`], so an older robot's snapshot still restores.
+    #[serde(default)]
+    members: Vec<u16>,
 }
+
+/// The member of a particle restored from a snapshot that did not keep members.
+pub const UNKNOWN_MEMBER: u16 = u16::MAX;
 
 /// Writes `image` (taken after `chain`'s records, under `fingerprint`) as the newest snapshot
 /// generation in `dir`, the older one kept as [`PREVIOUS`]; returns the file written.
@@ -309,6 +317,7 @@ fn write_file(
                 )
             })
             .collect(),
+        members: image.particles.iter().map(|p| p.member).collect(),
     };
     let meta = rmp_serde::to_vec(&meta).map_err(|source| SnapshotError::Encode {
         path: path.to_path_buf(),
@@ -463,14 +472,21 @@ fn image(body: &[u8]) -> Option<LearnerImage> {
         net(o, observation)?;
     }
     let sets = Arc::new(sets);
+    let members = match meta.members.len() {
+        0 => vec![UNKNOWN_MEMBER; meta.particles.len()],
+        n if n == meta.particles.len() => meta.members,
+        _ => return None,
+    };
     let particles = meta
         .particles
         .into_iter()
-        .map(|(set, state, initial)| {
+        .zip(members)
+        .map(|((set, state, initial), member)| {
             Some(ParticleImage {
                 set,
                 state: FeatureVec::try_from(state).ok()?,
                 initial: FeatureVec::try_from(initial).ok()?,
+                member,
             })
         })
         .collect::<Option<Vec<_>>>()?;

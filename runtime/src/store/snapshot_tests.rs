@@ -26,6 +26,7 @@ fn image() -> LearnerImage {
         set,
         state: FeatureVec::from_slice(state),
         initial: FeatureVec::from_slice(&[0, 0]),
+        member: u16::try_from(set).unwrap() + 4,
     };
     LearnerImage {
         book: EpisodeBook::new(7, 10, 0.95, 3),
@@ -164,4 +165,33 @@ fn a_snapshot_fits_only_the_journal_it_was_taken_on() {
         snap.fits(8, &journal),
         Err(Misfit::OtherRun { .. })
     ));
+}
+
+#[test]
+fn a_snapshot_meta_written_before_members_were_kept_still_reads() {
+    // The meta of a snapshot of before members were kept: the same fields, one fewer.
+    #[derive(serde::Serialize)]
+    struct Older {
+        book: EpisodeBook,
+        transition: MlpShape,
+        observation: MlpShape,
+        sets: u32,
+        particles: Vec<(u32, Vec<u16>, Vec<u16>)>,
+    }
+    let img = image();
+    let layout = img.sets.layout();
+    let older = Older {
+        book: img.book.clone(),
+        transition: layout.transition().clone(),
+        observation: layout.observation().clone(),
+        sets: 2,
+        particles: vec![(0, vec![1, 2], vec![0, 0])],
+    };
+    let bytes = rmp_serde::to_vec(&older).expect("encodes");
+    let meta: Meta = rmp_serde::from_slice(&bytes).expect("an older meta reads");
+    assert!(
+        meta.members.is_empty(),
+        "no members: each restores as unknown"
+    );
+    assert_eq!(meta.particles.len(), 1);
 }

@@ -61,7 +61,7 @@ pub use messages::world_to_perception::SimScore;
 pub use services::{Qos, RunPrefix, ServiceError};
 
 /// Version of everything on the wire (control framing, message fields, payload layouts, QoS).
-pub const WIRE_VERSION: u16 = 7;
+pub const WIRE_VERSION: u16 = 8;
 
 /// What a stream carries.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]

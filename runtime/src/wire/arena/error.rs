@@ -80,6 +80,22 @@ pub enum ArenaError {
         /// Stored value.
         value: u32,
     },
+    /// Members given for another number of particles.
+    #[error("{found} particle members for {particles} particles")]
+    Members {
+        /// Given.
+        found: usize,
+        /// Particles.
+        particles: usize,
+    },
+    /// A stored particle member is not a `u16`.
+    #[error("particle {particle}'s member {value} is not a u16")]
+    MemberValue {
+        /// Particle.
+        particle: usize,
+        /// Stored value.
+        value: u32,
+    },
     /// Sizes overflow the header's fields or the address space.
     #[error("arena too large for its header fields")]
     TooLarge,

@@ -35,6 +35,9 @@ pub struct ArenaLayout {
     /// Particle states.
     pub states_offset: usize,
     /// Total floats.
+    /// Offset of the particles' prior members (per particle a `u16` as the bit pattern of an
+    /// `f32`; lineage only, see [`ArenaInput::particle_members`]).
+    pub members_offset: usize,
     pub len: usize,
 }
 
@@ -141,10 +144,14 @@ impl ArenaShape {
             .checked_add(self.particles)
             .ok_or(ArenaError::TooLarge)?;
         let states_offset = align(indices_end).ok_or(ArenaError::TooLarge)?;
-        let len = self
+        let states_end = self
             .particles
             .checked_mul(self.state_len)
             .and_then(|n| n.checked_add(states_offset))
+            .ok_or(ArenaError::TooLarge)?;
+        let members_offset = align(states_end).ok_or(ArenaError::TooLarge)?;
+        let len = members_offset
+            .checked_add(self.particles)
             .ok_or(ArenaError::TooLarge)?;
         // Every offset must fit the header's fields as bytes.
         u32::try_from(set_stride * 4).map_err(|_| ArenaError::TooLarge)?;
@@ -156,6 +163,7 @@ impl ArenaShape {
             sets_offset: 0,
             particle_sets_offset,
             states_offset,
+            members_offset,
             len,
         })
     }
@@ -185,6 +193,9 @@ pub struct ArenaInput<'a> {
     pub state_len: usize,
     /// Per particle, its state features, particle-major.
     pub states: &'a [u16],
+    /// Per particle, the prior member its networks descend from (`Particle::member` of the
+    /// learner): what the recorder counts per member; nothing plans with it.
+    pub particle_members: &'a [u16],
 }
 
 impl ArenaInput<'_> {
@@ -252,6 +263,12 @@ impl ArenaInput<'_> {
                 particle,
                 set: u64::from(set),
                 sets,
+            });
+        }
+        if self.particle_members.len() != self.particle_sets.len() {
+            return Err(ArenaError::Members {
+                found: self.particle_members.len(),
+                particles: self.particle_sets.len(),
             });
         }
         if Some(self.states.len()) != self.particle_sets.len().checked_mul(self.state_len) {

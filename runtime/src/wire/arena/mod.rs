@@ -9,6 +9,7 @@
 //! | sets | `sets` network sets, each `set_stride_bytes` long: its `nets_per_set` networks' parameters, each net starting on a 64-byte boundary (net `n` has `net_params[n]` floats) |
 //! | particle sets | per particle, the index of its set, as the `u32` bit pattern of an `f32` |
 //! | states | per particle, `state_len` state features, each a `u16` as the bit pattern of an `f32` |
+//! | members | per particle, the prior member its networks descend from, a `u16` as the bit pattern of an `f32` (lineage for the recorder's summary; at the canonical offset after the states, so the header needs no field for it) |
 //!
 //! The sets section is in the payload (`sets_slot == 0`), or not: the sets lie, in the same
 //! layout, at the start of the learner's shared slot `sets_slot - 1`, completed in generation
@@ -47,8 +48,9 @@ use iceoryx2::prelude::ZeroCopySend;
 
 /// `b"RBLF"` little-endian.
 pub const ARENA_MAGIC: u32 = u32::from_le_bytes(*b"RBLF");
-/// Layout version of the arena (2: nets padded to cache lines, sets in a shared slot or inline).
-pub const ARENA_VERSION: u16 = 2;
+/// Layout version of the arena (2: nets padded to cache lines, sets in a shared slot or inline;
+/// 3: the members section).
+pub const ARENA_VERSION: u16 = 3;
 /// Most networks per set (the learner has two: transition and observation).
 pub const MAX_NETS_PER_SET: usize = 4;
 /// Section alignment in floats (64 bytes).

@@ -98,13 +98,22 @@ fn check<'a>(
             });
         }
     }
-    for (i, v) in payload[layout.states_offset..].iter().enumerate() {
+    for (i, v) in payload[layout.states_offset..layout.members_offset]
+        .iter()
+        .enumerate()
+    {
         let value = v.to_bits();
         if value > u32::from(u16::MAX) {
             return Err(ArenaError::StateValue {
                 particle: i / shape.state_len.max(1),
                 value,
             });
+        }
+    }
+    for (particle, v) in payload[layout.members_offset..].iter().enumerate() {
+        let value = v.to_bits();
+        if value > u32::from(u16::MAX) {
+            return Err(ArenaError::MemberValue { particle, value });
         }
     }
     let sets = if shape.inline_sets {
@@ -184,6 +193,14 @@ impl<'a> ArenaView<'a> {
     /// Network `net` of `particle`'s set, in place.
     pub fn particle_net(&self, particle: usize, net: usize) -> Option<&'a [f32]> {
         self.net(self.particle_set(particle)?, net)
+    }
+
+    /// The prior member `particle`'s networks descend from (`u16::MAX`: unknown, a belief
+    /// restored from a snapshot that did not keep members).
+    pub fn particle_member(&self, particle: usize) -> Option<u16> {
+        // Values were checked to fit a u16 in `read_arena`.
+        (particle < self.shape.particles)
+            .then(|| self.payload[self.layout.members_offset + particle].to_bits() as u16)
     }
 
     /// The state features of `particle`.

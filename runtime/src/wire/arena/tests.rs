@@ -4,6 +4,7 @@ use super::*;
 struct Fixture {
     nets: Vec<Vec<f32>>,
     particle_sets: Vec<u32>,
+    members: Vec<u16>,
     states: Vec<u16>,
 }
 
@@ -17,6 +18,7 @@ impl Fixture {
                 vec![-3.0, -4.0, f32::MAX],
             ],
             particle_sets: vec![1, 0, 1],
+            members: vec![4, 0, u16::MAX],
             states: vec![0, 1, 2, 3, u16::MAX, 5],
         }
     }
@@ -31,6 +33,7 @@ impl Fixture {
             nets_per_set: 2,
             sets: ArenaSets::Inline(&refs),
             particle_sets: &self.particle_sets,
+            particle_members: &self.members,
             state_len: 2,
             states: &self.states,
         })
@@ -76,6 +79,38 @@ fn round_trip_borrows_every_net_and_particle_in_place() {
     assert!(view.net(0, 2).is_none());
     assert!(view.particle_set(3).is_none());
     assert!(view.particle_state(3).is_none());
+    let members: Vec<Option<u16>> = (0..4).map(|p| view.particle_member(p)).collect();
+    assert_eq!(members, vec![Some(4), Some(0), Some(u16::MAX), None]);
+}
+
+#[test]
+fn a_forged_member_is_rejected_even_with_a_matching_digest() {
+    let fx = Fixture::new();
+    let (mut header, mut payload) = fx.write();
+    let layout = header.shape().expect("valid").layout().expect("fits");
+    payload[layout.members_offset] = f32::from_bits(1 << 16);
+    header.digest = digest(&header, &payload);
+    assert!(matches!(
+        read_arena(&header, &payload),
+        Err(ArenaError::MemberValue {
+            particle: 0,
+            value: 65536
+        })
+    ));
+    let short = fx.with_input(|input| {
+        let input = ArenaInput {
+            particle_members: &[0],
+            ..*input
+        };
+        input.shape().map(|_| ())
+    });
+    assert!(matches!(
+        short,
+        Err(ArenaError::Members {
+            found: 1,
+            particles: 3
+        })
+    ));
 }
 
 #[test]
@@ -197,6 +232,7 @@ fn bad_inputs_are_rejected_before_writing() {
     let input = |nets: &[&[f32]], particle_sets: &[u32], states: &[u16]| {
         let nets: Vec<&[f32]> = nets.to_vec();
         let particle_sets = particle_sets.to_vec();
+        let members = vec![0; particle_sets.len()];
         let states = states.to_vec();
         let input = ArenaInput {
             run: 0,
@@ -205,6 +241,7 @@ fn bad_inputs_are_rejected_before_writing() {
             nets_per_set: 2,
             sets: ArenaSets::Inline(&nets),
             particle_sets: &particle_sets,
+            particle_members: &members,
             state_len: 1,
             states: &states,
         };
@@ -241,6 +278,7 @@ fn bad_inputs_are_rejected_before_writing() {
         nets_per_set: 2,
         sets: ArenaSets::Inline(&nets),
         particle_sets: &[0],
+        particle_members: &[0],
         state_len: 0,
         states: &[],
     };
@@ -338,6 +376,7 @@ fn slot_input<'a>(fx: &'a Fixture, net_params: &'a [usize]) -> ArenaInput<'a> {
             net_params,
         },
         particle_sets: &fx.particle_sets,
+        particle_members: &fx.members,
         state_len: 2,
         states: &fx.states,
     }
@@ -350,8 +389,8 @@ fn an_arena_of_slot_sets_carries_the_table_only_and_reads_the_nets_from_the_slot
     let len = input.shape().expect("valid").floats().expect("fits");
     assert_eq!(
         len,
-        16 + 6,
-        "3 particle sets padded to 16, then 6 state features"
+        16 + 16 + 3,
+        "3 particle sets padded to 16, 6 state features padded to 16, then 3 members"
     );
     let mut payload = vec![f32::NAN; len];
     let header = write_arena(&input, &mut payload).expect("written");

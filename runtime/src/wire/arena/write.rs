@@ -48,11 +48,16 @@ pub fn write_arena(input: &ArenaInput<'_>, out: &mut [f32]) -> Result<BeliefHead
         *slot = f32::from_bits(set);
     }
     indices[shape.particles..].fill(0.0);
+    let (states, members) = states.split_at_mut(layout.members_offset - layout.states_offset);
     let written = states.len().min(input.states.len());
     for (slot, &v) in states.iter_mut().zip(input.states) {
         *slot = f32::from_bits(u32::from(v));
     }
     states[written..].fill(0.0);
+    for (slot, &m) in members.iter_mut().zip(input.particle_members) {
+        *slot = f32::from_bits(u32::from(m));
+    }
+    members[shape.particles..].fill(0.0);
     hasher.update(rest);
     header.digest = hasher.finalize();
     Ok(header)
