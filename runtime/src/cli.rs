@@ -460,7 +460,8 @@ pub struct BenchArgs {
     /// Sections to run, in any order (none: all): planner (POMCP on the true simulators),
     /// learner (network passes, belief updates and planning on the OTD Bayes-adaptive model),
     /// prior (training the OTD prior ensemble), snapshot (belief snapshot write and restore),
-    /// up (a short `robrl up` run: per-step phases, the learner's and planner's memory).
+    /// up (a short `robrl up` run: per-step phases, the learner's and planner's memory),
+    /// record (that run without and with --record, alternated: what recording adds a step).
     #[arg(value_name = "SECTION")]
     pub sections: Vec<String>,
     /// One JSON object on stdout instead of the table (progress stays on stderr).

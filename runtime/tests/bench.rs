@@ -87,8 +87,14 @@ fn json_has_every_documented_field_from_a_small_run_of_every_section() {
         json["learner_planner_pss_mib"].as_f64() > Some(0.0),
         "{json}"
     );
-    // The up run's directory is gone; the prior trained into the cache stays.
-    assert!(!dir.path().join("scratch/up").exists());
+    // Recording changed no return, and wrote a file.
+    assert_eq!(json["record_returns_equal"], 1, "{json}");
+    assert_eq!(json["record_pairs"], 3, "{json}");
+    assert!(json["record_file_mib"].as_f64() > Some(0.0), "{json}");
+    // The up runs' directories are gone; the prior trained into the cache stays.
+    for run in ["up", "record-plain", "record-on", "record-file"] {
+        assert!(!dir.path().join("scratch").join(run).exists(), "{run}");
+    }
     assert!(dir.path().join("priors").read_dir().expect("cache").count() > 0);
 }
 

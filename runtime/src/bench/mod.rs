@@ -13,6 +13,7 @@ pub mod learner;
 pub mod planner;
 pub mod prior;
 pub mod procfs;
+pub mod record;
 pub mod snapshot;
 pub mod up;
 
@@ -42,11 +43,15 @@ pub enum Section {
     Snapshot,
     /// A short real `robrl up` run: per-step phases and the actors' memory.
     Up,
+    /// The up section's run without and with `--record`, alternated.
+    Record,
 }
 
 /// A section name that is not one.
 #[derive(Debug, thiserror::Error, PartialEq, Eq)]
-#[error("unknown bench section '{name}' (the sections: planner, learner, prior, snapshot, up)")]
+#[error(
+    "unknown bench section '{name}' (the sections: planner, learner, prior, snapshot, up, record)"
+)]
 pub struct UnknownSection {
     /// The name given.
     pub name: String,
@@ -54,12 +59,13 @@ pub struct UnknownSection {
 
 impl Section {
     /// Every section, in the order they run.
-    pub const ALL: [Section; 5] = [
+    pub const ALL: [Section; 6] = [
         Self::Planner,
         Self::Learner,
         Self::Prior,
         Self::Snapshot,
         Self::Up,
+        Self::Record,
     ];
 
     /// The section's name on the command line and in the JSON.
@@ -70,6 +76,7 @@ impl Section {
             Self::Prior => "prior",
             Self::Snapshot => "snapshot",
             Self::Up => "up",
+            Self::Record => "record",
         }
     }
 
@@ -196,6 +203,7 @@ pub fn run(settings: &BenchSettings, progress: Progress<'_>) -> Result<Figures, 
             )?,
             (Section::Prior, _) => prior::figures(settings, progress)?,
             (Section::Up, _) => up::figures(settings, progress)?,
+            (Section::Record, _) => record::figures(settings, progress)?,
             (Section::Learner | Section::Snapshot, None) => Figures::default(),
         };
         figures.extend(measured);

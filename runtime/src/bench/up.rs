@@ -52,6 +52,14 @@ pub enum UpBenchError {
         /// Its output directory.
         out: PathBuf,
     },
+    /// The run's results.json did not read.
+    #[error("bench up: {}: {why}", path.display())]
+    Results {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        why: String,
+    },
     /// The run's timings.json did not read.
     #[error("bench up: {}: {source}", path.display())]
     Timings {
@@ -173,13 +181,31 @@ pub fn memory_figures(peaks: &Peaks) -> Figures {
     figures
 }
 
-/// Runs `robrl up` under `settings.scratch` and returns its figures.
-pub fn figures(settings: &BenchSettings, progress: Progress<'_>) -> Result<Figures, UpBenchError> {
+/// One finished `robrl up` run of the bench.
+pub struct UpRun {
+    /// Its per-step timings (`timings.json`).
+    pub steps: Vec<StepTiming>,
+    /// The actors' memory peaks.
+    pub peaks: Peaks,
+    /// Start to exit.
+    pub wall: Duration,
+    /// Its episodes' returns (`results.json`).
+    pub returns: Vec<f64>,
+}
+
+/// Runs `robrl up` with the bench's config in `settings.scratch/name` (cleared first, removed
+/// after), with `extra` arguments after the config (e.g. `--record FILE`).
+pub fn run_up(
+    settings: &BenchSettings,
+    name: &str,
+    extra: &[&std::ffi::OsStr],
+    progress: Progress<'_>,
+) -> Result<UpRun, UpBenchError> {
     let io = |what: &'static str, path: &Path| {
         let path = path.to_path_buf();
         move |source| UpBenchError::Io { what, path, source }
     };
-    let dir = std::path::absolute(settings.scratch.join("up"))
+    let dir = std::path::absolute(settings.scratch.join(name))
         .map_err(io("resolving", &settings.scratch))?;
     let cache = std::path::absolute(&settings.prior_cache)
         .map_err(io("resolving", &settings.prior_cache))?;
@@ -191,7 +217,7 @@ pub fn figures(settings: &BenchSettings, progress: Progress<'_>) -> Result<Figur
     let config = dir.join("robrl.toml");
     std::fs::write(&config, config_text(settings, &out, &cache)).map_err(io("writing", &config))?;
     progress(&format!(
-        "bench: up: robrl up, {} episode(s) at P = {}, {} sims, into {}",
+        "bench: {name}: robrl up, {} episode(s) at P = {}, {} sims, into {}",
         settings.up_episodes,
         settings.particles,
         settings.sims,
@@ -211,6 +237,7 @@ pub fn figures(settings: &BenchSettings, progress: Progress<'_>) -> Result<Figur
         .arg(&config)
         .arg("--quiet")
         .arg("-q")
+        .args(extra)
         .stdin(Stdio::null())
         .stdout(console().map_err(io("duplicating stderr for", &out))?)
         .stderr(console().map_err(io("duplicating stderr for", &out))?)
@@ -228,10 +255,32 @@ pub fn figures(settings: &BenchSettings, progress: Progress<'_>) -> Result<Figur
             path: timings.clone(),
             source,
         })?;
-    let mut figures = timing_figures(&written.steps);
-    figures.extend(memory_figures(&peaks));
-    figures.number(fields::UP_WALL_S, wall.as_secs_f64());
+    let results = out.join("results.json");
+    let returns = crate::results::ExperimentResults::read_json(&results)
+        .map_err(|e| UpBenchError::Results {
+            path: results.clone(),
+            why: e.to_string(),
+        })?
+        .runs
+        .into_iter()
+        .next()
+        .map(|run| run.returns)
+        .unwrap_or_default();
     std::fs::remove_dir_all(&dir).map_err(io("removing", &dir))?;
+    Ok(UpRun {
+        steps: written.steps,
+        peaks,
+        wall,
+        returns,
+    })
+}
+
+/// Runs `robrl up` under `settings.scratch` and returns its figures.
+pub fn figures(settings: &BenchSettings, progress: Progress<'_>) -> Result<Figures, UpBenchError> {
+    let run = run_up(settings, "up", &[], progress)?;
+    let mut figures = timing_figures(&run.steps);
+    figures.extend(memory_figures(&run.peaks));
+    figures.number(fields::UP_WALL_S, run.wall.as_secs_f64());
     Ok(figures)
 }
 
