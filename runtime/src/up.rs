@@ -450,7 +450,11 @@ pub fn up_with(
             ),
             Ok(_) => {}
             Err(e) => {
-                tracing::error!(path = %path.display(), error = %e, "the recorder stopped early")
+                tracing::error!(
+                    path = %path.display(),
+                    error = %crate::error_line::chain_line(&e),
+                    "the recorder stopped early"
+                )
             }
         }
     }

@@ -347,7 +347,16 @@ pub fn spawn_recorder(
             let recorded = match opened {
                 Ok(mut t) => {
                     let _ = ready_tx.send(None);
-                    record_subscribed(&mut t, &mut out, &events_rx, &flag, &wall_ns)
+                    let recorded =
+                        record_subscribed(&mut t, &mut out, &events_rx, &flag, &wall_ns);
+                    if let Err(error) = &recorded {
+                        // Said at once, not only when the run ends: the actors go on.
+                        tracing::error!(
+                            error = %crate::error_line::chain_line(error),
+                            "the recorder stopped; the run goes on without it (the file reads up to its last complete step)"
+                        );
+                    }
+                    recorded
                 }
                 Err(error) => {
                     let _ = ready_tx.send(Some(error));
