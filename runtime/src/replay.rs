@@ -387,18 +387,7 @@ impl Replay<'_> {
             .iter()
             .map_while(|(key, action)| {
                 let obs = self.run.observations.get(key)?;
-                Some(StepRecord {
-                    episode: obs.episode,
-                    step: obs.step,
-                    action: action.action,
-                    obs: obs.obs.clone(),
-                    reward: obs.reward,
-                    terminal: obs.terminal,
-                    simulations: action.simulations,
-                    hit_deadline: action.hit_deadline,
-                    missed_deadline: action.missed_deadline,
-                    belief_digest: action.belief_digest,
-                })
+                Some(StepRecord::of(action, obs))
             })
             .collect()
     }

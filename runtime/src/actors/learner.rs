@@ -330,18 +330,7 @@ impl<D: FactoredPomdp> LearnerActor<D> {
         time: &dyn Time,
         out: &mut Outbox<LearnerJob>,
     ) -> Result<Flow, ActorError> {
-        let record = StepRecord {
-            episode: obs.episode,
-            step: obs.step,
-            action: action.action,
-            obs: obs.obs,
-            reward: obs.reward,
-            terminal: obs.terminal,
-            simulations: action.simulations,
-            hit_deadline: action.hit_deadline,
-            missed_deadline: action.missed_deadline,
-            belief_digest: action.belief_digest,
-        };
+        let record = StepRecord::of(&action, &obs);
         let received = time.now();
         let loop_us = self
             .request_sent

@@ -71,6 +71,36 @@ pub fn plot_run(run: &RecordedRun, title: &str, path: &Path) -> Result<(), RunPl
     })
 }
 
+/// A panel's chart: `x` by `y`, the mesh drawn with its axis descriptions.
+fn panel<'a, 'b>(
+    area: &'a DrawingArea<BitMapBackend<'b>, plotters::coord::Shift>,
+    x: std::ops::Range<f64>,
+    y: std::ops::Range<f64>,
+    x_desc: &str,
+    y_desc: &str,
+) -> Result<
+    ChartContext<
+        'a,
+        BitMapBackend<'b>,
+        Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
+    >,
+    crate::plot::DrawError,
+> {
+    let mut chart = ChartBuilder::on(area)
+        .margin(14)
+        .x_label_area_size(40)
+        .y_label_area_size(70)
+        .build_cartesian_2d(x, y)?;
+    chart
+        .configure_mesh()
+        .x_desc(x_desc)
+        .y_desc(y_desc)
+        .label_style(("sans-serif", 15))
+        .axis_desc_style(("sans-serif", 17))
+        .draw()?;
+    Ok(chart)
+}
+
 fn draw(run: &RecordedRun, title: &str, path: &Path) -> Result<(), crate::plot::DrawError> {
     let root = BitMapBackend::new(path, SIZE).into_drawing_area();
     root.fill(&WHITE)?;
@@ -85,18 +115,7 @@ fn draw(run: &RecordedRun, title: &str, path: &Path) -> Result<(), crate::plot::
         .collect();
     let (y0, y1) = range(returns.iter().map(|p| p.1));
     let x1 = returns.len().max(1) as f64 + 0.5;
-    let mut chart = ChartBuilder::on(&panels[0])
-        .margin(14)
-        .x_label_area_size(40)
-        .y_label_area_size(70)
-        .build_cartesian_2d(0.5..x1, y0..y1)?;
-    chart
-        .configure_mesh()
-        .x_desc("episode")
-        .y_desc("discounted return")
-        .label_style(("sans-serif", 15))
-        .axis_desc_style(("sans-serif", 17))
-        .draw()?;
+    let mut chart = panel(&panels[0], 0.5..x1, y0..y1, "episode", "discounted return")?;
     chart.draw_series(LineSeries::new(returns.clone(), PALETTE[0].stroke_width(2)))?;
     chart.draw_series(
         returns
@@ -113,18 +132,13 @@ fn draw(run: &RecordedRun, title: &str, path: &Path) -> Result<(), crate::plot::
         .collect();
     let (_, p1) = range(planning.iter().map(|p| p.1));
     let n = planning.len().max(1) as f64;
-    let mut chart = ChartBuilder::on(&panels[1])
-        .margin(14)
-        .x_label_area_size(40)
-        .y_label_area_size(70)
-        .build_cartesian_2d(0.0..n + 1.0, 0.0..p1.max(1.0))?;
-    chart
-        .configure_mesh()
-        .x_desc("step of the run")
-        .y_desc("planning (ms)")
-        .label_style(("sans-serif", 15))
-        .axis_desc_style(("sans-serif", 17))
-        .draw()?;
+    let mut chart = panel(
+        &panels[1],
+        0.0..n + 1.0,
+        0.0..p1.max(1.0),
+        "step of the run",
+        "planning (ms)",
+    )?;
     chart.draw_series(LineSeries::new(planning, PALETTE[1].stroke_width(2)))?;
 
     // Belief concentration per state feature.
@@ -135,18 +149,13 @@ fn draw(run: &RecordedRun, title: &str, path: &Path) -> Result<(), crate::plot::
         .max()
         .unwrap_or(0);
     let m = run.beliefs.len().max(1) as f64;
-    let mut chart = ChartBuilder::on(&panels[2])
-        .margin(14)
-        .x_label_area_size(40)
-        .y_label_area_size(70)
-        .build_cartesian_2d(0.0..m + 1.0, 0.0..1.05)?;
-    chart
-        .configure_mesh()
-        .x_desc("belief update of the run")
-        .y_desc("concentration (largest share)")
-        .label_style(("sans-serif", 15))
-        .axis_desc_style(("sans-serif", 17))
-        .draw()?;
+    let mut chart = panel(
+        &panels[2],
+        0.0..m + 1.0,
+        0.0..1.05,
+        "belief update of the run",
+        "concentration (largest share)",
+    )?;
     for f in 0..features {
         let colour = PALETTE[f % PALETTE.len()];
         let points: Vec<(f64, f64)> = run
@@ -196,18 +205,13 @@ fn draw(run: &RecordedRun, title: &str, path: &Path) -> Result<(), crate::plot::
         .collect();
     members.sort_by(|a, b| b.1.total_cmp(&a.1).then(a.0.cmp(&b.0)));
     members.truncate(MEMBER_LINES);
-    let mut chart = ChartBuilder::on(&panels[3])
-        .margin(14)
-        .x_label_area_size(40)
-        .y_label_area_size(70)
-        .build_cartesian_2d(0.0..m + 1.0, 0.0..1.05)?;
-    chart
-        .configure_mesh()
-        .x_desc("belief update of the run")
-        .y_desc("share of particles per prior member")
-        .label_style(("sans-serif", 15))
-        .axis_desc_style(("sans-serif", 17))
-        .draw()?;
+    let mut chart = panel(
+        &panels[3],
+        0.0..m + 1.0,
+        0.0..1.05,
+        "belief update of the run",
+        "share of particles per prior member",
+    )?;
     for (i, &(member, _)) in members.iter().enumerate() {
         let colour = PALETTE[i % PALETTE.len()];
         let points: Vec<(f64, f64)> = shares

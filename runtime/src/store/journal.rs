@@ -62,6 +62,25 @@ pub struct StepRecord {
     pub belief_digest: u32,
 }
 
+impl StepRecord {
+    /// The record of the step that `action` and `obs` (the same step's) make up: what the
+    /// learner journals, and what a recording's steps rebuild.
+    pub fn of(action: &crate::wire::ActionMsg, obs: &crate::wire::Observation) -> Self {
+        Self {
+            episode: obs.episode,
+            step: obs.step,
+            action: action.action,
+            obs: obs.obs.clone(),
+            reward: obs.reward,
+            terminal: obs.terminal,
+            simulations: action.simulations,
+            hit_deadline: action.hit_deadline,
+            missed_deadline: action.missed_deadline,
+            belief_digest: action.belief_digest,
+        }
+    }
+}
+
 /// Why a journal could not be used.
 #[derive(Debug, thiserror::Error)]
 pub enum JournalError {
