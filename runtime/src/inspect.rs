@@ -41,6 +41,9 @@ pub struct RecordedRun {
     pub beliefs: BTreeMap<StepKey, BeliefSummary>,
     /// The supervisor's events.
     pub events: Vec<SupervisorEvent>,
+    /// The prior members' hypotheses, in member order (`"0,2,1"`: a tool order, `"10,20"`: two
+    /// speeds), from the recorded config; empty for a recording without one.
+    pub members: Vec<String>,
 }
 
 impl RecordedRun {
@@ -77,7 +80,22 @@ impl RecordedRun {
                 .map(|(_, b)| ((b.episode, b.step), b))
                 .collect(),
             events: values(recording.decode(Topic::Supervisor)?),
+            members: recording
+                .config()
+                .map(|config| member_hypotheses(&config))
+                .unwrap_or_default(),
         })
+    }
+
+    /// `m0 (0,1,2)`: member `member` with its hypothesis when the recording names it.
+    pub fn member_label(&self, member: u32) -> String {
+        if member == u32::from(u16::MAX) {
+            return "unknown".into();
+        }
+        match self.members.get(member as usize) {
+            Some(h) => format!("m{member} ({h})"),
+            None => format!("m{member}"),
+        }
     }
 
     /// Restarts the supervisor scheduled.
@@ -91,6 +109,29 @@ impl RecordedRun {
     /// Actions that came after their deadline.
     pub fn deadline_misses(&self) -> usize {
         self.actions.values().filter(|a| a.missed_deadline).count()
+    }
+}
+
+/// The hypotheses of `config`'s prior, in member order (the order the prior's members are
+/// trained in: the domain's `prior_hypotheses`).
+pub fn member_hypotheses(config: &crate::config::Config) -> Vec<String> {
+    use robrl_domains::FactoredPomdp;
+    fn named<D: FactoredPomdp>(domain: &D) -> Vec<String> {
+        domain
+            .prior_hypotheses()
+            .iter()
+            .map(|h| {
+                h.truth()
+                    .iter()
+                    .map(u32::to_string)
+                    .collect::<Vec<_>>()
+                    .join(",")
+            })
+            .collect()
+    }
+    match config.run.world() {
+        crate::domain::World::Otd(d) => named(d),
+        crate::domain::World::Std(d) => named(d),
     }
 }
 
@@ -198,17 +239,11 @@ pub fn median(values: &[f64]) -> Option<f64> {
     })
 }
 
-/// `m0: 512, m3: 300, unknown: 12`.
-fn member_counts(members: &[[u32; 2]]) -> String {
+/// `m0 (0,1,2): 512, m3 (1,2,0): 300, unknown: 12`.
+fn member_counts(run: &RecordedRun, members: &[[u32; 2]]) -> String {
     members
         .iter()
-        .map(|&[m, n]| {
-            if m == u32::from(u16::MAX) {
-                format!("unknown: {n}")
-            } else {
-                format!("m{m}: {n}")
-            }
-        })
+        .map(|&[m, n]| format!("{}: {n}", run.member_label(m)))
         .collect::<Vec<_>>()
         .join(", ")
 }
@@ -240,7 +275,7 @@ pub fn step(run: &RecordedRun, key: StepKey) -> Option<String> {
             let _ = writeln!(
                 out,
                 "particles per prior member: {}",
-                member_counts(&b.members)
+                member_counts(run, &b.members)
             );
         }
     }

@@ -185,6 +185,25 @@ fn a_recorded_run_reads_back_whole_and_returns_what_the_unrecorded_run_does() {
             .unwrap();
         assert_one_line_error(&output, want);
     }
+    // `robrl inspect --step`: the particles per prior member, each named by its hypothesis.
+    let output = robrl()
+        .arg("inspect")
+        .arg(&file)
+        .args(["--step", "0:0"])
+        .output()
+        .unwrap();
+    assert_success(&output, "robrl inspect --step 0:0");
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    let line = stdout
+        .lines()
+        .find(|l| l.starts_with("particles per prior member: "))
+        .unwrap_or_else(|| panic!("{stdout}"));
+    let counted: u32 = line
+        .split(", ")
+        .map(|part| part.rsplit(": ").next().unwrap().parse::<u32>().unwrap())
+        .sum();
+    assert!(line.contains("m1 (0,2,1): "), "{line}");
+    assert_eq!(counted, 48, "every particle counted once: {line}");
     // `robrl inspect` reads it and says what is in it.
     let output = robrl().arg("inspect").arg(&file).output().unwrap();
     assert_success(&output, "robrl inspect");

@@ -219,11 +219,7 @@ fn draw(run: &RecordedRun, title: &str, path: &Path) -> Result<(), crate::plot::
             .enumerate()
             .map(|(i, s)| (i as f64 + 1.0, s.get(&member).copied().unwrap_or(0.0)))
             .collect();
-        let label = if member == u32::from(u16::MAX) {
-            "unknown member".to_owned()
-        } else {
-            format!("prior member {member}")
-        };
+        let label = format!("prior member {}", run.member_label(member));
         chart
             .draw_series(LineSeries::new(points, colour.stroke_width(2)))?
             .label(label)
