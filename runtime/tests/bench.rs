@@ -89,7 +89,7 @@ fn json_has_every_documented_field_from_a_small_run_of_every_section() {
     );
     // Recording changed no return, and wrote a file.
     assert_eq!(json["record_returns_equal"], 1, "{json}");
-    assert_eq!(json["record_pairs"], 3, "{json}");
+    assert_eq!(json["record_pairs"], 5, "{json}");
     assert!(json["record_file_mib"].as_f64() > Some(0.0), "{json}");
     // The up runs' directories are gone; the prior trained into the cache stays.
     for run in ["up", "record-plain", "record-on", "record-file"] {

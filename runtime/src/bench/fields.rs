@@ -128,11 +128,11 @@ fields! {
     RECORD_PAIRS = "record_pairs", Record, "",
         "robrl up without and with --record: pairs of runs";
     RECORD_PLAIN_OUTSIDE_PLANNING_MS = "record_plain_outside_planning_ms", Record, "ms",
-        "per-step time outside planning without --record, median of the pairs";
+        "per-step time outside planning without --record, median of the pooled steps";
     RECORD_OUTSIDE_PLANNING_MS = "record_outside_planning_ms", Record, "ms",
         "the same with --record";
     RECORD_ADDED_MS = "record_added_ms", Record, "ms",
-        "what --record adds per step, median of the pairs' differences";
+        "what --record adds per step, difference of the pooled medians";
     RECORD_FILE_MIB = "record_file_mib", Record, "MiB",
         "the recording of one run";
     RECORD_RETURNS_EQUAL = "record_returns_equal", Record, "",
