@@ -49,8 +49,11 @@ fn slow_replay_config_for(out: &Path) -> PathBuf {
     let text = std::fs::read_to_string(&path).expect("config read");
     assert!(text.contains("particles = 48\n"), "{text}");
     // No belief snapshots: a restarted learner replays the whole journal, which is what the
-    // tests of a stop during a replay need.
-    let slow = text.replace("particles = 48\n", "particles = 600\nsnapshot_every = 0\n");
+    // tests of a stop during a replay need. 2400 particles make a replayed step about 10 ms on
+    // this machine's release build, so 40 steps take several of the learner's 100 ms replay
+    // slices and a stop lands inside the replay (at 600, 40 steps once fit in one slice, and
+    // the learner finished its replay before it saw the stop).
+    let slow = text.replace("particles = 48\n", "particles = 2400\nsnapshot_every = 0\n");
     std::fs::write(&path, slow).expect("config written");
     path
 }
