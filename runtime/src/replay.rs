@@ -34,6 +34,7 @@ use robrl_actors::learner::{BeliefSets, LearnerCore, plan_on};
 use robrl_actors::planner::{Forest, PomcpConfig, TreeSplit};
 use robrl_domains::{FactoredPomdp, FeatureVec};
 
+use crate::actors::learner::check_observation;
 use crate::actors::setup::{RunSetup, SetupError};
 use crate::config::Config;
 use crate::domain::World;
@@ -138,8 +139,6 @@ pub struct Divergence {
 /// What a replay found.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ReplayReport {
-    /// Where the learner began: the snapshot's step, or the recording's first.
-    pub learner_from: StepKey,
     /// The snapshot's step, when the learner was restored from one.
     pub snapshot: Option<StepKey>,
     /// Steps only learned from, to rebuild the belief at the start step.
@@ -263,7 +262,6 @@ impl Replay<'_> {
             .collect();
         let clock = MonotonicClock::start();
         let mut report = ReplayReport {
-            learner_from,
             snapshot: self.start.snapshot.as_ref().map(|_| learner_from),
             rebuilt: 0,
             steps: 0,
@@ -292,7 +290,13 @@ impl Replay<'_> {
                 what,
                 rebuilding,
             };
-            let obs = self.checked(&domain, key, recorded.action, &observation.obs)?;
+            let obs = self.checked(
+                &domain,
+                key,
+                recorded.action,
+                &observation.obs,
+                observation.reward,
+            )?;
             let action = if rebuilding {
                 report.rebuilt += 1;
                 recorded.action as usize
@@ -392,14 +396,15 @@ impl Replay<'_> {
             .collect()
     }
 
-    /// The recorded step as the domain's: its action one of the domain's, its observation of the
-    /// domain's features, each in range.
+    /// The recorded step as the domain's: its action one of the domain's, its observation as
+    /// the learner actor checks one ([`check_observation`]).
     fn checked<D: FactoredPomdp>(
         &self,
         domain: &D,
         at: StepKey,
         action: u32,
         obs: &[u16],
+        reward: f64,
     ) -> Result<FeatureVec, ReplayError> {
         let bad = |why: String| ReplayError::BadStep {
             file: self.file.clone(),
@@ -412,25 +417,9 @@ impl Replay<'_> {
                 domain.num_actions()
             )));
         }
-        let schema = domain.obs_schema();
-        if obs.len() != schema.len() {
-            return Err(bad(format!(
-                "an observation of {} features, the domain's have {}",
-                obs.len(),
-                schema.len()
-            )));
-        }
-        if let Some((index, (value, spec))) = obs
-            .iter()
-            .zip(schema)
-            .enumerate()
-            .find(|(_, (v, spec))| **v >= spec.cardinality)
-        {
-            return Err(bad(format!(
-                "observation feature {index} is {value}, must be below {}",
-                spec.cardinality
-            )));
-        }
+        let limits: Vec<u16> = domain.obs_schema().iter().map(|f| f.cardinality).collect();
+        check_observation(obs, reward, &limits)
+            .map_err(|e| bad(format!("the recorded observation: {e}")))?;
         Ok(FeatureVec::from_slice(obs))
     }
 }

@@ -69,9 +69,7 @@ fn a_recorded_run_reads_back_whole_and_returns_what_the_unrecorded_run_does() {
     }
 
     // `robrl replay`: the recording replays identically; a tampered action is named.
-    let output = robrl().arg("replay").arg(&file).output().unwrap();
-    assert_success(&output, "robrl replay");
-    let stdout = String::from_utf8_lossy(&output.stdout);
+    let stdout = succeeded("replay", &file, &[]);
     assert!(
         stdout.contains("every action equals the recording's; 2 episode digest(s) equal"),
         "{stdout}"
@@ -87,9 +85,7 @@ fn a_recorded_run_reads_back_whole_and_returns_what_the_unrecorded_run_does() {
     tampered[at + 9] = b'0' + ((first + 1) % 4) as u8;
     let bad = dir.path().join("tampered.mcap");
     std::fs::write(&bad, tampered).unwrap();
-    let output = robrl().arg("replay").arg(&bad).output().unwrap();
-    assert_eq!(output.status.code(), Some(1));
-    let stdout = String::from_utf8_lossy(&output.stdout);
+    let stdout = diverged(&bad, &[]);
     assert!(
         stdout.contains(&format!(
             "diverged at episode 0 step 0: action {} recorded",
@@ -98,14 +94,7 @@ fn a_recorded_run_reads_back_whole_and_returns_what_the_unrecorded_run_does() {
         "{stdout}"
     );
     // `--from-step`: episode 0 and two steps of episode 1 only rebuild the belief.
-    let output = robrl()
-        .arg("replay")
-        .arg(&file)
-        .args(["--from-step", "1:2"])
-        .output()
-        .unwrap();
-    assert_success(&output, "robrl replay --from-step 1:2");
-    let stdout = String::from_utf8_lossy(&output.stdout);
+    let stdout = succeeded("replay", &file, &["--from-step", "1:2"]);
     let first_steps = done[0].1.steps as usize;
     assert!(
         stdout.contains(&format!(
@@ -122,14 +111,7 @@ fn a_recorded_run_reads_back_whole_and_returns_what_the_unrecorded_run_does() {
         "{stdout}"
     );
     // The tampered first action is caught while rebuilding: episode 0 ends in another belief.
-    let output = robrl()
-        .arg("replay")
-        .arg(&bad)
-        .args(["--from-step", "1:0"])
-        .output()
-        .unwrap();
-    assert_eq!(output.status.code(), Some(1));
-    let stdout = String::from_utf8_lossy(&output.stdout);
+    let stdout = diverged(&bad, &["--from-step", "1:0"]);
     assert!(
         stdout.contains("diverged while rebuilding the belief at episode 0 step")
             && stdout.contains("belief digest after episode 0"),
@@ -138,15 +120,8 @@ fn a_recorded_run_reads_back_whole_and_returns_what_the_unrecorded_run_does() {
     // `--snapshot`: the learner's snapshot after episode 0 (the older generation) starts the
     // replay at episode 1; the tampered recording's journal is not the one it was taken after.
     let snap = recorded_out.join("belief.snap.prev");
-    let output = robrl()
-        .arg("replay")
-        .arg(&file)
-        .arg("--snapshot")
-        .arg(&snap)
-        .output()
-        .unwrap();
-    assert_success(&output, "robrl replay --snapshot");
-    let stdout = String::from_utf8_lossy(&output.stdout);
+    let snap = snap.to_str().unwrap();
+    let stdout = succeeded("replay", &file, &["--snapshot", snap]);
     assert!(
         stdout.contains("learner restored from the snapshot at episode 1 step 0")
             && stdout.contains(&format!(
@@ -155,21 +130,17 @@ fn a_recorded_run_reads_back_whole_and_returns_what_the_unrecorded_run_does() {
             )),
         "{stdout}"
     );
-    let output = robrl()
-        .arg("replay")
-        .arg(&bad)
-        .arg("--snapshot")
-        .arg(&snap)
-        .output()
-        .unwrap();
-    assert_one_line_error(&output, "not of this recording's run: the journal's first");
+    assert_one_line_error(
+        &robrl_on("replay", &bad, &["--snapshot", snap]),
+        "not of this recording's run: the journal's first",
+    );
     for (args, want) in [
         (
             vec!["--from-step", "7:0"],
             "--from-step 7:0: no such step is recorded",
         ),
         (
-            vec!["--snapshot", snap.to_str().unwrap(), "--from-step", "0:3"],
+            vec!["--snapshot", snap, "--from-step", "0:3"],
             "--from-step 0:3 is before the snapshot's step 1:0",
         ),
         (
@@ -177,23 +148,10 @@ fn a_recorded_run_reads_back_whole_and_returns_what_the_unrecorded_run_does() {
             "not a robrl snapshot of format",
         ),
     ] {
-        let output = robrl()
-            .arg("replay")
-            .arg(&file)
-            .args(&args)
-            .output()
-            .unwrap();
-        assert_one_line_error(&output, want);
+        assert_one_line_error(&robrl_on("replay", &file, &args), want);
     }
     // `robrl inspect --step`: the particles per prior member, each named by its hypothesis.
-    let output = robrl()
-        .arg("inspect")
-        .arg(&file)
-        .args(["--step", "0:0"])
-        .output()
-        .unwrap();
-    assert_success(&output, "robrl inspect --step 0:0");
-    let stdout = String::from_utf8_lossy(&output.stdout);
+    let stdout = succeeded("inspect", &file, &["--step", "0:0"]);
     let line = stdout
         .lines()
         .find(|l| l.starts_with("particles per prior member: "))
@@ -205,9 +163,7 @@ fn a_recorded_run_reads_back_whole_and_returns_what_the_unrecorded_run_does() {
     assert!(line.contains("m1 (0,2,1): "), "{line}");
     assert_eq!(counted, 48, "every particle counted once: {line}");
     // `robrl inspect` reads it and says what is in it.
-    let output = robrl().arg("inspect").arg(&file).output().unwrap();
-    assert_success(&output, "robrl inspect");
-    let stdout = String::from_utf8_lossy(&output.stdout);
+    let stdout = succeeded("inspect", &file, &[]);
     assert!(stdout.contains("episodes: 2"), "{stdout}");
     assert!(
         stdout.contains("/robrl/depth_frame    foxglove.RawImage"),
@@ -232,9 +188,7 @@ fn a_run_with_online_steps_and_update_chunks_replays_as_it_learned() {
     let file = dir.path().join("learned.mcap");
     let output = finish(spawn_up_quiet(&path, &["--record", file.to_str().unwrap()]));
     assert_success(&output, "robrl up --record");
-    let output = robrl().arg("replay").arg(&file).output().unwrap();
-    assert_success(&output, "robrl replay");
-    let stdout = String::from_utf8_lossy(&output.stdout);
+    let stdout = succeeded("replay", &file, &[]);
     assert!(
         stdout.contains("every action equals the recording's; 2 episode digest(s) equal"),
         "{stdout}"
@@ -269,10 +223,11 @@ fn a_continued_run_keeps_the_earlier_recording_and_its_own_is_refused_by_replay(
         .collect();
     assert_eq!(kept.len(), 1, "the first recording kept aside: {kept:?}");
     assert_eq!(std::fs::read(&kept[0]).unwrap(), first, "kept whole");
-    let output = robrl().arg("replay").arg(&kept[0]).output().unwrap();
-    assert_success(&output, "robrl replay of the first recording");
-    let output = robrl().arg("replay").arg(&file).output().unwrap();
-    assert_one_line_error(&output, "the recording starts at episode 1 step 0");
+    succeeded("replay", &kept[0], &[]);
+    assert_one_line_error(
+        &robrl_on("replay", &file, &[]),
+        "the recording starts at episode 1 step 0",
+    );
 }
 
 #[test]
@@ -343,4 +298,26 @@ fn assert_one_line_error(output: &std::process::Output, want: &str) {
     assert_eq!(output.status.code(), Some(1), "{want}: {stderr}");
     assert_eq!(stderr.lines().count(), 1, "{want}: {stderr}");
     assert!(stderr.contains(want), "{want}: {stderr}");
+}
+
+/// `robrl COMMAND FILE ARGS..`, its output.
+fn robrl_on(command: &str, file: &std::path::Path, args: &[&str]) -> std::process::Output {
+    robrl().arg(command).arg(file).args(args).output().unwrap()
+}
+
+/// The stdout of `robrl COMMAND FILE ARGS..`, which must succeed.
+fn succeeded(command: &str, file: &std::path::Path, args: &[&str]) -> String {
+    let output = robrl_on(command, file, args);
+    assert_success(
+        &output,
+        &format!("robrl {command} {} {args:?}", file.display()),
+    );
+    String::from_utf8_lossy(&output.stdout).into_owned()
+}
+
+/// The stdout of `robrl replay FILE ARGS..`, which must find a divergence (exit 1).
+fn diverged(file: &std::path::Path, args: &[&str]) -> String {
+    let output = robrl_on("replay", file, args);
+    assert_eq!(output.status.code(), Some(1), "{args:?}");
+    String::from_utf8_lossy(&output.stdout).into_owned()
 }

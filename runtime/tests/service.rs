@@ -11,7 +11,7 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant, SystemTime};
 
 mod support;
-use support::{RUN_LIMIT, SmallRun, assert_success, belief_digest, finish, returns, robrl};
+use support::{RUN_LIMIT, assert_success, belief_digest, finish, returns, robrl};
 
 /// A temp dir with a prior cache, configs, output directories and a runtime directory.
 struct Setup {
@@ -38,20 +38,7 @@ impl Setup {
 
     /// [`Setup::config`] with `extra` TOML tables appended.
     fn config_with(&self, name: &str, episodes: u64, extra: &str) -> (PathBuf, PathBuf) {
-        let out = self.dir.path().join(name);
-        let path = self.dir.path().join(format!("{name}.toml"));
-        SmallRun {
-            domain: "otd",
-            truth: "0,2,1",
-            episodes,
-            sims: 200,
-            seed: 3,
-            out: Some(&out),
-            cache: &self.dir.path().join("priors"),
-            extra,
-        }
-        .write(&path);
-        (path, out)
+        support::otd_run(self.dir.path(), name, episodes, extra)
     }
 
     fn command(&self) -> Command {

@@ -85,15 +85,7 @@ fn up(config: &Path) -> Output {
 
 /// `robrl up --config CONFIG EXTRA..`, limited to [`RUN_LIMIT`].
 fn up_with(config: &Path, extra: &[&str]) -> Output {
-    let child = robrl()
-        .args(["up", "--quiet", "--config"])
-        .arg(config)
-        .args(extra)
-        .stdout(std::process::Stdio::piped())
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .expect("robrl up starts");
-    finish(child)
+    finish(support::spawn_up_quiet(config, extra))
 }
 
 #[test]

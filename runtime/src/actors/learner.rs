@@ -89,6 +89,34 @@ pub enum ObservationError {
     Reward(f64),
 }
 
+/// Whether `obs` and `reward` are an observation of a domain whose features have the
+/// cardinalities `limits`: as many features, each below its limit, a finite reward. The one
+/// check of the learner actor's inputs and of `robrl replay`'s recorded steps.
+pub fn check_observation(obs: &[u16], reward: f64, limits: &[u16]) -> Result<(), ObservationError> {
+    if obs.len() != limits.len() {
+        return Err(ObservationError::Features {
+            found: obs.len(),
+            expected: limits.len(),
+        });
+    }
+    if let Some((index, (&value, &limit))) = obs
+        .iter()
+        .zip(limits)
+        .enumerate()
+        .find(|(_, (v, limit))| **v >= **limit)
+    {
+        return Err(ObservationError::Range {
+            index,
+            value,
+            limit,
+        });
+    }
+    if !reward.is_finite() {
+        return Err(ObservationError::Reward(reward));
+    }
+    Ok(())
+}
+
 /// What the results file says of the run besides its returns.
 #[derive(Clone, Debug)]
 struct ResultsMeta {
@@ -297,29 +325,7 @@ impl<D: FactoredPomdp> LearnerActor<D> {
     }
 
     fn valid(&self, obs: &Observation) -> Result<(), ObservationError> {
-        if obs.obs.len() != self.obs_limits.len() {
-            return Err(ObservationError::Features {
-                found: obs.obs.len(),
-                expected: self.obs_limits.len(),
-            });
-        }
-        if let Some((index, (&value, &limit))) = obs
-            .obs
-            .iter()
-            .zip(&self.obs_limits)
-            .enumerate()
-            .find(|(_, (v, limit))| **v >= **limit)
-        {
-            return Err(ObservationError::Range {
-                index,
-                value,
-                limit,
-            });
-        }
-        if !obs.reward.is_finite() {
-            return Err(ObservationError::Reward(obs.reward));
-        }
-        Ok(())
+        check_observation(&obs.obs, obs.reward, &self.obs_limits)
     }
 
     /// The step completes with `action` and `obs`: journal, learn, go on.

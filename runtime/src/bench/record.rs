@@ -11,20 +11,17 @@
 //! `record_returns_equal` is 1 only if every recorded run returned exactly what its plain run
 //! did. A run that fails is the up section's error, naming its output directory.
 
-use super::up::{UpBenchError, run_up};
+use super::up::{UpBenchError, published, run_up};
 use super::{BenchSettings, Figures, Progress, fields};
 use crate::actors::timing::StepTiming;
 
 /// Pairs of runs (plain, recorded).
 pub const PAIRS: usize = 5;
 
-/// A run's per-step times outside planning, in us (every step but the last, which publishes no
-/// next belief; as the up section's `step_outside_planning_ms`).
+/// A run's per-step times outside planning, in us (as the up section's
+/// `step_outside_planning_ms`: the steps that publish).
 fn outside_planning_us(steps: &[StepTiming]) -> impl Iterator<Item = u64> + '_ {
-    let published = steps.len().saturating_sub(1);
-    steps[..published]
-        .iter()
-        .map(StepTiming::outside_planning_us)
+    published(steps).iter().map(StepTiming::outside_planning_us)
 }
 
 /// The median of pooled step times, in ms.

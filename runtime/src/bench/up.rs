@@ -132,6 +132,11 @@ fn run_sampling(mut child: Child, out: &Path) -> Result<(Peaks, Duration), UpBen
     }
 }
 
+/// The steps of a run that publish a next belief: all but the run's last.
+pub fn published(steps: &[StepTiming]) -> &[StepTiming] {
+    &steps[..steps.len().saturating_sub(1)]
+}
+
 /// The figures of a run's step timings.
 pub fn timing_figures(steps: &[StepTiming]) -> Figures {
     let mut figures = Figures::default();
@@ -147,14 +152,13 @@ pub fn timing_figures(steps: &[StepTiming]) -> Figures {
         ms(|t| t.update_us, |t| t.update_us > 0),
     );
     // The run's last step publishes nothing: it has no next belief.
-    let published = steps.len().saturating_sub(1);
-    let publish = median(steps[..published].iter().map(|t| t.publish_us).collect());
+    let publish = median(published(steps).iter().map(|t| t.publish_us).collect());
     figures.number(fields::ARENA_PUBLISH_MS, publish as f64 / 1e3);
     figures.number(fields::BELIEF_HANDOFF_US, ms(|t| t.handoff_ns, every));
     figures.number(fields::JOURNAL_FSYNC_MS, ms(|t| t.journal_us, every));
     figures.number(fields::STEP_OVERHEAD_MS, ms(|t| t.overhead_us, every));
     let outside = median(
-        steps[..published]
+        published(steps)
             .iter()
             .map(StepTiming::outside_planning_us)
             .collect(),
