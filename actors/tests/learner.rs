@@ -377,6 +377,36 @@ fn a_model_with_human_clocks_derives_them_from_its_own_samples() {
 }
 
 #[test]
+fn an_otd_model_with_the_human_clock_derives_it_from_its_own_samples() {
+    let otd = Otd::with_order([0, 2, 1]).with_human_clocks();
+    let prior = train_ensemble(&otd, Variant::Factored, &tiny_training(), vec![], 2, &|| {})
+        .expect("training works");
+    let spec = NetSpec::new(&otd, Variant::Factored);
+    let model = BaModel::new(otd.clone(), spec, prior.particles());
+    let (stage, clock) = (6, 7);
+    let mut rng = Pcg64Mcg::seed_from_u64(5);
+    let mut state = model.sample_initial_state(&mut rng);
+    assert_eq!(state.features.len(), 8);
+    let mut ran = 0;
+    for action in [0, 3, 3, 2, 3, 1, 3, 3, 3] {
+        let step = model.step(&state, action, &mut rng);
+        let (s, next) = (&state.features, &step.state.features);
+        let expected = if next.get(stage) != s.get(stage) || next.get(stage) == 3 {
+            0
+        } else {
+            (s.get(clock) + next.get(1) - s.get(1)).min(robrl_domains::otd::CLOCK_CAP)
+        };
+        assert_eq!(next.get(clock), expected, "after action {action}");
+        ran = ran.max(next.get(clock));
+        if step.terminal {
+            break;
+        }
+        state = step.state;
+    }
+    assert!(ran > 0, "the clock ran");
+}
+
+#[test]
 fn the_online_learner_fed_an_episode_loops_steps_ends_in_the_same_belief_and_returns() {
     use robrl_actors::agent::run_episode;
     use robrl_actors::clock::MonotonicClock;

@@ -8,6 +8,15 @@
 //! The human's stage duration is docs/spec.md's 15 unless a world sets another
 //! ([`Otd::with_stage_duration`], a held-out truth); the prior's hypotheses always keep 15, so a
 //! prior never depends on the world's duration.
+//!
+//! **The human's clock (a documented deviation from docs/spec.md section 2, off by default).**
+//! The paper's state has no timer, so a network can learn only a hazard per macro-step, never
+//! a duration: a human slower than every hypothesis is beyond what it can represent. With
+//! [`Otd::with_human_clocks`] the state gains `clock` after the stage (primitive steps since the
+//! stage began, capped at [`CLOCK_CAP`], 0 once done), exactly as STD's clocks: the world
+//! computes it (`duration - time_left`), a model derives it from `s` and its own `s'`
+//! ([`FactoredPomdp::derive_features`]), the networks read it in tens of steps and never
+//! predict it.
 
 use rand::Rng;
 
@@ -15,7 +24,8 @@ use crate::error::DomainError;
 use crate::factored::FactoredPomdp;
 use crate::features::{FeatureSpec, FeatureVec};
 use crate::pomdp::{Action, Transition};
-use crate::simulated::{SimulatedDomain, known_robot_transition};
+pub use crate::simulated::CLOCK_CAP;
+use crate::simulated::{SimulatedDomain, derived_clock, known_robot_transition, world_clock};
 use crate::workspace::{
     HumanSpec, Layout, MAX_TOOLS, MacroAction, MacroOutcome, OTD_STAGE_DURATION, WorkspaceConfig,
     WorldState,
@@ -37,6 +47,7 @@ pub struct Otd {
     human_features: Vec<usize>,
     net_inputs: Vec<usize>,
     known_obs: Vec<usize>,
+    clocks: bool,
 }
 
 impl Otd {
@@ -82,6 +93,7 @@ impl Otd {
             human_features: (3..=3 + n).collect(),
             net_inputs: (2..=3 + n).collect(),
             known_obs: Vec::new(),
+            clocks: false,
         };
         otd.known_obs = otd.known_obs_for(1.0);
         Ok(otd)
@@ -111,6 +123,27 @@ impl Otd {
         }
         self.workspace.humans[0].duration = duration as i16;
         Ok(self)
+    }
+
+    /// The same instance with the human's clock in the state (see the module doc: a deviation
+    /// from docs/spec.md section 2, for the experiments on humans no prior member describes).
+    pub fn with_human_clocks(mut self) -> Self {
+        if !self.clocks {
+            self.clocks = true;
+            self.schema.push(FeatureSpec::new("clock", CLOCK_CAP + 1));
+            self.net_inputs.push(self.clock_index());
+        }
+        self
+    }
+
+    /// Whether the state carries the human's clock.
+    pub fn has_human_clocks(&self) -> bool {
+        self.clocks
+    }
+
+    /// Index of the clock feature (present only with [`Otd::with_human_clocks`]).
+    fn clock_index(&self) -> usize {
+        4 + self.n_tools()
     }
 
     /// The human's stage duration in primitive steps.
@@ -229,9 +262,14 @@ impl FactoredPomdp for Otd {
         permutations(self.n_tools())
             .iter()
             .map(|order| {
-                Self::new(order)
+                let hypothesis = Self::new(order)
                     .and_then(|hypothesis| hypothesis.with_p_correct(self.p_correct))
-                    .expect("a permutation and this instance's valid p_correct")
+                    .expect("a permutation and this instance's valid p_correct");
+                if self.clocks {
+                    hypothesis.with_human_clocks()
+                } else {
+                    hypothesis
+                }
             })
             .collect()
     }
@@ -246,7 +284,7 @@ impl FactoredPomdp for Otd {
 
     fn features(&self, state: &WorldState) -> FeatureVec {
         let n = self.n_tools();
-        let mut f = FeatureVec::zeros(n + 4);
+        let mut f = FeatureVec::zeros(self.schema.len());
         f.set(0, state.spot.index());
         f.set(1, state.t);
         f.set(2, self.workspace.layout.room(state.spot));
@@ -254,6 +292,12 @@ impl FactoredPomdp for Otd {
             f.set(3 + i, u16::from(state.basket[i]));
         }
         f.set(3 + n, u16::from(state.humans[0].stage));
+        if self.clocks {
+            f.set(
+                self.clock_index(),
+                world_clock(&self.workspace.humans[0], &state.humans[0]),
+            );
+        }
         f
     }
 
@@ -283,6 +327,30 @@ impl FactoredPomdp for Otd {
 
     fn net_input_features(&self) -> &[usize] {
         &self.net_inputs
+    }
+
+    /// The clock in tens of steps, as STD's (raw numbers up to 31 saturate the first layer).
+    fn net_input_scale(&self, feature: usize) -> f32 {
+        if self.clocks && feature == self.clock_index() {
+            0.1
+        } else {
+            1.0
+        }
+    }
+
+    fn derive_features(&self, state: &FeatureVec, next: &mut FeatureVec) {
+        if !self.clocks {
+            return;
+        }
+        let (clock, stage) = (self.clock_index(), self.stage_index());
+        let derived = derived_clock(
+            state.get(clock),
+            state.get(stage),
+            next.get(stage),
+            self.n_tools() as u16,
+            next.get(1).saturating_sub(state.get(1)),
+        );
+        next.set(clock, derived);
     }
 
     fn known_transition(&self, state: &FeatureVec, action: Action) -> FeatureVec {

@@ -19,7 +19,7 @@ use crate::factored::FactoredPomdp;
 use crate::features::FeatureVec;
 use crate::pomdp::{Action, Pomdp, Transition};
 use crate::workspace::{
-    MacroAction, MacroOutcome, Spot, WorkspaceConfig, WorldState, macro_duration,
+    Human, HumanSpec, MacroAction, MacroOutcome, Spot, WorkspaceConfig, WorldState, macro_duration,
 };
 
 /// Reward for a delivery that advanced the human's stage.
@@ -30,6 +30,33 @@ pub const GAMMA: f64 = 0.95;
 pub const HORIZON: usize = 20;
 /// Cardinality given to the time feature (it is never predicted by a network).
 pub const TIME_CARDINALITY: u16 = 1024;
+
+/// Largest value of a human clock feature (the optional clocks of both domains, a documented
+/// deviation from docs/spec.md sections 2 and 3): past the readiness (`duration - 1`) of every
+/// STD speed and of the held-out OTD durations up to 32.
+pub const CLOCK_CAP: u16 = 31;
+
+/// A human's clock as the world knows it: primitive steps since its current stage began
+/// (`duration - time_left`, so it keeps running while the human waits), capped at
+/// [`CLOCK_CAP`]; 0 once the human is done.
+pub fn world_clock(spec: &HumanSpec, human: &Human) -> u16 {
+    if spec.request(human).is_some() {
+        (spec.duration - human.time_left).clamp(0, CLOCK_CAP as i16) as u16
+    } else {
+        0
+    }
+}
+
+/// A human's clock as a model derives it from `s` and its own `s'`: it restarts when the stage
+/// advanced (the advance happens in the primitive step of the delivery, the macro-action's
+/// last) or the human is done, and otherwise runs by the macro-action's `elapsed` steps.
+pub fn derived_clock(clock: u16, stage: u16, next_stage: u16, n_stages: u16, elapsed: u16) -> u16 {
+    if next_stage != stage || next_stage >= n_stages {
+        0
+    } else {
+        (clock + elapsed).min(CLOCK_CAP)
+    }
+}
 
 /// A factored domain whose states are [`WorldState`]s of a [`WorkspaceConfig`].
 pub trait SimulatedDomain: FactoredPomdp + Pomdp<State = WorldState> {

@@ -23,8 +23,10 @@ use crate::error::DomainError;
 use crate::factored::FactoredPomdp;
 use crate::features::{FeatureSpec, FeatureVec};
 use crate::pomdp::{Action, Transition};
+pub use crate::simulated::CLOCK_CAP;
 use crate::simulated::{
-    DELIVERY_REWARD, SimulatedDomain, TIME_CARDINALITY, known_robot_transition,
+    DELIVERY_REWARD, SimulatedDomain, TIME_CARDINALITY, derived_clock, known_robot_transition,
+    world_clock,
 };
 use crate::workspace::{HumanSpec, Layout, MacroAction, MacroOutcome, WorkspaceConfig, WorldState};
 
@@ -41,8 +43,6 @@ const GONE: usize = 6;
 const NEXT: usize = 9;
 const B_SPEED: usize = 11;
 const CLOCK: usize = 12;
-/// Largest value of a human clock feature: past every speed's readiness (`duration - 1`).
-pub const CLOCK_CAP: u16 = 31;
 
 /// An STD instance: the two humans' speeds.
 #[derive(Clone, Debug, PartialEq)]
@@ -267,12 +267,7 @@ impl FactoredPomdp for Speedy {
         f.set(B_SPEED, u16::from(self.speeds[0] < self.speeds[1]));
         if self.clocks {
             for (j, (human, spec)) in state.humans.iter().zip(&self.workspace.humans).enumerate() {
-                let clock = if spec.request(human).is_some() {
-                    (spec.duration - human.time_left).clamp(0, CLOCK_CAP as i16) as u16
-                } else {
-                    0
-                };
-                f.set(CLOCK + j, clock);
+                f.set(CLOCK + j, world_clock(spec, human));
             }
         }
         f
@@ -322,12 +317,13 @@ impl FactoredPomdp for Speedy {
         }
         let elapsed = next.get(1).saturating_sub(state.get(1));
         for j in 0..2 {
-            let stage = next.get(NEXT + j);
-            let clock = if stage != state.get(NEXT + j) || stage >= 3 {
-                0
-            } else {
-                (state.get(CLOCK + j) + elapsed).min(CLOCK_CAP)
-            };
+            let clock = derived_clock(
+                state.get(CLOCK + j),
+                state.get(NEXT + j),
+                next.get(NEXT + j),
+                N_TOOLS as u16,
+                elapsed,
+            );
             next.set(CLOCK + j, clock);
         }
     }

@@ -362,3 +362,77 @@ fn human_clocks_are_opt_in_and_tell_readiness() {
     assert_eq!((f.get(9), f.get(10)), (1, 0), "stages");
     assert_eq!((f.get(12), f.get(13)), (0, 26), "clocks");
 }
+
+proptest! {
+    /// OTD's optional clock, as a model derives it from `(s, s')`, is the world's own clock,
+    /// step by step, for every order, stage durations in and out of the prior's, and every
+    /// action sequence.
+    #[test]
+    fn derived_otd_clock_follows_the_world(
+        actions in prop::collection::vec(0usize..4, 1..20),
+        order in 0usize..6,
+        duration in prop::sample::select(vec![8u32, 15, 25, 30, 40]),
+    ) {
+        let timed = Otd::with_order([0, 1, 2]).with_human_clocks();
+        let world = timed
+            .prior_hypotheses()
+            .swap_remove(order)
+            .with_stage_duration(duration)
+            .expect("in range");
+        prop_assert!(world.has_human_clocks());
+        let mut rng = Pcg64Mcg::seed_from_u64(1);
+        let mut s = world.sample_initial_state(&mut rng);
+        for &a in &actions {
+            let step = world.step(&s, a, &mut rng);
+            let (before, exact) = (world.features(&s), world.features(&step.state));
+            let mut derived = exact;
+            derived.set(7, 99);
+            world.derive_features(&before, &mut derived);
+            prop_assert_eq!(derived, exact);
+            if step.terminal { break; }
+            s = step.state;
+        }
+    }
+}
+
+#[test]
+fn the_otd_clock_is_opt_in_and_tells_a_slower_human_apart() {
+    let spec = Otd::with_order([0, 1, 2]);
+    assert_eq!(
+        spec.state_schema().len(),
+        7,
+        "spec section 2's state has no clock"
+    );
+    assert_eq!(spec.net_input_features(), [2, 3, 4, 5, 6]);
+    let timed = spec.with_human_clocks();
+    assert_eq!(timed.state_schema().len(), 8);
+    assert_eq!(timed.net_input_features(), [2, 3, 4, 5, 6, 7]);
+    assert_eq!(
+        (timed.net_input_scale(6), timed.net_input_scale(7)),
+        (1.0, 0.1)
+    );
+    // Get0 (t = 12), Deliver (t = 20): at 15 the human is served and its clock restarts; a
+    // human of duration 25 is still working, its clock at 20, and takes the tool at t = 25.
+    let (get0, deliver) = (0, 3);
+    let clock_after = |world: &Otd, actions: &[usize]| {
+        let mut rng = Pcg64Mcg::seed_from_u64(0);
+        let mut s = world.sample_initial_state(&mut rng);
+        for &a in actions {
+            s = world.step(&s, a, &mut rng).state;
+        }
+        let f = world.features(&s);
+        (f.get(1), f.get(6), f.get(7))
+    };
+    assert_eq!(clock_after(&timed, &[get0, deliver]), (20, 1, 0));
+    let slow = timed.clone().with_stage_duration(25).expect("in range");
+    assert_eq!(clock_after(&slow, &[get0]), (12, 0, 12));
+    assert_eq!(clock_after(&slow, &[get0, deliver]), (20, 0, 20));
+    let waits = [get0, deliver, deliver, deliver, deliver, deliver];
+    assert_eq!(clock_after(&slow, &waits), (24, 0, 24));
+    assert_eq!(
+        clock_after(&slow, &[&waits[..], &[deliver]].concat()),
+        (25, 1, 0)
+    );
+    // The clock is known dynamics, never a network's output.
+    assert!(!timed.human_features().contains(&7));
+}

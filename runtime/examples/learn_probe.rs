@@ -11,6 +11,12 @@
 //! - dropout noise: over the first 64 distinct sets, the standard deviation across 16 masks of
 //!   the transition net's probability of the real `s_h'`, next to its mean.
 //!
+//! - with `DETAIL=1` in the environment, every real transition of the last episode: `s, a,
+//!   s'` and the first network set's probability of the real `s_h'`.
+//!
+//! A prior trained with the human's clock (`robrl prior --human-clocks`) gives the world and
+//! the learner the clock too.
+//!
 //! ```sh
 //! learn_probe PRIOR ORDER DURATION EPISODES SEED LR STEPS [SIMS]
 //! # e.g. learn_probe out/priors/<file> 0,2,1 25 10 0 0.001 1
@@ -47,8 +53,14 @@ fn main() {
     let args: Vec<String> = std::env::args().collect();
     let prior = PriorEnsemble::from_bytes(&std::fs::read(&args[1]).expect("prior file"))
         .expect("valid prior");
-    let world = Otd::new(&parse(&args[2]))
-        .expect("order")
+    // A prior trained with the human's clock gives the world and the learner the clock too.
+    let clocks = prior
+        .header
+        .domain_params
+        .iter()
+        .any(|(key, value)| key == "human_clocks" && value == "true");
+    let with_clock = |otd: Otd| if clocks { otd.with_human_clocks() } else { otd };
+    let world = with_clock(Otd::new(&parse(&args[2])).expect("order"))
         .with_stage_duration(args[3].parse().expect("duration"))
         .expect("duration in range");
     let episodes: u64 = args[4].parse().expect("episodes");
@@ -63,7 +75,12 @@ fn main() {
     let planner = PomcpConfig::with_simulations(sims, 300.0);
     // The learner is built on the prior's world (the default order, SPEC's duration), as
     // `robrl experiment` builds it: it reads only the structure.
-    let mut agent = BaAgent::new(Otd::with_order([0, 1, 2]), &prior, planner, settings);
+    let mut agent = BaAgent::new(
+        with_clock(Otd::with_order([0, 1, 2])),
+        &prior,
+        planner,
+        settings,
+    );
     let clock = MonotonicClock::start();
     println!(
         "ep  return  accept  resampled unmatched  sets  | T-nll start end | O-nll start end | p(true s_h') mean sd"
@@ -107,6 +124,9 @@ fn main() {
         };
         let end = agent.belief().expect("begun");
         let model = agent.model();
+        if std::env::var("DETAIL").is_ok() && episode + 1 == episodes {
+            detail(model, end, &reals);
+        }
         let (t0, o0) = nll(model, &start, &reals);
         let (t1, o1) = nll(model, end, &reals);
         let (mean, sd) = dropout_noise(model, end, &reals);
@@ -188,4 +208,29 @@ fn dropout_noise<D: FactoredPomdp>(
         }
     }
     (means / n, sds / n)
+}
+
+/// Per real transition of the episode: `s, a, s'` and the first set's probability of the
+/// real `s_h'` (mean over 16 dropout masks).
+fn detail<D: FactoredPomdp>(model: &BaModel<D>, belief: &Belief, reals: &[Real]) {
+    let spec = model.spec();
+    let mut rng = Pcg64Mcg::seed_from_u64(3);
+    let mut scratch = Scratch::default();
+    let (mut x, mut y) = (Vec::new(), Vec::new());
+    let nets = belief.sets().nets(0);
+    for real in reals {
+        spec.encode_transition_input(&real.s, real.a, &mut x);
+        spec.encode_transition_targets(&real.s, &real.next, &mut y);
+        let p: f64 = (0..16)
+            .map(|_| f64::from(nets.transition.log_prob(&x, &y, &mut rng, &mut scratch)).exp())
+            .sum::<f64>()
+            / 16.0;
+        println!(
+            "  s {:?} a {} s' {:?} p(s_h') {:.3}",
+            real.s.as_slice(),
+            real.a,
+            real.next.as_slice(),
+            p
+        );
+    }
 }

@@ -176,7 +176,7 @@ pub struct ConfigArgs {
     /// lists its own actors.start).
     #[arg(long)]
     pub observations: Option<ObservationMode>,
-    /// run.human_clocks (std only, experimental): the state carries the humans' clocks.
+    /// run.human_clocks (experimental): the state carries the humans' clocks.
     #[arg(long)]
     pub human_clocks: bool,
 }
@@ -364,8 +364,8 @@ pub struct ExperimentArgs {
     /// cores; README, "Performance").
     #[arg(long, default_value_t = 1)]
     pub update_chunks: u64,
-    /// Experimental (std only): the state carries each human's clock, steps since its stage
-    /// began, which the networks read (a deviation from docs/spec.md section 3; see the README on STD).
+    /// Experimental: the state carries each human's clock, steps since its stage began, which
+    /// the networks read (a deviation from docs/spec.md sections 2 and 3; see the README).
     #[arg(long)]
     pub human_clocks: bool,
     /// The world's human stage duration in primitive steps (otd only; default docs/spec.md's
@@ -425,7 +425,7 @@ pub struct PriorCommandArgs {
     /// default 1).
     #[arg(long)]
     pub p_correct: Option<f64>,
-    /// Experimental (std only): train on states that carry the humans' clocks.
+    /// Experimental: train on states that carry the humans' clocks.
     #[arg(long)]
     pub human_clocks: bool,
     /// Training settings.

@@ -90,9 +90,6 @@ pub enum WorldError {
     /// A stage duration on a domain whose humans' speeds are its truth.
     #[error("only the otd domain has a stage duration (std's speeds are its truth)")]
     NoStageDuration,
-    /// Human clocks on a domain without them.
-    #[error("only the std domain has human clocks")]
-    NoHumanClocks,
 }
 
 /// The unchecked parameters of a world.
@@ -104,7 +101,8 @@ pub struct WorldParams {
     pub truth: Option<Vec<u32>>,
     /// Probability that the basket is observed correctly (1: always; below 1 only for otd).
     pub p_correct: f64,
-    /// Whether the STD state carries the humans' clocks (std only).
+    /// Whether the state carries the humans' clocks (a deviation from docs/spec.md, both
+    /// domains).
     pub human_clocks: bool,
     /// The OTD human's stage duration (otd only); `None`: docs/spec.md's 15. A world setting
     /// only: a prior's hypotheses keep 15.
@@ -169,14 +167,14 @@ impl World {
         }
     }
 
-    /// The same world with the humans' clocks in the state (STD only, a deviation from docs/spec.md section 3);
-    /// `on = false` leaves it as it is.
+    /// The same world with the humans' clocks in the state (a deviation from docs/spec.md
+    /// sections 2 and 3); `on = false` leaves it as it is.
     pub fn with_human_clocks(self, on: bool) -> Result<Self, WorldError> {
-        match self {
-            _ if !on => Ok(self),
-            World::Std(speedy) => Ok(World::Std(speedy.with_human_clocks())),
-            World::Otd(_) => Err(WorldError::NoHumanClocks),
-        }
+        Ok(match self {
+            _ if !on => self,
+            World::Otd(otd) => World::Otd(otd.with_human_clocks()),
+            World::Std(speedy) => World::Std(speedy.with_human_clocks()),
+        })
     }
 
     /// The same world with the OTD human's stage duration `duration` (OTD only; `None` leaves
@@ -218,7 +216,10 @@ impl World {
 
     /// Whether the state carries the humans' clocks.
     pub fn human_clocks(&self) -> bool {
-        matches!(self, World::Std(speedy) if speedy.has_human_clocks())
+        match self {
+            World::Otd(otd) => otd.has_human_clocks(),
+            World::Std(speedy) => speedy.has_human_clocks(),
+        }
     }
 
     /// Probability that the basket is observed correctly (1 for STD, which has no noise).
@@ -231,22 +232,20 @@ impl World {
 
     /// Domain parameters a prior's training data depends on (recorded in its header).
     pub fn prior_params(&self) -> Vec<(String, String)> {
-        match self {
+        let mut params: Vec<(String, String)> = match self {
             World::Otd(otd) => vec![
                 ("n_tools".into(), otd.n_tools().to_string()),
                 ("p_correct".into(), self.p_correct().to_string()),
             ],
-            World::Std(speedy) => {
-                let mut params = vec![(
-                    "speeds".into(),
-                    format!("{:?}", robrl_domains::speedy::SPEEDS),
-                )];
-                if speedy.has_human_clocks() {
-                    params.push((HUMAN_CLOCKS_PARAM.into(), "true".into()));
-                }
-                params
-            }
+            World::Std(_) => vec![(
+                "speeds".into(),
+                format!("{:?}", robrl_domains::speedy::SPEEDS),
+            )],
+        };
+        if self.human_clocks() {
+            params.push((HUMAN_CLOCKS_PARAM.into(), "true".into()));
         }
+        params
     }
 }
 
@@ -280,9 +279,15 @@ mod tests {
         assert!(matches!(bad_p.check(), Err(WorldError::PCorrect(_))));
         let clocks = WorldParams {
             human_clocks: true,
-            ..otd
+            ..otd.clone()
         };
-        assert_eq!(clocks.check(), Err(WorldError::NoHumanClocks));
+        let (clocked_otd, _) = clocks.check().expect("otd has a clock too");
+        assert!(clocked_otd.human_clocks());
+        assert_ne!(
+            clocked_otd.prior_params(),
+            otd.check().expect("the default").0.prior_params(),
+            "a clocked prior is another prior"
+        );
         let std = WorldParams {
             p_correct: 0.9,
             ..WorldParams::new(DomainKind::Std)

@@ -69,23 +69,6 @@ fn bad_arguments_exit_2_with_one_line_and_write_nothing() {
     );
     assert!(duration.contains("must be in 1..=100, got 0"), "{duration}");
     assert_usage_error(
-        &[
-            "experiment",
-            "--domain",
-            "otd",
-            "--human-clocks",
-            "--out",
-            o,
-        ],
-        "--human-clocks",
-        &out,
-    );
-    assert_usage_error(
-        &["prior", "--domain", "otd", "--human-clocks", "--out", o],
-        "--human-clocks",
-        &out,
-    );
-    assert_usage_error(
         &["experiment", "--truth", "0,1,5", "--out", o],
         "--truth",
         &out,
@@ -731,7 +714,6 @@ fn a_truth_is_never_silently_a_new_task_and_options_fit_the_domain() {
             &["prior", "--domain", "std", "--p-correct", "0.5", "--out", o][..],
             "--p-correct",
         ),
-        (&["up", "--human-clocks", "--out", o][..], "--human-clocks"),
         (
             &[
                 "experiment",

@@ -177,7 +177,17 @@ fn perception_and_the_ground_truth_path_give_the_same_returns() {
 /// the actors gives the in-process experiment's returns with the clocks.
 #[test]
 fn human_clocks_run_the_same_through_the_actors() {
-    let setup = Setup::of("std", "10,20");
+    clocks_through_the_actors("std", "10,20");
+}
+
+/// OTD's clock (issue 16) as STD's: the same returns through the actors, and not those without.
+#[test]
+fn the_otd_clock_runs_the_same_through_the_actors() {
+    clocks_through_the_actors("otd", "0,2,1");
+}
+
+fn clocks_through_the_actors(domain: &'static str, truth: &'static str) {
+    let setup = Setup::of(domain, truth);
     let expected = setup.experiment_with(3, 64, &["--human-clocks"]);
     let (config, out) = setup.config("clocks", 3, 64);
     let output = up_with(&config, &["--human-clocks"]);

@@ -21,7 +21,7 @@
 //! | `run.episodes` | `5` | episodes of the run; `"unbounded"`: a lifelong service | 1..=10000 or `"unbounded"` |
 //! | `run.seed` | `0` | run seed (every random draw derives from it) | any u64 |
 //! | `run.out` | `out/run` | directory of journals, snapshots and results | non-empty path |
-//! | `run.human_clocks` | `false` | experimental, std only (not docs/spec.md section 3): the state carries each human's clock, steps since its stage began, which the networks read (README, "STD with the humans' clocks") | `true` with `run.domain = "std"` |
+//! | `run.human_clocks` | `false` | experimental (not docs/spec.md sections 2 and 3): the state carries each human's clock, steps since its stage began, which the networks read (README, "STD with the humans' clocks" and "Learning beyond the prior") | `true` |
 //! | `planner.sims` | unset | POMCP simulations per step; unset: until the deadline | >= 1 |
 //! | `planner.deadline_ms` | `2500` | planning deadline per step | 1..=600000 |
 //! | `planner.exploration` | `300` (otd), `500` (std) | UCB1 exploration constant | > 0, finite |

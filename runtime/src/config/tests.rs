@@ -181,10 +181,6 @@ fn bad_values_name_file_line_and_key() {
             "robrl.toml:2: world.camera_fps: must be >= 21 (got 10)",
         ),
         (
-            "[run]\nhuman_clocks = true\n",
-            "robrl.toml:2: run.human_clocks: only the std domain has human clocks",
-        ),
-        (
             "[perception.depth]\nexit_mm = 500\n",
             "robrl.toml:1: perception.depth: perception config: exit_mm = 500 is invalid",
         ),

@@ -313,7 +313,6 @@ pub fn check_world(
         let field = match e {
             WorldError::Truth(_) => Field::Truth,
             WorldError::PCorrect(_) | WorldError::NoImperfectObservations => p_correct,
-            WorldError::NoHumanClocks => Field::HumanClocks,
             WorldError::StageDuration(_) | WorldError::NoStageDuration => Field::StageDuration,
         };
         ParamError::new(field, e)

@@ -239,8 +239,8 @@ fn world_errors_name_their_parameter() {
         human_clocks: true,
         ..WorldParams::new(DomainKind::Otd)
     };
-    let e = check_world(&clocks, Field::PCorrect).unwrap_err();
-    assert_eq!(e.field, Field::HumanClocks);
+    let (world, _) = check_world(&clocks, Field::PCorrect).expect("otd has a clock too");
+    assert!(world.human_clocks());
     let noisy = WorldParams {
         p_correct: 0.5,
         ..WorldParams::new(DomainKind::Std)
