@@ -12,7 +12,10 @@
 //!   the transition net's probability of the real `s_h'`, next to its mean.
 //!
 //! - with `DETAIL=1` in the environment, every real transition of the last episode: `s, a,
-//!   s'` and the first network set's probability of the real `s_h'`.
+//!   s'` and the first network set's probability of the real `s_h'`;
+//! - with `LEARN_LAST=1`, the belief also learns from each episode's last step (the learner
+//!   of `robrl experiment` does not: a step that ends an episode updates nothing), to measure
+//!   what the never-seen final success costs.
 //!
 //! A prior trained with the human's clock (`robrl prior --human-clocks`) gives the world and
 //! the learner the clock too.
@@ -119,7 +122,12 @@ fn main() {
                     resampled += u32::from(stats.fallback_resampled);
                     unmatched += u32::from(stats.fallback_unmatched);
                 }
-                AfterStep::Ended(end) => break end.ret,
+                AfterStep::Ended(end) => {
+                    if std::env::var("LEARN_LAST").is_ok() {
+                        agent.observe(&ctx, action, &step.obs, step.reward);
+                    }
+                    break end.ret;
+                }
             }
         };
         let end = agent.belief().expect("begun");
