@@ -323,20 +323,37 @@ proptest! {
         let speedy = Speedy::new(&[10, 20]).expect("valid").with_human_clocks();
         let world = speedy.prior_hypotheses().swap_remove(pair);
         prop_assert!(world.has_human_clocks());
-        let mut rng = Pcg64Mcg::seed_from_u64(1);
-        let mut s = world.sample_initial_state(&mut rng);
-        for &a in &actions {
-            let step = world.step(&s, a, &mut rng);
-            let (before, exact) = (world.features(&s), world.features(&step.state));
-            let mut derived = exact;
-            derived.set(12, 99);
-            derived.set(13, 99);
-            world.derive_features(&before, &mut derived);
-            prop_assert_eq!(derived, exact);
-            if step.terminal { break; }
-            s = step.state;
-        }
+        derived_clocks_follow(&world, &actions, &[12, 13])?;
     }
+}
+
+/// Steps `world` through `actions`; after each step, the features at `clocks` as the model
+/// derives them from `(s, s')` (overwritten first) must be the world's own.
+fn derived_clocks_follow<D>(
+    world: &D,
+    actions: &[usize],
+    clocks: &[usize],
+) -> Result<(), TestCaseError>
+where
+    D: FactoredPomdp<State = robrl_domains::workspace::WorldState>,
+{
+    let mut rng = Pcg64Mcg::seed_from_u64(1);
+    let mut s = world.sample_initial_state(&mut rng);
+    for &a in actions {
+        let step = world.step(&s, a, &mut rng);
+        let (before, exact) = (world.features(&s), world.features(&step.state));
+        let mut derived = exact;
+        for &clock in clocks {
+            derived.set(clock, 99);
+        }
+        world.derive_features(&before, &mut derived);
+        prop_assert_eq!(derived, exact);
+        if step.terminal {
+            break;
+        }
+        s = step.state;
+    }
+    Ok(())
 }
 
 #[test]
@@ -380,18 +397,7 @@ proptest! {
             .with_stage_duration(duration)
             .expect("in range");
         prop_assert!(world.has_human_clocks());
-        let mut rng = Pcg64Mcg::seed_from_u64(1);
-        let mut s = world.sample_initial_state(&mut rng);
-        for &a in &actions {
-            let step = world.step(&s, a, &mut rng);
-            let (before, exact) = (world.features(&s), world.features(&step.state));
-            let mut derived = exact;
-            derived.set(7, 99);
-            world.derive_features(&before, &mut derived);
-            prop_assert_eq!(derived, exact);
-            if step.terminal { break; }
-            s = step.state;
-        }
+        derived_clocks_follow(&world, &actions, &[7])?;
     }
 }
 
