@@ -89,7 +89,7 @@ impl RecordedRun {
 
     /// `m0 (0,1,2)`: member `member` with its hypothesis when the recording names it.
     pub fn member_label(&self, member: u32) -> String {
-        if member == u32::from(u16::MAX) {
+        if member == u32::from(crate::store::snapshot::UNKNOWN_MEMBER) {
             return "unknown".into();
         }
         match self.members.get(member as usize) {

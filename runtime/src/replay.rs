@@ -34,7 +34,7 @@ use robrl_actors::learner::{BeliefSets, LearnerCore, plan_on};
 use robrl_actors::planner::{Forest, PomcpConfig, TreeSplit};
 use robrl_domains::{FactoredPomdp, FeatureVec};
 
-use crate::actors::learner::check_observation;
+use crate::actors::learner::{check_observation, observation_limits};
 use crate::actors::setup::{RunSetup, SetupError};
 use crate::config::Config;
 use crate::domain::World;
@@ -260,6 +260,7 @@ impl Replay<'_> {
             .iter()
             .map(|e| (e.episode, e.belief_digest))
             .collect();
+        let limits = observation_limits(&domain);
         let clock = MonotonicClock::start();
         let mut report = ReplayReport {
             snapshot: self.start.snapshot.as_ref().map(|_| learner_from),
@@ -292,6 +293,7 @@ impl Replay<'_> {
             };
             let obs = self.checked(
                 &domain,
+                &limits,
                 key,
                 recorded.action,
                 &observation.obs,
@@ -397,10 +399,11 @@ impl Replay<'_> {
     }
 
     /// The recorded step as the domain's: its action one of the domain's, its observation as
-    /// the learner actor checks one ([`check_observation`]).
+    /// the learner actor checks one ([`check_observation`] against the domain's `limits`).
     fn checked<D: FactoredPomdp>(
         &self,
         domain: &D,
+        limits: &[u16],
         at: StepKey,
         action: u32,
         obs: &[u16],
@@ -417,8 +420,7 @@ impl Replay<'_> {
                 domain.num_actions()
             )));
         }
-        let limits: Vec<u16> = domain.obs_schema().iter().map(|f| f.cardinality).collect();
-        check_observation(obs, reward, &limits)
+        check_observation(obs, reward, limits)
             .map_err(|e| bad(format!("the recorded observation: {e}")))?;
         Ok(FeatureVec::from_slice(obs))
     }

@@ -449,13 +449,11 @@ pub fn up_with(
                 "recorded the run"
             ),
             Ok(_) => {}
-            Err(e) => {
-                tracing::error!(
-                    path = %path.display(),
-                    error = %crate::error_line::chain_line(&e),
-                    "the recorder stopped early"
-                )
-            }
+            // The recorder logged its error where it happened; said once.
+            Err(_) => tracing::warn!(
+                path = %path.display(),
+                "the recording is incomplete (the recorder's error is logged above)"
+            ),
         }
     }
     if let Some(live) = live {

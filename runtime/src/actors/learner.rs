@@ -89,6 +89,11 @@ pub enum ObservationError {
     Reward(f64),
 }
 
+/// The cardinalities of `domain`'s observation features: the `limits` of [`check_observation`].
+pub fn observation_limits<D: FactoredPomdp>(domain: &D) -> Vec<u16> {
+    domain.obs_schema().iter().map(|f| f.cardinality).collect()
+}
+
 /// Whether `obs` and `reward` are an observation of a domain whose features have the
 /// cardinalities `limits`: as many features, each below its limit, a finite reward. The one
 /// check of the learner actor's inputs and of `robrl replay`'s recorded steps.
@@ -235,7 +240,7 @@ impl<D: FactoredPomdp> LearnerActor<D> {
         };
         Ok(Self {
             horizon: domain.horizon(),
-            obs_limits: domain.obs_schema().iter().map(|f| f.cardinality).collect(),
+            obs_limits: observation_limits(&domain),
             core,
             run: setup.run,
             seed: cfg.run.seed,

@@ -11,7 +11,7 @@
 //! `record_returns_equal` is 1 only if every recorded run returned exactly what its plain run
 //! did. A run that fails is the up section's error, naming its output directory.
 
-use super::up::{UpBenchError, published, run_up};
+use super::up::{UpBenchError, io, published, run_up};
 use super::{BenchSettings, Figures, Progress, fields};
 use crate::actors::timing::StepTiming;
 
@@ -31,18 +31,9 @@ fn median_ms(pooled: Vec<u64>) -> f64 {
 
 /// Runs the pairs and returns the section's figures.
 pub fn figures(settings: &BenchSettings, progress: Progress<'_>) -> Result<Figures, UpBenchError> {
-    let dir = std::path::absolute(settings.scratch.join("record-file")).map_err(|source| {
-        UpBenchError::Io {
-            what: "resolving",
-            path: settings.scratch.clone(),
-            source,
-        }
-    })?;
-    std::fs::create_dir_all(&dir).map_err(|source| UpBenchError::Io {
-        what: "creating",
-        path: dir.clone(),
-        source,
-    })?;
+    let dir = std::path::absolute(settings.scratch.join("record-file"))
+        .map_err(io("resolving", &settings.scratch))?;
+    std::fs::create_dir_all(&dir).map_err(io("creating", &dir))?;
     let file = dir.join("run.mcap");
     let (mut plain, mut recorded) = (Vec::new(), Vec::new());
     let (mut equal, mut bytes) = (true, 0u64);

@@ -132,6 +132,12 @@ fn run_sampling(mut child: Child, out: &Path) -> Result<(Peaks, Duration), UpBen
     }
 }
 
+/// The error of `what`ing `path` (`map_err(io("creating", &dir))`).
+pub fn io(what: &'static str, path: &Path) -> impl FnOnce(std::io::Error) -> UpBenchError {
+    let path = path.to_path_buf();
+    move |source| UpBenchError::Io { what, path, source }
+}
+
 /// The steps of a run that publish a next belief: all but the run's last.
 pub fn published(steps: &[StepTiming]) -> &[StepTiming] {
     &steps[..steps.len().saturating_sub(1)]
@@ -205,10 +211,6 @@ pub fn run_up(
     extra: &[&std::ffi::OsStr],
     progress: Progress<'_>,
 ) -> Result<UpRun, UpBenchError> {
-    let io = |what: &'static str, path: &Path| {
-        let path = path.to_path_buf();
-        move |source| UpBenchError::Io { what, path, source }
-    };
     let dir = std::path::absolute(settings.scratch.join(name))
         .map_err(io("resolving", &settings.scratch))?;
     let cache = std::path::absolute(&settings.prior_cache)

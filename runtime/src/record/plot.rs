@@ -71,6 +71,13 @@ pub fn plot_run(run: &RecordedRun, title: &str, path: &Path) -> Result<(), RunPl
     })
 }
 
+/// One panel's chart.
+type Chart<'a, 'b> = ChartContext<
+    'a,
+    BitMapBackend<'b>,
+    Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
+>;
+
 /// A panel's chart: `x` by `y`, the mesh drawn with its axis descriptions.
 fn panel<'a, 'b>(
     area: &'a DrawingArea<BitMapBackend<'b>, plotters::coord::Shift>,
@@ -78,14 +85,7 @@ fn panel<'a, 'b>(
     y: std::ops::Range<f64>,
     x_desc: &str,
     y_desc: &str,
-) -> Result<
-    ChartContext<
-        'a,
-        BitMapBackend<'b>,
-        Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
-    >,
-    crate::plot::DrawError,
-> {
+) -> Result<Chart<'a, 'b>, crate::plot::DrawError> {
     let mut chart = ChartBuilder::on(area)
         .margin(14)
         .x_label_area_size(40)
@@ -99,6 +99,35 @@ fn panel<'a, 'b>(
         .axis_desc_style(("sans-serif", 17))
         .draw()?;
     Ok(chart)
+}
+
+/// A line of `points` in `colour`, named `label` in the legend.
+fn labelled_line<'a, 'b: 'a>(
+    chart: &mut Chart<'a, 'b>,
+    points: Vec<(f64, f64)>,
+    colour: RGBColor,
+    label: String,
+) -> Result<(), crate::plot::DrawError> {
+    chart
+        .draw_series(LineSeries::new(points, colour.stroke_width(2)))?
+        .label(label)
+        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], colour.stroke_width(3)));
+    Ok(())
+}
+
+/// The legend of a panel's labelled lines, at `position`.
+fn legend<'a, 'b: 'a>(
+    chart: &mut Chart<'a, 'b>,
+    position: SeriesLabelPosition,
+) -> Result<(), crate::plot::DrawError> {
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 14))
+        .position(position)
+        .draw()?;
+    Ok(())
 }
 
 fn draw(run: &RecordedRun, title: &str, path: &Path) -> Result<(), crate::plot::DrawError> {
@@ -164,21 +193,10 @@ fn draw(run: &RecordedRun, title: &str, path: &Path) -> Result<(), crate::plot::
             .enumerate()
             .filter_map(|(i, b)| b.concentration.get(f).map(|&c| (i as f64 + 1.0, c)))
             .collect();
-        chart
-            .draw_series(LineSeries::new(points, colour.stroke_width(2)))?
-            .label(format!("state feature {f}"))
-            .legend(move |(x, y)| {
-                PathElement::new(vec![(x, y), (x + 18, y)], colour.stroke_width(3))
-            });
+        labelled_line(&mut chart, points, colour, format!("state feature {f}"))?;
     }
     if features > 0 {
-        chart
-            .configure_series_labels()
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .label_font(("sans-serif", 14))
-            .position(SeriesLabelPosition::LowerRight)
-            .draw()?;
+        legend(&mut chart, SeriesLabelPosition::LowerRight)?;
     }
 
     // Particles per prior member: each member's share over the updates.
@@ -220,21 +238,10 @@ fn draw(run: &RecordedRun, title: &str, path: &Path) -> Result<(), crate::plot::
             .map(|(i, s)| (i as f64 + 1.0, s.get(&member).copied().unwrap_or(0.0)))
             .collect();
         let label = format!("prior member {}", run.member_label(member));
-        chart
-            .draw_series(LineSeries::new(points, colour.stroke_width(2)))?
-            .label(label)
-            .legend(move |(x, y)| {
-                PathElement::new(vec![(x, y), (x + 18, y)], colour.stroke_width(3))
-            });
+        labelled_line(&mut chart, points, colour, label)?;
     }
     if !members.is_empty() {
-        chart
-            .configure_series_labels()
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .label_font(("sans-serif", 14))
-            .position(SeriesLabelPosition::UpperLeft)
-            .draw()?;
+        legend(&mut chart, SeriesLabelPosition::UpperLeft)?;
     }
     root.present()?;
     Ok(())

@@ -365,6 +365,12 @@ pub fn spawn_recorder(
             };
             // The file is finished whatever stopped the loop: what was written stays readable.
             let finished = out.0.map(McapSink::finish).transpose();
+            if let Err(error) = &finished {
+                tracing::error!(
+                    error = %crate::error_line::chain_line(error),
+                    "the recorder could not finish the recording"
+                );
+            }
             let recorded = recorded?;
             finished?;
             Ok(recorded)

@@ -34,10 +34,10 @@ pub struct ArenaLayout {
     pub particle_sets_offset: usize,
     /// Particle states.
     pub states_offset: usize,
-    /// Total floats.
     /// Offset of the particles' prior members (per particle a `u16` as the bit pattern of an
     /// `f32`; lineage only, see [`ArenaInput::particle_members`]).
     pub members_offset: usize,
+    /// Total floats.
     pub len: usize,
 }
 

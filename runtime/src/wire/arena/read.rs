@@ -23,14 +23,24 @@ pub fn read_arena<'a>(
 }
 
 /// [`read_arena`] without the digest: every structural check that makes the view safe to
-/// index (header, layout, particle sets, state values), in time linear in the particles rather
-/// than the weights. For a sample iceoryx2 delivered, which a publisher can no longer write:
+/// index (header, layout, particle sets, state and member values), in time linear in the
+/// particles rather than the weights. For a sample iceoryx2 delivered, which a publisher can no longer write:
 /// the planner's hot path. The digest is still in the header, to compare and to log.
 pub fn read_arena_structure<'a>(
     header: &BeliefHeader,
     payload: &'a [f32],
 ) -> Result<ArenaView<'a>, ArenaError> {
     check(header, payload, false)
+}
+
+/// The first value of `section` (`u16`s as `f32` bit patterns) whose bits exceed a `u16`: its
+/// index and bits.
+fn beyond_u16(section: &[f32]) -> Option<(usize, u32)> {
+    section
+        .iter()
+        .map(|v| v.to_bits())
+        .enumerate()
+        .find(|&(_, bits)| bits > u32::from(u16::MAX))
 }
 
 fn check<'a>(
@@ -98,23 +108,14 @@ fn check<'a>(
             });
         }
     }
-    for (i, v) in payload[layout.states_offset..layout.members_offset]
-        .iter()
-        .enumerate()
-    {
-        let value = v.to_bits();
-        if value > u32::from(u16::MAX) {
-            return Err(ArenaError::StateValue {
-                particle: i / shape.state_len.max(1),
-                value,
-            });
-        }
+    if let Some((i, value)) = beyond_u16(&payload[layout.states_offset..layout.members_offset]) {
+        return Err(ArenaError::StateValue {
+            particle: i / shape.state_len.max(1),
+            value,
+        });
     }
-    for (particle, v) in payload[layout.members_offset..].iter().enumerate() {
-        let value = v.to_bits();
-        if value > u32::from(u16::MAX) {
-            return Err(ArenaError::MemberValue { particle, value });
-        }
+    if let Some((particle, value)) = beyond_u16(&payload[layout.members_offset..]) {
+        return Err(ArenaError::MemberValue { particle, value });
     }
     let sets = if shape.inline_sets {
         &payload[..layout.sets_len]
