@@ -365,7 +365,8 @@ pub fn spawn_recorder(
             };
             // The file is finished whatever stopped the loop: what was written stays readable.
             let finished = out.0.map(McapSink::finish).transpose();
-            if let Err(error) = &finished {
+            // After a failed loop the finish fails too (the same write error): said once.
+            if let (Ok(_), Err(error)) = (&recorded, &finished) {
                 tracing::error!(
                     error = %crate::error_line::chain_line(error),
                     "the recorder could not finish the recording"
